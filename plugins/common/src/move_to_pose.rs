@@ -1,0 +1,357 @@
+//! Cartesian arm controllers over the common velocity interface.
+
+use eima_plugin_api::{
+    ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, Pose,
+    PrimitiveController, SensorFrame, StepStatus, TickContext, Twist,
+};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+/// Index of each attribute in the schema (the order of [`CartesianMoveToPose::descriptor`]).
+mod attr {
+    pub const POSITIONS: usize = 0;
+    pub const ORIENTATIONS: usize = 1;
+    pub const MAX_LINEAR_SPEED: usize = 2;
+    pub const MAX_ANGULAR_SPEED: usize = 3;
+    pub const GAIN: usize = 4;
+    pub const POSITION_TOLERANCE: usize = 5;
+    pub const ORIENTATION_TOLERANCE: usize = 6;
+}
+
+/// Moves the arm's tool centre point through a list of waypoints in straight
+/// lines, at most `max_linear_speed` / `max_angular_speed`, slowing with a
+/// proportional law (`gain`) into the last one. Done when the last waypoint is
+/// reached within the tolerances. A waypoint without orientation keeps the
+/// orientation the arm had when the state was entered.
+///
+/// Reads `arm.pose` (`x y z qx qy qz qw`, world frame); writes a world-frame twist.
+#[derive(Debug, Clone)]
+pub struct CartesianMoveToPose {
+    pose_slot: ChannelSlot,
+    positions: Vec<Vector3<f64>>,
+    orientations: Vec<UnitQuaternion<f64>>,
+    max_linear_speed: f64,
+    max_angular_speed: f64,
+    gain: f64,
+    position_tolerance: f64,
+    orientation_tolerance: f64,
+    // Run state, reset by `enter`.
+    next: usize,
+    held_orientation: Option<UnitQuaternion<f64>>,
+}
+
+fn quaternion(q: [f64; 4]) -> Result<UnitQuaternion<f64>, PluginError> {
+    let [x, y, z, w] = q;
+    let raw = Quaternion::new(w, x, y, z);
+    let n = raw.norm();
+    if !n.is_finite() || n < 1e-9 {
+        return Err(PluginError::new(format!("orientation [{x}, {y}, {z}, {w}] is not a rotation (norm {n})")));
+    }
+    Ok(UnitQuaternion::from_quaternion(raw))
+}
+
+impl Component for CartesianMoveToPose {
+    const ID: &'static str = "common.cartesian_move_to_pose";
+
+    fn descriptor() -> ComponentDescriptor {
+        ComponentDescriptor::controller(Self::ID, "arm")
+            .doc("Straight-line Cartesian moves through waypoints on the common arm velocity interface.")
+            .requires("arm.pose")
+            .attribute(
+                AttrSpec::vector_of("positions", "m", 3)
+                    .doc("Waypoint positions of the tool centre point, world frame, x y z each; empty: hold.")
+                    .range(-100.0, 100.0)
+                    .default_vector(&[]),
+            )
+            .attribute(
+                AttrSpec::vector_of("orientations", "", 4)
+                    .doc("Waypoint orientations (x y z w each), one per position, or empty to keep the current one.")
+                    .range(-1.0, 1.0)
+                    .default_vector(&[]),
+            )
+            .attribute(
+                AttrSpec::number("max_linear_speed", "m/s")
+                    .doc("Speed limit of the tool centre point.")
+                    .range(0.0, 5.5)
+                    .default_number(0.10),
+            )
+            .attribute(
+                AttrSpec::number("max_angular_speed", "rad/s")
+                    .doc("Angular speed limit of the tool.")
+                    .range(0.0, 2.0 * std::f64::consts::PI)
+                    .default_number(0.5),
+            )
+            .attribute(
+                AttrSpec::number("gain", "1/s")
+                    .doc("Proportional gain of the approach to the last waypoint.")
+                    .range(0.01, 1000.0)
+                    .default_number(4.0),
+            )
+            .attribute(
+                AttrSpec::number("position_tolerance", "m")
+                    .doc("How close to a waypoint counts as reached.")
+                    .range(1e-6, 0.1)
+                    .default_number(1e-3),
+            )
+            .attribute(
+                AttrSpec::number("orientation_tolerance", "rad")
+                    .doc("How close to a waypoint's orientation counts as reached.")
+                    .range(1e-6, 1.0)
+                    .default_number(0.01),
+            )
+    }
+}
+
+impl CartesianMoveToPose {
+    fn apply(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
+        let number = || value.as_number().ok_or_else(|| PluginError::new("expected a number"));
+        match index {
+            attr::POSITIONS => {
+                let v = value.as_vector().ok_or_else(|| PluginError::new("`positions` must be a vector"))?;
+                self.positions = v.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+            }
+            attr::ORIENTATIONS => {
+                let v = value.as_vector().ok_or_else(|| PluginError::new("`orientations` must be a vector"))?;
+                self.orientations =
+                    v.chunks_exact(4).map(|q| quaternion([q[0], q[1], q[2], q[3]])).collect::<Result<_, _>>()?;
+            }
+            attr::MAX_LINEAR_SPEED => self.max_linear_speed = number()?,
+            attr::MAX_ANGULAR_SPEED => self.max_angular_speed = number()?,
+            attr::GAIN => self.gain = number()?,
+            attr::POSITION_TOLERANCE => self.position_tolerance = number()?,
+            attr::ORIENTATION_TOLERANCE => self.orientation_tolerance = number()?,
+            _ => return Err(PluginError::new(format!("no attribute at index {index}"))),
+        }
+        if !self.orientations.is_empty() && self.orientations.len() != self.positions.len() {
+            return Err(PluginError::new(format!(
+                "{} orientations for {} positions: give one per position, or none",
+                self.orientations.len(),
+                self.positions.len()
+            )));
+        }
+        Ok(())
+    }
+
+    fn target_orientation(&self, i: usize) -> Option<UnitQuaternion<f64>> {
+        self.orientations.get(i).copied().or(self.held_orientation)
+    }
+}
+
+impl PrimitiveController for CartesianMoveToPose {
+    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        let pose_slot = *channels.first().ok_or_else(|| PluginError::new("needs the `arm.pose` channel slot"))?;
+        let mut c = Self {
+            pose_slot,
+            positions: Vec::new(),
+            orientations: Vec::new(),
+            max_linear_speed: 0.0,
+            max_angular_speed: 0.0,
+            gain: 1.0,
+            position_tolerance: 1e-3,
+            orientation_tolerance: 1e-2,
+            next: 0,
+            held_orientation: None,
+        };
+        let names = [
+            "positions",
+            "orientations",
+            "max_linear_speed",
+            "max_angular_speed",
+            "gain",
+            "position_tolerance",
+            "orientation_tolerance",
+        ];
+        // Positions first so the orientation count check sees them.
+        for (index, name) in names.iter().enumerate() {
+            let value = attributes.get(name).ok_or_else(|| PluginError::new(format!("missing attribute `{name}`")))?;
+            c.apply(index, value)?;
+        }
+        Ok(c)
+    }
+
+    fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
+        self.next = 0;
+        self.held_orientation = None;
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        frame: &SensorFrame<'_>,
+        ctx: &TickContext,
+        out: &mut ActuatorCommand,
+    ) -> Result<StepStatus, PluginError> {
+        let Some(pose) = Pose::from_slice(frame.read(self.pose_slot)) else {
+            return Err(PluginError::new("the `arm.pose` channel has no sample"));
+        };
+        if !pose.to_array().iter().all(|v| v.is_finite()) {
+            return Err(PluginError::new("the `arm.pose` channel holds a non-finite pose"));
+        }
+        let position = Vector3::from(pose.position);
+        let orientation = quaternion(pose.orientation)?;
+        let held = *self.held_orientation.get_or_insert(orientation);
+
+        if self.positions.is_empty() {
+            out.set_twist(Twist::ZERO);
+            return Ok(StepStatus::Done);
+        }
+        // Pass intermediate waypoints once within reach of this tick's motion.
+        let pass_radius = self.position_tolerance.max(self.max_linear_speed * ctx.dt_s);
+        while self.next + 1 < self.positions.len() {
+            let reached_position = (self.positions[self.next] - position).norm() <= pass_radius;
+            let reached_orientation = self.target_orientation(self.next).is_none_or(|q| {
+                q.angle_to(&orientation) <= self.orientation_tolerance.max(self.max_angular_speed * ctx.dt_s)
+            });
+            if reached_position && reached_orientation {
+                self.next += 1;
+            } else {
+                break;
+            }
+        }
+        let last = self.next + 1 == self.positions.len();
+        let target = self.positions[self.next];
+        let target_q = self.target_orientation(self.next).unwrap_or(held);
+
+        let error = target - position;
+        let distance = error.norm();
+        let speed = if last { (self.gain * distance).min(self.max_linear_speed) } else { self.max_linear_speed };
+        let linear = if distance > 1e-12 { error * (speed / distance) } else { Vector3::zeros() };
+
+        // Rotation that takes the current orientation to the target, in the world frame.
+        let rotation = target_q * orientation.inverse();
+        let (angular, angle) = match rotation.axis_angle() {
+            Some((axis, angle)) => {
+                let rate = if last { (self.gain * angle).min(self.max_angular_speed) } else { self.max_angular_speed };
+                (axis.into_inner() * rate, angle)
+            }
+            None => (Vector3::zeros(), 0.0),
+        };
+
+        if last && distance <= self.position_tolerance && angle <= self.orientation_tolerance {
+            out.set_twist(Twist::ZERO);
+            return Ok(StepStatus::Done);
+        }
+        out.set_twist(Twist { linear: linear.into(), angular: angular.into() });
+        Ok(StepStatus::Running)
+    }
+
+    fn set_attribute(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
+        self.apply(index, value)
+    }
+}
+
+/// Holds the arm still: zero twist, done at once. The arm controller of states
+/// without a trajectory.
+#[derive(Debug, Clone, Default)]
+pub struct HoldPosition;
+
+impl Component for HoldPosition {
+    const ID: &'static str = "common.hold_position";
+
+    fn descriptor() -> ComponentDescriptor {
+        ComponentDescriptor::controller(Self::ID, "arm").doc("Holds the arm where it is (zero twist).")
+    }
+}
+
+impl PrimitiveController for HoldPosition {
+    fn build(_attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self)
+    }
+
+    fn step(
+        &mut self,
+        _frame: &SensorFrame<'_>,
+        _ctx: &TickContext,
+        out: &mut ActuatorCommand,
+    ) -> Result<StepStatus, PluginError> {
+        out.set_twist(Twist::ZERO);
+        Ok(StepStatus::Done)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn build(positions: &[f64], orientations: &[f64]) -> CartesianMoveToPose {
+        let schema = CartesianMoveToPose::descriptor().attributes;
+        let given = AttributeSet::new()
+            .with("positions", AttrValue::Vector(positions.to_vec().into()))
+            .with("orientations", AttrValue::Vector(orientations.to_vec().into()))
+            .with("max_linear_speed", AttrValue::Number(0.2));
+        let attrs = AttributeSet::resolve(&schema, &given).unwrap();
+        CartesianMoveToPose::build(&attrs, &[ChannelSlot { index: 0, offset: 0, len: 7 }]).unwrap()
+    }
+
+    /// Integrates the commanded twist as a perfect arm would, so the test
+    /// checks where the controller really takes the tool.
+    fn run(c: &mut CartesianMoveToPose, start: [f64; 7], ticks: usize) -> ([f64; 7], usize, f64) {
+        let dt = 0.001;
+        let mut pose = start;
+        let mut max_speed: f64 = 0.0;
+        c.enter(&TickContext::default()).unwrap();
+        for tick in 0..ticks {
+            let frame = SensorFrame::new(&pose, &[0.0]);
+            let ctx = TickContext { tick: tick as u64, dt_s: dt, ..Default::default() };
+            let mut out = ActuatorCommand::default();
+            let status = c.step(&frame, &ctx, &mut out).unwrap();
+            if status == StepStatus::Done {
+                return (pose, tick, max_speed);
+            }
+            let t = out.twist();
+            max_speed = max_speed.max(Vector3::from(t.linear).norm());
+            for (p, v) in pose.iter_mut().zip(t.linear) {
+                *p += v * dt;
+            }
+            let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
+            let w = Vector3::from(t.angular);
+            let dq = UnitQuaternion::from_scaled_axis(w * dt);
+            let q = dq * q;
+            pose[3..7].copy_from_slice(&[q.i, q.j, q.k, q.w]);
+        }
+        (pose, ticks, max_speed)
+    }
+
+    #[test]
+    fn reaches_the_last_waypoint_within_tolerance_and_speed_limit() {
+        let mut c = build(&[0.5, 0.1, 0.3, 0.5, 0.1, 0.2], &[]);
+        let (pose, ticks, max_speed) = run(&mut c, [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0], 20_000);
+        assert!(ticks < 20_000, "never done");
+        let err = (Vector3::new(pose[0], pose[1], pose[2]) - Vector3::new(0.5, 0.1, 0.2)).norm();
+        assert!(err <= 1e-3, "final error {err}");
+        assert!(max_speed <= 0.2 + 1e-12, "speed {max_speed}");
+        // Orientation kept: identity at the start, identity at the end.
+        assert!(pose[6].abs() > 1.0 - 1e-9, "orientation drifted: {pose:?}");
+    }
+
+    #[test]
+    fn turns_to_the_waypoint_orientation() {
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        // 90° about z.
+        let mut c = build(&[0.4, 0.0, 0.3], &[0.0, 0.0, s, s]);
+        let (pose, ticks, _) = run(&mut c, [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0], 20_000);
+        assert!(ticks < 20_000);
+        let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
+        let target = quaternion([0.0, 0.0, s, s]).unwrap();
+        assert!(q.angle_to(&target) <= 0.01, "{}", q.angle_to(&target));
+    }
+
+    #[test]
+    fn refuses_a_pose_channel_without_sample() {
+        let mut c = build(&[0.5, 0.0, 0.3], &[]);
+        let frame = SensorFrame::new(&[], &[]);
+        let mut out = ActuatorCommand::default();
+        let e = c.step(&frame, &TickContext::default(), &mut out).unwrap_err();
+        assert!(e.message.contains("arm.pose"));
+    }
+
+    #[test]
+    fn refuses_mismatched_orientation_count() {
+        let schema = CartesianMoveToPose::descriptor().attributes;
+        let given = AttributeSet::new()
+            .with("positions", AttrValue::Vector(vec![0.5, 0.0, 0.3, 0.5, 0.0, 0.2].into()))
+            .with("orientations", AttrValue::Vector(vec![0.0, 0.0, 0.0, 1.0].into()));
+        let attrs = AttributeSet::resolve(&schema, &given).unwrap();
+        let e = CartesianMoveToPose::build(&attrs, &[ChannelSlot::default()]).unwrap_err();
+        assert!(e.message.contains("1 orientations for 2 positions"), "{e}");
+    }
+}

@@ -1,0 +1,96 @@
+//! The command line: argument parsing, logging, and one module per command.
+
+use std::{io::Write, process::ExitCode};
+
+use clap::{Parser, Subcommand};
+use eima_runtime::exit;
+
+mod plugins;
+
+/// Embodiment-independent robot manipulation: validate, translate and run
+/// abstract actions on robot platforms described by a manifest.
+#[derive(Debug, Parser)]
+#[command(name = "eima", version, about, long_about = None)]
+struct Cli {
+    /// More log output on stderr (-v: info, -vv: debug, -vvv: trace).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Load the bundles a manifest names and list every component they provide.
+    Plugins(plugins::Args),
+}
+
+/// A command's failure: one or more errors for stderr, and the exit code.
+pub struct Failure {
+    pub code: u8,
+    pub errors: Vec<String>,
+}
+
+impl Failure {
+    pub fn new(code: u8, error: impl std::fmt::Display) -> Self {
+        Self { code, errors: vec![error.to_string()] }
+    }
+
+    pub fn many(code: u8, errors: impl IntoIterator<Item = impl std::fmt::Display>) -> Self {
+        Self { code, errors: errors.into_iter().map(|e| e.to_string()).collect() }
+    }
+}
+
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { exit::USAGE } else { exit::SUCCESS };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    init_logging(cli.verbose);
+    let result = match cli.command {
+        Command::Plugins(args) => plugins::run(&args),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(failure) => {
+            let mut stderr = std::io::stderr().lock();
+            for error in &failure.errors {
+                let _ = writeln!(stderr, "error: {error}");
+            }
+            ExitCode::from(failure.code)
+        }
+    }
+}
+
+fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => tracing::Level::WARN,
+        1 => tracing::Level::INFO,
+        2 => tracing::Level::DEBUG,
+        _ => tracing::Level::TRACE,
+    };
+    let _ = tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).with_target(false).try_init();
+}
+
+/// Writes `text` on stdout. A closed pipe (`eima … | head`) is not an error.
+pub fn print_text(text: &str) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Failure::new(exit::FAILURE, format!("cannot write to stdout: {e}"))),
+    }
+}
+
+/// Writes `value` as one JSON object on stdout.
+pub fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
+    let mut text = serde_json::to_string_pretty(value)
+        .map_err(|e| Failure::new(exit::FAILURE, format!("cannot encode JSON: {e}")))?;
+    text.push('\n');
+    print_text(&text)
+}

@@ -1,0 +1,19 @@
+//! Finding and loading bundles, version and layout checks, and the contained
+//! component handles the runtime calls.
+//!
+//! Loading a bundle (see [`load_bundle`]) checks, in order: the file exists
+//! and is not empty; its sha256 matches the manifest's pin (before the file is
+//! opened); it is a shared library of this platform; it exports the
+//! `eima_bundle_info` symbol and was built against this runtime's plugin-api
+//! release line; abi_stable accepts its root module's version and layout.
+//! Each failure is a [`LoadError`] naming the file and what to do.
+
+mod error;
+mod load;
+mod registry;
+mod search;
+
+pub use error::{ApiMismatch, BuildError, ComponentFault, LoadError, LoadErrors};
+pub use load::{LoadedBundle, load_bundle, sha256_file};
+pub use registry::{Condition, Controller, Driver, Registry};
+pub use search::{BundleRequest, BundleSource, FoundIn, SearchPath, absolute};

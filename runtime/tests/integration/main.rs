@@ -1,0 +1,17 @@
+//! Integration tests of the runtime, one binary of commented modules.
+//!
+//! Everything here uses real bundles, really dlopen'ed: the `eima_common`
+//! bundle and the fixtures under `tests/fixtures/`, built by Cargo into
+//! `target/<profile>/deps/` because they are (cdylib + rlib) dev-dependencies
+//! of this package. The `eima` binary is the one Cargo built for these tests.
+
+/// Helpers: the binary, bundle paths, temporary manifests.
+mod support;
+
+/// `eima plugins`: listing the seed manifests' bundles, and every way a bundle
+/// can fail to load, checked by exit code and message.
+mod plugins_cli;
+
+/// Loading through the runtime library: several bundles in one process,
+/// attribute checks, and panics inside plugins contained.
+mod loading;
