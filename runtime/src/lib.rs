@@ -31,6 +31,7 @@
 //! Modules: [`plugin`] finds and loads bundles; [`manifest`] reads platform
 //! manifests; [`exit`] holds the command's exit codes.
 
+pub mod action;
 pub mod exit;
 pub mod manifest;
 pub mod plugin;

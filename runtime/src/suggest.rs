@@ -1,19 +1,30 @@
 //! "Did you mean …?" suggestions.
 
-/// The Levenshtein distance between two strings, by characters.
+/// The edit distance between two strings, by characters: insertions,
+/// deletions, substitutions and transpositions of neighbours each count one
+/// (optimal string alignment), so `dnoe` is one edit from `done`.
 pub fn distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = if ca == cb { prev } else { 1 + prev.min(row[j]).min(row[j + 1]) };
-            prev = cur;
+    let w = b.len() + 1;
+    let mut d = vec![0usize; (a.len() + 1) * w];
+    for i in 0..=a.len() {
+        d[i * w] = i;
+    }
+    for (j, cell) in d.iter_mut().enumerate().take(w) {
+        *cell = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut best = (d[(i - 1) * w + j] + 1).min(d[i * w + j - 1] + 1).min(d[(i - 1) * w + j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                best = best.min(d[(i - 2) * w + j - 2] + 1);
+            }
+            d[i * w + j] = best;
         }
     }
-    row[b.len()]
+    d[a.len() * w + b.len()]
 }
 
 /// The candidate closest to `word`, if it is close enough to be a likely typo
@@ -35,6 +46,8 @@ mod tests {
     #[test]
     fn finds_typos_not_strangers() {
         assert_eq!(distance("kitten", "sitting"), 3);
+        assert_eq!(distance("dnoe", "done"), 1);
+        assert_eq!(distance("", "abc"), 3);
         assert_eq!(closest("lift object", ["lift_object", "approach"]).as_deref(), Some("lift_object"));
         assert_eq!(closest("common.timeot", ["common.timeout"]).as_deref(), Some("common.timeout"));
         assert_eq!(closest("grasp", ["approach", "release"]), None);

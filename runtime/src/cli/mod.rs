@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod plugins;
+mod validate;
 
 /// Embodiment-independent robot manipulation: validate, translate and run
 /// abstract actions on robot platforms described by a manifest.
@@ -22,6 +23,10 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Check an abstract action (XML): every problem, with file:line:col. Exit 0 valid, 65 invalid.
+    Validate(validate::ValidateArgs),
+    /// Write an abstract action in another format (W3C SCXML).
+    Export(validate::ExportArgs),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
 }
@@ -53,6 +58,8 @@ pub fn main() -> ExitCode {
     };
     init_logging(cli.verbose);
     let result = match cli.command {
+        Command::Validate(args) => validate::validate(&args),
+        Command::Export(args) => validate::export(&args),
         Command::Plugins(args) => plugins::run(&args),
     };
     match result {

@@ -15,3 +15,7 @@ mod plugins_cli;
 /// Loading through the runtime library: several bundles in one process,
 /// attribute checks, and panics inside plugins contained.
 mod loading;
+
+/// `eima validate`: the paper's Table II, one test per validation rule (exit
+/// code, line and column), hostile input, and the JSON contract.
+mod validate_cli;

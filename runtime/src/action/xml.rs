@@ -1,0 +1,405 @@
+//! A small, strict XML tree with source spans, read with quick-xml.
+//!
+//! Hostile input is refused here: DOCTYPE declarations (so no entity can be
+//! defined, expanded or fetched), entities other than the five predefined
+//! ones and character references, encodings other than UTF-8, and nesting
+//! deeper than a bound. Size and UTF-8 are checked by the caller before.
+
+use quick_xml::{
+    Reader,
+    errors::{Error as XmlError, IllFormedError, SyntaxError},
+    events::{BytesStart, Event},
+};
+
+use super::{
+    diagnostic::Diagnostic,
+    source::{Source, Span},
+};
+use crate::suggest::distance;
+
+/// An attribute with the spans of its name and value.
+#[derive(Debug, Clone)]
+pub struct Attr {
+    pub name: String,
+    pub value: String,
+    pub name_span: Span,
+    pub value_span: Span,
+}
+
+/// An element: its name, attributes, child elements and text.
+#[derive(Debug, Clone)]
+pub struct Element {
+    pub name: String,
+    /// The element's name in its start tag.
+    pub name_span: Span,
+    /// The whole start tag.
+    pub tag_span: Span,
+    pub attrs: Vec<Attr>,
+    pub children: Vec<Element>,
+    /// The element's text, decoded (entities resolved), chunks joined.
+    pub text: String,
+    /// From the first to the last non-blank character of the text (raw).
+    pub text_span: Option<Span>,
+    /// Whether the text is exactly the raw source of `text_span` (no entity
+    /// or CDATA), so per-token spans can be computed.
+    pub text_is_raw: bool,
+}
+
+impl Element {
+    fn new(name: String, name_span: Span, tag_span: Span) -> Self {
+        Self {
+            name,
+            name_span,
+            tag_span,
+            attrs: Vec::new(),
+            children: Vec::new(),
+            text: String::new(),
+            text_span: None,
+            text_is_raw: true,
+        }
+    }
+
+    fn add_text(&mut self, decoded: &str, raw_span: Span, raw: bool) {
+        if decoded.trim().is_empty() && raw {
+            // Pure indentation: keep nothing but the raw-ness.
+            if self.text.is_empty() {
+                return;
+            }
+        }
+        // Several chunks (text around a comment, say) no longer map to one
+        // raw span character by character.
+        self.text_is_raw &= raw && self.text.is_empty();
+        self.text.push_str(decoded);
+        let (start, end) = trimmed(decoded, raw_span, raw);
+        self.text_span = Some(match self.text_span {
+            None => Span::new(start, end),
+            Some(s) => Span::new(s.start.min(start), s.end.max(end)),
+        });
+    }
+
+    /// The span to point at for the element's text, or its tag if it has none.
+    pub fn text_or_tag_span(&self) -> Span {
+        self.text_span.unwrap_or(self.tag_span)
+    }
+}
+
+fn trimmed(text: &str, span: Span, raw: bool) -> (usize, usize) {
+    if !raw {
+        return (span.start, span.end);
+    }
+    let lead = text.len() - text.trim_start().len();
+    let trail = text.len() - text.trim_end().len();
+    let (s, e) = (span.start + lead, span.end.saturating_sub(trail));
+    if s >= e { (span.start, span.end) } else { (s, e) }
+}
+
+/// Limits for reading untrusted XML.
+#[derive(Debug, Clone, Copy)]
+pub struct XmlLimits {
+    /// Deepest element nesting accepted.
+    pub max_depth: usize,
+}
+
+/// Parses `source` into its root element; on failure, one diagnostic at the
+/// first place the document stops being well-formed (or is refused).
+pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> {
+    let text = source.text();
+    let mut reader = Reader::from_str(text);
+    let config = reader.config_mut();
+    config.check_end_names = true;
+    config.expand_empty_elements = false;
+    config.trim_text(false);
+    config.check_comments = true;
+
+    let mut stack: Vec<Element> = Vec::new();
+    let mut root: Option<Element> = None;
+    loop {
+        let start = reader.buffer_position() as usize;
+        let event = match reader.read_event() {
+            Ok(e) => e,
+            Err(e) => return Err(xml_error(source, &e, start, reader.error_position() as usize, &stack)),
+        };
+        let end = reader.buffer_position() as usize;
+        let span = Span::new(start, end);
+        let is_empty = matches!(&event, Event::Empty(_));
+        match event {
+            Event::Start(tag) | Event::Empty(tag) => {
+                if root.is_some() && stack.is_empty() {
+                    return Err(Diagnostic::error(
+                        span,
+                        "a second root element: an action file holds one <statemachine>",
+                    )
+                    .label("after the root element closed"));
+                }
+                if stack.len() >= limits.max_depth {
+                    return Err(Diagnostic::error(
+                        span,
+                        format!("elements are nested deeper than {} levels", limits.max_depth),
+                    )
+                    .help("an action is a flat list of states and transitions; this file is not one"));
+                }
+                let element = start_element(source, &tag, span)?;
+                if is_empty {
+                    attach(&mut stack, &mut root, element);
+                } else {
+                    stack.push(element);
+                }
+            }
+            Event::End(_) => {
+                let Some(element) = stack.pop() else {
+                    return Err(Diagnostic::error(span, "a closing tag with no element open"));
+                };
+                attach(&mut stack, &mut root, element);
+            }
+            Event::Text(t) => {
+                let raw = source.slice(span);
+                let decoded = t.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable text: {e}")))?;
+                match stack.last_mut() {
+                    Some(el) => el.add_text(&decoded, span, decoded == raw),
+                    None if decoded.trim().is_empty() => {}
+                    None => {
+                        let (s, e) = trimmed(&decoded, span, true);
+                        return Err(Diagnostic::error(Span::new(s, e), "text outside the root element"));
+                    }
+                }
+            }
+            Event::CData(c) => {
+                let decoded =
+                    c.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable CDATA: {e}")))?;
+                match stack.last_mut() {
+                    Some(el) => el.add_text(&decoded, span, false),
+                    None => return Err(Diagnostic::error(span, "CDATA outside the root element")),
+                }
+            }
+            Event::GeneralRef(r) => {
+                let name = r.decode().map_err(|e| Diagnostic::error(span, format!("undecodable reference: {e}")))?;
+                let ch = match r.resolve_char_ref() {
+                    Ok(Some(c)) => c.to_string(),
+                    Ok(None) => match predefined(&name) {
+                        Some(c) => c.to_string(),
+                        None => {
+                            return Err(Diagnostic::error(span, format!("unknown entity `&{name};`"))
+                                .label("entities are not expanded")
+                                .help("only &lt; &gt; &amp; &apos; &quot; and character references (&#38;) are read"));
+                        }
+                    },
+                    Err(e) => return Err(Diagnostic::error(span, format!("bad character reference `&{name};`: {e}"))),
+                };
+                match stack.last_mut() {
+                    Some(el) => el.add_text(&ch, span, false),
+                    None => return Err(Diagnostic::error(span, "an entity reference outside the root element")),
+                }
+            }
+            Event::DocType(_) => {
+                return Err(Diagnostic::error(span, "DOCTYPE declarations are refused")
+                    .label("no DTD is read, no entity is defined or expanded, nothing is fetched")
+                    .help("remove the <!DOCTYPE …> declaration; an action file needs none"));
+            }
+            Event::Decl(decl) => {
+                if let Some(Ok(enc)) = decl.encoding() {
+                    let enc = String::from_utf8_lossy(&enc).to_ascii_lowercase();
+                    if enc != "utf-8" && enc != "utf8" {
+                        return Err(Diagnostic::error(
+                            span,
+                            format!("the file declares encoding `{enc}`; only UTF-8 is read"),
+                        )
+                        .help("convert the file to UTF-8 (e.g. `iconv -t UTF-8`) and declare encoding=\"UTF-8\""));
+                    }
+                }
+            }
+            Event::Comment(_) | Event::PI(_) => {}
+            Event::Eof => break,
+        }
+    }
+    if let Some(open) = stack.last() {
+        return Err(Diagnostic::error(open.tag_span, format!("<{}> is never closed", open.name))
+            .label("the file ends before its closing tag"));
+    }
+    root.ok_or_else(|| {
+        Diagnostic::error(Span::at(0), "the file holds no XML element")
+            .help("an action file holds one <statemachine> element")
+    })
+}
+
+fn predefined(name: &str) -> Option<char> {
+    Some(match name {
+        "lt" => '<',
+        "gt" => '>',
+        "amp" => '&',
+        "apos" => '\'',
+        "quot" => '"',
+        _ => return None,
+    })
+}
+
+fn attach(stack: &mut [Element], root: &mut Option<Element>, element: Element) {
+    match stack.last_mut() {
+        Some(parent) => parent.children.push(element),
+        None => *root = Some(element),
+    }
+}
+
+fn start_element(source: &Source, tag: &BytesStart<'_>, span: Span) -> Result<Element, Diagnostic> {
+    let name = String::from_utf8_lossy(tag.name().as_ref()).into_owned();
+    let name_span = Span::new(span.start + 1, span.start + 1 + name.len());
+    let mut element = Element::new(name, name_span, span);
+    let raw_tag = source.slice(span);
+    // Where to search for the next attribute name in the raw tag.
+    let mut cursor = 1 + element.name.len();
+    for attr in tag.attributes().with_checks(true) {
+        let attr =
+            attr.map_err(|e| Diagnostic::error(span, format!("malformed attribute in <{}>: {e}", element.name)))?;
+        let key = String::from_utf8_lossy(attr.key.as_ref()).into_owned();
+        let value = attr
+            .unescape_value()
+            .map_err(|e| {
+                Diagnostic::error(span, format!("attribute `{key}`: {e}"))
+                    .help("only &lt; &gt; &amp; &apos; &quot; and character references are read")
+            })?
+            .into_owned();
+        let (name_span, value_span) = match find_attr(raw_tag, cursor, &key) {
+            Some((k, v0, v1)) => {
+                cursor = v1;
+                (Span::new(span.start + k, span.start + k + key.len()), Span::new(span.start + v0, span.start + v1))
+            }
+            None => (span, span),
+        };
+        element.attrs.push(Attr { name: key, value, name_span, value_span });
+    }
+    Ok(element)
+}
+
+/// Finds `key="…"` in a raw start tag from byte `from`: the key's offset and
+/// the value's (inside the quotes).
+fn find_attr(tag: &str, from: usize, key: &str) -> Option<(usize, usize, usize)> {
+    let bytes = tag.as_bytes();
+    let mut i = from;
+    while i < bytes.len() {
+        let found = tag.get(i..)?.find(key)? + i;
+        let before_ok = found > 0 && bytes[found - 1].is_ascii_whitespace();
+        let mut j = found + key.len();
+        while j < bytes.len() && bytes[j].is_ascii_whitespace() {
+            j += 1;
+        }
+        if before_ok && bytes.get(j) == Some(&b'=') {
+            j += 1;
+            while j < bytes.len() && bytes[j].is_ascii_whitespace() {
+                j += 1;
+            }
+            let quote = *bytes.get(j)?;
+            if quote == b'"' || quote == b'\'' {
+                let v0 = j + 1;
+                let v1 = v0 + tag.get(v0..)?.find(quote as char)?;
+                return Some((found, v0, v1));
+            }
+        }
+        i = found + 1;
+    }
+    None
+}
+
+/// A well-formedness error, pointed at the spot a person would fix.
+fn xml_error(source: &Source, e: &XmlError, event_start: usize, error_pos: usize, stack: &[Element]) -> Diagnostic {
+    let end_tag_span = || {
+        let rest = &source.text()[event_start.min(source.text().len())..];
+        let len = rest.find('>').map_or(rest.len(), |i| i + 1);
+        Span::new(event_start, event_start + len)
+    };
+    match e {
+        XmlError::IllFormed(IllFormedError::MismatchedEndTag { expected, found }) => {
+            let open = stack.last();
+            let at = open.map(|o| source.line_col(o.tag_span.start));
+            let opened = at.map(|(l, c)| format!(" (opened at {l}:{c})")).unwrap_or_default();
+            // A misspelt closing tag is fixed at the closing tag; a missing one
+            // at the element that was never closed.
+            if 3 * distance(expected, found) <= expected.chars().count() {
+                Diagnostic::error(end_tag_span(), format!("closing tag </{found}> does not match <{expected}>{opened}"))
+                    .label(format!("expected </{expected}>"))
+                    .help(format!("write </{expected}>"))
+            } else if let Some(open) = open {
+                let (l, c) = source.line_col(event_start);
+                Diagnostic::error(open.tag_span, format!("<{expected}> is never closed"))
+                    .label(format!("</{found}> at {l}:{c} closes an outer element first"))
+                    .help(format!("close it with </{expected}> before </{found}>"))
+            } else {
+                Diagnostic::error(end_tag_span(), format!("closing tag </{found}> does not match <{expected}>"))
+            }
+        }
+        XmlError::IllFormed(IllFormedError::UnmatchedEndTag(name)) => {
+            Diagnostic::error(end_tag_span(), format!("closing tag </{name}> has no opening tag"))
+        }
+        XmlError::IllFormed(IllFormedError::MissingEndTag(name)) => {
+            let span = stack.last().map_or(Span::at(error_pos), |o| o.tag_span);
+            Diagnostic::error(span, format!("<{name}> is never closed"))
+        }
+        XmlError::IllFormed(other) => {
+            Diagnostic::error(Span::at(error_pos.max(event_start)), format!("not well-formed XML: {other}"))
+        }
+        XmlError::Syntax(s) => {
+            let what = match s {
+                SyntaxError::UnclosedTag => "a tag is not closed with `>`".to_owned(),
+                SyntaxError::UnclosedComment => "a comment is not closed with `-->`".to_owned(),
+                SyntaxError::UnclosedCData => "a CDATA section is not closed with `]]>`".to_owned(),
+                SyntaxError::UnclosedDoctype => "a DOCTYPE is not closed".to_owned(),
+                SyntaxError::UnclosedPIOrXmlDecl => "a processing instruction is not closed with `?>`".to_owned(),
+                SyntaxError::InvalidBangMarkup => "`<!` starts neither a comment nor CDATA".to_owned(),
+            };
+            Diagnostic::error(Span::at(event_start), format!("not well-formed XML: {what}"))
+        }
+        XmlError::Escape(esc) => Diagnostic::error(Span::at(error_pos.max(event_start)), format!("bad escape: {esc}"))
+            .help("write & as &amp; and < as &lt;"),
+        other => Diagnostic::error(Span::at(error_pos.max(event_start)), format!("not well-formed XML: {other}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMITS: XmlLimits = XmlLimits { max_depth: 16 };
+
+    fn parse_str(s: &str) -> Result<Element, Diagnostic> {
+        parse(&Source::new("t.xml", s.to_owned()), LIMITS)
+    }
+
+    #[test]
+    fn builds_a_tree_with_spans() {
+        let src = "<a x=\"1\" y='two &amp; three'>\n  <b>  hello </b><c/>\n</a>";
+        let root = parse_str(src).unwrap();
+        assert_eq!(root.name, "a");
+        assert_eq!(root.attrs[1].value, "two & three");
+        assert_eq!(&src[root.attrs[0].name_span.start..root.attrs[0].name_span.end], "x");
+        assert_eq!(&src[root.attrs[0].value_span.start..root.attrs[0].value_span.end], "1");
+        let b = &root.children[0];
+        assert_eq!(b.text.trim(), "hello");
+        let ts = b.text_span.unwrap();
+        assert_eq!(&src[ts.start..ts.end], "hello");
+        assert_eq!(root.children[1].name, "c");
+    }
+
+    #[test]
+    fn refuses_doctype_and_entities() {
+        let e = parse_str("<!DOCTYPE a [<!ENTITY x \"boom\">]><a>&x;</a>").unwrap_err();
+        assert!(e.message.contains("DOCTYPE"), "{e:?}");
+        let e = parse_str("<a>&x;</a>").unwrap_err();
+        assert!(e.message.contains("unknown entity"), "{e:?}");
+    }
+
+    #[test]
+    fn bounds_depth() {
+        let deep = "<a>".repeat(20) + &"</a>".repeat(20);
+        assert!(parse_str(&deep).unwrap_err().message.contains("nested deeper"));
+    }
+
+    #[test]
+    fn points_at_the_unclosed_element_or_the_misspelt_end_tag() {
+        let src = "<s>\n <h>x/h>\n</s>";
+        let e = parse_str(src).unwrap_err();
+        assert!(e.message.contains("<h> is never closed"), "{e:?}");
+        assert_eq!(e.span.start, 5);
+        let src = "<s>\n <trajectory>x</traiectory>\n</s>";
+        let e = parse_str(src).unwrap_err();
+        assert!(e.message.contains("</traiectory> does not match <trajectory>"), "{e:?}");
+        assert_eq!(&src[e.span.start..e.span.end], "</traiectory>");
+    }
+}
