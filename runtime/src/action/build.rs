@@ -38,17 +38,18 @@ impl Builder<'_> {
 
     /// Checks an element's attributes against `allowed`, reporting unknown
     /// ones and missing `required` ones.
-    fn attrs<'e>(&mut self, el: &'e Element, allowed: &[&str], required: &[&str]) -> HashMap<&'static str, &'e Attr> {
-        let mut found = HashMap::new();
+    fn attrs<'e, 'a>(
+        &mut self,
+        el: &'e Element<'a>,
+        allowed: &'static [&'static str],
+        required: &[&str],
+    ) -> Attrs<'e, 'a> {
+        let mut found = Attrs { allowed, found: [None; MAX_ATTRS] };
         for a in &el.attrs {
-            match allowed.iter().find(|&&n| n == a.name) {
-                Some(&n) => {
-                    // `allowed` holds 'static names; keep the static one as key.
-                    let key: &'static str = static_name(n);
-                    found.insert(key, a);
-                }
+            match allowed.iter().position(|&n| n == a.name) {
+                Some(i) => found.found[i] = Some(a),
                 None => {
-                    let help = did_you_mean(&a.name, allowed).unwrap_or_else(|| {
+                    let help = did_you_mean(a.name, allowed).unwrap_or_else(|| {
                         if allowed.is_empty() {
                             format!("<{}> takes no attributes", el.name)
                         } else {
@@ -63,7 +64,7 @@ impl Builder<'_> {
             }
         }
         for r in required {
-            if !found.contains_key(r) {
+            if found.get(r).is_none() {
                 self.error(
                     Diagnostic::error(el.name_span, format!("<{}> needs a `{r}` attribute", el.name))
                         .help(format!("write <{} {r}=\"…\">", el.name)),
@@ -74,10 +75,10 @@ impl Builder<'_> {
     }
 
     /// Reports child elements not in `allowed`, and text where none belongs.
-    fn children(&mut self, el: &Element, allowed: &[&str], text_allowed: bool) {
+    fn children(&mut self, el: &Element<'_>, allowed: &[&str], text_allowed: bool) {
         for c in &el.children {
-            if !allowed.contains(&c.name.as_str()) {
-                let help = did_you_mean(&c.name, allowed).unwrap_or_else(|| {
+            if !allowed.contains(&c.name) {
+                let help = did_you_mean(c.name, allowed).unwrap_or_else(|| {
                     if allowed.is_empty() {
                         format!("<{}> holds no elements", el.name)
                     } else {
@@ -99,7 +100,7 @@ impl Builder<'_> {
     }
 
     /// The one child named `name`: reports a second one, and a missing one if `required`.
-    fn one<'e>(&mut self, el: &'e Element, name: &str, required: bool) -> Option<&'e Element> {
+    fn one<'e, 'a>(&mut self, el: &'e Element<'a>, name: &str, required: bool) -> Option<&'e Element<'a>> {
         let mut it = el.children.iter().filter(|c| c.name == name);
         let first = it.next();
         for extra in it {
@@ -116,7 +117,7 @@ impl Builder<'_> {
     }
 
     /// Exactly `n` finite numbers in `el`'s text.
-    fn numbers<const N: usize>(&mut self, el: &Element, what: &str) -> Option<[f64; N]> {
+    fn numbers<const N: usize>(&mut self, el: &Element<'_>, what: &str) -> Option<[f64; N]> {
         self.children(el, &[], true);
         let span = el.text_or_tag_span();
         let raw = el.text_is_raw && el.text_span.is_some();
@@ -162,7 +163,7 @@ impl Builder<'_> {
         values.try_into().ok()
     }
 
-    fn quaternion(&mut self, el: &Element) -> Option<[f64; 4]> {
+    fn quaternion(&mut self, el: &Element<'_>) -> Option<[f64; 4]> {
         let q = self.numbers::<4>(el, "an orientation")?;
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !norm.is_finite() || norm <= 1e-9 {
@@ -185,7 +186,7 @@ impl Builder<'_> {
         Some(q.map(|v| v / norm))
     }
 
-    fn positive<const N: usize>(&mut self, el: &Element, what: &str) -> Option<[f64; N]> {
+    fn positive<const N: usize>(&mut self, el: &Element<'_>, what: &str) -> Option<[f64; N]> {
         let v = self.numbers::<N>(el, what)?;
         if v.iter().any(|&x| x <= 0.0) {
             self.error(Diagnostic::error(el.text_or_tag_span(), format!("{what} must be positive")));
@@ -194,7 +195,7 @@ impl Builder<'_> {
         Some(v)
     }
 
-    fn pose(&mut self, el: &Element) -> Option<Pose> {
+    fn pose(&mut self, el: &Element<'_>) -> Option<Pose> {
         self.attrs(el, &[], &[]);
         self.children(el, &["position", "orientation"], false);
         let position = self.one(el, "position", true).and_then(|p| self.numbers::<3>(p, "a position"));
@@ -205,7 +206,7 @@ impl Builder<'_> {
         Some(Pose { position: position?, orientation: orientation.unwrap_or([0.0, 0.0, 0.0, 1.0]) })
     }
 
-    fn named(&mut self, el: &Element, attrs: &HashMap<&'static str, &Attr>, what: &str) -> Option<String> {
+    fn named(&mut self, el: &Element<'_>, attrs: &Attrs<'_, '_>, what: &str) -> Option<String> {
         let a = attrs.get("name")?;
         if !is_identifier(&a.value) {
             let fixed: String = a.value.trim().chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
@@ -215,12 +216,12 @@ impl Builder<'_> {
                     .maybe_help(is_identifier(&fixed).then(|| format!("write `{fixed}`"))),
             );
             let _ = el;
-            return Some(a.value.clone());
+            return Some(a.value.to_string());
         }
-        Some(a.value.clone())
+        Some(a.value.to_string())
     }
 
-    fn object(&mut self, el: &Element) -> Option<ObjectBelief> {
+    fn object(&mut self, el: &Element<'_>) -> Option<ObjectBelief> {
         let attrs = self.attrs(el, &["name"], &["name"]);
         self.children(el, &["pose", "mass", "size"], false);
         let name = self.named(el, &attrs, "object");
@@ -230,7 +231,7 @@ impl Builder<'_> {
         Some(ObjectBelief { name: name?, pose: pose?, mass: mass?[0], size: size?, span: el.tag_span })
     }
 
-    fn obstacle(&mut self, el: &Element) -> Option<Obstacle> {
+    fn obstacle(&mut self, el: &Element<'_>) -> Option<Obstacle> {
         let attrs = self.attrs(el, &["name"], &["name"]);
         self.children(el, &["pose", "size"], false);
         let name = self.named(el, &attrs, "obstacle");
@@ -239,7 +240,7 @@ impl Builder<'_> {
         Some(Obstacle { name: name?, pose: pose?, size: size?, span: el.tag_span })
     }
 
-    fn trajectory(&mut self, el: &Element) -> (Option<Trajectory>, Option<Span>) {
+    fn trajectory(&mut self, el: &Element<'_>) -> (Option<Trajectory>, Option<Span>) {
         let attrs = self.attrs(el, &["frame"], &[]);
         self.children(el, &["position", "orientation", "waypoint"], false);
         let mut object_frame_at = None;
@@ -264,7 +265,7 @@ impl Builder<'_> {
         let mut ok = true;
         let mut last_was_position = false;
         for c in &el.children {
-            match c.name.as_str() {
+            match c.name {
                 "position" => {
                     last_was_position = true;
                     match self.numbers::<3>(c, "a position") {
@@ -317,67 +318,158 @@ impl Builder<'_> {
     }
 }
 
-fn static_name(n: &str) -> &'static str {
-    const NAMES: [&str; 7] = ["name", "type", "initial", "frame", "origin", "destination", "seconds"];
-    NAMES.into_iter().find(|&s| s == n).unwrap_or("?")
+/// Most attributes an element of the format has.
+const MAX_ATTRS: usize = 4;
+
+/// The known attributes of one element, looked up by name (no allocation).
+struct Attrs<'e, 'a> {
+    allowed: &'static [&'static str],
+    found: [Option<&'e Attr<'a>>; MAX_ATTRS],
 }
 
-/// Builds and validates the machine. Returns it when there is no error, and
-/// every diagnostic (errors and warnings) in source order.
-pub fn build(source: &Source, root: &Element) -> (Option<AbstractMachine>, Vec<Diagnostic>) {
-    let mut b = Builder { source, diags: Vec::new() };
-    let machine = build_machine(&mut b, root);
-    let mut diags = b.diags;
-    diags.sort_by_key(|d| (d.span.start, d.severity));
-    let machine = if diags.iter().any(|d| d.severity == super::Severity::Error) { None } else { machine };
-    (machine, diags)
+impl<'e, 'a> Attrs<'e, 'a> {
+    fn get(&self, name: &str) -> Option<&'e Attr<'a>> {
+        self.allowed.iter().position(|&n| n == name).and_then(|i| self.found[i])
+    }
+}
+
+/// Reference to a state by name, resolved once every state is known.
+struct NameRef {
+    name: String,
+    span: Span,
 }
 
 struct DraftTransition {
-    origin: Option<usize>,
-    destination: Option<usize>,
-    origin_span: Span,
+    origin: Option<NameRef>,
+    destination: Option<NameRef>,
     properties: Vec<PropertyUse>,
     span: Span,
 }
 
-fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine> {
-    if root.name != "statemachine" {
-        b.error(
-            Diagnostic::error(root.name_span, format!("the root element is <{}>, not <statemachine>", root.name))
-                .maybe_help(did_you_mean(&root.name, &["statemachine"])),
-        );
-        return None;
-    }
-    let attrs = b.attrs(root, &["name", "initial"], &[]);
-    b.children(root, &["object", "obstacle", "state", "transition"], false);
+/// Builds the machine while the XML is read: each top-level element is
+/// checked as soon as it closes, then dropped, so the working set stays one
+/// state's worth of tree however long the file (the checks scale linearly).
+/// The graph checks run at the end, on the compact model.
+pub struct MachineBuilder<'s> {
+    b: Builder<'s>,
+    root_ok: bool,
+    root_span: Span,
+    root_name_span: Span,
+    name: Option<String>,
+    initial: Option<NameRef>,
+    object_span: Option<Span>,
+    object: Option<ObjectBelief>,
+    world_names: HashMap<String, Span>,
+    obstacles: Vec<Obstacle>,
+    states: Vec<Option<State>>,
+    names: Vec<Option<String>>,
+    /// Each state's start tag and name span.
+    state_spans: Vec<(Span, Span)>,
+    index: HashMap<String, usize>,
+    object_frames: Vec<Span>,
+    transitions: Vec<DraftTransition>,
+}
 
-    let object_element = b.one(root, "object", false);
-    let object = object_element.and_then(|o| b.object(o));
-    let mut names_seen: HashMap<String, Span> = HashMap::new();
-    if let Some(o) = &object {
-        names_seen.insert(o.name.clone(), o.span);
-    }
-    let mut obstacles = Vec::new();
-    for el in root.children.iter().filter(|c| c.name == "obstacle") {
-        if let Some(o) = b.obstacle(el) {
-            if let Some(first) = names_seen.get(&o.name) {
-                let (l, c) = b.source.line_col(first.start);
-                b.error(
-                    Diagnostic::error(el.tag_span, format!("a second thing named `{}` in the world", o.name))
-                        .label(format!("the first is at {l}:{c}")),
-                );
-            }
-            names_seen.insert(o.name.clone(), o.span);
-            obstacles.push(o);
+impl<'s> MachineBuilder<'s> {
+    /// A builder reporting against `source`.
+    pub fn new(source: &'s Source) -> Self {
+        Self {
+            b: Builder { source, diags: Vec::new() },
+            root_ok: false,
+            root_span: Span::at(0),
+            root_name_span: Span::at(0),
+            name: None,
+            initial: None,
+            object_span: None,
+            object: None,
+            world_names: HashMap::new(),
+            obstacles: Vec::new(),
+            states: Vec::new(),
+            names: Vec::new(),
+            state_spans: Vec::new(),
+            index: HashMap::new(),
+            object_frames: Vec::new(),
+            transitions: Vec::new(),
         }
     }
 
-    // States.
-    let mut states: Vec<Option<State>> = Vec::new();
-    let mut index: HashMap<String, usize> = HashMap::new();
-    let mut object_frames = Vec::new();
-    for el in root.children.iter().filter(|c| c.name == "state") {
+    /// The root element's start tag (its children come through [`Self::child`]).
+    pub fn root(&mut self, root: &Element<'_>) {
+        let b = &mut self.b;
+        self.root_span = root.tag_span;
+        self.root_name_span = root.name_span;
+        if root.name != "statemachine" {
+            b.error(
+                Diagnostic::error(root.name_span, format!("the root element is <{}>, not <statemachine>", root.name))
+                    .maybe_help(did_you_mean(root.name, &["statemachine"])),
+            );
+            return;
+        }
+        self.root_ok = true;
+        let attrs = b.attrs(root, &["name", "initial"], &[]);
+        self.name = attrs.get("name").map(|a| a.value.to_string());
+        self.initial = attrs.get("initial").map(|a| NameRef { name: a.value.to_string(), span: a.value_span });
+    }
+
+    /// One closed child element of the root.
+    pub fn child(&mut self, el: Element<'_>) {
+        if !self.root_ok {
+            return;
+        }
+        const TOP: [&str; 4] = ["object", "obstacle", "state", "transition"];
+        match el.name {
+            "object" => self.object(&el),
+            "obstacle" => self.obstacle(&el),
+            "state" => self.state(&el),
+            "transition" => self.transition(&el),
+            other => {
+                let help = did_you_mean(other, &TOP)
+                    .unwrap_or_else(|| format!("<statemachine> holds: {}", TOP.map(|t| format!("<{t}>")).join(", ")));
+                self.b.error(
+                    Diagnostic::error(el.name_span, format!("unknown element <{other}> in <statemachine>")).help(help),
+                );
+            }
+        }
+    }
+
+    fn object(&mut self, el: &Element<'_>) {
+        if let Some(first) = self.object_span {
+            let (l, c) = self.b.source.line_col(first.start);
+            self.b.error(
+                Diagnostic::error(el.name_span, "a second <object> in <statemachine>")
+                    .label(format!("the first is at {l}:{c}"))
+                    .help("an action describes the one object it manipulates"),
+            );
+            return;
+        }
+        self.object_span = Some(el.tag_span);
+        if let Some(o) = self.b.object(el) {
+            self.world_name(&o.name, o.span);
+            self.object = Some(o);
+        }
+    }
+
+    fn world_name(&mut self, name: &str, span: Span) {
+        if let Some(first) = self.world_names.get(name) {
+            let (l, c) = self.b.source.line_col(first.start);
+            self.b.error(
+                Diagnostic::error(span, format!("a second thing named `{name}` in the world"))
+                    .label(format!("the first is at {l}:{c}")),
+            );
+        } else {
+            self.world_names.insert(name.to_owned(), span);
+        }
+    }
+
+    fn obstacle(&mut self, el: &Element<'_>) {
+        if let Some(o) = self.b.obstacle(el) {
+            self.world_name(&o.name, o.span);
+            self.obstacles.push(o);
+        }
+    }
+
+    fn state(&mut self, el: &Element<'_>) {
+        let b = &mut self.b;
         let attrs = b.attrs(el, &["name", "type"], &["name", "type"]);
         b.children(el, &["movement", "hand_shape", "trajectory"], false);
         let name = b.named(el, &attrs, "state");
@@ -396,18 +488,16 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
             b.attrs(m, &[], &[]);
             b.children(m, &[], true);
             let v = m.text.trim();
-            match Movement::from_name(v) {
-                Some(mv) => Some(mv),
-                None => {
-                    b.error(
-                        Diagnostic::error(m.text_or_tag_span(), format!("unknown movement `{v}`")).help(
-                            did_you_mean(v, &["free", "guarded"])
-                                .unwrap_or_else(|| "movement is `free` or `guarded`".to_owned()),
-                        ),
-                    );
-                    None
-                }
+            let found = Movement::from_name(v);
+            if found.is_none() {
+                b.error(
+                    Diagnostic::error(m.text_or_tag_span(), format!("unknown movement `{v}`")).help(
+                        did_you_mean(v, &["free", "guarded"])
+                            .unwrap_or_else(|| "movement is `free` or `guarded`".to_owned()),
+                    ),
+                );
             }
+            found
         });
         let hand_shape = b.one(el, "hand_shape", false).and_then(|h| {
             b.attrs(h, &[], &[]);
@@ -436,46 +526,57 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
         let trajectory = match b.one(el, "trajectory", false) {
             Some(t) => {
                 let (traj, object_frame) = b.trajectory(t);
-                if let Some(span) = object_frame {
-                    object_frames.push(span);
-                }
+                self.object_frames.extend(object_frame);
                 traj.map(Some)
             }
             None => Some(None),
         };
         let mut state_ok = true;
-        if let Some(t) = ty {
-            if t.is_end() {
+        let shown = name.as_deref().unwrap_or("?");
+        match ty {
+            Some(t) if t.is_end() => {
                 for part in ["movement", "hand_shape", "trajectory"] {
                     if let Some(p) = el.children.iter().find(|c| c.name == part) {
                         state_ok = false;
                         b.error(
-                            Diagnostic::error(
-                                p.name_span,
-                                format!("the end state `{}` has a <{part}>", name.as_deref().unwrap_or("?")),
-                            )
-                            .label("an end state runs nothing")
-                            .help("remove it"),
+                            Diagnostic::error(p.name_span, format!("the end state `{shown}` has a <{part}>"))
+                                .label("an end state runs nothing")
+                                .help("remove it"),
                         );
                     }
                 }
-            } else {
-                for (part, present, what) in [
-                    ("movement", el.children.iter().any(|c| c.name == "movement"), "free or guarded"),
-                    ("hand_shape", el.children.iter().any(|c| c.name == "hand_shape"), "e.g. open, pinch_grasp"),
-                ] {
-                    if !present {
+            }
+            Some(t) => {
+                for (part, what) in [("movement", "free or guarded"), ("hand_shape", "e.g. open, pinch_grasp")] {
+                    if !el.children.iter().any(|c| c.name == part) {
                         state_ok = false;
                         b.error(Diagnostic::error(
                             el.name_span,
-                            format!(
-                                "state `{}` ({}) needs a <{part}> ({what})",
-                                name.as_deref().unwrap_or("?"),
-                                t.name()
-                            ),
+                            format!("state `{shown}` ({}) needs a <{part}> ({what})", t.name()),
                         ));
                     }
                 }
+            }
+            None => {}
+        }
+        let i = self.states.len();
+        if let Some(n) = &name {
+            if let Some(&first) = self.index.get(n.as_str()) {
+                let (l, c) = b.source.line_col(self.state_spans[first].0.start);
+                let at = attrs.get("name").map_or(el.name_span, |a| a.value_span);
+                b.error(
+                    Diagnostic::error(at, format!("a second state named `{n}`"))
+                        .label(format!("the first is at {l}:{c}"))
+                        .help("state names are unique"),
+                );
+            } else {
+                // A name with blanks is reported above; let references to its
+                // underscored form resolve, so one typo gives one error.
+                if n.contains(char::is_whitespace) {
+                    let fixed: String = n.chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
+                    self.index.entry(fixed).or_insert(i);
+                }
+                self.index.insert(n.clone(), i);
             }
         }
         let state = match (name.clone(), ty, trajectory) {
@@ -484,65 +585,20 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
             }
             _ => None,
         };
-        if let Some(n) = name {
-            if let Some(&first) = index.get(&n) {
-                let first_span =
-                    root.children.iter().filter(|c| c.name == "state").nth(first).map_or(Span::at(0), |e| e.tag_span);
-                let (l, c) = b.source.line_col(first_span.start);
-                let at = attrs.get("name").map_or(el.name_span, |a| a.value_span);
-                b.error(
-                    Diagnostic::error(at, format!("a second state named `{n}`"))
-                        .label(format!("the first is at {l}:{c}"))
-                        .help("state names are unique"),
-                );
-            } else {
-                index.insert(n.clone(), states.len());
-                // A name with blanks is reported above; let references to its
-                // underscored form resolve, so one typo gives one error.
-                let fixed: String = n.chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
-                index.entry(fixed).or_insert(states.len());
-            }
-        }
-        states.push(state);
+        self.names.push(name);
+        self.states.push(state);
+        self.state_spans.push((el.tag_span, el.name_span));
     }
-    let state_names: Vec<String> = {
-        let mut v: Vec<(usize, &String)> = index.iter().map(|(k, &i)| (i, k)).collect();
-        v.sort();
-        v.into_iter().map(|(_, k)| k.clone()).collect()
-    };
-    let name_refs: Vec<&str> = state_names.iter().map(String::as_str).collect();
-    let resolve = |b: &mut Builder<'_>, a: &Attr, role: &str| -> Option<usize> {
-        match index.get(&a.value) {
-            Some(&i) => Some(i),
-            None => {
-                b.error(
-                    Diagnostic::error(a.value_span, format!("{role} `{}` names no state", a.value))
-                        .maybe_help(did_you_mean(&a.value, &name_refs)),
-                );
-                None
-            }
-        }
-    };
 
-    if states.is_empty() {
-        b.error(Diagnostic::error(root.name_span, "the machine has no <state>"));
-    }
-    let initial = match attrs.get("initial") {
-        Some(a) => resolve(b, a, "the initial state"),
-        None => (!states.is_empty()).then_some(0),
-    };
-
-    // Transitions.
-    let mut transitions = Vec::new();
-    for el in root.children.iter().filter(|c| c.name == "transition") {
+    fn transition(&mut self, el: &Element<'_>) {
+        let b = &mut self.b;
         let attrs = b.attrs(el, &["origin", "destination"], &["origin", "destination"]);
-        let all: Vec<&str> = Property::ALL.iter().map(|p| p.name()).collect();
-        b.children(el, &all, false);
-        let origin = attrs.get("origin").and_then(|a| resolve(b, a, "origin"));
-        let destination = attrs.get("destination").and_then(|a| resolve(b, a, "destination"));
+        b.children(el, &Property::ALL.map(Property::name), false);
+        let reference = |name: &str| attrs.get(name).map(|a| NameRef { name: a.value.to_string(), span: a.value_span });
+        let (origin, destination) = (reference("origin"), reference("destination"));
         let mut properties: Vec<PropertyUse> = Vec::new();
         for p in &el.children {
-            let Some(property) = Property::from_name(&p.name) else { continue };
+            let Some(property) = Property::from_name(p.name) else { continue };
             b.attrs(p, &[], &[]);
             b.children(p, &[], property == Property::Timeout);
             let mut seconds = None;
@@ -575,103 +631,139 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
                     .help("add the properties that must hold, e.g. <success/>"),
             );
         }
-        let origin_span = attrs.get("origin").map_or(el.tag_span, |a| a.value_span);
-        transitions.push(DraftTransition { origin, destination, origin_span, properties, span: el.tag_span });
+        self.transitions.push(DraftTransition { origin, destination, properties, span: el.tag_span });
     }
 
-    // The machine as a graph.
-    let ty_of = |i: usize| states.get(i).and_then(|s| s.as_ref()).map(|s| s.ty);
-    let state_elements: Vec<&Element> = root.children.iter().filter(|c| c.name == "state").collect();
-    for t in &transitions {
-        if let Some(o) = t.origin
-            && ty_of(o).is_some_and(StateType::is_end)
-        {
-            b.error(
-                Diagnostic::error(
-                    t.origin_span,
-                    format!(
-                        "the end state `{}` has an outgoing transition",
-                        state_names.get(o).map_or("?", |s| s.as_str())
-                    ),
-                )
-                .label("an end state ends the machine"),
-            );
+    fn resolve(&mut self, r: &NameRef, role: &str) -> Option<usize> {
+        if let Some(&i) = self.index.get(&r.name) {
+            return Some(i);
         }
+        let names: Vec<&str> = self.names.iter().flatten().map(String::as_str).collect();
+        let help = did_you_mean(&r.name, &names);
+        self.b.error(Diagnostic::error(r.span, format!("{role} `{}` names no state", r.name)).maybe_help(help));
+        None
     }
-    let mut outgoing = vec![0usize; states.len()];
-    for t in &transitions {
-        if let Some(o) = t.origin {
+
+    /// Ends the build with the root element (its own text; its children have
+    /// all been given): runs the graph checks and returns the machine when
+    /// there is no error, with every diagnostic in source order.
+    pub fn finish(mut self, root: &Element<'_>) -> (Option<AbstractMachine>, Vec<Diagnostic>) {
+        let machine = if self.root_ok {
+            self.b.children(root, &[], false);
+            self.graph()
+        } else {
+            None
+        };
+        let mut diags = self.b.diags;
+        diags.sort_by_key(|d| (d.span.start, d.severity));
+        let machine = if diags.iter().any(|d| d.severity == super::Severity::Error) { None } else { machine };
+        (machine, diags)
+    }
+
+    fn graph(&mut self) -> Option<AbstractMachine> {
+        let n = self.states.len();
+        if n == 0 {
+            self.b.error(Diagnostic::error(self.root_name_span, "the machine has no <state>"));
+        }
+        let initial = match self.initial.take() {
+            Some(r) => self.resolve(&r, "the initial state"),
+            None => (n > 0).then_some(0),
+        };
+        let drafts = std::mem::take(&mut self.transitions);
+        let mut edges: Vec<(Option<usize>, Option<usize>)> = Vec::with_capacity(drafts.len());
+        for t in &drafts {
+            let o = t.origin.as_ref().and_then(|r| self.resolve(r, "origin"));
+            let d = t.destination.as_ref().and_then(|r| self.resolve(r, "destination"));
+            edges.push((o, d));
+        }
+        let names = &self.names;
+        let name_of = |i: usize| names.get(i).and_then(|n| n.as_deref()).unwrap_or("?");
+        let ty_of = |i: usize| self.states.get(i).and_then(|s| s.as_ref()).map(|s| s.ty);
+        let b = &mut self.b;
+
+        let mut outgoing = vec![0usize; n];
+        for (t, &(o, _)) in drafts.iter().zip(&edges) {
+            let Some(o) = o else { continue };
             outgoing[o] += 1;
+            if ty_of(o).is_some_and(StateType::is_end) {
+                let span = t.origin.as_ref().map_or(t.span, |r| r.span);
+                b.error(
+                    Diagnostic::error(span, format!("the end state `{}` has an outgoing transition", name_of(o)))
+                        .label("an end state ends the machine"),
+                );
+            }
         }
-    }
-    for (i, s) in states.iter().enumerate() {
-        if let Some(s) = s
-            && !s.ty.is_end()
-            && outgoing[i] == 0
+        for (i, s) in self.states.iter().enumerate() {
+            if let Some(s) = s
+                && !s.ty.is_end()
+                && outgoing[i] == 0
+            {
+                b.error(
+                    Diagnostic::error(self.state_spans[i].1, format!("state `{}` has no outgoing transition", s.name))
+                        .label("the machine would stop here")
+                        .help("add a <transition origin=\"…\"> from it"),
+                );
+            }
+        }
+        let types_known = self.states.iter().all(Option::is_some);
+        let has_type = |t: StateType| self.states.iter().flatten().any(|s| s.ty == t);
+        if types_known && n > 0 && !has_type(StateType::Success) {
+            b.error(
+                Diagnostic::error(self.root_name_span, "the machine has no success end state")
+                    .help("add <state name=\"success_end\" type=\"success\"/>"),
+            );
+        }
+        if types_known && n > 0 && !has_type(StateType::Failure) {
+            b.diags.push(
+                Diagnostic::warning(self.root_name_span, "the machine has no failure end state")
+                    .help("add <state name=\"fail_end\" type=\"failure\"/>: timeouts and hardware failures go there"),
+            );
+        }
+        if self.object_span.is_none() {
+            for span in &self.object_frames {
+                b.error(
+                    Diagnostic::error(*span, "a trajectory in the object frame, but the action describes no <object>")
+                        .help("add an <object> or use frame=\"world\""),
+                );
+            }
+        }
+        let all_resolved = edges.iter().all(|(o, d)| o.is_some() && d.is_some());
+        if let Some(initial) = initial
+            && all_resolved
         {
-            b.error(
-                Diagnostic::error(
-                    state_elements[i].name_span,
-                    format!("state `{}` has no outgoing transition", s.name),
-                )
-                .label("the machine would stop here")
-                .help("add a <transition origin=\"…\"> from it"),
-            );
-        }
-    }
-    let has_type = |t: StateType| states.iter().flatten().any(|s| s.ty == t);
-    let types_known = states.iter().all(Option::is_some);
-    if types_known && !has_type(StateType::Success) && !states.is_empty() {
-        b.error(
-            Diagnostic::error(root.name_span, "the machine has no success end state")
-                .help("add <state name=\"success_end\" type=\"success\"/>"),
-        );
-    }
-    if types_known && !has_type(StateType::Failure) && !states.is_empty() {
-        b.diags.push(
-            Diagnostic::warning(root.name_span, "the machine has no failure end state")
-                .help("add <state name=\"fail_end\" type=\"failure\"/>: timeouts and hardware failures go there"),
-        );
-    }
-    if object_element.is_none() {
-        for span in &object_frames {
-            b.error(
-                Diagnostic::error(*span, "a trajectory in the object frame, but the action describes no <object>")
-                    .help("add an <object> or use frame=\"world\""),
-            );
-        }
-    }
-    if let Some(initial) = initial {
-        let resolved_edges = || transitions.iter().filter_map(|t| Some((t.origin?, t.destination?)));
-        let reach = |blocked: &dyn Fn(usize) -> bool| {
-            let mut seen = vec![false; states.len()];
-            let mut queue = VecDeque::from([initial]);
-            seen[initial] = true;
-            while let Some(s) = queue.pop_front() {
-                if blocked(s) {
-                    continue;
-                }
-                for (o, d) in resolved_edges() {
-                    if o == s && !seen[d] {
-                        seen[d] = true;
-                        queue.push_back(d);
-                    }
+            let mut successors: Vec<Vec<usize>> = vec![Vec::new(); n];
+            for &(o, d) in &edges {
+                if let (Some(o), Some(d)) = (o, d) {
+                    successors[o].push(d);
                 }
             }
-            seen
-        };
-        let all_refs_resolved = transitions.iter().all(|t| t.origin.is_some() && t.destination.is_some());
-        if all_refs_resolved {
+            let reach = |blocked: &dyn Fn(usize) -> bool| {
+                let mut seen = vec![false; n];
+                let mut queue = VecDeque::from([initial]);
+                seen[initial] = true;
+                while let Some(s) = queue.pop_front() {
+                    if blocked(s) {
+                        continue;
+                    }
+                    for &d in &successors[s] {
+                        if !seen[d] {
+                            seen[d] = true;
+                            queue.push_back(d);
+                        }
+                    }
+                }
+                seen
+            };
             let reachable = reach(&|_| false);
             for (i, seen) in reachable.iter().enumerate() {
                 if !seen {
                     b.error(
                         Diagnostic::error(
-                            state_elements[i].name_span,
+                            self.state_spans[i].1,
                             format!(
                                 "state `{}` cannot be reached from the initial state `{}`",
-                                state_names.get(i).map_or("?", |s| s.as_str()),
-                                state_names.get(initial).map_or("?", |s| s.as_str())
+                                name_of(i),
+                                name_of(initial)
                             ),
                         )
                         .help("add a transition into it, or remove it"),
@@ -680,14 +772,11 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
             }
             let before_grasp = reach(&|s| ty_of(s) == Some(StateType::Grasp));
             for (i, seen) in before_grasp.iter().enumerate() {
-                if *seen && ty_of(i) == Some(StateType::Transport) && reachable[i] {
+                if *seen && ty_of(i) == Some(StateType::Transport) {
                     b.diags.push(
                         Diagnostic::warning(
-                            state_elements[i].name_span,
-                            format!(
-                                "transport state `{}` can be entered before any grasp state",
-                                state_names.get(i).map_or("?", |s| s.as_str())
-                            ),
+                            self.state_spans[i].1,
+                            format!("transport state `{}` can be entered before any grasp state", name_of(i)),
                         )
                         .label("transport moves the manipulator with an object")
                         .help("use type=\"move\" for motion without an object"),
@@ -695,41 +784,58 @@ fn build_machine(b: &mut Builder<'_>, root: &Element) -> Option<AbstractMachine>
                 }
             }
         }
+        // Transitions that can never fire: an earlier one from the same state
+        // needs a subset of their properties, so it always fires first.
+        let mut by_origin: Vec<Vec<&DraftTransition>> = vec![Vec::new(); n];
+        for (t, &(o, _)) in drafts.iter().zip(&edges) {
+            if let Some(o) = o {
+                by_origin[o].push(t);
+            }
+        }
+        for from_one_state in &by_origin {
+            for (j, later) in from_one_state.iter().enumerate() {
+                let props: HashSet<Property> = later.properties.iter().map(|p| p.property).collect();
+                if props.is_empty() {
+                    continue;
+                }
+                let shadowing = from_one_state[..j]
+                    .iter()
+                    .find(|e| !e.properties.is_empty() && e.properties.iter().all(|p| props.contains(&p.property)));
+                if let Some(earlier) = shadowing {
+                    let (l, c) = b.source.line_col(earlier.span.start);
+                    b.diags.push(
+                        Diagnostic::warning(later.span, "this transition can never fire")
+                            .label(format!("the transition at {l}:{c} needs no more and is checked first"))
+                            .help("transitions are checked in document order; reorder them or make this one's properties distinct"),
+                    );
+                }
+            }
+        }
+
+        let states: Vec<State> = std::mem::take(&mut self.states).into_iter().collect::<Option<_>>()?;
+        let transitions: Vec<Transition> = drafts
+            .into_iter()
+            .zip(edges)
+            .map(|(t, (o, d))| Some(Transition { origin: o?, destination: d?, properties: t.properties, span: t.span }))
+            .collect::<Option<_>>()?;
+        Some(AbstractMachine {
+            name: self.name.take(),
+            initial: initial?,
+            object: self.object.take(),
+            obstacles: std::mem::take(&mut self.obstacles),
+            states,
+            transitions,
+            span: self.root_span,
+        })
     }
-    // Transitions that can never fire: an earlier one from the same state
-    // needs a subset of their properties, so it always fires first.
-    for (j, later) in transitions.iter().enumerate() {
-        let Some(o) = later.origin else { continue };
-        let props: HashSet<Property> = later.properties.iter().map(|p| p.property).collect();
-        if props.is_empty() {
-            continue;
-        }
-        if let Some(earlier) = transitions[..j].iter().find(|e| {
-            e.origin == Some(o) && !e.properties.is_empty() && e.properties.iter().all(|p| props.contains(&p.property))
-        }) {
-            let (l, c) = b.source.line_col(earlier.span.start);
-            b.diags.push(
-                Diagnostic::warning(later.span, "this transition can never fire")
-                    .label(format!("the transition at {l}:{c} needs no more and is checked first"))
-                    .help("transitions are checked in document order; reorder them or make this one's properties distinct"),
-            );
-        }
+}
+
+impl<'a> super::xml::Sink<'a> for MachineBuilder<'_> {
+    fn root(&mut self, root: &Element<'a>) {
+        MachineBuilder::root(self, root);
     }
 
-    let states: Vec<State> = states.into_iter().collect::<Option<_>>()?;
-    let transitions: Vec<Transition> = transitions
-        .into_iter()
-        .map(|t| {
-            Some(Transition { origin: t.origin?, destination: t.destination?, properties: t.properties, span: t.span })
-        })
-        .collect::<Option<_>>()?;
-    Some(AbstractMachine {
-        name: attrs.get("name").map(|a| a.value.clone()),
-        initial: initial?,
-        object,
-        obstacles,
-        states,
-        transitions,
-        span: root.tag_span,
-    })
+    fn child(&mut self, child: Element<'a>) {
+        MachineBuilder::child(self, child);
+    }
 }

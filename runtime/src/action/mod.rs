@@ -114,7 +114,7 @@ pub fn check_file(path: &Path, options: &ActionOptions) -> Result<CheckedAction,
     let mut bytes = Vec::with_capacity(len as usize);
     // Read at most one byte past the limit, in case the file grows meanwhile.
     file.take(options.max_bytes + 1).read_to_end(&mut bytes).map_err(read_err)?;
-    let mut checked = check_text(&name, &bytes, options);
+    let mut checked = check_bytes(&name, bytes, options);
     checked.source = checked.source.with_path(path);
     Ok(checked)
 }
@@ -132,10 +132,23 @@ pub fn check_text(name: &str, bytes: &[u8], options: &ActionOptions) -> CheckedA
     if bytes.len() as u64 > options.max_bytes {
         return too_large(name, bytes.len() as u64, options.max_bytes);
     }
-    let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
-    let text = match std::str::from_utf8(bytes) {
-        Ok(t) => t.to_owned(),
+    check_bytes(name, bytes.to_vec(), options)
+}
+
+/// Checks action XML, taking ownership of its bytes (no copy); `name` is
+/// used in messages.
+pub fn check_bytes(name: &str, mut bytes: Vec<u8>, options: &ActionOptions) -> CheckedAction {
+    if bytes.len() as u64 > options.max_bytes {
+        return too_large(name, bytes.len() as u64, options.max_bytes);
+    }
+    if bytes.starts_with(b"\xef\xbb\xbf") {
+        bytes.drain(..3);
+    }
+    let text = match String::from_utf8(bytes) {
+        Ok(t) => t,
         Err(e) => {
+            let bytes = e.as_bytes();
+            let e = e.utf8_error();
             let at = e.valid_up_to();
             let (line, col) = source::byte_line_col(bytes, at);
             let lossy = String::from_utf8_lossy(bytes).into_owned();
@@ -153,10 +166,11 @@ pub fn check_text(name: &str, bytes: &[u8], options: &ActionOptions) -> CheckedA
         }
     };
     let source = Source::new(name, text);
-    let root = match xml::parse(&source, xml::XmlLimits { max_depth: options.max_depth }) {
-        Ok(r) => r,
-        Err(d) => return CheckedAction::refused(source, d),
+    let mut builder = build::MachineBuilder::new(&source);
+    let parsed = xml::parse(&source, xml::XmlLimits { max_depth: options.max_depth }, &mut builder);
+    let (machine, diagnostics) = match parsed {
+        Ok(root) => builder.finish(&root),
+        Err(d) => (None, vec![d]),
     };
-    let (machine, diagnostics) = build::build(&source, &root);
     CheckedAction { source, machine, diagnostics }
 }

@@ -49,7 +49,11 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
         let _ = write!(out, " name=\"{}\"", escape(name));
     }
     out.push_str(">\n");
-    for (i, s) in m.states.iter().enumerate() {
+    let mut outgoing_of: Vec<Vec<&Transition>> = vec![Vec::new(); m.states.len()];
+    for t in &m.transitions {
+        outgoing_of[t.origin].push(t);
+    }
+    for (s, outgoing) in m.states.iter().zip(&outgoing_of) {
         let tag = if s.ty.is_end() { "final" } else { "state" };
         let _ = write!(out, "  <{tag} id=\"{}\" eima:type=\"{}\"", escape(&s.name), s.ty.name());
         if let Some(mv) = s.movement {
@@ -58,7 +62,6 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
         if let Some(h) = &s.hand_shape {
             let _ = write!(out, " eima:hand_shape=\"{}\"", escape(h));
         }
-        let outgoing: Vec<&Transition> = m.outgoing(i).collect();
         if outgoing.is_empty() {
             out.push_str("/>\n");
             continue;

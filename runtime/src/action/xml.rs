@@ -5,6 +5,8 @@
 //! ones and character references, encodings other than UTF-8, and nesting
 //! deeper than a bound. Size and UTF-8 are checked by the caller before.
 
+use std::borrow::Cow;
+
 use quick_xml::{
     Reader,
     errors::{Error as XmlError, IllFormedError, SyntaxError},
@@ -17,27 +19,28 @@ use super::{
 };
 use crate::suggest::distance;
 
-/// An attribute with the spans of its name and value.
+/// An attribute with the spans of its name and value. Names and values
+/// borrow from the source text where no entity had to be resolved.
 #[derive(Debug, Clone)]
-pub struct Attr {
-    pub name: String,
-    pub value: String,
+pub struct Attr<'a> {
+    pub name: &'a str,
+    pub value: Cow<'a, str>,
     pub name_span: Span,
     pub value_span: Span,
 }
 
 /// An element: its name, attributes, child elements and text.
 #[derive(Debug, Clone)]
-pub struct Element {
-    pub name: String,
+pub struct Element<'a> {
+    pub name: &'a str,
     /// The element's name in its start tag.
     pub name_span: Span,
     /// The whole start tag.
     pub tag_span: Span,
-    pub attrs: Vec<Attr>,
-    pub children: Vec<Element>,
+    pub attrs: Vec<Attr<'a>>,
+    pub children: Vec<Element<'a>>,
     /// The element's text, decoded (entities resolved), chunks joined.
-    pub text: String,
+    pub text: Cow<'a, str>,
     /// From the first to the last non-blank character of the text (raw).
     pub text_span: Option<Span>,
     /// Whether the text is exactly the raw source of `text_span` (no entity
@@ -45,21 +48,21 @@ pub struct Element {
     pub text_is_raw: bool,
 }
 
-impl Element {
-    fn new(name: String, name_span: Span, tag_span: Span) -> Self {
+impl<'a> Element<'a> {
+    fn new(name: &'a str, name_span: Span, tag_span: Span) -> Self {
         Self {
             name,
             name_span,
             tag_span,
             attrs: Vec::new(),
             children: Vec::new(),
-            text: String::new(),
+            text: Cow::Borrowed(""),
             text_span: None,
             text_is_raw: true,
         }
     }
 
-    fn add_text(&mut self, decoded: &str, raw_span: Span, raw: bool) {
+    fn add_text(&mut self, decoded: Cow<'a, str>, raw_span: Span, raw: bool) {
         if decoded.trim().is_empty() && raw {
             // Pure indentation: keep nothing but the raw-ness.
             if self.text.is_empty() {
@@ -68,9 +71,13 @@ impl Element {
         }
         // Several chunks (text around a comment, say) no longer map to one
         // raw span character by character.
+        let (start, end) = trimmed(&decoded, raw_span, raw);
         self.text_is_raw &= raw && self.text.is_empty();
-        self.text.push_str(decoded);
-        let (start, end) = trimmed(decoded, raw_span, raw);
+        if self.text.is_empty() {
+            self.text = decoded;
+        } else {
+            self.text.to_mut().push_str(&decoded);
+        }
         self.text_span = Some(match self.text_span {
             None => Span::new(start, end),
             Some(s) => Span::new(s.start.min(start), s.end.max(end)),
@@ -100,9 +107,29 @@ pub struct XmlLimits {
     pub max_depth: usize,
 }
 
-/// Parses `source` into its root element; on failure, one diagnostic at the
-/// first place the document stops being well-formed (or is refused).
-pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> {
+/// Where the parser delivers the document: the root's start tag first, then
+/// each child of the root, whole, as soon as it closes (so a long document
+/// never lives as one tree).
+pub trait Sink<'a> {
+    /// The root element, before its children (it has none yet).
+    fn root(&mut self, root: &Element<'a>);
+    /// One closed child of the root.
+    fn child(&mut self, child: Element<'a>);
+}
+
+/// Collects the root's children (for tests and small documents).
+impl<'a> Sink<'a> for Vec<Element<'a>> {
+    fn root(&mut self, _root: &Element<'a>) {}
+    fn child(&mut self, child: Element<'a>) {
+        self.push(child);
+    }
+}
+
+/// Parses `source`, giving the root and its children to `sink`; returns the
+/// root (its own attributes and text, no children). On failure, one
+/// diagnostic at the first place the document stops being well-formed (or
+/// is refused).
+pub fn parse<'a>(source: &'a Source, limits: XmlLimits, sink: &mut impl Sink<'a>) -> Result<Element<'a>, Diagnostic> {
     let text = source.text();
     let mut reader = Reader::from_str(text);
     let config = reader.config_mut();
@@ -111,8 +138,8 @@ pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> 
     config.trim_text(false);
     config.check_comments = true;
 
-    let mut stack: Vec<Element> = Vec::new();
-    let mut root: Option<Element> = None;
+    let mut stack: Vec<Element<'_>> = Vec::new();
+    let mut root: Option<Element<'_>> = None;
     loop {
         let start = reader.buffer_position() as usize;
         let event = match reader.read_event() {
@@ -139,8 +166,11 @@ pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> 
                     .help("an action is a flat list of states and transitions; this file is not one"));
                 }
                 let element = start_element(source, &tag, span)?;
+                if stack.is_empty() {
+                    sink.root(&element);
+                }
                 if is_empty {
-                    attach(&mut stack, &mut root, element);
+                    attach(&mut stack, &mut root, element, sink);
                 } else {
                     stack.push(element);
                 }
@@ -149,13 +179,15 @@ pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> 
                 let Some(element) = stack.pop() else {
                     return Err(Diagnostic::error(span, "a closing tag with no element open"));
                 };
-                attach(&mut stack, &mut root, element);
+                attach(&mut stack, &mut root, element, sink);
             }
             Event::Text(t) => {
                 let raw = source.slice(span);
                 let decoded = t.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable text: {e}")))?;
+                let is_raw = decoded == raw;
                 match stack.last_mut() {
-                    Some(el) => el.add_text(&decoded, span, decoded == raw),
+                    Some(el) if is_raw => el.add_text(Cow::Borrowed(raw), span, true),
+                    Some(el) => el.add_text(Cow::Owned(decoded.into_owned()), span, false),
                     None if decoded.trim().is_empty() => {}
                     None => {
                         let (s, e) = trimmed(&decoded, span, true);
@@ -167,7 +199,7 @@ pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> 
                 let decoded =
                     c.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable CDATA: {e}")))?;
                 match stack.last_mut() {
-                    Some(el) => el.add_text(&decoded, span, false),
+                    Some(el) => el.add_text(Cow::Owned(decoded.into_owned()), span, false),
                     None => return Err(Diagnostic::error(span, "CDATA outside the root element")),
                 }
             }
@@ -186,7 +218,7 @@ pub fn parse(source: &Source, limits: XmlLimits) -> Result<Element, Diagnostic> 
                     Err(e) => return Err(Diagnostic::error(span, format!("bad character reference `&{name};`: {e}"))),
                 };
                 match stack.last_mut() {
-                    Some(el) => el.add_text(&ch, span, false),
+                    Some(el) => el.add_text(Cow::Owned(ch), span, false),
                     None => return Err(Diagnostic::error(span, "an entity reference outside the root element")),
                 }
             }
@@ -232,39 +264,50 @@ fn predefined(name: &str) -> Option<char> {
     })
 }
 
-fn attach(stack: &mut [Element], root: &mut Option<Element>, element: Element) {
-    match stack.last_mut() {
-        Some(parent) => parent.children.push(element),
-        None => *root = Some(element),
+fn attach<'a>(
+    stack: &mut [Element<'a>],
+    root: &mut Option<Element<'a>>,
+    element: Element<'a>,
+    sink: &mut impl Sink<'a>,
+) {
+    match stack {
+        [] => *root = Some(element),
+        [_root] => sink.child(element),
+        [.., parent] => parent.children.push(element),
     }
 }
 
-fn start_element(source: &Source, tag: &BytesStart<'_>, span: Span) -> Result<Element, Diagnostic> {
-    let name = String::from_utf8_lossy(tag.name().as_ref()).into_owned();
-    let name_span = Span::new(span.start + 1, span.start + 1 + name.len());
-    let mut element = Element::new(name, name_span, span);
+fn start_element<'a>(source: &'a Source, tag: &BytesStart<'_>, span: Span) -> Result<Element<'a>, Diagnostic> {
+    let name_len = tag.name().as_ref().len();
+    let name_span = Span::new(span.start + 1, span.start + 1 + name_len);
+    let mut element = Element::new(source.slice(name_span), name_span, span);
     let raw_tag = source.slice(span);
     // Where to search for the next attribute name in the raw tag.
     let mut cursor = 1 + element.name.len();
     for attr in tag.attributes().with_checks(true) {
         let attr =
             attr.map_err(|e| Diagnostic::error(span, format!("malformed attribute in <{}>: {e}", element.name)))?;
-        let key = String::from_utf8_lossy(attr.key.as_ref()).into_owned();
-        let value = attr
-            .unescape_value()
-            .map_err(|e| {
-                Diagnostic::error(span, format!("attribute `{key}`: {e}"))
-                    .help("only &lt; &gt; &amp; &apos; &quot; and character references are read")
-            })?
-            .into_owned();
-        let (name_span, value_span) = match find_attr(raw_tag, cursor, &key) {
+        let key = std::str::from_utf8(attr.key.as_ref()).unwrap_or("?");
+        let value = attr.unescape_value().map_err(|e| {
+            Diagnostic::error(span, format!("attribute `{key}`: {e}"))
+                .help("only &lt; &gt; &amp; &apos; &quot; and character references are read")
+        })?;
+        let (name_span, value_span) = match find_attr(raw_tag, cursor, key) {
             Some((k, v0, v1)) => {
                 cursor = v1;
                 (Span::new(span.start + k, span.start + k + key.len()), Span::new(span.start + v0, span.start + v1))
             }
             None => (span, span),
         };
-        element.attrs.push(Attr { name: key, value, name_span, value_span });
+        let name = if name_span == span { "?" } else { source.slice(name_span) };
+        // Borrow the value from the source unless an entity changed it.
+        let raw_value = source.slice(value_span);
+        let value = if value_span != span && value == raw_value {
+            Cow::Borrowed(raw_value)
+        } else {
+            Cow::Owned(value.into_owned())
+        };
+        element.attrs.push(Attr { name, value, name_span, value_span });
     }
     Ok(element)
 }
@@ -299,7 +342,7 @@ fn find_attr(tag: &str, from: usize, key: &str) -> Option<(usize, usize, usize)>
 }
 
 /// A well-formedness error, pointed at the spot a person would fix.
-fn xml_error(source: &Source, e: &XmlError, event_start: usize, error_pos: usize, stack: &[Element]) -> Diagnostic {
+fn xml_error(source: &Source, e: &XmlError, event_start: usize, error_pos: usize, stack: &[Element<'_>]) -> Diagnostic {
     let end_tag_span = || {
         let rest = &source.text()[event_start.min(source.text().len())..];
         let len = rest.find('>').map_or(rest.len(), |i| i + 1);
@@ -358,14 +401,17 @@ mod tests {
 
     const LIMITS: XmlLimits = XmlLimits { max_depth: 16 };
 
-    fn parse_str(s: &str) -> Result<Element, Diagnostic> {
-        parse(&Source::new("t.xml", s.to_owned()), LIMITS)
+    fn parse_str(s: &str) -> Result<(), Diagnostic> {
+        parse(&Source::new("t.xml", s.to_owned()), LIMITS, &mut Vec::new()).map(|_| ())
     }
 
     #[test]
     fn builds_a_tree_with_spans() {
         let src = "<a x=\"1\" y='two &amp; three'>\n  <b>  hello </b><c/>\n</a>";
-        let root = parse_str(src).unwrap();
+        let source = Source::new("t.xml", src.to_owned());
+        let mut children = Vec::new();
+        let mut root = parse(&source, LIMITS, &mut children).unwrap();
+        root.children = children;
         assert_eq!(root.name, "a");
         assert_eq!(root.attrs[1].value, "two & three");
         assert_eq!(&src[root.attrs[0].name_span.start..root.attrs[0].name_span.end], "x");

@@ -19,3 +19,6 @@ mod loading;
 /// `eima validate`: the paper's Table II, one test per validation rule (exit
 /// code, line and column), hostile input, and the JSON contract.
 mod validate_cli;
+
+/// `eima export --scxml`: round trip through an independent XML reader.
+mod export_cli;
