@@ -1,19 +1,32 @@
-//! Platform manifests (TOML): which platform, which bundles.
+//! Platform manifests (TOML): the platform, its bundles, its drivers, the
+//! robot's base pose and home configuration, the control rate, the default
+//! state timeout, safety limits, and the **mapping** that translates an
+//! abstract action for this platform (DESIGN.md, "The platform manifest").
 //!
-//! This is the `[[bundle]]` part of DESIGN.md's manifest, with the
-//! `manifest_version` and `[platform]` header; the drivers, limits and the
-//! mapping are added by the translation work. Unknown keys are errors, and
-//! validation reports every issue at once with its TOML path and line.
+//! The document is read against a fixed schema by hand, so that every
+//! problem — an unknown key, a value of the wrong type, a number out of
+//! range (NaN never passes) — is reported at once with its TOML path and
+//! line. Only the `[[bundle]]` part is needed to list plugins; translation
+//! needs the rest.
+
+mod walk;
 
 use std::{
+    collections::BTreeMap,
     fmt, fs,
     path::{Path, PathBuf},
 };
 
-use serde::Deserialize;
-use toml::Spanned;
+use eima_plugin_api::AttributeSet;
+use toml::de::DeTable;
 
-use crate::plugin::{BundleRequest, BundleSource, absolute};
+pub use walk::Located;
+use walk::{Table, Walker, join, key_str};
+
+use crate::{
+    action::{Movement, Property, SEED_HAND_SHAPES, StateType},
+    plugin::{BundleRequest, BundleSource, absolute},
+};
 
 /// The manifest format version this runtime reads.
 pub const MANIFEST_VERSION: i64 = 1;
@@ -29,33 +42,149 @@ pub struct Manifest {
     pub platform: String,
     /// One sentence on the platform.
     pub description: String,
+    /// The control rate, Hz (default 1000).
+    pub control_rate_hz: f64,
+    /// The timeout of states without their own, s (default 30).
+    pub default_timeout_s: f64,
     /// The bundles it loads, in order.
     pub bundles: Vec<BundleRequest>,
+    /// The drivers, in order.
+    pub drivers: Vec<DriverEntry>,
+    /// Where the robot stands and rests.
+    pub robot: Option<Robot>,
+    /// Safety limits.
+    pub limits: Option<Limits>,
+    /// Abstract state → primitive controllers.
+    pub states: Vec<StateRule>,
+    /// Abstract hand shape → the platform's hand configuration.
+    pub hand_shapes: BTreeMap<String, HandShape>,
+    /// Abstract transition property → the platform's conditions.
+    pub properties: BTreeMap<Property, PropertyRule>,
+    /// Where `[platform]` is.
+    pub at: Located,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawManifest {
-    manifest_version: Spanned<i64>,
-    platform: RawPlatform,
-    #[serde(default)]
-    bundle: Vec<Spanned<RawBundle>>,
+/// A driver and its backend.
+#[derive(Debug, Clone)]
+pub struct DriverEntry {
+    /// The driver component's id.
+    pub id: String,
+    /// `sim` (the simulated device) or another backend the driver offers.
+    pub backend: String,
+    /// The driver's attributes.
+    pub attributes: AttributeSet,
+    /// Where it is.
+    pub at: Located,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawPlatform {
-    name: Spanned<String>,
-    #[serde(default)]
-    description: String,
+/// The robot's placement.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    /// The base's position in the world, m.
+    pub base_position: [f64; 3],
+    /// The base's orientation in the world, unit quaternion `x y z w`.
+    pub base_orientation: [f64; 4],
+    /// The arm's home joint configuration, rad.
+    pub home_joints: Vec<f64>,
+    /// The centre of the arm's reachable sphere in the base frame (the
+    /// shoulder), m.
+    pub reach_center: [f64; 3],
+    /// The radius of the reachable sphere, m.
+    pub reach_radius: f64,
+    /// Where `[robot]` is.
+    pub at: Located,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawBundle {
-    name: Option<Spanned<String>>,
-    path: Option<Spanned<String>>,
-    sha256: Option<Spanned<String>>,
+/// Safety limits the executor's safety filter enforces.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Cartesian linear speed, m/s.
+    pub max_linear_speed: f64,
+    /// Cartesian angular speed, rad/s.
+    pub max_angular_speed: f64,
+    /// The workspace box in the world: minimum corner, m.
+    pub workspace_min: [f64; 3],
+    /// The workspace box in the world: maximum corner, m.
+    pub workspace_max: [f64; 3],
+    /// Where `[limits]` is.
+    pub at: Located,
+}
+
+/// A component used by the mapping, with its attributes.
+#[derive(Debug, Clone)]
+pub struct ComponentUse {
+    /// The component id.
+    pub id: String,
+    /// Arbitration priority (controllers; higher wins).
+    pub priority: i64,
+    /// Attributes the manifest sets.
+    pub attributes: AttributeSet,
+    /// Where each attribute is.
+    pub attribute_at: Vec<(String, Located)>,
+    /// Where the entry is.
+    pub at: Located,
+}
+
+/// One rule of the state mapping: a pattern and the controllers it runs.
+#[derive(Debug, Clone)]
+pub struct StateRule {
+    /// The state type, or `None` for `*`.
+    pub ty: Option<StateType>,
+    /// The movement, or `None` for `*`.
+    pub movement: Option<Movement>,
+    /// The hand shape, or `None` for `*`.
+    pub hand_shape: Option<String>,
+    /// The controllers to run.
+    pub controllers: Vec<ComponentUse>,
+    /// Where the rule is.
+    pub at: Located,
+}
+
+impl StateRule {
+    /// Whether the rule matches a state.
+    pub fn matches(&self, ty: StateType, movement: Option<Movement>, hand_shape: Option<&str>) -> bool {
+        self.ty.is_none_or(|t| t == ty)
+            && self.movement.is_none_or(|m| Some(m) == movement)
+            && self.hand_shape.as_deref().is_none_or(|h| Some(h) == hand_shape)
+    }
+
+    /// How specific the rule is: (type, movement, hand shape) each given or
+    /// not; rules compare lexicographically, so a given type outranks a
+    /// given movement, which outranks a given hand shape.
+    pub fn specificity(&self) -> (bool, bool, bool) {
+        (self.ty.is_some(), self.movement.is_some(), self.hand_shape.is_some())
+    }
+
+    /// The pattern as text.
+    pub fn pattern(&self) -> String {
+        format!(
+            "type = {}, movement = {}, hand_shape = {}",
+            self.ty.map_or("*", StateType::name),
+            self.movement.map_or("*", Movement::name),
+            self.hand_shape.as_deref().unwrap_or("*")
+        )
+    }
+}
+
+/// The platform's hand configuration for one abstract hand shape: the
+/// attributes given to the hand controllers of states with that shape.
+#[derive(Debug, Clone)]
+pub struct HandShape {
+    /// The attributes.
+    pub attributes: AttributeSet,
+    /// Where each attribute is.
+    pub attribute_at: Vec<(String, Located)>,
+    /// Where the table is.
+    pub at: Located,
+}
+
+/// The conditions that stand for one abstract property (all must hold).
+#[derive(Debug, Clone)]
+pub struct PropertyRule {
+    /// The conditions.
+    pub conditions: Vec<ComponentUse>,
+    /// Where the rule is.
+    pub at: Located,
 }
 
 /// One problem in a manifest, located by TOML path and line:column.
@@ -133,102 +262,373 @@ impl Manifest {
     /// Validates manifest `text` read from `file`.
     pub fn from_str(text: &str, file: &Path) -> Result<Manifest, ManifestError> {
         let file = absolute(file);
-        let invalid = |issues| ManifestError::Invalid { path: file.clone(), issues };
-        let at = |toml_path: &str, span: Option<std::ops::Range<usize>>, message: String| {
-            let (line, column) = line_col(text, span.map_or(0, |s| s.start));
-            ManifestIssue { toml_path: toml_path.to_owned(), line, column, message }
+        let root = match DeTable::parse(text) {
+            Ok(t) => t,
+            Err(e) => {
+                let (line, column) = line_col(text, e.span().map_or(0, |s| s.start));
+                let message = format!("not valid TOML: {}", e.message());
+                return Err(ManifestError::Invalid {
+                    path: file,
+                    issues: vec![ManifestIssue { toml_path: String::new(), line, column, message }],
+                });
+            }
         };
-        let deserializer = toml::Deserializer::parse(text)
-            .map_err(|e| invalid(vec![at("", e.span(), format!("not valid TOML: {}", e.message()))]))?;
-        let raw: RawManifest = serde_path_to_error::deserialize(deserializer).map_err(|e| {
-            let toml_path = e.path().to_string();
-            let inner = e.into_inner();
-            let toml_path = if toml_path == "." { String::new() } else { toml_path };
-            invalid(vec![at(&toml_path, inner.span(), inner.message().to_owned())])
-        })?;
-
-        let mut issues = Vec::new();
-        if *raw.manifest_version.get_ref() != MANIFEST_VERSION {
-            issues.push(at(
-                "manifest_version",
-                Some(raw.manifest_version.span()),
-                format!(
-                    "manifest_version {} is not one this runtime reads (it reads {MANIFEST_VERSION})",
-                    raw.manifest_version.get_ref()
-                ),
-            ));
+        let mut w = Walker { text, issues: Vec::new() };
+        let whole = 0..text.len().min(1);
+        let top = Table { table: root.get_ref(), path: "", span: &whole };
+        let manifest = read_manifest(&mut w, top, &file);
+        if w.issues.is_empty() {
+            Ok(manifest)
+        } else {
+            w.issues.sort_by_key(|i| (i.line, i.column));
+            Err(ManifestError::Invalid { path: file, issues: w.issues })
         }
-        if raw.platform.name.get_ref().trim().is_empty() {
-            issues.push(at("platform.name", Some(raw.platform.name.span()), "the platform needs a name".to_owned()));
-        }
-        let mut bundles = Vec::new();
-        for (i, entry) in raw.bundle.iter().enumerate() {
-            let b = entry.get_ref();
-            let here = format!("bundle[{i}]");
-            let source = match (&b.name, &b.path) {
-                (Some(name), None) => {
-                    let n = name.get_ref();
-                    if n.is_empty() || n.contains(['/', '\\']) {
-                        issues.push(at(
-                            &format!("{here}.name"),
-                            Some(name.span()),
-                            format!("`{n}` is not a bundle name (a library name such as `eima_common`); use `path = …` for a file"),
-                        ));
-                        continue;
-                    }
-                    BundleSource::Name(n.clone())
-                }
-                (None, Some(path)) => BundleSource::Path(PathBuf::from(path.get_ref())),
-                (Some(_), Some(path)) => {
-                    issues.push(at(
-                        &format!("{here}.path"),
-                        Some(path.span()),
-                        "give either `name` or `path`, not both".to_owned(),
-                    ));
-                    continue;
-                }
-                (None, None) => {
-                    issues.push(at(
-                        &here,
-                        Some(entry.span()),
-                        "a bundle needs `name = \"…\"` (searched for) or `path = \"…\"` (relative to this manifest)"
-                            .to_owned(),
-                    ));
-                    continue;
-                }
-            };
-            let sha256 = match &b.sha256 {
-                None => None,
-                Some(pin) => {
-                    let p = pin.get_ref();
-                    if p.len() != 64 || !p.chars().all(|c| c.is_ascii_hexdigit()) {
-                        issues.push(at(
-                            &format!("{here}.sha256"),
-                            Some(pin.span()),
-                            "a sha256 pin is 64 hexadecimal digits (as `sha256sum` prints them)".to_owned(),
-                        ));
-                        continue;
-                    }
-                    Some(p.to_ascii_lowercase())
-                }
-            };
-            bundles.push(BundleRequest { source, sha256 });
-        }
-        if raw.bundle.is_empty() {
-            issues.push(at("bundle", None, "the manifest names no `[[bundle]]`".to_owned()));
-        }
-        if !issues.is_empty() {
-            return Err(invalid(issues));
-        }
-        let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
-        Ok(Manifest {
-            file,
-            dir,
-            platform: raw.platform.name.into_inner(),
-            description: raw.platform.description,
-            bundles,
-        })
     }
+}
+
+fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifest {
+    w.allow(
+        top,
+        &["manifest_version", "platform", "bundle", "driver", "robot", "limits", "state", "hand_shape", "property"],
+    );
+    if let Some(v) = w.get(top, "manifest_version", true)
+        && let Some(x) = w.number_value("manifest_version", v)
+        && x != MANIFEST_VERSION as f64
+    {
+        w.issue(
+            "manifest_version",
+            &v.span(),
+            format!("manifest_version {x} is not one this runtime reads (it reads {MANIFEST_VERSION})"),
+        );
+    }
+
+    // [platform]
+    let mut platform = String::new();
+    let mut description = String::new();
+    let mut control_rate_hz = 1000.0;
+    let mut default_timeout_s = 30.0;
+    let mut at = Located::default();
+    if let Some(v) = w.get(top, "platform", true)
+        && let Some(t) = w.table("platform", v)
+    {
+        at = w.locate("platform", &v.span());
+        let span = v.span();
+        let t = Table { table: t, path: "platform", span: &span };
+        w.allow(t, &["name", "description", "control_rate_hz", "default_timeout_s"]);
+        if let Some(v) = w.get(t, "name", true)
+            && let Some(s) = w.string("platform.name", v)
+        {
+            if s.trim().is_empty() {
+                w.issue("platform.name", &v.span(), "the platform needs a name");
+            }
+            platform = s.to_owned();
+        }
+        if let Some(v) = w.get(t, "description", false)
+            && let Some(s) = w.string("platform.description", v)
+        {
+            description = s.to_owned();
+        }
+        if let Some(x) = w.number_in(t, "control_rate_hz", false, 1.0, 100_000.0, "Hz") {
+            control_rate_hz = x;
+        }
+        if let Some(x) = w.number_in(t, "default_timeout_s", false, 1e-3, 1e6, "s") {
+            default_timeout_s = x;
+        }
+    }
+
+    let bundles = read_bundles(w, top);
+    if top.table.get("bundle").is_none() {
+        w.issue("bundle", top.span, "the manifest names no `[[bundle]]`");
+    }
+
+    // [[driver]]
+    let mut drivers = Vec::new();
+    for (path, table, span) in w.tables(top, "driver") {
+        let t = Table { table, path: &path, span: &span };
+        w.allow(t, &["id", "backend", "attributes"]);
+        let id = w.get(t, "id", true).and_then(|v| w.string(&join(&path, "id"), v)).map(str::to_owned);
+        let backend = match w.get(t, "backend", false) {
+            Some(v) => w.string(&join(&path, "backend"), v).map(str::to_owned),
+            None => Some("sim".to_owned()),
+        };
+        let (attributes, _) = w.attributes(t, "attributes");
+        if let (Some(id), Some(backend)) = (id, backend) {
+            drivers.push(DriverEntry { id, backend, attributes, at: w.locate(&path, &span) });
+        }
+    }
+
+    // [robot]
+    let robot = w.get(top, "robot", false).and_then(|v| {
+        let table = w.table("robot", v)?;
+        let span = v.span();
+        let t = Table { table, path: "robot", span: &span };
+        w.allow(t, &["base_position", "base_orientation", "home_joints", "reach_center", "reach_radius"]);
+        let base_position = w.numbers::<3>(t, "base_position", true);
+        let base_orientation = match t.table.get("base_orientation") {
+            None => Some([0.0, 0.0, 0.0, 1.0]),
+            Some(v) => w.numbers::<4>(t, "base_orientation", true).and_then(|q| {
+                let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if (n - 1.0).abs() > 1e-6 {
+                    w.issue(
+                        "robot.base_orientation",
+                        &v.span(),
+                        format!("a unit quaternion x y z w is needed; this one has length {n}"),
+                    );
+                    None
+                } else {
+                    Some(q)
+                }
+            }),
+        };
+        let home_joints = w.get(t, "home_joints", true).and_then(|v| w.vector("robot.home_joints", v));
+        let reach_center = w.numbers::<3>(t, "reach_center", true);
+        let reach_radius = w.number_in(t, "reach_radius", true, 1e-3, 100.0, "m");
+        Some(Robot {
+            base_position: base_position?,
+            base_orientation: base_orientation?,
+            home_joints: home_joints?,
+            reach_center: reach_center?,
+            reach_radius: reach_radius?,
+            at: w.locate("robot", &span),
+        })
+    });
+
+    // [limits]
+    let limits = w.get(top, "limits", false).and_then(|v| {
+        let table = w.table("limits", v)?;
+        let span = v.span();
+        let t = Table { table, path: "limits", span: &span };
+        w.allow(t, &["max_linear_speed", "max_angular_speed", "workspace_min", "workspace_max"]);
+        let lin = w.number_in(t, "max_linear_speed", true, 1e-6, 10.0, "m/s");
+        let ang = w.number_in(t, "max_angular_speed", true, 1e-6, 50.0, "rad/s");
+        let min = w.numbers::<3>(t, "workspace_min", true);
+        let max = w.numbers::<3>(t, "workspace_max", true);
+        if let (Some(lo), Some(hi)) = (min, max)
+            && (0..3).any(|i| lo[i] >= hi[i])
+        {
+            let v = t.table.get("workspace_max").map_or(span.clone(), |v| v.span());
+            w.issue("limits.workspace_max", &v, "every coordinate of workspace_max must exceed workspace_min's");
+            return None;
+        }
+        Some(Limits {
+            max_linear_speed: lin?,
+            max_angular_speed: ang?,
+            workspace_min: min?,
+            workspace_max: max?,
+            at: w.locate("limits", &span),
+        })
+    });
+
+    // [[state]]: the state mapping.
+    let mut states: Vec<StateRule> = Vec::new();
+    for (path, table, span) in w.tables(top, "state") {
+        let t = Table { table, path: &path, span: &span };
+        w.allow(t, &["type", "movement", "hand_shape", "controller"]);
+        let mut ok = true;
+        let pattern = |w: &mut Walker<'_>, key: &str, names: &[&str]| -> Option<Option<String>> {
+            let Some(v) = t.table.get(key) else { return Some(None) };
+            let p = join(&path, key);
+            let s = w.string(&p, v)?;
+            if s == "*" {
+                return Some(None);
+            }
+            if !names.is_empty() && !names.contains(&s) {
+                let hint = crate::suggest::closest(s, names.iter().copied()).map_or_else(
+                    || format!(" (one of: {}, or *)", names.join(", ")),
+                    |c| format!(" (did you mean `{c}`?)"),
+                );
+                w.issue(&p, &v.span(), format!("unknown {key} `{s}`{hint}"));
+                return None;
+            }
+            Some(Some(s.to_owned()))
+        };
+        let types: Vec<&str> = StateType::ALL.iter().map(|t| t.name()).collect();
+        let ty = pattern(w, "type", &types);
+        let movement = pattern(w, "movement", &["free", "guarded"]);
+        let hand_shape = pattern(w, "hand_shape", &[]);
+        let mut controllers = Vec::new();
+        for (cpath, ctable, cspan) in w.tables(t, "controller") {
+            let c = Table { table: ctable, path: &cpath, span: &cspan };
+            match read_component(w, c, true) {
+                Some(u) => controllers.push(u),
+                None => ok = false,
+            }
+        }
+        let (Some(ty), Some(movement), Some(hand_shape)) = (ty, movement, hand_shape) else { continue };
+        let rule = StateRule {
+            ty: ty.as_deref().and_then(StateType::from_name),
+            movement: movement.as_deref().and_then(Movement::from_name),
+            hand_shape,
+            controllers,
+            at: w.locate(&path, &span),
+        };
+        if let Some(first) =
+            states.iter().find(|r| r.ty == rule.ty && r.movement == rule.movement && r.hand_shape == rule.hand_shape)
+        {
+            let msg =
+                format!("a second rule for {} (the first is at {}:{})", rule.pattern(), first.at.line, first.at.column);
+            w.issue(&path, &span, msg);
+            continue;
+        }
+        if ok {
+            states.push(rule);
+        }
+    }
+
+    // [hand_shape.NAME]
+    let mut hand_shapes = BTreeMap::new();
+    if let Some(v) = w.get(top, "hand_shape", false)
+        && let Some(table) = w.table("hand_shape", v)
+    {
+        for (k, v) in table.iter() {
+            let name = key_str(k);
+            let path = join("hand_shape", name);
+            let Some(inner) = w.table(&path, v) else { continue };
+            let (attributes, attribute_at) = w.attribute_table(&path, inner);
+            hand_shapes.insert(name.to_owned(), HandShape { attributes, attribute_at, at: w.locate(&path, &k.span()) });
+        }
+    }
+
+    // [property.NAME]
+    let mut properties = BTreeMap::new();
+    if let Some(v) = w.get(top, "property", false)
+        && let Some(table) = w.table("property", v)
+    {
+        let span = v.span();
+        let names: Vec<&str> = Property::ALL.iter().map(|p| p.name()).collect();
+        w.allow(Table { table, path: "property", span: &span }, &names);
+        for (k, v) in table.iter() {
+            let name = key_str(k);
+            let Some(property) = Property::from_name(name) else { continue };
+            let path = join("property", name);
+            let Some(inner) = w.table(&path, v) else { continue };
+            let pspan = v.span();
+            let t = Table { table: inner, path: &path, span: &pspan };
+            w.allow(t, &["condition"]);
+            let mut conditions = Vec::new();
+            for (cpath, ctable, cspan) in w.tables(t, "condition") {
+                let c = Table { table: ctable, path: &cpath, span: &cspan };
+                if let Some(u) = read_component(w, c, false) {
+                    conditions.push(u);
+                }
+            }
+            if t.table.get("condition").is_none() {
+                w.issue(
+                    &path,
+                    &k.span(),
+                    format!("property `{name}` maps to no condition: add [[property.{name}.condition]]"),
+                );
+            }
+            properties.insert(property, PropertyRule { conditions, at: w.locate(&path, &k.span()) });
+        }
+    }
+
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    Manifest {
+        file: file.to_path_buf(),
+        dir,
+        platform,
+        description,
+        control_rate_hz,
+        default_timeout_s,
+        bundles,
+        drivers,
+        robot,
+        limits,
+        states,
+        hand_shapes,
+        properties,
+        at,
+    }
+}
+
+fn read_component(w: &mut Walker<'_>, t: Table<'_, '_>, controller: bool) -> Option<ComponentUse> {
+    let allowed: &[&str] = if controller { &["id", "priority", "attributes"] } else { &["id", "attributes"] };
+    w.allow(t, allowed);
+    let id = w.get(t, "id", true).and_then(|v| w.string(&join(t.path, "id"), v)).map(str::to_owned);
+    let priority = if controller {
+        match t.table.get("priority") {
+            None => Some(0),
+            Some(v) => w.number_value(&join(t.path, "priority"), v).and_then(|p| {
+                if p.fract() != 0.0 || !(0.0..=1000.0).contains(&p) {
+                    w.issue(
+                        &join(t.path, "priority"),
+                        &v.span(),
+                        format!("a priority is a whole number from 0 to 1000, not {p}"),
+                    );
+                    None
+                } else {
+                    Some(p as i64)
+                }
+            }),
+        }
+    } else {
+        Some(0)
+    };
+    let (attributes, attribute_at) = w.attributes(t, "attributes");
+    Some(ComponentUse { id: id?, priority: priority?, attributes, attribute_at, at: w.locate(t.path, t.span) })
+}
+
+fn read_bundles(w: &mut Walker<'_>, top: Table<'_, '_>) -> Vec<BundleRequest> {
+    let mut bundles = Vec::new();
+    for (here, table, span) in w.tables(top, "bundle") {
+        let t = Table { table, path: &here, span: &span };
+        w.allow(t, &["name", "path", "sha256"]);
+        let name = t.table.get("name");
+        let path = t.table.get("path");
+        let source = match (name, path) {
+            (Some(v), None) => {
+                let Some(n) = w.string(&join(&here, "name"), v) else { continue };
+                if n.is_empty() || n.contains(['/', '\\']) {
+                    w.issue(
+                        &join(&here, "name"),
+                        &v.span(),
+                        format!("`{n}` is not a bundle name (a library name such as `eima_common`); use `path = …` for a file"),
+                    );
+                    continue;
+                }
+                BundleSource::Name(n.to_owned())
+            }
+            (None, Some(v)) => {
+                let Some(p) = w.string(&join(&here, "path"), v) else { continue };
+                BundleSource::Path(PathBuf::from(p))
+            }
+            (Some(_), Some(v)) => {
+                w.issue(&join(&here, "path"), &v.span(), "give either `name` or `path`, not both");
+                continue;
+            }
+            (None, None) => {
+                w.issue(
+                    &here,
+                    &span,
+                    "a bundle needs `name = \"…\"` (searched for) or `path = \"…\"` (relative to this manifest)",
+                );
+                continue;
+            }
+        };
+        let sha256 = match t.table.get("sha256") {
+            None => None,
+            Some(v) => {
+                let Some(p) = w.string(&join(&here, "sha256"), v) else { continue };
+                if p.len() != 64 || !p.chars().all(|c| c.is_ascii_hexdigit()) {
+                    w.issue(
+                        &join(&here, "sha256"),
+                        &v.span(),
+                        "a sha256 pin is 64 hexadecimal digits (as `sha256sum` prints them)",
+                    );
+                    continue;
+                }
+                Some(p.to_ascii_lowercase())
+            }
+        };
+        bundles.push(BundleRequest { source, sha256 });
+    }
+    bundles
+}
+
+/// The seed hand shapes a manifest does not map (for coverage checks).
+pub fn unmapped_seed_hand_shapes(m: &Manifest) -> Vec<&'static str> {
+    SEED_HAND_SHAPES.iter().copied().filter(|h| !m.hand_shapes.contains_key(*h)).collect()
 }
 
 #[cfg(test)]
@@ -262,7 +662,7 @@ mod tests {
         assert_eq!(issues.len(), 1);
         assert_eq!(issues[0].line, 8, "{issues:?}");
         assert!(issues[0].toml_path.starts_with("bundle[1]"), "{issues:?}");
-        assert!(issues[0].message.contains("unknown field `sha`"), "{issues:?}");
+        assert!(issues[0].message.contains("unknown key `sha`"), "{issues:?}");
     }
 
     #[test]
@@ -276,6 +676,29 @@ mod tests {
             paths,
             vec![("manifest_version", 1), ("bundle[0].path", 6), ("bundle[1]", 7), ("bundle[2].sha256", 11)]
         );
+    }
+
+    #[test]
+    fn every_kind_of_problem_is_reported_at_once() {
+        let issues = parse(
+            "manifest_version = 1\n[platform]\nname = \"x\"\ncontrol_rate_hz = -5\n[[bundle]]\nname = \"a\"\n[limits]\nmax_linear_speed = nan\nmax_angular_speed = 1.0\nworkspace_min = [0, 0, 0]\nworkspace_max = [1, 1, 1]\nmax_lineer_speed = 2\n[[state]]\ntype = \"trasport\"\n[[state.controller]]\nid = \"c\"\npriority = 1.5\n",
+        )
+        .unwrap_err();
+        let got: Vec<(&str, usize)> = issues.iter().map(|i| (i.toml_path.as_str(), i.line)).collect();
+        assert_eq!(
+            got,
+            vec![
+                ("platform.control_rate_hz", 4),
+                ("limits.max_linear_speed", 8),
+                ("limits.max_lineer_speed", 12),
+                ("state[0].type", 14),
+                ("state[0].controller[0].priority", 17),
+            ],
+            "{issues:#?}"
+        );
+        assert!(issues[1].message.contains("not a finite number"), "{:?}", issues[1]);
+        assert!(issues[2].message.contains("did you mean `max_linear_speed`?"), "{:?}", issues[2]);
+        assert!(issues[3].message.contains("did you mean `transport`?"), "{:?}", issues[3]);
     }
 
     #[test]

@@ -267,7 +267,10 @@ fn a_misspelt_manifest_key_names_its_toml_path_and_line() {
     )
     .unwrap();
     let run = plugins(&m, &[]);
-    assert_refused(&run, &[&format!("{}:6:1", m.display()), "bundle[0]", "unknown field `sha265`"]);
+    assert_refused(
+        &run,
+        &[&format!("{}:6:1", m.display()), "bundle[0].sha265", "unknown key `sha265` (did you mean `sha256`?)"],
+    );
 }
 
 #[test]
