@@ -154,6 +154,9 @@ pub struct TickContext {
     /// Whether every controller of the current state reported `Done` on the
     /// previous tick (the abstract `success` property).
     pub controllers_done: bool,
+    /// Whether the runtime has seen a hardware fault: a driver reported one,
+    /// or a sensor channel went stale (older than three of its periods).
+    pub hardware_fault: bool,
 }
 
 /// Most values one actuator command carries.

@@ -41,7 +41,14 @@ fn attributes() -> AttributeSet {
 }
 
 fn ctx() -> TickContext {
-    TickContext { tick: 1, time_s: 0.001, dt_s: 0.001, state_time_s: 0.001, controllers_done: false }
+    TickContext {
+        tick: 1,
+        time_s: 0.001,
+        dt_s: 0.001,
+        state_time_s: 0.001,
+        controllers_done: false,
+        hardware_fault: false,
+    }
 }
 
 /// The static call, kept out of line as a call into a plugin is, so both

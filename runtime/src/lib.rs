@@ -36,6 +36,7 @@ pub mod exit;
 pub mod manifest;
 pub mod plugin;
 mod suggest;
+pub mod translate;
 
 pub use manifest::{MANIFEST_VERSION, Manifest, ManifestError, ManifestIssue};
 pub use plugin::{

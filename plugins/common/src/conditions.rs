@@ -65,6 +65,31 @@ impl TransitionCondition for ControllersDone {
     }
 }
 
+/// The abstract `hardware_failure` property: holds once the runtime has seen
+/// a hardware fault (a driver's fault, or a stale sensor channel).
+#[derive(Debug, Clone, Default)]
+pub struct HardwareFailure;
+
+impl Component for HardwareFailure {
+    const ID: &'static str = "common.hardware_failure";
+
+    fn descriptor() -> ComponentDescriptor {
+        ComponentDescriptor::condition(Self::ID).doc(
+            "Holds once a driver reported a fault or a sensor channel went stale (the `hardware_failure` property).",
+        )
+    }
+}
+
+impl TransitionCondition for HardwareFailure {
+    fn build(_attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self)
+    }
+
+    fn check(&mut self, _frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {
+        Ok(ctx.hardware_fault)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

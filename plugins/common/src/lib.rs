@@ -11,6 +11,7 @@
 //! | `common.hold_position` | controller (arm) | commands zero twist |
 //! | `common.timeout` | condition | holds once the state has lasted `seconds` |
 //! | `common.controllers_done` | condition | holds once every controller of the state is done (`success`) |
+//! | `common.hardware_failure` | condition | holds once a driver faulted or a channel went stale (`hardware_failure`) |
 //!
 //! ```
 //! use eima_common::CartesianMoveToPose;
@@ -37,10 +38,10 @@
 mod conditions;
 mod move_to_pose;
 
-pub use conditions::{ControllersDone, Timeout};
+pub use conditions::{ControllersDone, HardwareFailure, Timeout};
 pub use move_to_pose::{CartesianMoveToPose, HoldPosition};
 
 eima_plugin_api::export_bundle! {
     controllers: [CartesianMoveToPose, HoldPosition],
-    conditions: [Timeout, ControllersDone],
+    conditions: [Timeout, ControllersDone, HardwareFailure],
 }

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod plugins;
+mod translate;
 mod validate;
 
 /// Embodiment-independent robot manipulation: validate, translate and run
@@ -27,6 +28,8 @@ enum Command {
     Validate(validate::ValidateArgs),
     /// Write an abstract action in another format (W3C SCXML).
     Export(validate::ExportArgs),
+    /// Translate an abstract action for one platform: the embodied machine it runs.
+    Translate(translate::Args),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
 }
@@ -60,6 +63,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Validate(args) => validate::validate(&args),
         Command::Export(args) => validate::export(&args),
+        Command::Translate(args) => translate::run(&args),
         Command::Plugins(args) => plugins::run(&args),
     };
     match result {

@@ -22,3 +22,7 @@ mod validate_cli;
 
 /// `eima export --scxml`: round trip through an independent XML reader.
 mod export_cli;
+
+/// `eima translate`: the embodied machine, and every translation failure
+/// located in the action and the manifest.
+mod translate_cli;

@@ -1,0 +1,112 @@
+//! `eima translate --manifest M.toml ACTION.xml [--json]`: the embodied
+//! machine of an action on one platform.
+
+use std::{fmt::Write as _, path::PathBuf};
+
+use eima_runtime::{
+    Manifest, Registry, SearchPath, exit,
+    translate::{Blame, EmbodiedMachine, translate},
+};
+
+use super::{
+    Failure,
+    plugins::manifest_failure,
+    print_json, print_text,
+    validate::{ActionArgs, read_action},
+};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The platform manifest (TOML).
+    #[arg(long, short)]
+    manifest: PathBuf,
+    #[command(flatten)]
+    action: ActionArgs,
+    /// Print the embodied machine as JSON (the format `eima run --embodied` reads).
+    #[arg(long)]
+    json: bool,
+}
+
+/// Validates the action, loads the manifest and its bundles, translates.
+pub fn embodied(manifest: &std::path::Path, action: &ActionArgs) -> Result<EmbodiedMachine, Failure> {
+    let manifest = Manifest::from_path(manifest).map_err(manifest_failure)?;
+    let checked = read_action(action)?;
+    eprint!("{}", checked.render());
+    let Some(machine) = &checked.machine else {
+        return Err(Failure::new(exit::DATA_ERROR, format!("{} is not a valid action", action.action.display())));
+    };
+    let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
+        .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
+    translate(machine, &checked.source, &manifest, &registry).map_err(|errors| {
+        let code =
+            if errors.iter().any(|e| e.blame == Blame::Configuration) { exit::CONFIG_ERROR } else { exit::DATA_ERROR };
+        Failure::many(code, errors)
+    })
+}
+
+pub fn run(args: &Args) -> Result<u8, Failure> {
+    let machine = embodied(&args.manifest, &args.action)?;
+    if args.json {
+        let value = serde_json::to_value(&machine).map_err(|e| Failure::new(exit::FAILURE, e))?;
+        print_json(&value)?;
+    } else {
+        print_text(&text(&machine))?;
+    }
+    Ok(exit::SUCCESS)
+}
+
+fn value(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Array(xs) => {
+            let items: Vec<String> = xs.iter().map(value).collect();
+            format!("[{}]", items.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+fn text(m: &EmbodiedMachine) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "embodied machine{} for platform {} — initial state {}, {} Hz",
+        m.action.as_deref().map(|a| format!(" `{a}`")).unwrap_or_default(),
+        m.platform,
+        m.initial,
+        m.control_rate_hz
+    );
+    for st in &m.states {
+        let _ = writeln!(s, "\nstate {} ({}){}", st.name, st.ty, if st.implicit { " [implicit]" } else { "" });
+        for c in &st.controllers {
+            let _ = writeln!(s, "  controller {} → {}, priority {}", c.id, c.actuator, c.priority);
+            for (k, v) in &c.attributes {
+                let _ = writeln!(s, "    {k} = {}", value(v));
+            }
+        }
+        for t in &st.transitions {
+            let props: Vec<&str> = {
+                let mut p: Vec<&str> = t.conditions.iter().map(|c| c.property.as_str()).collect();
+                p.dedup();
+                p
+            };
+            let _ = writeln!(
+                s,
+                "  → {} when {}{}",
+                t.destination,
+                props.join(" and "),
+                if t.implicit { " [implicit]" } else { "" }
+            );
+            for c in &t.conditions {
+                let attrs: Vec<String> = c.attributes.iter().map(|(k, v)| format!("{k} = {}", value(v))).collect();
+                let _ = writeln!(
+                    s,
+                    "    condition {} ({}){}",
+                    c.id,
+                    c.property,
+                    if attrs.is_empty() { String::new() } else { format!(": {}", attrs.join(", ")) }
+                );
+            }
+        }
+    }
+    s
+}

@@ -1,0 +1,636 @@
+//! Translation (paper §III-C): an [`AbstractMachine`], a platform
+//! [`Manifest`] and the loaded bundles make an [`EmbodiedMachine`].
+//!
+//! For each working state the most specific `[[state]]` rule of the mapping
+//! gives the primitive controllers; each controller receives, for every
+//! attribute of its schema, the first value found in: the rule's own
+//! attributes; for hand controllers, the platform's configuration of the
+//! state's hand shape; the state's own properties (`positions` and
+//! `orientations` of its trajectory, resolved to world coordinates;
+//! `guarded`); and the action's beliefs about the object (`object_mass`,
+//! `object_size`); else the schema's default. This is how one abstract
+//! action adapts each platform's primitives. Each transition becomes the
+//! conjunction of the conditions its properties map to, in document order
+//! (`timeout` conditions receive the action's seconds, or the manifest's
+//! default). Every working state without its own `hardware_failure` and
+//! `timeout` transitions gets them, marked implicit: `hardware_failure`
+//! checked first, `timeout` last.
+//!
+//! Every failure is reported at once, before any run, pointing at the
+//! action's element and the manifest entry involved.
+
+mod embodied;
+
+use std::fmt;
+
+use eima_plugin_api::{AttrValue, AttributeSet, ComponentKind};
+use serde_json::{Value, json};
+
+pub use embodied::{
+    Attributes, ConditionInstance, ControllerInstance, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine,
+    EmbodiedState, EmbodiedTransition, World, WorldObject, WorldObstacle,
+};
+
+use crate::{
+    action::{AbstractMachine, Frame, Property, Source, Span, State, StateType, Waypoint},
+    manifest::{ComponentUse, Located, Manifest},
+    plugin::Registry,
+};
+
+/// Whose problem a translation error is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Blame {
+    /// The action cannot be translated by this mapping (exit 65).
+    Action,
+    /// The manifest or its bundles are wrong whatever the action (exit 78).
+    Configuration,
+}
+
+/// One translation failure, located in the action and in the manifest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TranslateError {
+    /// Whose problem it is.
+    pub blame: Blame,
+    /// What is wrong.
+    pub message: String,
+    /// Where in the action (`file:line:col`), if anywhere.
+    pub action_at: Option<String>,
+    /// Where in the manifest (`file:line:col` and TOML path), if anywhere.
+    pub manifest_at: Option<String>,
+    /// What to do.
+    pub help: Option<String>,
+}
+
+impl fmt::Display for TranslateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.message)?;
+        if let Some(a) = &self.action_at {
+            write!(f, "\n  --> {a}")?;
+        }
+        if let Some(m) = &self.manifest_at {
+            write!(f, "\n  --> {m}")?;
+        }
+        if let Some(h) = &self.help {
+            write!(f, "\n  = help: {h}")?;
+        }
+        Ok(())
+    }
+}
+
+/// The name of the failure end state translation adds when the action has none.
+pub const IMPLICIT_FAILURE: &str = "implicit_failure_end";
+
+struct Ctx<'a> {
+    machine: &'a AbstractMachine,
+    source: &'a Source,
+    manifest: &'a Manifest,
+    registry: &'a Registry,
+    errors: Vec<TranslateError>,
+}
+
+fn attr_json(v: &AttrValue) -> Value {
+    match v {
+        AttrValue::Number(x) => json!(x),
+        AttrValue::Bool(b) => json!(b),
+        AttrValue::Text(s) => json!(s.as_str()),
+        AttrValue::Vector(xs) => json!(xs.as_slice()),
+    }
+}
+
+fn attrs_json(set: &AttributeSet) -> Attributes {
+    set.entries.iter().map(|a| (a.name.to_string(), attr_json(&a.value))).collect()
+}
+
+/// Rotates `v` by the unit quaternion `q = [x, y, z, w]`.
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    // t = 2 q_vec × v; v' = v + w t + q_vec × t
+    let t = [2.0 * (y * v[2] - z * v[1]), 2.0 * (z * v[0] - x * v[2]), 2.0 * (x * v[1] - y * v[0])];
+    [
+        v[0] + w * t[0] + (y * t[2] - z * t[1]),
+        v[1] + w * t[1] + (z * t[0] - x * t[2]),
+        v[2] + w * t[2] + (x * t[1] - y * t[0]),
+    ]
+}
+
+/// The quaternion product `a ⊗ b`.
+fn compose(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let [ax, ay, az, aw] = a;
+    let [bx, by, bz, bw] = b;
+    [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
+}
+
+fn conjugate(q: [f64; 4]) -> [f64; 4] {
+    [-q[0], -q[1], -q[2], q[3]]
+}
+
+impl Ctx<'_> {
+    fn at_action(&self, span: Span) -> String {
+        let (l, c) = self.source.line_col(span.start);
+        format!("{}:{l}:{c}", self.source.name())
+    }
+
+    fn at_manifest(&self, at: &Located) -> String {
+        format!("{}:{}:{} (`{}`)", self.manifest.file.display(), at.line, at.column, at.toml_path)
+    }
+
+    fn error(
+        &mut self,
+        blame: Blame,
+        message: String,
+        action: Option<Span>,
+        manifest: Option<&Located>,
+        help: Option<String>,
+    ) {
+        let action_at = action.map(|s| self.at_action(s));
+        let manifest_at = manifest.map(|m| self.at_manifest(m));
+        self.errors.push(TranslateError { blame, message, action_at, manifest_at, help });
+    }
+
+    /// A waypoint in world coordinates.
+    fn world_waypoint(&self, frame: Frame, w: &Waypoint) -> ([f64; 3], Option<[f64; 4]>) {
+        match (frame, &self.machine.object) {
+            (Frame::Object, Some(o)) => {
+                let r = rotate(o.pose.orientation, w.position);
+                let p = [o.pose.position[0] + r[0], o.pose.position[1] + r[1], o.pose.position[2] + r[2]];
+                (p, w.orientation.map(|q| compose(o.pose.orientation, q)))
+            }
+            _ => (w.position, w.orientation),
+        }
+    }
+
+    /// Checks a world-frame waypoint against the workspace, the reach and the obstacles.
+    fn check_waypoint(&mut self, state: &State, w: &Waypoint, p: [f64; 3]) {
+        let fmt = |p: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", p[0], p[1], p[2]);
+        if let Some(l) = &self.manifest.limits
+            && (0..3).any(|i| p[i] < l.workspace_min[i] || p[i] > l.workspace_max[i])
+        {
+            let (lo, hi, at) = (l.workspace_min, l.workspace_max, l.at.clone());
+            self.error(
+                Blame::Action,
+                format!(
+                    "state `{}`: waypoint {} m lies outside the workspace box {}–{} m",
+                    state.name,
+                    fmt(p),
+                    fmt(lo),
+                    fmt(hi)
+                ),
+                Some(w.span),
+                Some(&at),
+                Some(
+                    "move the waypoint, or widen the platform's workspace if the robot really reaches there".to_owned(),
+                ),
+            );
+        }
+        if let Some(r) = &self.manifest.robot {
+            let c = rotate(r.base_orientation, r.reach_center);
+            let c = [c[0] + r.base_position[0], c[1] + r.base_position[1], c[2] + r.base_position[2]];
+            let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
+            if d > r.reach_radius {
+                let at = r.at.clone();
+                self.error(
+                    Blame::Action,
+                    format!(
+                        "state `{}`: waypoint {} m is {d:.3} m from the arm's shoulder at {} m, beyond its reach of {} m",
+                        state.name,
+                        fmt(p),
+                        fmt(c),
+                        r.reach_radius
+                    ),
+                    Some(w.span),
+                    Some(&at),
+                    None,
+                );
+            }
+        }
+        for o in &self.machine.obstacles {
+            let rel = [p[0] - o.pose.position[0], p[1] - o.pose.position[1], p[2] - o.pose.position[2]];
+            let local = rotate(conjugate(o.pose.orientation), rel);
+            if (0..3).all(|i| local[i].abs() < o.size[i] / 2.0) {
+                let name = o.name.clone();
+                self.error(
+                    Blame::Action,
+                    format!("state `{}`: waypoint {} m lies inside the obstacle `{name}`", state.name, fmt(p)),
+                    Some(w.span),
+                    None,
+                    Some(format!("the obstacle is declared at {}", self.at_action(o.span))),
+                );
+            }
+        }
+    }
+
+    /// Looks a component up, checking its kind; reports a configuration error if absent.
+    fn component(&mut self, u: &ComponentUse, kind: ComponentKind) -> Option<eima_plugin_api::ComponentDescriptor> {
+        match self.registry.component(&u.id) {
+            Some((_, d)) if d.kind == kind => Some(d.clone()),
+            Some((_, d)) => {
+                let msg = format!("`{}` is a {}, not a {}", u.id, d.kind, kind);
+                self.error(Blame::Configuration, msg, None, Some(&u.at), None);
+                None
+            }
+            None => {
+                let ids: Vec<&str> =
+                    self.registry.bundles().iter().flat_map(|b| b.components.iter().map(|c| c.id.as_str())).collect();
+                let help = crate::suggest::closest(&u.id, ids.iter().copied())
+                    .map(|c| format!("did you mean `{c}`?"))
+                    .or_else(|| Some("add the bundle that provides it to the manifest's [[bundle]]s (`eima plugins` lists what is loaded)".to_owned()));
+                self.error(
+                    Blame::Configuration,
+                    format!("no loaded bundle provides a {kind} `{}`", u.id),
+                    None,
+                    Some(&u.at),
+                    help,
+                );
+                None
+            }
+        }
+    }
+
+    /// Resolves attributes against a schema, reporting each problem at the
+    /// manifest entry (and the action element, when the action supplied the value).
+    fn resolve(
+        &mut self,
+        u: &ComponentUse,
+        d: &eima_plugin_api::ComponentDescriptor,
+        given: &AttributeSet,
+        from_action: &[&str],
+        action_span: Span,
+    ) -> Option<AttributeSet> {
+        match AttributeSet::resolve(&d.attributes, given) {
+            Ok(set) => Some(set),
+            Err(problems) => {
+                for p in problems {
+                    let attr_at =
+                        u.attribute_at.iter().find(|(n, _)| p.contains(&format!("`{n}`"))).map(|(_, at)| at.clone());
+                    let action_supplied = from_action.iter().any(|n| p.contains(&format!("`{n}`")));
+                    let blame = if action_supplied { Blame::Action } else { Blame::Configuration };
+                    let at = attr_at.unwrap_or_else(|| u.at.clone());
+                    self.error(blame, format!("`{}`: {p}", u.id), Some(action_span), Some(&at), None);
+                }
+                None
+            }
+        }
+    }
+
+    fn state_controllers(&mut self, state: &State) -> Vec<ControllerInstance> {
+        let manifest = self.manifest;
+        let matching: Vec<_> = manifest
+            .states
+            .iter()
+            .filter(|r| r.matches(state.ty, state.movement, state.hand_shape.as_deref()))
+            .collect();
+        let Some(rule) = matching.iter().max_by_key(|r| r.specificity()).copied() else {
+            let pattern = format!(
+                "type = \"{}\", movement = \"{}\", hand_shape = \"{}\"",
+                state.ty.name(),
+                state.movement.map_or("*", |m| m.name()),
+                state.hand_shape.as_deref().unwrap_or("*")
+            );
+            self.error(
+                Blame::Action,
+                format!("platform `{}` has no mapping for state `{}` ({pattern})", manifest.platform, state.name),
+                Some(state.span),
+                None,
+                Some(format!("add a [[state]] rule matching it to {}", manifest.file.display())),
+            );
+            return Vec::new();
+        };
+        let hand = match &state.hand_shape {
+            Some(h) => match manifest.hand_shapes.get(h) {
+                Some(config) => Some(config),
+                None => {
+                    let known: Vec<&str> = manifest.hand_shapes.keys().map(String::as_str).collect();
+                    self.error(
+                        Blame::Action,
+                        format!(
+                            "hand shape `{h}` of state `{}` is unknown to platform `{}`",
+                            state.name, manifest.platform
+                        ),
+                        Some(state.span),
+                        Some(&rule.at),
+                        Some(crate::suggest::closest(h, known.iter().copied()).map_or_else(
+                            || format!("the platform maps: {}", known.join(", ")),
+                            |c| format!("did you mean `{c}`?"),
+                        )),
+                    );
+                    None
+                }
+            },
+            None => None,
+        };
+
+        // The state's own properties, in world coordinates.
+        let mut positions = Vec::new();
+        let mut orientations = Vec::new();
+        let mut with_orientation = 0;
+        if let Some(t) = &state.trajectory {
+            for w in &t.waypoints {
+                let (p, q) = self.world_waypoint(t.frame, w);
+                self.check_waypoint(state, w, p);
+                positions.extend(p);
+                if let Some(q) = q {
+                    with_orientation += 1;
+                    orientations.extend(q);
+                }
+            }
+            if with_orientation != 0 && with_orientation != t.waypoints.len() {
+                self.error(
+                    Blame::Action,
+                    format!("state `{}`: some waypoints give an orientation and some do not", state.name),
+                    Some(t.span),
+                    None,
+                    Some("give every waypoint of the trajectory an orientation, or none".to_owned()),
+                );
+            }
+        }
+
+        // An unknown hand shape is reported once, not again as each hand
+        // controller's missing attributes.
+        let hand_unknown = state.hand_shape.is_some() && hand.is_none();
+        let mut out: Vec<ControllerInstance> = Vec::new();
+        for u in &rule.controllers {
+            let Some(d) = self.component(u, ComponentKind::Controller) else { continue };
+            let actuator = d.actuators.first().map(|a| a.to_string()).unwrap_or_default();
+            if actuator == "hand" && hand_unknown {
+                continue;
+            }
+            let mut given = u.attributes.clone();
+            let mut from_action: Vec<&str> = Vec::new();
+            let has = |name: &str| d.attribute_index(name).is_some();
+            let offer =
+                |given: &mut AttributeSet, name: &'static str, value: AttrValue, from_action: &mut Vec<&str>| {
+                    if has(name) && given.get(name).is_none() {
+                        given.set(name, value);
+                        from_action.push(name);
+                    }
+                };
+            if actuator == "hand"
+                && let Some(config) = hand
+            {
+                for a in config.attributes.entries.iter() {
+                    if has(&a.name) && given.get(&a.name).is_none() {
+                        given.set(&a.name, a.value.clone());
+                    }
+                }
+            }
+            if state.trajectory.is_some() {
+                offer(&mut given, "positions", AttrValue::Vector(positions.clone().into()), &mut from_action);
+                if with_orientation > 0 {
+                    offer(&mut given, "orientations", AttrValue::Vector(orientations.clone().into()), &mut from_action);
+                }
+            }
+            if let Some(m) = state.movement {
+                offer(&mut given, "guarded", AttrValue::Bool(m == crate::action::Movement::Guarded), &mut from_action);
+            }
+            if let Some(o) = &self.machine.object {
+                offer(&mut given, "object_mass", AttrValue::Number(o.mass), &mut from_action);
+                offer(&mut given, "object_size", AttrValue::Vector(o.size.to_vec().into()), &mut from_action);
+            }
+            let Some(attributes) = self.resolve(u, &d, &given, &from_action, state.span) else { continue };
+            if let Some(other) = out.iter().find(|c| c.actuator == actuator && c.priority == u.priority) {
+                let msg = format!(
+                    "state `{}`: `{}` and `{}` both claim the {actuator} at priority {}",
+                    state.name, other.id, u.id, u.priority
+                );
+                self.error(
+                    Blame::Configuration,
+                    msg,
+                    Some(state.span),
+                    Some(&u.at),
+                    Some(
+                        "give them different priorities: the arbitrator picks one command per actuator by priority"
+                            .to_owned(),
+                    ),
+                );
+                continue;
+            }
+            out.push(ControllerInstance {
+                id: u.id.clone(),
+                actuator,
+                priority: u.priority,
+                attributes: attrs_json(&attributes),
+            });
+        }
+        out
+    }
+
+    /// The conditions of one abstract property.
+    fn conditions(&mut self, property: Property, seconds: Option<f64>, span: Span) -> Option<Vec<ConditionInstance>> {
+        let manifest = self.manifest;
+        let Some(rule) = manifest.properties.get(&property) else {
+            self.error(
+                Blame::Action,
+                format!("platform `{}` maps no condition to the property `{}`", manifest.platform, property.name()),
+                Some(span),
+                None,
+                Some(format!("add [[property.{}.condition]] to {}", property.name(), manifest.file.display())),
+            );
+            return None;
+        };
+        let mut out = Vec::new();
+        let mut ok = true;
+        for u in &rule.conditions {
+            let Some(d) = self.component(u, ComponentKind::Condition) else {
+                ok = false;
+                continue;
+            };
+            let mut given = u.attributes.clone();
+            let mut from_action = Vec::new();
+            if property == Property::Timeout && d.attribute_index("seconds").is_some() && given.get("seconds").is_none()
+            {
+                given.set("seconds", AttrValue::Number(seconds.unwrap_or(manifest.default_timeout_s)));
+                if seconds.is_some() {
+                    from_action.push("seconds");
+                }
+            }
+            match self.resolve(u, &d, &given, &from_action, span) {
+                Some(attributes) => out.push(ConditionInstance {
+                    id: u.id.clone(),
+                    property: property.name().to_owned(),
+                    attributes: attrs_json(&attributes),
+                }),
+                None => ok = false,
+            }
+        }
+        ok.then_some(out)
+    }
+}
+
+/// Translates `machine` (read from `source`) for the platform of `manifest`,
+/// whose bundles are loaded in `registry`.
+pub fn translate(
+    machine: &AbstractMachine,
+    source: &Source,
+    manifest: &Manifest,
+    registry: &Registry,
+) -> Result<EmbodiedMachine, Vec<TranslateError>> {
+    let mut cx = Ctx { machine, source, manifest, registry, errors: Vec::new() };
+    if manifest.limits.is_none() {
+        cx.error(
+            Blame::Configuration,
+            "the manifest has no [limits] (speeds and workspace box)".to_owned(),
+            None,
+            Some(&manifest.at),
+            None,
+        );
+    }
+    if manifest.robot.is_none() {
+        cx.error(
+            Blame::Configuration,
+            "the manifest has no [robot] (base pose, home joints, reach)".to_owned(),
+            None,
+            Some(&manifest.at),
+            None,
+        );
+    }
+
+    let failure = machine.states.iter().find(|s| s.ty == StateType::Failure).map(|s| s.name.clone());
+    let failure_name = failure.clone().unwrap_or_else(|| {
+        let mut name = IMPLICIT_FAILURE.to_owned();
+        while machine.state_index(&name).is_some() {
+            name.push('_');
+        }
+        name
+    });
+
+    let mut states = Vec::new();
+    for (i, state) in machine.states.iter().enumerate() {
+        if state.ty.is_end() {
+            states.push(EmbodiedState {
+                name: state.name.clone(),
+                ty: state.ty.name().to_owned(),
+                implicit: false,
+                controllers: Vec::new(),
+                transitions: Vec::new(),
+            });
+            continue;
+        }
+        let controllers = cx.state_controllers(state);
+        let explicit: Vec<_> = machine.outgoing(i).collect();
+        let has = |p: Property| explicit.iter().any(|t| t.properties.iter().any(|u| u.property == p));
+        let mut transitions = Vec::new();
+        if !has(Property::HardwareFailure)
+            && let Some(conditions) = cx.conditions(Property::HardwareFailure, None, state.span)
+        {
+            transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
+        }
+        for t in &explicit {
+            let mut conditions = Vec::new();
+            let mut ok = true;
+            for u in &t.properties {
+                match cx.conditions(u.property, u.seconds, u.span) {
+                    Some(c) => conditions.extend(c),
+                    None => ok = false,
+                }
+            }
+            if ok {
+                transitions.push(EmbodiedTransition {
+                    destination: machine.states[t.destination].name.clone(),
+                    implicit: false,
+                    conditions,
+                });
+            }
+        }
+        if !has(Property::Timeout)
+            && let Some(conditions) = cx.conditions(Property::Timeout, None, state.span)
+        {
+            transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
+        }
+        states.push(EmbodiedState {
+            name: state.name.clone(),
+            ty: state.ty.name().to_owned(),
+            implicit: false,
+            controllers,
+            transitions,
+        });
+    }
+    if failure.is_none() {
+        states.push(EmbodiedState {
+            name: failure_name,
+            ty: StateType::Failure.name().to_owned(),
+            implicit: true,
+            controllers: Vec::new(),
+            transitions: Vec::new(),
+        });
+    }
+
+    // A hand-shape attribute that no hand controller of the mapping accepts is a typo.
+    for (name, config) in &manifest.hand_shapes {
+        for (attr, at) in &config.attribute_at {
+            let accepted = manifest.states.iter().flat_map(|r| &r.controllers).any(|u| {
+                registry.component(&u.id).is_some_and(|(_, d)| {
+                    d.actuators.first().is_some_and(|a| a == "hand") && d.attribute_index(attr).is_some()
+                })
+            });
+            if !accepted {
+                cx.error(
+                    Blame::Configuration,
+                    format!("hand shape `{name}` sets `{attr}`, which no hand controller of the mapping accepts"),
+                    None,
+                    Some(at),
+                    None,
+                );
+            }
+        }
+    }
+
+    if !cx.errors.is_empty() {
+        return Err(cx.errors);
+    }
+    let world = World {
+        objects: machine
+            .object
+            .iter()
+            .map(|o| WorldObject {
+                name: o.name.clone(),
+                position: o.pose.position,
+                orientation: o.pose.orientation,
+                mass: o.mass,
+                size: o.size,
+            })
+            .collect(),
+        obstacles: machine
+            .obstacles
+            .iter()
+            .map(|o| WorldObstacle {
+                name: o.name.clone(),
+                position: o.pose.position,
+                orientation: o.pose.orientation,
+                size: o.size,
+            })
+            .collect(),
+    };
+    Ok(EmbodiedMachine {
+        format: EMBODIED_FORMAT.to_owned(),
+        format_version: EMBODIED_FORMAT_VERSION,
+        platform: manifest.platform.clone(),
+        action: machine.name.clone(),
+        initial: machine.states[machine.initial].name.clone(),
+        control_rate_hz: manifest.control_rate_hz,
+        world,
+        states,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quaternion_rotation_and_composition() {
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        let z90 = [0.0, 0.0, s, s];
+        let r = rotate(z90, [1.0, 0.0, 0.0]);
+        assert!((r[0]).abs() < 1e-12 && (r[1] - 1.0).abs() < 1e-12 && r[2].abs() < 1e-12, "{r:?}");
+        let z180 = compose(z90, z90);
+        let r = rotate(z180, [1.0, 0.0, 0.0]);
+        assert!((r[0] + 1.0).abs() < 1e-12 && r[1].abs() < 1e-12, "{r:?}");
+        let back = rotate(conjugate(z90), rotate(z90, [0.3, -0.2, 0.5]));
+        assert!((back[0] - 0.3).abs() < 1e-12 && (back[1] + 0.2).abs() < 1e-12 && (back[2] - 0.5).abs() < 1e-12);
+    }
+}
