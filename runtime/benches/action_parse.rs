@@ -1,13 +1,20 @@
-//! Parse + validate of generated abstract machines of 1,000 and 10,000
-//! states, to show the checks scale linearly (target: 10k ≤ 12 × 1k).
+//! Parse + validate, and translation, of generated abstract machines of
+//! 1,000 and 10,000 states, to show both scale linearly (target: 10k ≤ 12 ×
+//! 1k). Translation runs against the test platform manifest
+//! (`tests/fixtures/manifests/test_platform.toml`) with its bundles really
+//! loaded.
 //!
 //! Run with `cargo bench -p eima-runtime --bench action_parse`; after
-//! Criterion's report it prints both medians and their ratio.
+//! Criterion's report it prints the medians and their ratios.
 
 use std::{fmt::Write as _, hint::black_box, path::PathBuf, time::Duration};
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput};
-use eima_runtime::action::{ActionOptions, check_bytes, check_text};
+use eima_runtime::{
+    Manifest, Registry, SearchPath,
+    action::{ActionOptions, check_bytes, check_text},
+    translate::translate,
+};
 
 /// A chain of `n` working states (move, grasp and transport in turn, each
 /// with a trajectory and two transitions), an object, a table, and the two
@@ -68,17 +75,39 @@ fn main() {
         });
     }
     group.finish();
+
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo").to_path_buf();
+    let manifest = Manifest::from_path(&repo.join("tests/fixtures/manifests/test_platform.toml")).expect("manifest");
+    let deps = exe.parent().expect("deps");
+    let search = SearchPath::with(None, &manifest.dir, Some(deps.join("action_parse")));
+    let registry = Registry::load(&manifest.bundles, &search).expect("bundles");
+    let checked: Vec<_> = inputs.iter().map(|xml| check_text("generated.xml", xml.as_bytes(), &options)).collect();
+    for ch in &checked {
+        let m = ch.machine.as_ref().expect("valid");
+        if let Err(e) = translate(m, &ch.source, &manifest, &registry) {
+            panic!("the generated machine must translate: {}", e[0]);
+        }
+    }
+    let mut group = c.benchmark_group("translate");
+    for (n, ch) in sizes.iter().zip(&checked) {
+        group.throughput(Throughput::Elements(*n as u64));
+        let m = ch.machine.as_ref().expect("valid");
+        group.bench_with_input(BenchmarkId::from_parameter(n), m, |b, m| {
+            b.iter(|| black_box(translate(m, &ch.source, &manifest, &registry).is_ok()))
+        });
+    }
+    group.finish();
     c.final_summary();
 
-    let median = |n: usize| -> Option<f64> {
-        let p = out_dir.join("parse_validate").join(n.to_string()).join("new/estimates.json");
+    let median = |group: &str, n: usize| -> Option<f64> {
+        let p = out_dir.join(group).join(n.to_string()).join("new/estimates.json");
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
         v["median"]["point_estimate"].as_f64()
     };
-    if let (Some(a), Some(b)) = (median(1_000), median(10_000)) {
-        println!("\naction_parse summary (medians of this run):");
-        println!("  1,000 states   {:10.3} ms  ({} bytes)", a / 1e6, inputs[0].len());
-        println!("  10,000 states  {:10.3} ms  ({} bytes)", b / 1e6, inputs[1].len());
-        println!("  ratio 10k/1k   {:10.2}   (target ≤ 12)", b / a);
+    println!("\naction_parse summary (medians of this run):");
+    for group in ["parse_validate", "translate"] {
+        if let (Some(a), Some(b)) = (median(group, 1_000), median(group, 10_000)) {
+            println!("  {group:15} 1,000 states {:9.3} ms   10,000 states {:9.3} ms   ratio {:5.2} (target ≤ 12)", a / 1e6, b / 1e6, b / a);
+        }
     }
 }

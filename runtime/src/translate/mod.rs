@@ -498,8 +498,12 @@ pub fn translate(
         name
     });
 
+    let mut outgoing: Vec<Vec<&crate::action::Transition>> = vec![Vec::new(); machine.states.len()];
+    for t in &machine.transitions {
+        outgoing[t.origin].push(t);
+    }
     let mut states = Vec::new();
-    for (i, state) in machine.states.iter().enumerate() {
+    for (state, explicit) in machine.states.iter().zip(&outgoing) {
         if state.ty.is_end() {
             states.push(EmbodiedState {
                 name: state.name.clone(),
@@ -511,7 +515,6 @@ pub fn translate(
             continue;
         }
         let controllers = cx.state_controllers(state);
-        let explicit: Vec<_> = machine.outgoing(i).collect();
         let has = |p: Property| explicit.iter().any(|t| t.properties.iter().any(|u| u.property == p));
         let mut transitions = Vec::new();
         if !has(Property::HardwareFailure)
@@ -519,7 +522,7 @@ pub fn translate(
         {
             transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
         }
-        for t in &explicit {
+        for t in explicit {
             let mut conditions = Vec::new();
             let mut ok = true;
             for u in &t.properties {
