@@ -107,7 +107,12 @@ fn main() {
     println!("\naction_parse summary (medians of this run):");
     for group in ["parse_validate", "translate"] {
         if let (Some(a), Some(b)) = (median(group, 1_000), median(group, 10_000)) {
-            println!("  {group:15} 1,000 states {:9.3} ms   10,000 states {:9.3} ms   ratio {:5.2} (target ≤ 12)", a / 1e6, b / 1e6, b / a);
+            println!(
+                "  {group:15} 1,000 states {:9.3} ms   10,000 states {:9.3} ms   ratio {:5.2} (target ≤ 12)",
+                a / 1e6,
+                b / 1e6,
+                b / a
+            );
         }
     }
 }

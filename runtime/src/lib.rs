@@ -32,6 +32,7 @@
 //! manifests; [`exit`] holds the command's exit codes.
 
 pub mod action;
+pub mod exec;
 pub mod exit;
 pub mod manifest;
 pub mod plugin;

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod plugins;
+mod run;
 mod translate;
 mod validate;
 
@@ -30,6 +31,8 @@ enum Command {
     Export(validate::ExportArgs),
     /// Translate an abstract action for one platform: the embodied machine it runs.
     Translate(translate::Args),
+    /// Run an action (or an embodied machine) on a platform. Exit 0 success, 1 failure, 70 fault.
+    Run(run::Args),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
 }
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
         Command::Validate(args) => validate::validate(&args),
         Command::Export(args) => validate::export(&args),
         Command::Translate(args) => translate::run(&args),
+        Command::Run(args) => run::run(&args),
         Command::Plugins(args) => plugins::run(&args),
     };
     match result {

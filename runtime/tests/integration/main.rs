@@ -26,3 +26,7 @@ mod export_cli;
 /// `eima translate`: the embodied machine, and every translation failure
 /// located in the action and the manifest.
 mod translate_cli;
+
+/// `eima run`: actions run end to end on the test platform's simulation,
+/// determinism, embodied machines, and fault containment.
+mod run_cli;

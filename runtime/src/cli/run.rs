@@ -1,0 +1,146 @@
+//! `eima run --manifest M.toml (ACTION.xml | --embodied E.json) [--report OUT.json] [--json]`.
+
+use std::path::PathBuf;
+
+use eima_runtime::{
+    Manifest, Registry, SearchPath,
+    action::ActionOptions,
+    exec::{Outcome, RunOptions, RunReport, prepare},
+    exit,
+    translate::{Blame, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, translate},
+};
+
+use super::{
+    Failure,
+    plugins::manifest_failure,
+    print_json, print_text,
+    validate::{ActionArgs, read_action, write_whole},
+};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The platform manifest (TOML).
+    #[arg(long, short)]
+    manifest: PathBuf,
+    /// The abstract action (XML) to translate and run.
+    #[arg(required_unless_present = "embodied", conflicts_with = "embodied")]
+    action: Option<PathBuf>,
+    /// Run an embodied machine (the `eima translate --json` format) instead of an action.
+    #[arg(long, value_name = "E.json")]
+    embodied: Option<PathBuf>,
+    /// Write the run report (JSON) to this file.
+    #[arg(long, value_name = "OUT.json")]
+    report: Option<PathBuf>,
+    /// Print the run report as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Refuse action files larger than this many bytes.
+    #[arg(long, default_value_t = ActionOptions::default().max_bytes, value_name = "BYTES")]
+    max_bytes: u64,
+}
+
+fn read_embodied(path: &std::path::Path) -> Result<EmbodiedMachine, Failure> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        Failure::new(exit::DATA_ERROR, format!("{}: cannot read the embodied machine: {e}", path.display()))
+    })?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+        Failure::new(exit::DATA_ERROR, format!("{}:{}:{}: not JSON: {e}", path.display(), e.line(), e.column()))
+    })?;
+    if value.get("format").and_then(|f| f.as_str()) != Some(EMBODIED_FORMAT) {
+        return Err(Failure::new(
+            exit::DATA_ERROR,
+            format!(
+                "{}: not an embodied machine (its `format` is not \"{EMBODIED_FORMAT}\"); write one with `eima translate --json`",
+                path.display()
+            ),
+        ));
+    }
+    if let Some(v) = value.get("format_version").and_then(|v| v.as_u64())
+        && v != u64::from(EMBODIED_FORMAT_VERSION)
+    {
+        return Err(Failure::new(
+            exit::DATA_ERROR,
+            format!(
+                "{}: embodied-machine format version {v}; this runtime reads version {EMBODIED_FORMAT_VERSION}: translate the action again",
+                path.display()
+            ),
+        ));
+    }
+    serde_json::from_value(value).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", path.display())))
+}
+
+pub fn run(args: &Args) -> Result<u8, Failure> {
+    let manifest = Manifest::from_path(&args.manifest).map_err(manifest_failure)?;
+    let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
+        .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
+    let machine = match (&args.embodied, &args.action) {
+        (Some(path), _) => read_embodied(path)?,
+        (None, Some(action)) => {
+            let action_args = ActionArgs { action: action.clone(), max_bytes: args.max_bytes };
+            let checked = read_action(&action_args)?;
+            eprint!("{}", checked.render());
+            let Some(abs) = &checked.machine else {
+                return Err(Failure::new(exit::DATA_ERROR, format!("{} is not a valid action", action.display())));
+            };
+            translate(abs, &checked.source, &manifest, &registry).map_err(|errors| {
+                let code = if errors.iter().any(|e| e.blame == Blame::Configuration) {
+                    exit::CONFIG_ERROR
+                } else {
+                    exit::DATA_ERROR
+                };
+                Failure::many(code, errors)
+            })?
+        }
+        (None, None) => unreachable!("clap requires an action or --embodied"),
+    };
+    if machine.platform != manifest.platform {
+        return Err(Failure::new(
+            exit::DATA_ERROR,
+            format!(
+                "the embodied machine is for platform `{}`, the manifest is `{}`",
+                machine.platform, manifest.platform
+            ),
+        ));
+    }
+    let prepared = prepare(&machine, &manifest, &registry).map_err(|e| Failure::new(exit::CONFIG_ERROR, e))?;
+    let report = prepared.run_lockstep(&RunOptions::default());
+    finish(args, &report)
+}
+
+fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
+    let value = serde_json::to_value(report).map_err(|e| Failure::new(exit::FAILURE, e))?;
+    if let Some(path) = &args.report {
+        let mut text = serde_json::to_string_pretty(&value).map_err(|e| Failure::new(exit::FAILURE, e))?;
+        text.push('\n');
+        write_whole(path, text.as_bytes())?;
+    }
+    if args.json {
+        print_json(&value)?;
+    } else {
+        let path: Vec<&str> = report.states.iter().map(|s| s.name.as_str()).collect();
+        let mut text = format!(
+            "{}: {} in `{}` after {:.3} s ({} ticks)\n  {}\n",
+            report.platform,
+            match report.result {
+                Outcome::Success => "success",
+                Outcome::Failure => "failure",
+                Outcome::Fault => "fault",
+            },
+            report.final_state,
+            report.sim_time_s,
+            report.ticks,
+            path.join(" → ")
+        );
+        if let Some(f) = &report.fault {
+            text += &format!(
+                "  fault: `{}` in `{}`: {}; safe stop (zero twist, the hand holds its last command)\n",
+                f.component, f.during, f.reason
+            );
+        }
+        if let Some(s) = &report.stopped {
+            text += &format!("  stopped: {s}\n");
+        }
+        print_text(&text)?;
+    }
+    Ok(report.result.exit_code())
+}

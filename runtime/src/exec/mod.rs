@@ -1,0 +1,569 @@
+//! The executor: runs an [`EmbodiedMachine`], the hybrid automaton, tick by
+//! tick (DESIGN.md, "Execution").
+//!
+//! Everything is built at start-up: every controller and condition of every
+//! state is instantiated with its typed attributes and bound to its sensor
+//! channels' slots, every actuator resolved to its driver. A tick then does:
+//! drivers publish into the preallocated sensor frame → stale channels raise
+//! the hardware fault flag → every condition of the current state is
+//! checked, and the first transition whose conditions all hold fires (the
+//! next state's controllers and conditions are `enter`ed) → the state's
+//! controllers step → the control arbitrator keeps one command per actuator,
+//! the highest priority's → the safety filter clamps the arm's twist to the
+//! manifest's limits → drivers receive the commands and advance one tick.
+//!
+//! Only the `lockstep` clock exists so far: the simulation advances exactly
+//! one tick per control tick on this thread, so a run is deterministic.
+//!
+//! Outcomes: `success` (a success end state), `failure` (a failure end
+//! state, through the machine's own transitions), `fault` (a plugin failed,
+//! panicked or commanded a non-finite value: safe stop — zero twist, the
+//! hand keeps its last command — and the component and reason reported).
+
+mod report;
+
+use std::collections::HashMap;
+
+use eima_plugin_api::{
+    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, ChannelWriter, DriverSetup, PluginError, Pose, SensorFrame,
+    StepStatus, TickContext,
+};
+
+pub use report::{Fault, Outcome, ReportPose, RunReport, StateVisit};
+
+use crate::{
+    manifest::Manifest,
+    plugin::{BuildError, ComponentFault, Condition, Controller, Driver, Registry},
+    translate::EmbodiedMachine,
+};
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// A component could not be built.
+    #[error("state `{state}`: {error}")]
+    Build {
+        /// The state it belongs to (or `drivers`).
+        state: String,
+        /// Why.
+        error: BuildError,
+    },
+    /// A component reads a channel no driver publishes.
+    #[error(
+        "state `{state}`: `{component}` reads the channel `{channel}`, which no driver of the manifest publishes (published: {published})"
+    )]
+    MissingChannel {
+        /// The state.
+        state: String,
+        /// The component.
+        component: String,
+        /// The channel.
+        channel: String,
+        /// What is published.
+        published: String,
+    },
+    /// A controller commands an actuator no driver drives.
+    #[error("state `{state}`: `{component}` commands the `{actuator}`, which no driver of the manifest drives")]
+    MissingActuator {
+        /// The state.
+        state: String,
+        /// The controller.
+        component: String,
+        /// The actuator.
+        actuator: String,
+    },
+    /// An embodied-machine file refers to a state that does not exist.
+    #[error("the embodied machine is inconsistent: {0}")]
+    Inconsistent(String),
+    /// A driver failed to start.
+    #[error("{0}")]
+    DriverStart(ComponentFault),
+    /// The manifest lacks what a run needs.
+    #[error("{0}")]
+    Manifest(String),
+}
+
+/// Options of a run.
+#[derive(Debug, Clone, Copy)]
+pub struct RunOptions {
+    /// Simulated time after which the run is stopped as a failure, s (a
+    /// guard against machines whose transitions never fire).
+    pub max_sim_time_s: f64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self { max_sim_time_s: 3600.0 }
+    }
+}
+
+struct Channel {
+    name: String,
+    slot: ChannelSlot,
+    period_s: f64,
+}
+
+struct ExecController {
+    controller: Controller,
+    actuator: usize,
+    priority: i64,
+}
+
+struct ExecTransition {
+    destination: usize,
+    conditions: Vec<Condition>,
+    properties: Vec<String>,
+}
+
+struct ExecState {
+    name: String,
+    end: Option<Outcome>,
+    controllers: Vec<ExecController>,
+    transitions: Vec<ExecTransition>,
+}
+
+struct Actuator {
+    name: String,
+    driver: usize,
+    index: u32,
+}
+
+struct ExecDriver {
+    driver: Driver,
+    slots: Vec<ChannelSlot>,
+}
+
+/// A machine ready to run: every component built and bound.
+pub struct Prepared {
+    platform: String,
+    action: Option<String>,
+    dt: f64,
+    initial: usize,
+    states: Vec<ExecState>,
+    drivers: Vec<ExecDriver>,
+    actuators: Vec<Actuator>,
+    channels: Vec<Channel>,
+    data: Vec<f64>,
+    stamps: Vec<f64>,
+    arm: Option<usize>,
+    pose_slot: Option<ChannelSlot>,
+    limits: Option<crate::manifest::Limits>,
+    setup: DriverSetup,
+}
+
+fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
+    let mut set = AttributeSet::new();
+    for (k, v) in map {
+        let value = match v {
+            serde_json::Value::Bool(b) => AttrValue::Bool(*b),
+            serde_json::Value::Number(n) => {
+                AttrValue::Number(n.as_f64().ok_or_else(|| format!("`{k}`: not a number"))?)
+            }
+            serde_json::Value::String(s) => AttrValue::Text(s.as_str().into()),
+            serde_json::Value::Array(xs) => AttrValue::Vector(
+                xs.iter()
+                    .map(|x| x.as_f64().ok_or_else(|| format!("`{k}`: an array of numbers is expected")))
+                    .collect::<Result<Vec<f64>, _>>()?
+                    .into(),
+            ),
+            serde_json::Value::Null | serde_json::Value::Object(_) => {
+                return Err(format!("`{k}`: a number, boolean, string or array of numbers is expected"));
+            }
+        };
+        set.set(k, value);
+    }
+    Ok(set)
+}
+
+/// Builds everything a run of `machine` needs from the manifest's drivers
+/// and the loaded bundles.
+pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Registry) -> Result<Prepared, StartError> {
+    let rate = machine.control_rate_hz;
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(StartError::Inconsistent(format!("control_rate_hz {rate} is not a positive rate")));
+    }
+    let dt = 1.0 / rate;
+    if manifest.drivers.is_empty() {
+        return Err(StartError::Manifest(format!(
+            "{}: the manifest names no [[driver]]: nothing would move",
+            manifest.file.display()
+        )));
+    }
+
+    // Drivers, their channels and actuators.
+    let mut channels: Vec<Channel> = Vec::new();
+    let mut actuators: Vec<Actuator> = Vec::new();
+    let mut drivers = Vec::new();
+    let mut offset = 0u32;
+    for entry in &manifest.drivers {
+        let mut attributes = entry.attributes.clone();
+        if let Some((_, d)) = registry.component(&entry.id)
+            && d.attribute_index("backend").is_some()
+        {
+            attributes.set("backend", AttrValue::Text(entry.backend.as_str().into()));
+        }
+        let driver = registry
+            .build_driver(&entry.id, &attributes)
+            .map_err(|error| StartError::Build { state: "drivers".to_owned(), error })?;
+        let (_, d) = registry.component(&entry.id).expect("built, so known");
+        let mut slots = Vec::new();
+        for c in d.provides.iter() {
+            let slot = ChannelSlot { index: channels.len() as u32, offset, len: c.len };
+            offset += c.len;
+            slots.push(slot);
+            channels.push(Channel { name: c.name.to_string(), slot, period_s: c.period_s });
+        }
+        for (i, a) in d.actuators.iter().enumerate() {
+            actuators.push(Actuator { name: a.to_string(), driver: drivers.len(), index: i as u32 });
+        }
+        drivers.push(ExecDriver { driver, slots });
+    }
+    let by_name: HashMap<&str, ChannelSlot> = channels.iter().map(|c| (c.name.as_str(), c.slot)).collect();
+    let published = || channels.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
+    let bind = |state: &str, id: &str| -> Result<Vec<ChannelSlot>, StartError> {
+        let (_, d) = registry.component(id).ok_or_else(|| StartError::Build {
+            state: state.to_owned(),
+            error: BuildError::UnknownComponent { id: id.to_owned(), suggestion: None },
+        })?;
+        d.requires
+            .iter()
+            .map(|ch| {
+                by_name.get(ch.as_str()).copied().ok_or_else(|| StartError::MissingChannel {
+                    state: state.to_owned(),
+                    component: id.to_owned(),
+                    channel: ch.to_string(),
+                    published: published(),
+                })
+            })
+            .collect()
+    };
+
+    let index: HashMap<&str, usize> = machine.states.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let mut states = Vec::new();
+    for s in &machine.states {
+        let end = match s.ty.as_str() {
+            "success" => Some(Outcome::Success),
+            "failure" => Some(Outcome::Failure),
+            _ => None,
+        };
+        let mut controllers = Vec::new();
+        for c in &s.controllers {
+            let attrs = attributes_from_json(&c.attributes)
+                .map_err(|e| StartError::Inconsistent(format!("state `{}`, `{}`: {e}", s.name, c.id)))?;
+            let slots = bind(&s.name, &c.id)?;
+            let controller = registry
+                .build_controller(&c.id, &attrs, &slots)
+                .map_err(|error| StartError::Build { state: s.name.clone(), error })?;
+            let actuator =
+                actuators.iter().position(|a| a.name == c.actuator).ok_or_else(|| StartError::MissingActuator {
+                    state: s.name.clone(),
+                    component: c.id.clone(),
+                    actuator: c.actuator.clone(),
+                })?;
+            controllers.push(ExecController { controller, actuator, priority: c.priority });
+        }
+        let mut transitions = Vec::new();
+        for t in &s.transitions {
+            let destination = *index.get(t.destination.as_str()).ok_or_else(|| {
+                StartError::Inconsistent(format!(
+                    "state `{}` has a transition to `{}`, which is no state",
+                    s.name, t.destination
+                ))
+            })?;
+            let mut conditions = Vec::new();
+            let mut properties: Vec<String> = Vec::new();
+            for c in &t.conditions {
+                let attrs = attributes_from_json(&c.attributes)
+                    .map_err(|e| StartError::Inconsistent(format!("state `{}`, `{}`: {e}", s.name, c.id)))?;
+                let slots = bind(&s.name, &c.id)?;
+                conditions.push(
+                    registry
+                        .build_condition(&c.id, &attrs, &slots)
+                        .map_err(|error| StartError::Build { state: s.name.clone(), error })?,
+                );
+                if !properties.contains(&c.property) {
+                    properties.push(c.property.clone());
+                }
+            }
+            transitions.push(ExecTransition { destination, conditions, properties });
+        }
+        states.push(ExecState { name: s.name.clone(), end, controllers, transitions });
+    }
+    let initial = *index
+        .get(machine.initial.as_str())
+        .ok_or_else(|| StartError::Inconsistent(format!("the initial state `{}` is no state", machine.initial)))?;
+
+    let robot = manifest.robot.as_ref();
+    let setup = DriverSetup {
+        control_dt_s: dt,
+        base_pose: Pose {
+            position: robot.map_or([0.0; 3], |r| r.base_position),
+            orientation: robot.map_or([0.0, 0.0, 0.0, 1.0], |r| r.base_orientation),
+        },
+        home_joints: robot.map(|r| r.home_joints.iter().copied().collect()).unwrap_or_default(),
+        world_json: serde_json::to_string(&machine.world).unwrap_or_default().into(),
+    };
+    let total = offset as usize;
+    Ok(Prepared {
+        platform: machine.platform.clone(),
+        action: machine.action.clone(),
+        dt,
+        initial,
+        states,
+        drivers,
+        arm: actuators.iter().position(|a| a.name == "arm"),
+        pose_slot: by_name.get("arm.pose").copied(),
+        actuators,
+        stamps: vec![f64::NAN; channels.len()],
+        channels,
+        data: vec![0.0; total],
+        limits: manifest.limits.clone(),
+        setup,
+    })
+}
+
+/// Scales a 3-vector down to at most `max` in length.
+fn clamp_norm(v: &mut [f64], max: f64) {
+    let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n > max {
+        v.iter_mut().for_each(|x| *x *= max / n);
+    }
+}
+
+impl Prepared {
+    /// Runs the machine on the lockstep clock until an end state, a fault or
+    /// the time limit.
+    pub fn run_lockstep(mut self, options: &RunOptions) -> RunReport {
+        let dt = self.dt;
+        let mut report = RunReport::new(self.platform.clone(), self.action.clone());
+        for d in &mut self.drivers {
+            if let Err(f) = d.driver.start(&self.setup) {
+                return report.faulted(f, 0, 0.0, &self.states[self.initial].name);
+            }
+        }
+        let mut commands: Vec<Option<(i64, ActuatorCommand)>> = vec![None; self.actuators.len()];
+        let mut last: Vec<ActuatorCommand> = vec![ActuatorCommand::default(); self.actuators.len()];
+        let mut current = self.initial;
+        let mut entered_at = 0.0;
+        let mut controllers_done = false;
+        let mut tick: u64 = 0;
+        report.enter(&self.states[current].name, 0.0, None);
+        let mut fresh = true;
+
+        let outcome = loop {
+            let time = tick as f64 * dt;
+            // Sensors.
+            for d in &mut self.drivers {
+                let mut writer = ChannelWriter::new(&mut self.data, &mut self.stamps, &d.slots);
+                if let Err(f) = d.driver.publish(time, &mut writer) {
+                    break_fault(&mut report, f);
+                }
+            }
+            if report.fault.is_some() {
+                break Outcome::Fault;
+            }
+            // A channel is stale when older than three of its periods (one that
+            // never published gets those three periods from the start). A
+            // channel faster than the control rate is published once a tick,
+            // so its period counts as the tick's.
+            let hardware_fault = self.channels.iter().any(|c| {
+                let s = self.stamps[c.slot.index as usize];
+                let age = if s.is_nan() { time } else { time - s };
+                age > 3.0 * c.period_s.max(dt) + 1e-9
+            });
+            let frame = SensorFrame::new(&self.data, &self.stamps);
+            let mut ctx = TickContext {
+                tick,
+                time_s: time,
+                dt_s: dt,
+                state_time_s: time - entered_at,
+                controllers_done,
+                hardware_fault,
+            };
+
+            if fresh {
+                if let Err(f) = enter(&mut self.states[current], &ctx) {
+                    break_fault(&mut report, f);
+                    break Outcome::Fault;
+                }
+                fresh = false;
+            }
+
+            // Transitions: every condition is checked each tick (stateful
+            // conditions, debouncers among them, see every sample); the first
+            // transition whose conditions all hold fires.
+            let mut fired = None;
+            for (i, t) in self.states[current].transitions.iter_mut().enumerate() {
+                let mut all = true;
+                for c in &mut t.conditions {
+                    match c.check(&frame, &ctx) {
+                        Ok(holds) => all &= holds,
+                        Err(f) => {
+                            break_fault(&mut report, f);
+                            break;
+                        }
+                    }
+                }
+                if report.fault.is_some() {
+                    break;
+                }
+                if all && fired.is_none() {
+                    fired = Some(i);
+                }
+            }
+            if report.fault.is_some() {
+                break Outcome::Fault;
+            }
+            if let Some(i) = fired {
+                let t = &self.states[current].transitions[i];
+                let next = t.destination;
+                let via = t.properties.clone();
+                report.exit(time);
+                current = next;
+                entered_at = time;
+                report.enter(&self.states[current].name, time, Some(via));
+                if let Some(end) = self.states[current].end {
+                    break end;
+                }
+                ctx.state_time_s = 0.0;
+                ctx.controllers_done = false;
+                if let Err(f) = enter(&mut self.states[current], &ctx) {
+                    break_fault(&mut report, f);
+                    break Outcome::Fault;
+                }
+            }
+
+            // Controllers and the arbitrator.
+            commands.iter_mut().for_each(|c| *c = None);
+            let mut all_done = true;
+            for c in &mut self.states[current].controllers {
+                let mut out = ActuatorCommand::default();
+                match c.controller.step(&frame, &ctx, &mut out) {
+                    Ok(status) => all_done &= status == StepStatus::Done,
+                    Err(f) => {
+                        break_fault(&mut report, f);
+                        break;
+                    }
+                }
+                if !out.is_finite() {
+                    report.fault = Some(Fault {
+                        component: c.controller.id().to_owned(),
+                        during: "step".to_owned(),
+                        reason: format!("commanded a non-finite value: {:?}", out.as_slice()),
+                    });
+                    break;
+                }
+                let slot = &mut commands[c.actuator];
+                if slot.as_ref().is_none_or(|(p, _)| c.priority > *p) {
+                    *slot = Some((c.priority, out));
+                }
+            }
+            if report.fault.is_some() {
+                break Outcome::Fault;
+            }
+            controllers_done = all_done;
+
+            // The safety filter, then the drivers.
+            for (a, cmd) in commands.iter().enumerate() {
+                let Some((_, mut cmd)) = *cmd else { continue };
+                if Some(a) == self.arm {
+                    self.safety(&mut cmd, &frame);
+                }
+                last[a] = cmd;
+            }
+            for (a, act) in self.actuators.iter().enumerate() {
+                if commands[a].is_none() {
+                    continue;
+                }
+                if let Err(f) = self.drivers[act.driver].driver.command(act.index, &last[a]) {
+                    break_fault(&mut report, f);
+                    break;
+                }
+            }
+            if report.fault.is_some() {
+                break Outcome::Fault;
+            }
+            for d in &mut self.drivers {
+                if let Err(f) = d.driver.advance(dt) {
+                    break_fault(&mut report, f);
+                    break;
+                }
+            }
+            if report.fault.is_some() {
+                break Outcome::Fault;
+            }
+            tick += 1;
+            if tick as f64 * dt > options.max_sim_time_s {
+                report.stopped = Some(format!("no end state after {} s of simulated time", options.max_sim_time_s));
+                break Outcome::Failure;
+            }
+        };
+
+        let time = tick as f64 * dt;
+        if outcome == Outcome::Fault {
+            self.safe_stop();
+        }
+        for d in &mut self.drivers {
+            let _ = d.driver.stop();
+        }
+        if let Some(slot) = self.pose_slot {
+            report.final_tool_pose =
+                Pose::from_slice(SensorFrame::new(&self.data, &self.stamps).read(slot)).map(Into::into);
+        }
+        report.finish(outcome, tick, time);
+        report
+    }
+
+    /// Clamps the arm's twist to the manifest's speed limits, and stops any
+    /// motion that would leave the workspace box.
+    fn safety(&self, cmd: &mut ActuatorCommand, frame: &SensorFrame<'_>) {
+        let Some(limits) = &self.limits else { return };
+        let mut t = cmd.twist();
+        clamp_norm(&mut t.linear, limits.max_linear_speed);
+        clamp_norm(&mut t.angular, limits.max_angular_speed);
+        if let Some(pose) = self.pose_slot.and_then(|s| Pose::from_slice(frame.read(s))) {
+            for i in 0..3 {
+                let p = pose.position[i];
+                if (p <= limits.workspace_min[i] && t.linear[i] < 0.0)
+                    || (p >= limits.workspace_max[i] && t.linear[i] > 0.0)
+                {
+                    t.linear[i] = 0.0;
+                }
+            }
+        }
+        cmd.set_twist(t);
+    }
+
+    /// Zero twist to the arm; the hand keeps its last command.
+    fn safe_stop(&mut self) {
+        if let Some(a) = self.arm {
+            let act = &self.actuators[a];
+            let _ = self.drivers[act.driver]
+                .driver
+                .command(act.index, &ActuatorCommand::from_twist(eima_plugin_api::Twist::ZERO));
+        }
+    }
+}
+
+fn enter(state: &mut ExecState, ctx: &TickContext) -> Result<(), ComponentFault> {
+    for c in &mut state.controllers {
+        c.controller.enter(ctx)?;
+    }
+    for t in &mut state.transitions {
+        for c in &mut t.conditions {
+            c.enter(ctx)?;
+        }
+    }
+    Ok(())
+}
+
+fn break_fault(report: &mut RunReport, f: ComponentFault) {
+    if report.fault.is_none() {
+        report.fault = Some(Fault { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() });
+    }
+}
+
+/// A plugin error as a fault (for drivers failing to start).
+pub fn fault_of(component: &str, during: &'static str, error: PluginError) -> ComponentFault {
+    ComponentFault { component: component.to_owned(), during, error }
+}

@@ -1,0 +1,143 @@
+//! The run report (`eima run --report`, `--json`).
+
+use eima_plugin_api::Pose;
+use serde::Serialize;
+
+use crate::plugin::ComponentFault;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// A success end state was reached.
+    Success,
+    /// A failure end state was reached (or the run was stopped).
+    Failure,
+    /// A plugin faulted; safe stop.
+    Fault,
+}
+
+impl Outcome {
+    /// The command's exit code for this outcome.
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Outcome::Success => crate::exit::SUCCESS,
+            Outcome::Failure => crate::exit::FAILURE,
+            Outcome::Fault => crate::exit::FAULT,
+        }
+    }
+}
+
+/// A fault: which component, in which call, why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Fault {
+    /// The component id.
+    pub component: String,
+    /// The call (`step`, `check`, `publish`, …).
+    pub during: String,
+    /// What went wrong.
+    pub reason: String,
+}
+
+/// One visit of a state.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateVisit {
+    /// The state.
+    pub name: String,
+    /// When it was entered, s of simulated time.
+    pub entered_at: f64,
+    /// When it was left (absent for the final state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exited_at: Option<f64>,
+    /// The properties of the transition that entered it (absent for the initial state).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub via: Option<Vec<String>>,
+}
+
+/// What a run did. Deterministic on the lockstep clock: no wall-clock
+/// figures, paths or arguments are part of it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// How it ended.
+    pub result: Outcome,
+    /// The last state.
+    pub final_state: String,
+    /// Every state visited, in order.
+    pub states: Vec<StateVisit>,
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// The platform.
+    pub platform: String,
+    /// The action.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub action: Option<String>,
+    /// The fault, if the result is `fault`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fault: Option<Fault>,
+    /// Why the run was stopped without an end state, if it was.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<String>,
+    /// The tool pose of the last `arm.pose` sample (world frame).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_tool_pose: Option<ReportPose>,
+}
+
+/// A pose in a report.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReportPose {
+    /// Position, m.
+    pub position: [f64; 3],
+    /// Orientation `x y z w`.
+    pub orientation: [f64; 4],
+}
+
+impl From<Pose> for ReportPose {
+    fn from(p: Pose) -> Self {
+        Self { position: p.position, orientation: p.orientation }
+    }
+}
+
+impl RunReport {
+    pub(super) fn new(platform: String, action: Option<String>) -> Self {
+        Self {
+            result: Outcome::Failure,
+            final_state: String::new(),
+            states: Vec::new(),
+            ticks: 0,
+            sim_time_s: 0.0,
+            platform,
+            action,
+            fault: None,
+            stopped: None,
+            final_tool_pose: None,
+        }
+    }
+
+    pub(super) fn enter(&mut self, name: &str, at: f64, via: Option<Vec<String>>) {
+        self.states.push(StateVisit { name: name.to_owned(), entered_at: at, exited_at: None, via });
+    }
+
+    pub(super) fn exit(&mut self, at: f64) {
+        if let Some(v) = self.states.last_mut() {
+            v.exited_at = Some(at);
+        }
+    }
+
+    pub(super) fn faulted(mut self, f: ComponentFault, ticks: u64, time: f64, state: &str) -> Self {
+        self.fault = Some(Fault { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() });
+        if self.states.is_empty() {
+            self.enter(state, 0.0, None);
+        }
+        self.finish(Outcome::Fault, ticks, time);
+        self
+    }
+
+    pub(super) fn finish(&mut self, outcome: Outcome, ticks: u64, time: f64) {
+        self.result = outcome;
+        self.ticks = ticks;
+        self.sim_time_s = time;
+        self.final_state = self.states.last().map(|s| s.name.clone()).unwrap_or_default();
+    }
+}

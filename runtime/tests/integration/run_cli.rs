@@ -1,0 +1,256 @@
+use std::fs;
+
+use serde_json::Value;
+
+use crate::support::*;
+
+/// The test platform manifest with edits, in a temporary folder.
+fn manifest_with(dir: &std::path::Path, edits: &[(&str, &str)]) -> std::path::PathBuf {
+    let mut text = fs::read_to_string(repo().join("tests/fixtures/manifests/test_platform.toml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{from:?} not in the test manifest");
+        text = text.replacen(from, to, 1);
+    }
+    let p = dir.join("platform.toml");
+    fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(manifest: &std::path::Path, action: &str, extra: &[&str]) -> (i32, Value, String) {
+    let out: Run = eima()
+        .arg("run")
+        .arg("--manifest")
+        .arg(manifest)
+        .arg(repo().join(action))
+        .arg("--json")
+        .args(extra)
+        .output()
+        .unwrap()
+        .into();
+    assert!(!out.stderr.contains("panicked at runtime"), "{}", out.stderr);
+    let json: Value = serde_json::from_str(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: stdout {:?}\nstderr {}", out.stdout, out.stderr));
+    (out.code, json, out.stderr)
+}
+
+fn visited(report: &Value) -> Vec<String> {
+    report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap().to_owned()).collect()
+}
+
+/// Both seed actions reach their success end state through every state, in
+/// order, translated for and run on the test platform's simulation.
+#[test]
+fn seed_actions_succeed_visiting_every_state_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    for action in ["actions/grasp_lift.xml", "actions/pick_and_place.xml"] {
+        let (code, report, stderr) = run(&m, action, &[]);
+        assert_eq!(code, 0, "{action}: {report:#}\n{stderr}");
+        assert_eq!(report["result"], "success");
+        let abs = eima_runtime::action::check_file(&repo().join(action), &Default::default()).unwrap().machine.unwrap();
+        let working: Vec<String> = abs.states.iter().filter(|s| !s.ty.is_end()).map(|s| s.name.clone()).collect();
+        let states = visited(&report);
+        assert_eq!(&states[..states.len() - 1], &working[..], "{action}");
+        assert_eq!(
+            report["final_state"],
+            abs.states.iter().find(|s| s.ty == eima_runtime::action::StateType::Success).unwrap().name
+        );
+        // Entered and exited in time order, each via the properties of its transition.
+        let visits = report["states"].as_array().unwrap();
+        for pair in visits.windows(2) {
+            assert_eq!(pair[0]["exited_at"], pair[1]["entered_at"]);
+            assert!(pair[1]["via"].as_array().is_some_and(|v| !v.is_empty()));
+        }
+        assert!(report["sim_time_s"].as_f64().unwrap() > 1.0);
+    }
+}
+
+/// A heavier object than believed slips during the lift: the platform's own
+/// force sensing fires `grasp_lost` there, the failure end state, exit 1.
+#[test]
+fn a_heavier_object_than_believed_ends_in_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(
+        dir.path(),
+        &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { true_mass = 3.0 }")],
+    );
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 1, "{report:#}");
+    assert_eq!(report["result"], "failure");
+    let visits = report["states"].as_array().unwrap();
+    let last = visits.last().unwrap();
+    assert_eq!(last["name"], "fail_end");
+    assert_eq!(last["via"], serde_json::json!(["grasp_lost"]));
+    assert_eq!(visits[visits.len() - 2]["name"], "lift_object");
+}
+
+/// The same lockstep run twice gives byte-identical reports.
+#[test]
+fn lockstep_runs_are_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let a = dir.path().join("a.json");
+    let b = dir.path().join("b.json");
+    for out in [&a, &b] {
+        let r: Run = eima()
+            .arg("run")
+            .arg("--manifest")
+            .arg(&m)
+            .arg(repo().join("actions/pick_and_place.xml"))
+            .arg("--report")
+            .arg(out)
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(r.code, 0, "{}", r.stderr);
+    }
+    let (ta, tb) = (fs::read(&a).unwrap(), fs::read(&b).unwrap());
+    assert!(!ta.is_empty());
+    assert_eq!(ta, tb);
+}
+
+/// A hand-edited embodied machine runs (paper §III-B): translate, edit, run.
+#[test]
+fn an_embodied_machine_translated_and_edited_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let t: Run = eima()
+        .arg("translate")
+        .arg("--manifest")
+        .arg(&m)
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg("--json")
+        .output()
+        .unwrap()
+        .into();
+    assert_eq!(t.code, 0, "{}", t.stderr);
+    let mut machine: Value = serde_json::from_str(&t.stdout).unwrap();
+    // Edit: lift higher, by hand.
+    let lift = machine["states"].as_array_mut().unwrap().iter_mut().find(|s| s["name"] == "lift_object").unwrap();
+    let arm = lift["controllers"].as_array_mut().unwrap().iter_mut().find(|c| c["actuator"] == "arm").unwrap();
+    arm["attributes"]["positions"] = serde_json::json!([0.45, 0.0, 0.33]);
+    let f = dir.path().join("edited.json");
+    fs::write(&f, serde_json::to_string_pretty(&machine).unwrap()).unwrap();
+    let r: Run =
+        eima().arg("run").arg("--manifest").arg(&m).arg("--embodied").arg(&f).arg("--json").output().unwrap().into();
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let report: Value = serde_json::from_str(&r.stdout).unwrap();
+    let z = report["final_tool_pose"]["position"][2].as_f64().unwrap();
+    assert!((z - 0.33).abs() < 2e-3, "the edited lift height was not used: {z}");
+}
+
+#[test]
+fn a_file_that_is_not_an_embodied_machine_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let f = dir.path().join("x.json");
+    fs::write(&f, r#"{"format": "something else"}"#).unwrap();
+    let r: Run = eima().arg("run").arg("--manifest").arg(&m).arg("--embodied").arg(&f).output().unwrap().into();
+    assert_eq!(r.code, 65, "{}", r.stderr);
+    assert!(r.stderr.contains("not an embodied machine"), "{}", r.stderr);
+}
+
+// --- fault containment through `eima run`: exit 70, the component named, no crash ---
+
+fn misbehaving(dir: &std::path::Path, controller: &str) -> std::path::PathBuf {
+    manifest_with(
+        dir,
+        &[
+            (
+                "[[bundle]]\nname = \"eima_common\"",
+                "[[bundle]]\nname = \"eima_common\"\n\n[[bundle]]\nname = \"eima_fixture_misbehaving\"",
+            ),
+            (
+                "id = \"common.cartesian_move_to_pose\"\npriority = 10\nattributes = { max_linear_speed = 0.25 }",
+                &format!("id = \"{controller}\"\npriority = 10"),
+            ),
+        ],
+    )
+}
+
+#[test]
+fn a_controller_panicking_in_step_is_a_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = misbehaving(dir.path(), "fixture.panic_in_step");
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 70, "{report:#}");
+    assert_eq!(report["result"], "fault");
+    assert_eq!(report["fault"]["component"], "fixture.panic_in_step");
+    assert_eq!(report["fault"]["during"], "step");
+    assert!(report["fault"]["reason"].as_str().unwrap().contains("deliberate panic in step 0"), "{report:#}");
+    assert_eq!(report["final_state"], "approach");
+}
+
+#[test]
+fn a_controller_commanding_nan_is_a_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = misbehaving(dir.path(), "fixture.nan_twist");
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 70, "{report:#}");
+    assert_eq!(report["fault"]["component"], "fixture.nan_twist");
+    assert!(report["fault"]["reason"].as_str().unwrap().contains("non-finite"), "{report:#}");
+}
+
+#[test]
+fn a_condition_panicking_in_check_is_a_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(
+        dir.path(),
+        &[
+            (
+                "[[bundle]]\nname = \"eima_common\"",
+                "[[bundle]]\nname = \"eima_common\"\n\n[[bundle]]\nname = \"eima_fixture_misbehaving\"",
+            ),
+            (
+                "[[property.collision.condition]]\nid = \"testhand.force_above\"\nattributes = { threshold = 150.0 }",
+                "[[property.collision.condition]]\nid = \"fixture.panic_in_check\"",
+            ),
+        ],
+    );
+    let (code, report, _) = run(&m, "actions/pick_and_place.xml", &[]);
+    assert_eq!(code, 70, "{report:#}");
+    assert_eq!(report["fault"]["component"], "fixture.panic_in_check");
+    assert_eq!(report["fault"]["during"], "check");
+}
+
+/// A driver whose channels go stale raises `hardware_failure`, which the
+/// implicit transition takes to the failure end state: exit 1.
+#[test]
+fn a_stale_channel_is_a_hardware_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(
+        dir.path(),
+        &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { fail_after_ticks = 500 }")],
+    );
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 1, "{report:#}");
+    let last = report["states"].as_array().unwrap().last().unwrap().clone();
+    assert_eq!(last["name"], "fail_end");
+    assert_eq!(last["via"], serde_json::json!(["hardware_failure"]));
+    // The last sample is at tick 499; the channel is stale three ticks
+    // later (the test platform runs at 500 Hz, faster than its 1 kHz channels
+    // are published, so a tick is their period).
+    let dt = 1.0 / 500.0;
+    let t = last["entered_at"].as_f64().unwrap();
+    let last_sample = 499.0 * dt;
+    assert!(t > last_sample + 3.0 * dt && t <= last_sample + 4.0 * dt + 1e-9, "{t}");
+}
+
+/// A state that lasts too long leaves by the implicit timeout.
+#[test]
+fn the_implicit_timeout_ends_a_stuck_state() {
+    let dir = tempfile::tempdir().unwrap();
+    // Fingers too slow to open in time: approach cannot finish within 0.5 s.
+    let m = manifest_with(
+        dir.path(),
+        &[
+            ("default_timeout_s = 12", "default_timeout_s = 0.5"),
+            ("attributes = { max_linear_speed = 0.25 }", "attributes = { max_linear_speed = 0.01 }"),
+        ],
+    );
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 1, "{report:#}");
+    let last = report["states"].as_array().unwrap().last().unwrap().clone();
+    assert_eq!(last["via"], serde_json::json!(["timeout"]));
+    assert!((last["entered_at"].as_f64().unwrap() - 0.5).abs() < 0.003, "{last}");
+}
