@@ -3,6 +3,7 @@
 
 use std::{
     any::Any,
+    mem::ManuallyDrop,
     panic::{AssertUnwindSafe, catch_unwind},
 };
 
@@ -94,15 +95,26 @@ pub fn contain<R>(f: impl FnOnce() -> Result<R, PluginError>) -> RResult<R, Plug
 
 /// A component wrapped for the ABI: every call is panic-contained, and after a
 /// panic every further call is refused (the component's state may be torn).
+/// Dropping it is contained too: a panicking `Drop` of the component is
+/// caught (the rest of its drop is skipped), never unwound into abi_stable's
+/// shim, which would abort the process.
 pub struct Contained<T> {
-    inner: T,
+    inner: ManuallyDrop<T>,
     poisoned: bool,
+}
+
+impl<T> Drop for Contained<T> {
+    fn drop(&mut self) {
+        let inner = &mut self.inner;
+        // SAFETY: `inner` is dropped exactly once, here, and never used after.
+        let _ = catch_unwind(AssertUnwindSafe(|| unsafe { ManuallyDrop::drop(inner) }));
+    }
 }
 
 impl<T> Contained<T> {
     /// Wraps `inner`.
     pub fn new(inner: T) -> Self {
-        Self { inner, poisoned: false }
+        Self { inner: ManuallyDrop::new(inner), poisoned: false }
     }
 
     #[inline]
@@ -110,7 +122,7 @@ impl<T> Contained<T> {
         if self.poisoned {
             return RErr(PluginError::with_kind(ErrorKind::Poisoned, "the component panicked earlier"));
         }
-        let inner = &mut self.inner;
+        let inner: &mut T = &mut self.inner;
         let result = contain(move || f(inner));
         if let RErr(PluginError { kind: ErrorKind::Panicked, .. }) = &result {
             self.poisoned = true;

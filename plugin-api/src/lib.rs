@@ -414,6 +414,34 @@ mod tests {
         }
     }
 
+    struct PanicOnDrop;
+    impl Drop for PanicOnDrop {
+        fn drop(&mut self) {
+            panic!("boom in drop")
+        }
+    }
+    impl Component for PanicOnDrop {
+        const ID: &'static str = "test.panic_on_drop";
+        fn descriptor() -> ComponentDescriptor {
+            ComponentDescriptor::condition(Self::ID)
+        }
+    }
+    impl TransitionCondition for PanicOnDrop {
+        fn build(_: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
+            Ok(PanicOnDrop)
+        }
+        fn check(&mut self, _: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
+            Ok(true)
+        }
+    }
+
+    /// A panicking `Drop` would abort in abi_stable's box destructor; it is contained.
+    #[test]
+    fn a_panicking_drop_is_contained() {
+        let c = condition_box(PanicOnDrop);
+        drop(c);
+    }
+
     #[test]
     fn contained_controller_turns_panic_into_error_and_poisons() {
         let mut c = controller_box(Panicky);

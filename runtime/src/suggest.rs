@@ -1,38 +1,48 @@
 //! "Did you mean …?" suggestions.
 
+/// Longest word a suggestion is computed for; longer ones get none (the
+/// edit distance is quadratic in length).
+const MAX_WORD: usize = 64;
+
 /// The edit distance between two strings, by characters: insertions,
 /// deletions, substitutions and transpositions of neighbours each count one
-/// (optimal string alignment), so `dnoe` is one edit from `done`.
+/// (optimal string alignment), so `dnoe` is one edit from `done`. Three rows
+/// of memory, whatever the lengths.
 pub fn distance(a: &str, b: &str) -> usize {
     let a: Vec<char> = a.chars().collect();
     let b: Vec<char> = b.chars().collect();
-    let w = b.len() + 1;
-    let mut d = vec![0usize; (a.len() + 1) * w];
-    for i in 0..=a.len() {
-        d[i * w] = i;
-    }
-    for (j, cell) in d.iter_mut().enumerate().take(w) {
-        *cell = j;
-    }
+    let mut before: Vec<usize> = vec![0; b.len() + 1];
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut row: Vec<usize> = vec![0; b.len() + 1];
     for i in 1..=a.len() {
+        row[0] = i;
         for j in 1..=b.len() {
             let cost = usize::from(a[i - 1] != b[j - 1]);
-            let mut best = (d[(i - 1) * w + j] + 1).min(d[i * w + j - 1] + 1).min(d[(i - 1) * w + j - 1] + cost);
+            let mut best = (prev[j] + 1).min(row[j - 1] + 1).min(prev[j - 1] + cost);
             if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
-                best = best.min(d[(i - 2) * w + j - 2] + 1);
+                best = best.min(before[j - 2] + 1);
             }
-            d[i * w + j] = best;
+            row[j] = best;
         }
+        std::mem::swap(&mut before, &mut prev);
+        std::mem::swap(&mut prev, &mut row);
     }
-    d[a.len() * w + b.len()]
+    prev[b.len()]
 }
 
 /// The candidate closest to `word`, if it is close enough to be a likely typo
-/// (at most a third of the word's length away, and at most 3 edits).
+/// (at most a third of the word's length away, and at most 3 edits). Words
+/// longer than 64 characters get no suggestion, and candidates whose length
+/// alone rules them out are not compared, so this stays cheap on hostile input.
 pub fn closest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
-    let limit = (word.chars().count() / 3).clamp(1, 3);
+    let n = word.chars().count();
+    if n > MAX_WORD {
+        return None;
+    }
+    let limit = (n / 3).clamp(1, 3);
     candidates
         .into_iter()
+        .filter(|c| c.len() <= 4 * MAX_WORD && c.chars().count().abs_diff(n) <= limit)
         .map(|c| (distance(word, c), c))
         .filter(|&(d, _)| d <= limit)
         .min_by(|a, b| a.0.cmp(&b.0).then_with(|| a.1.cmp(b.1)))
@@ -51,5 +61,9 @@ mod tests {
         assert_eq!(closest("lift object", ["lift_object", "approach"]).as_deref(), Some("lift_object"));
         assert_eq!(closest("common.timeot", ["common.timeout"]).as_deref(), Some("common.timeout"));
         assert_eq!(closest("grasp", ["approach", "release"]), None);
+        // Hostile lengths are not compared at all.
+        let long = "a".repeat(40_000);
+        assert_eq!(closest(&long, [long.as_str()]), None);
+        assert_eq!(closest("abc", [long.as_str()]), None);
     }
 }

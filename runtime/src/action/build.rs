@@ -13,8 +13,9 @@ use super::{
 use crate::suggest::closest;
 
 /// How far from unit length a quaternion may be before it is normalised
-/// with a warning (below: silently, as rounding).
-const QUATERNION_TOLERANCE: f64 = 1e-6;
+/// with a warning (below: silently, as rounding; a hand-typed
+/// `0 0 0.7071 0.7071` is 1.5e-5 short).
+const QUATERNION_TOLERANCE: f64 = 1e-3;
 
 struct Builder<'a> {
     source: &'a Source,
@@ -165,8 +166,10 @@ impl Builder<'_> {
 
     fn quaternion(&mut self, el: &Element<'_>) -> Option<[f64; 4]> {
         let q = self.numbers::<4>(el, "an orientation")?;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !norm.is_finite() || norm <= 1e-9 {
+        // Scaled first, so that huge components do not overflow the norm.
+        let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let norm = if scale > 0.0 { scale * q.iter().map(|v| (v / scale).powi(2)).sum::<f64>().sqrt() } else { 0.0 };
+        if scale == 0.0 || !norm.is_finite() {
             self.error(
                 Diagnostic::error(el.text_or_tag_span(), "an orientation of length zero is not a rotation")
                     .help("the identity (the canonical top-down grasp) is `0 0 0 1`"),
@@ -720,6 +723,20 @@ impl<'s> MachineBuilder<'s> {
             );
         }
         if self.object_span.is_none() {
+            for (i, s) in self.states.iter().enumerate() {
+                if let Some(s) = s
+                    && matches!(s.ty, StateType::Grasp | StateType::Transport)
+                {
+                    b.diags.push(
+                        Diagnostic::warning(
+                            self.state_spans[i].1,
+                            format!("{} state `{}` in an action without an <object>", s.ty.name(), s.name),
+                        )
+                        .label("platforms derive grip forces from the object's believed mass")
+                        .help("describe the object: <object name=\"…\"> with its pose, mass and size"),
+                    );
+                }
+            }
             for span in &self.object_frames {
                 b.error(
                     Diagnostic::error(*span, "a trajectory in the object frame, but the action describes no <object>")
@@ -735,6 +752,15 @@ impl<'s> MachineBuilder<'s> {
             for &(o, d) in &edges {
                 if let (Some(o), Some(d)) = (o, d) {
                     successors[o].push(d);
+                }
+            }
+            // The implicit timeout and hardware_failure transitions lead every
+            // working state to the (first) failure end state.
+            if let Some(failure) = (0..n).find(|&i| ty_of(i) == Some(StateType::Failure)) {
+                for (i, next) in successors.iter_mut().enumerate() {
+                    if ty_of(i).is_some_and(|t| !t.is_end()) {
+                        next.push(failure);
+                    }
                 }
             }
             let reach = |blocked: &dyn Fn(usize) -> bool| {
@@ -798,9 +824,19 @@ impl<'s> MachineBuilder<'s> {
                 if props.is_empty() {
                     continue;
                 }
-                let shadowing = from_one_state[..j]
-                    .iter()
-                    .find(|e| !e.properties.is_empty() && e.properties.iter().all(|p| props.contains(&p.property)));
+                let timeout_of = |t: &DraftTransition| {
+                    t.properties.iter().find(|p| p.property == Property::Timeout).map(|p| p.seconds)
+                };
+                // An earlier timeout only shadows a later one that waits at least as long.
+                let waits_no_longer = |e: &DraftTransition| match (timeout_of(e), timeout_of(later)) {
+                    (Some(a), Some(b)) => a == b || matches!((a, b), (Some(a), Some(b)) if a <= b),
+                    _ => true,
+                };
+                let shadowing = from_one_state[..j].iter().find(|e| {
+                    !e.properties.is_empty()
+                        && e.properties.iter().all(|p| props.contains(&p.property))
+                        && waits_no_longer(e)
+                });
                 if let Some(earlier) = shadowing {
                     let (l, c) = b.source.line_col(earlier.span.start);
                     b.diags.push(

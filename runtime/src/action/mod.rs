@@ -113,7 +113,7 @@ pub fn check_file(path: &Path, options: &ActionOptions) -> Result<CheckedAction,
     }
     let mut bytes = Vec::with_capacity(len as usize);
     // Read at most one byte past the limit, in case the file grows meanwhile.
-    file.take(options.max_bytes + 1).read_to_end(&mut bytes).map_err(read_err)?;
+    file.take(options.max_bytes.saturating_add(1)).read_to_end(&mut bytes).map_err(read_err)?;
     let mut checked = check_bytes(&name, bytes, options);
     checked.source = checked.source.with_path(path);
     Ok(checked)
@@ -151,14 +151,13 @@ pub fn check_bytes(name: &str, mut bytes: Vec<u8>, options: &ActionOptions) -> C
             let e = e.utf8_error();
             let at = e.valid_up_to();
             let (line, col) = source::byte_line_col(bytes, at);
-            let lossy = String::from_utf8_lossy(bytes).into_owned();
-            let source = Source::new(name, lossy);
-            // The lossy text's offsets differ after the bad byte; point at its line.
-            let offset = source.text().lines().take(line - 1).map(|l| l.len() + 1).sum::<usize>();
+            // The bytes before the bad one are valid UTF-8 and come through the
+            // lossy conversion unchanged, so `at` is the bad byte's offset there too.
+            let source = Source::new(name, String::from_utf8_lossy(bytes).into_owned());
             return CheckedAction::refused(
                 source,
                 Diagnostic::error(
-                    Span::at(offset),
+                    Span::at(at),
                     format!("the file is not UTF-8: invalid byte {:#04x} at line {line}, byte {col}", bytes[at]),
                 )
                 .help("action files are UTF-8; convert it (e.g. `iconv -t UTF-8`)"),

@@ -184,7 +184,11 @@ pub fn parse<'a>(source: &'a Source, limits: XmlLimits, sink: &mut impl Sink<'a>
             Event::Text(t) => {
                 let raw = source.slice(span);
                 let decoded = t.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable text: {e}")))?;
-                let is_raw = decoded == raw;
+                // Raw unless an entity changed it: XML's end-of-line
+                // normalisation (\r\n → \n) alone keeps the raw text, whose
+                // \r is white space to every reader below, and exact spans.
+                let is_raw =
+                    decoded == raw || (raw.contains('\r') && decoded == raw.replace("\r\n", "\n").replace('\r', "\n"));
                 match stack.last_mut() {
                     Some(el) if is_raw => el.add_text(Cow::Borrowed(raw), span, true),
                     Some(el) => el.add_text(Cow::Owned(decoded.into_owned()), span, false),

@@ -50,8 +50,8 @@ impl Registry {
     }
 
     fn add(&mut self, bundle: LoadedBundle) -> Result<(), LoadError> {
-        let b = self.bundles.len();
-        for (c, d) in bundle.components.iter().enumerate() {
+        // Check every id before indexing any: a refused bundle leaves no trace.
+        for d in &bundle.components {
             if let Some(&(ob, _)) = self.by_id.get(d.id.as_str()) {
                 return Err(LoadError::DuplicateComponent {
                     id: d.id.to_string(),
@@ -59,6 +59,9 @@ impl Registry {
                     second: bundle.path.clone(),
                 });
             }
+        }
+        let b = self.bundles.len();
+        for (c, d) in bundle.components.iter().enumerate() {
             self.by_id.insert(d.id.to_string(), (b, c));
         }
         self.bundles.push(bundle);

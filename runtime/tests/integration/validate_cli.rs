@@ -164,7 +164,8 @@ fn table2_typos_are_all_reported_at_once() {
     assert_diag(&json, "error", "unknown movement `quarded`", at("quarded", 0));
     assert_diag(&json, "error", "unknown element <traiectory>", at("<traiectory>", 1));
     assert_diag(&json, "error", "`lift object` names no state", at("\"lift object\"", 1));
-    assert_eq!(json["diagnostics"].as_array().unwrap().len(), 4, "{json:#}");
+    let errors = json["diagnostics"].as_array().unwrap().iter().filter(|d| d["severity"] == "error").count();
+    assert_eq!(errors, 4, "{json:#}");
     assert_eq!(help_of(&json, "quarded"), "did you mean `guarded`?");
     assert_eq!(help_of(&json, "lift object"), "did you mean `lift_object`?");
 }
