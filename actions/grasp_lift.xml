@@ -16,7 +16,8 @@
   <state name="approach" type="move">
     <movement>free</movement>
     <hand_shape>open</hand_shape>
-    <trajectory frame="object"><position>0 0 0.15</position></trajectory>
+    <!-- the canonical top-down grasp orientation, kept by the later waypoints -->
+    <trajectory frame="object"><position>0 0 0.15</position><orientation>0 0 0 1</orientation></trajectory>
   </state>
   <state name="preshape_hand" type="move">
     <movement>guarded</movement>

@@ -10,8 +10,10 @@ pub const BUNDLE_INFO_SYMBOL: &str = "eima_bundle_info";
 /// The first field of every [`BundleInfo`]: `"eimabndl"` in ASCII.
 pub const BUNDLE_INFO_MAGIC: u64 = u64::from_be_bytes(*b"eimabndl");
 
-/// The layout version of [`BundleInfo`] itself. Fields are only ever appended.
-pub const BUNDLE_INFO_VERSION: u32 = 1;
+/// The layout version of [`BundleInfo`] itself. Fields are only ever
+/// appended, and each addition bumps it, so a loader reads only the fields
+/// the bundle has: version 2 added `panic_unwind`.
+pub const BUNDLE_INFO_VERSION: u32 = 2;
 
 const fn parse_u32(s: &str) -> u32 {
     let b = s.as_bytes();
@@ -59,6 +61,9 @@ pub struct BundleInfo {
     pub bundle_version: *const c_char,
     /// The rustc the bundle was built with.
     pub rustc_version: *const c_char,
+    /// 1 if the bundle was built with `panic = "unwind"` (so its panics can be
+    /// caught and contained), 0 if with `panic = "abort"`. Since info version 2.
+    pub panic_unwind: u32,
 }
 
 // SAFETY: the pointers point at immutable `'static` string literals.

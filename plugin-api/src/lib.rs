@@ -228,6 +228,7 @@ macro_rules! export_bundle {
                 bundle_name: concat!(env!("CARGO_CRATE_NAME"), "\0").as_ptr().cast(),
                 bundle_version: concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr().cast(),
                 rustc_version: $crate::RUSTC_VERSION_NUL.as_ptr().cast(),
+                panic_unwind: if cfg!(panic = "unwind") { 1 } else { 0 },
             };
 
             #[unsafe(no_mangle)]

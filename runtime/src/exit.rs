@@ -10,5 +10,7 @@ pub const USAGE: u8 = 2;
 pub const DATA_ERROR: u8 = 65;
 /// A plugin faulted: the run ended in a safe stop.
 pub const FAULT: u8 = 70;
+/// An output could not be written (stdout, a report, an exported file).
+pub const IO_ERROR: u8 = 74;
 /// The configuration is invalid: a manifest, a scenario, or a bundle that will not load.
 pub const CONFIG_ERROR: u8 = 78;

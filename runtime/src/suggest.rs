@@ -30,6 +30,14 @@ pub fn distance(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
+/// Whether `word` looks like a misspelling of `target`: at most a third of
+/// the target's length away (so one-letter names are never typos of each
+/// other), computed only for names of at most 64 characters.
+pub fn is_typo(word: &str, target: &str) -> bool {
+    let n = target.chars().count();
+    n <= MAX_WORD && 3 * word.chars().count().abs_diff(n) <= n && 3 * distance(word, target) <= n
+}
+
 /// The candidate closest to `word`, if it is close enough to be a likely typo
 /// (at most a third of the word's length away, and at most 3 edits). Words
 /// longer than 64 characters get no suggestion, and candidates whose length
@@ -61,6 +69,9 @@ mod tests {
         assert_eq!(closest("lift object", ["lift_object", "approach"]).as_deref(), Some("lift_object"));
         assert_eq!(closest("common.timeot", ["common.timeout"]).as_deref(), Some("common.timeout"));
         assert_eq!(closest("grasp", ["approach", "release"]), None);
+        assert!(is_typo("traiectory", "trajectory"));
+        assert!(!is_typo("s", "h"));
+        assert!(!is_typo("state", "hand_shape"));
         // Hostile lengths are not compared at all.
         let long = "a".repeat(40_000);
         assert_eq!(closest(&long, [long.as_str()]), None);

@@ -32,9 +32,13 @@ fn escape(s: &str) -> String {
     out
 }
 
-/// The SCXML event that stands for a transition's conjunction of properties.
+/// The SCXML event that stands for a transition's conjunction of
+/// properties: their names in Table I's order (so `<grasp_stable/><success/>`
+/// and `<success/><grasp_stable/>` are one event), joined by `_and_`.
 pub fn event_name(t: &Transition) -> String {
-    t.properties.iter().map(|p| p.property.name()).collect::<Vec<_>>().join("_and_")
+    let mut props: Vec<Property> = t.properties.iter().map(|p| p.property).collect();
+    props.sort();
+    props.iter().map(|p| p.name()).collect::<Vec<_>>().join("_and_")
 }
 
 /// The machine as an SCXML document.

@@ -17,7 +17,6 @@ use super::{
     diagnostic::Diagnostic,
     source::{Source, Span},
 };
-use crate::suggest::distance;
 
 /// An attribute with the spans of its name and value. Names and values
 /// borrow from the source text where no entity had to be resolved.
@@ -359,7 +358,7 @@ fn xml_error(source: &Source, e: &XmlError, event_start: usize, error_pos: usize
             let opened = at.map(|(l, c)| format!(" (opened at {l}:{c})")).unwrap_or_default();
             // A misspelt closing tag is fixed at the closing tag; a missing one
             // at the element that was never closed.
-            if 3 * distance(expected, found) <= expected.chars().count() {
+            if crate::suggest::is_typo(found, expected) {
                 Diagnostic::error(end_tag_span(), format!("closing tag </{found}> does not match <{expected}>{opened}"))
                     .label(format!("expected </{expected}>"))
                     .help(format!("write </{expected}>"))

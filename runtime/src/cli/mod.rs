@@ -98,14 +98,14 @@ pub fn print_text(text: &str) -> Result<(), Failure> {
     match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        Err(e) => Err(Failure::new(exit::FAILURE, format!("cannot write to stdout: {e}"))),
+        Err(e) => Err(Failure::new(exit::IO_ERROR, format!("cannot write to stdout: {e}"))),
     }
 }
 
 /// Writes `value` as one JSON object on stdout.
 pub fn print_json(value: &serde_json::Value) -> Result<(), Failure> {
     let mut text = serde_json::to_string_pretty(value)
-        .map_err(|e| Failure::new(exit::FAILURE, format!("cannot encode JSON: {e}")))?;
+        .map_err(|e| Failure::new(exit::IO_ERROR, format!("cannot encode JSON: {e}")))?;
     text.push('\n');
     print_text(&text)
 }

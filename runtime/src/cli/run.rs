@@ -108,9 +108,9 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
 }
 
 fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
-    let value = serde_json::to_value(report).map_err(|e| Failure::new(exit::FAILURE, e))?;
+    let value = serde_json::to_value(report).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
     if let Some(path) = &args.report {
-        let mut text = serde_json::to_string_pretty(&value).map_err(|e| Failure::new(exit::FAILURE, e))?;
+        let mut text = serde_json::to_string_pretty(&value).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
         text.push('\n');
         write_whole(path, text.as_bytes())?;
     }

@@ -47,7 +47,7 @@ pub fn embodied(manifest: &std::path::Path, action: &ActionArgs) -> Result<Embod
 pub fn run(args: &Args) -> Result<u8, Failure> {
     let machine = embodied(&args.manifest, &args.action)?;
     if args.json {
-        let value = serde_json::to_value(&machine).map_err(|e| Failure::new(exit::FAILURE, e))?;
+        let value = serde_json::to_value(&machine).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
         print_json(&value)?;
     } else {
         print_text(&text(&machine))?;

@@ -71,7 +71,20 @@ pub fn diagnostics_json(checked: &CheckedAction) -> Vec<serde_json::Value> {
 }
 
 pub fn validate(args: &ValidateArgs) -> Result<u8, Failure> {
-    let checked = read_action(&args.action)?;
+    let checked = match read_action(&args.action) {
+        Ok(c) => c,
+        // `--json` prints one object whatever happens.
+        Err(f) if args.json => {
+            let diagnostics: Vec<_> = f
+                .errors
+                .iter()
+                .map(|e| json!({"severity": "error", "message": e, "line": null, "column": null, "help": null}))
+                .collect();
+            print_json(&json!({ "valid": false, "diagnostics": diagnostics }))?;
+            return Ok(f.code);
+        }
+        Err(f) => return Err(f),
+    };
     let code = if checked.is_valid() { exit::SUCCESS } else { exit::DATA_ERROR };
     if args.json {
         print_json(&json!({ "valid": checked.is_valid(), "diagnostics": diagnostics_json(&checked) }))?;
@@ -121,7 +134,7 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let fail = |e: std::io::Error| Failure::new(exit::FAILURE, format!("{}: cannot write: {e}", path.display()));
+    let fail = |e: std::io::Error| Failure::new(exit::IO_ERROR, format!("{}: cannot write: {e}", path.display()));
     std::fs::write(&tmp, bytes).map_err(fail)?;
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);

@@ -81,6 +81,17 @@ pub enum LoadError {
         .0.path.display(), .0.bundle, .0.bundle_version, .0.bundle_api, .0.rustc, .0.runtime_api, .0.runtime_api
     )]
     ApiMismatch(Box<ApiMismatch>),
+    /// Built with `panic = "abort"`: its panics cannot be contained.
+    #[error(
+        "{}: bundle `{bundle}` was built with panic = \"abort\": a panic inside it would end the whole process, not only the run\n  help: rebuild it with panic = \"unwind\" (Cargo's default) in its [profile] sections",
+        path.display()
+    )]
+    PanicAbort {
+        /// The full path.
+        path: PathBuf,
+        /// The bundle's name.
+        bundle: String,
+    },
     /// abi_stable's version or layout check refused the root module.
     #[error(
         "{}: bundle `{bundle}` failed the stable-ABI check of its root module: {detail}\n  help: rebuild the bundle against this runtime's plugin-api ({})",

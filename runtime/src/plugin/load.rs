@@ -185,12 +185,17 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
     if info_ptr.is_null() {
         return Err(LoadError::BadInfo { path, reason: "it returned a null pointer".to_owned() });
     }
-    // SAFETY: a non-null pointer from the info function points at the
-    // bundle's `'static` `BundleInfo`; the magic is checked before any other
-    // field is trusted.
+    // SAFETY: a non-null pointer from the info function points at data of
+    // the bundle; only its first eight bytes are read before the magic number
+    // says it is an eima `BundleInfo` (unaligned, in case it is not).
+    let magic = unsafe { std::ptr::read_unaligned(info_ptr.cast::<u64>()) };
+    if magic != BUNDLE_INFO_MAGIC {
+        return Err(LoadError::BadInfo { path, reason: format!("bad magic number {magic:#018x}") });
+    }
+    // SAFETY: the magic number says this is a `'static` `BundleInfo`.
     let info = unsafe { &*info_ptr };
-    if info.magic != BUNDLE_INFO_MAGIC {
-        return Err(LoadError::BadInfo { path, reason: format!("bad magic number {:#018x}", info.magic) });
+    if info.info_version < 1 {
+        return Err(LoadError::BadInfo { path, reason: format!("unknown info layout version {}", info.info_version) });
     }
     // SAFETY: the info struct's strings are nul-terminated `'static` strings
     // in the bundle, which is never unloaded.
@@ -200,6 +205,11 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
     let rustc = text(info.rustc_version);
     let api_version = ApiVersion { major: info.api_major, minor: info.api_minor, patch: info.api_patch };
     let runtime = ApiVersion::CURRENT;
+    // `panic_unwind` exists from info version 2 on; an older bundle is
+    // refused below by its plugin-api version or abi_stable's layout check.
+    if info.info_version >= 2 && info.panic_unwind != 1 && api_version.same_line(&runtime) {
+        return Err(LoadError::PanicAbort { path, bundle: name });
+    }
     if !api_version.same_line(&runtime) {
         return Err(LoadError::ApiMismatch(Box::new(ApiMismatch {
             path,

@@ -109,11 +109,25 @@ impl SearchPath {
             BundleSource::Path(p) => Ok((absolute(&self.manifest_dir.join(p)), FoundIn::ManifestPath)),
             BundleSource::Name(name) => {
                 let file = Self::file_name(name);
-                for (dir, why) in &self.folders {
+                let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+                for (i, (dir, why)) in self.folders.iter().enumerate() {
                     let candidate = dir.join(&file);
-                    if candidate.is_file() {
-                        return Ok((candidate, *why));
+                    if !candidate.is_file() {
+                        continue;
                     }
+                    // `cargo build` leaves a bundle beside the executable,
+                    // `cargo test` rebuilds only the one in `deps/`: of the
+                    // two, take the newer, so a stale build never shadows a
+                    // fresh one.
+                    if *why == FoundIn::ExeDir
+                        && let Some((deps, FoundIn::ExeDeps)) = self.folders.get(i + 1)
+                    {
+                        let in_deps = deps.join(&file);
+                        if in_deps.is_file() && modified(&in_deps) > modified(&candidate) {
+                            return Ok((in_deps, FoundIn::ExeDeps));
+                        }
+                    }
+                    return Ok((candidate, *why));
                 }
                 Err((file, self.folders.iter().map(|(d, _)| d.clone()).collect()))
             }
@@ -157,6 +171,34 @@ mod tests {
         let (p, why) = sp.locate(&BundleSource::Path("../lib/x.so".into())).unwrap();
         assert_eq!(p, PathBuf::from("/m/manifests/../lib/x.so"));
         assert_eq!(why, FoundIn::ManifestPath);
+    }
+
+    /// A stale `cargo build` copy beside the executable must not shadow the
+    /// fresh one `cargo test` put in `deps/`, nor the other way round.
+    #[test]
+    fn the_newer_of_the_executable_folder_and_deps_wins() {
+        let dir = tempfile_dir();
+        let exe_dir = dir.join("debug");
+        let deps = exe_dir.join("deps");
+        std::fs::create_dir_all(&deps).unwrap();
+        let file = SearchPath::file_name("b");
+        let sp = SearchPath::with(None, &dir.join("manifests"), Some(exe_dir.join("eima")));
+        std::fs::write(exe_dir.join(&file), "old").unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::fs::write(deps.join(&file), "new").unwrap();
+        assert_eq!(sp.locate(&BundleSource::Name("b".into())).unwrap(), (deps.join(&file), FoundIn::ExeDeps));
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::fs::write(exe_dir.join(&file), "newest").unwrap();
+        assert_eq!(sp.locate(&BundleSource::Name("b".into())).unwrap(), (exe_dir.join(&file), FoundIn::ExeDir));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn tempfile_dir() -> PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("eima-search-{}-{:?}", std::process::id(), std::thread::current().id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
     }
 
     #[test]

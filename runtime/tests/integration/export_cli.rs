@@ -5,6 +5,7 @@ use eima_runtime::action::{ActionOptions, StateType, check_file};
 use crate::support::*;
 
 const SCXML_NS: &str = "http://www.w3.org/2005/07/scxml";
+const EIMA_NS: &str = "https://eima.invalid/scxml/1";
 
 /// Export each shipped action, read the SCXML back with an independent XML
 /// reader (roxmltree), and check that its states, final states and
@@ -38,8 +39,10 @@ fn scxml_round_trips_through_an_independent_reader() {
             assert_eq!(node.tag_name().name(), expected_tag, "{}", state.name);
             assert_eq!(node.tag_name().namespace(), Some(SCXML_NS));
             assert_eq!(node.attribute("id"), Some(state.name.as_str()));
-            let eima_type = node.attributes().find(|a| a.name() == "type").map(|a| a.value());
-            assert_eq!(eima_type, Some(state.ty.name()));
+            let eima = |name: &str| node.attribute((EIMA_NS, name));
+            assert_eq!(eima("type"), Some(state.ty.name()));
+            assert_eq!(eima("movement"), state.movement.map(|m| m.name()));
+            assert_eq!(eima("hand_shape"), state.hand_shape.as_deref());
 
             let i = machine.state_index(&state.name).unwrap();
             let expected: Vec<(String, String)> = machine
@@ -55,9 +58,14 @@ fn scxml_round_trips_through_an_independent_reader() {
                 .map(|t| {
                     let props =
                         t.attributes().find(|a| a.name() == "properties").map(|a| a.value().to_owned()).unwrap();
-                    // The event stands for the conjunction: one token, the properties joined.
+                    // The event stands for the conjunction: one token, the properties
+                    // joined in Table I's order.
                     let event = t.attribute("event").unwrap();
-                    assert_eq!(event.split("_and_").collect::<Vec<_>>().join(" "), props);
+                    let mut sorted: Vec<eima_runtime::action::Property> =
+                        props.split(' ').map(|p| eima_runtime::action::Property::from_name(p).unwrap()).collect();
+                    sorted.sort();
+                    let expect: Vec<&str> = sorted.iter().map(|p| p.name()).collect();
+                    assert_eq!(event, expect.join("_and_"));
                     assert!(!event.contains(' ') && !event.contains('.'), "{event}");
                     (t.attribute("target").unwrap().to_owned(), props)
                 })

@@ -180,6 +180,14 @@ fn a_bundle_of_another_plugin_api_major_is_refused() {
 }
 
 #[test]
+fn a_bundle_built_with_panic_abort_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = bundle_file("eima_fixture_panic_abort");
+    let run = plugins(&manifest(dir.path(), &by_path(&f)), &[]);
+    assert_refused(&run, &[&f.display().to_string(), "panic = \"abort\"", "rebuild it with panic = \"unwind\""]);
+}
+
+#[test]
 fn a_root_module_of_another_layout_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let f = bundle_file("eima_fixture_wrong_layout");

@@ -573,3 +573,224 @@ fn a_missing_action_file_exits_65_naming_it() {
     assert_eq!(run.code, 65);
     assert!(run.stderr.contains("/nonexistent/action.xml") && run.stderr.contains("cannot read"), "{}", run.stderr);
 }
+
+// --- the remaining rules, each through the binary ---
+
+#[test]
+fn missing_required_attribute() {
+    assert_rule(
+        &[
+            (r#"<state name="grasp" type="grasp">"#, r#"<state name="grasp">"#),
+            ("<state name=\"grasp\">", "<@@state name=\"grasp\">"),
+        ],
+        "<state> needs a `type` attribute",
+    );
+}
+
+#[test]
+fn a_second_object() {
+    assert_rule(
+        &[
+            (
+                "<state name=\"approach\"",
+                "<object name=\"other\"><pose><position>0 0 0</position></pose><mass>1</mass><size>1 1 1</size></object>\n  <state name=\"approach\"",
+            ),
+            ("<object name=\"other\">", "<@@object name=\"other\">"),
+        ],
+        "a second <object>",
+    );
+}
+
+#[test]
+fn duplicate_names_in_the_world() {
+    assert_rule(
+        &[(
+            "<state name=\"approach\"",
+            "@@<obstacle name=\"box\"><pose><position>0 0 -1</position></pose><size>1 1 1</size></obstacle>\n  <state name=\"approach\"",
+        )],
+        "a second thing named `box` in the world",
+    );
+}
+
+#[test]
+fn unexpected_text() {
+    assert_rule(
+        &[("<state name=\"grasp\" type=\"grasp\">", "<state name=\"grasp\" type=\"grasp\">@@oops")],
+        "unexpected text in <state>",
+    );
+}
+
+#[test]
+fn unknown_frame() {
+    let json = assert_rule(&[(r#"frame="object""#, r#"frame="@@objetc""#)], "unknown frame `objetc`");
+    assert_eq!(help_of(&json, "objetc"), "did you mean `object`?");
+}
+
+#[test]
+fn orientation_without_four_numbers() {
+    assert_rule(
+        &[("<position>0 0 0.1</position>", "<position>0 0 0.1</position><orientation>@@0 0 1</orientation>")],
+        "an orientation needs 4 numbers (x y z w), found 3",
+    );
+}
+
+#[test]
+fn a_second_movement() {
+    assert_rule(
+        &[("<movement>free</movement>", "<movement>free</movement><@@movement>guarded</movement>")],
+        "a second <movement> in <state>",
+    );
+}
+
+#[test]
+fn no_state_at_all() {
+    let (code, json, marks) = validate("<@@statemachine></statemachine>", &[]);
+    assert_eq!(code, 65);
+    assert_diag(&json, "error", "the machine has no <state>", marks[0]);
+}
+
+#[test]
+fn a_hand_shape_that_is_not_a_name() {
+    assert_rule(
+        &[("<hand_shape>open</hand_shape>", "<hand_shape>@@open hand</hand_shape>")],
+        "`open hand` is not a hand shape name",
+    );
+}
+
+#[test]
+fn a_hand_shape_typo_of_the_seed_vocabulary_is_a_warning() {
+    let (code, json, marks) =
+        validate(&vary(&[("<hand_shape>open</hand_shape>", "<hand_shape>@@pinch_grsap</hand_shape>")]), &[]);
+    assert_eq!(code, 0, "{json:#}");
+    assert_diag(&json, "warning", "hand shape `pinch_grsap` is not in the seed vocabulary", marks[0]);
+    assert_eq!(help_of(&json, "pinch_grsap"), "did you mean `pinch_grasp`?");
+}
+
+#[test]
+fn a_misspelt_closing_tag() {
+    let xml = vary(&[("<mass>0.5</mass>", "<mass>0.5@@</mas>")]);
+    let (code, json, marks) = validate(&xml, &[]);
+    assert_eq!(code, 65);
+    assert_diag(&json, "error", "closing tag </mas> does not match <mass>", marks[0]);
+}
+
+#[test]
+fn grasp_without_object_is_a_warning() {
+    let xml = vary(&[
+        (
+            "<object name=\"box\">\n    <pose><position>0.4 0 0.05</position></pose>\n    <mass>0.5</mass>\n    <size>0.05 0.05 0.1</size>\n  </object>",
+            "",
+        ),
+        (r#"<trajectory frame="object">"#, r#"<trajectory>"#),
+        (r#"<state name="grasp" type="grasp">"#, r#"<@@state name="grasp" type="grasp">"#),
+    ]);
+    let (code, json, marks) = validate(&xml, &[]);
+    assert_eq!(code, 0, "{json:#}");
+    assert_diag(&json, "warning", "grasp state `grasp` in an action without an <object>", marks[0]);
+}
+
+// --- regressions (named after what they guard) ---
+
+/// A failure end state reached only through the implicit timeout and
+/// hardware_failure transitions is reachable.
+#[test]
+fn regression_failure_end_reached_only_implicitly_is_reachable() {
+    let xml = vary(&[(r#"<transition origin="lift" destination="failed"><grasp_lost/></transition>"#, "")]);
+    let (code, json, _) = validate(&xml, &[]);
+    assert_eq!(code, 0, "{json:#}");
+}
+
+/// An earlier, shorter timeout does not shadow a later, longer one; the reverse does.
+#[test]
+fn regression_timeouts_shadow_only_longer_ones() {
+    let edit = |first: &str, second: &str| {
+        vary(&[(
+            "</statemachine>",
+            &format!(
+                "<transition origin=\"lift\" destination=\"failed\"><timeout>{first}</timeout></transition><transition origin=\"lift\" destination=\"done\"><timeout>{second}</timeout></transition></statemachine>"
+            ),
+        )])
+    };
+    let (_, json, _) = validate(&edit("5", "10"), &[]);
+    assert!(
+        json["diagnostics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|d| d["message"].as_str().unwrap().contains("can never fire")),
+        "{json:#}"
+    );
+    let (_, json, _) = validate(&edit("10", "5"), &[]);
+    assert!(
+        !json["diagnostics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|d| d["message"].as_str().unwrap().contains("can never fire")),
+        "{json:#}"
+    );
+}
+
+/// Hostile lengths in names do not make suggestions quadratic in memory.
+#[test]
+fn regression_huge_names_get_no_suggestion_and_no_abort() {
+    let long_a = "a".repeat(40_000);
+    let long_b = "b".repeat(40_000);
+    let (code, json, _) = validate(&format!("<statemachine><{long_a}></{long_b}></statemachine>"), &[]);
+    assert_eq!(code, 65);
+    assert!(
+        json["diagnostics"][0]["message"].as_str().unwrap().contains("never closed")
+            || json["diagnostics"][0]["message"].as_str().unwrap().contains("does not match")
+    );
+    let (code, _, _) = validate(&vary(&[(r#"destination="done""#, &format!("destination=\"{long_a}\""))]), &[]);
+    assert_eq!(code, 65);
+}
+
+#[test]
+fn regression_max_bytes_at_its_largest_reads_the_file() {
+    let (code, json, _) = validate(BASE, &["--max-bytes", &u64::MAX.to_string()]);
+    assert_eq!(code, 0, "{json:#}");
+}
+
+/// CRLF files keep exact token positions.
+#[test]
+fn regression_crlf_positions_are_exact() {
+    let xml = vary(&[("<mass>0.5</mass>", "<mass>\n      @@0.5x\n    </mass>")]);
+    let (lf_code, lf, marks) = validate(&xml, &[]);
+    let (crlf_code, crlf, crlf_marks) = validate(&xml.replace('\n', "\r\n"), &[]);
+    assert_eq!((lf_code, crlf_code), (65, 65));
+    assert_eq!(marks, crlf_marks);
+    assert_diag(&lf, "error", "`0.5x` is not a number", marks[0]);
+    assert_diag(&crlf, "error", "`0.5x` is not a number", marks[0]);
+}
+
+/// The line and column of a non-UTF-8 byte, also in CRLF files.
+#[test]
+fn regression_non_utf8_position_is_exact() {
+    for eol in ["\n", "\r\n"] {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("bad.xml");
+        let text = format!(
+            "<statemachine>{eol}  <state name=\"a\" type=\"success\"/>{eol}  <!-- X -->{eol}</statemachine>{eol}"
+        );
+        let mut bytes = text.into_bytes();
+        let at = bytes.iter().position(|&b| b == b'X').unwrap();
+        bytes[at] = 0xff;
+        fs::write(&f, bytes).unwrap();
+        let run: Run = eima().arg("validate").arg(&f).arg("--json").output().unwrap().into();
+        assert_eq!(run.code, 65);
+        let json: Value = serde_json::from_str(&run.stdout).unwrap();
+        let d = &json["diagnostics"][0];
+        assert_eq!((d["line"].as_u64(), d["column"].as_u64()), (Some(3), Some(8)), "{eol:?}: {d}");
+    }
+}
+
+/// `--json` prints one object even when the file cannot be read.
+#[test]
+fn regression_json_even_when_the_file_is_missing() {
+    let run: Run = eima().args(["validate", "/nonexistent/action.xml", "--json"]).output().unwrap().into();
+    assert_eq!(run.code, 65);
+    let json: Value = serde_json::from_str(&run.stdout).unwrap();
+    assert_eq!(json["valid"], false);
+    assert!(json["diagnostics"][0]["message"].as_str().unwrap().contains("/nonexistent/action.xml"));
+}
