@@ -15,11 +15,15 @@ mod attr {
     pub const GAIN: usize = 4;
     pub const POSITION_TOLERANCE: usize = 5;
     pub const ORIENTATION_TOLERANCE: usize = 6;
+    pub const MAX_LINEAR_ACCELERATION: usize = 7;
+    pub const MAX_ANGULAR_ACCELERATION: usize = 8;
 }
 
 /// Moves the arm's tool centre point through a list of waypoints in straight
 /// lines, at most `max_linear_speed` / `max_angular_speed`, slowing with a
-/// proportional law (`gain`) into the last one. Done when the last waypoint is
+/// proportional law (`gain`) into the last one; the commanded velocity
+/// changes by at most `max_linear_acceleration` / `max_angular_acceleration`
+/// (from rest on entry), so it never jumps. Done when the last waypoint is
 /// reached within the tolerances. A waypoint without orientation keeps the
 /// orientation the arm had when the state was entered.
 ///
@@ -34,9 +38,13 @@ pub struct CartesianMoveToPose {
     gain: f64,
     position_tolerance: f64,
     orientation_tolerance: f64,
+    max_linear_acceleration: f64,
+    max_angular_acceleration: f64,
     // Run state, reset by `enter`.
     next: usize,
     held_orientation: Option<UnitQuaternion<f64>>,
+    last_linear: Vector3<f64>,
+    last_angular: Vector3<f64>,
 }
 
 fn quaternion(q: [f64; 4]) -> Result<UnitQuaternion<f64>, PluginError> {
@@ -71,13 +79,13 @@ impl Component for CartesianMoveToPose {
             .attribute(
                 AttrSpec::number("max_linear_speed", "m/s")
                     .doc("Speed limit of the tool centre point.")
-                    .range(0.0, 5.5)
+                    .range(1e-4, 5.5)
                     .default_number(0.10),
             )
             .attribute(
                 AttrSpec::number("max_angular_speed", "rad/s")
                     .doc("Angular speed limit of the tool.")
-                    .range(0.0, 2.0 * std::f64::consts::PI)
+                    .range(1e-4, 2.0 * std::f64::consts::PI)
                     .default_number(0.5),
             )
             .attribute(
@@ -97,6 +105,18 @@ impl Component for CartesianMoveToPose {
                     .doc("How close to a waypoint's orientation counts as reached.")
                     .range(1e-6, 1.0)
                     .default_number(0.01),
+            )
+            .attribute(
+                AttrSpec::number("max_linear_acceleration", "m/s²")
+                    .doc("How fast the commanded linear velocity may change.")
+                    .range(1e-3, 100.0)
+                    .default_number(0.5),
+            )
+            .attribute(
+                AttrSpec::number("max_angular_acceleration", "rad/s²")
+                    .doc("How fast the commanded angular velocity may change.")
+                    .range(1e-3, 100.0)
+                    .default_number(2.0),
             )
     }
 }
@@ -119,6 +139,8 @@ impl CartesianMoveToPose {
             attr::GAIN => self.gain = number()?,
             attr::POSITION_TOLERANCE => self.position_tolerance = number()?,
             attr::ORIENTATION_TOLERANCE => self.orientation_tolerance = number()?,
+            attr::MAX_LINEAR_ACCELERATION => self.max_linear_acceleration = number()?,
+            attr::MAX_ANGULAR_ACCELERATION => self.max_angular_acceleration = number()?,
             _ => return Err(PluginError::new(format!("no attribute at index {index}"))),
         }
         if !self.orientations.is_empty() && self.orientations.len() != self.positions.len() {
@@ -148,8 +170,12 @@ impl PrimitiveController for CartesianMoveToPose {
             gain: 1.0,
             position_tolerance: 1e-3,
             orientation_tolerance: 1e-2,
+            max_linear_acceleration: 0.5,
+            max_angular_acceleration: 2.0,
             next: 0,
             held_orientation: None,
+            last_linear: Vector3::zeros(),
+            last_angular: Vector3::zeros(),
         };
         let names = [
             "positions",
@@ -159,6 +185,8 @@ impl PrimitiveController for CartesianMoveToPose {
             "gain",
             "position_tolerance",
             "orientation_tolerance",
+            "max_linear_acceleration",
+            "max_angular_acceleration",
         ];
         // Positions first so the orientation count check sees them.
         for (index, name) in names.iter().enumerate() {
@@ -171,6 +199,8 @@ impl PrimitiveController for CartesianMoveToPose {
     fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
         self.next = 0;
         self.held_orientation = None;
+        self.last_linear = Vector3::zeros();
+        self.last_angular = Vector3::zeros();
         Ok(())
     }
 
@@ -227,9 +257,21 @@ impl PrimitiveController for CartesianMoveToPose {
         };
 
         if last && distance <= self.position_tolerance && angle <= self.orientation_tolerance {
+            self.last_linear = Vector3::zeros();
+            self.last_angular = Vector3::zeros();
             out.set_twist(Twist::ZERO);
             return Ok(StepStatus::Done);
         }
+        // Limit the change of the commanded velocity.
+        let limit = |desired: Vector3<f64>, last: Vector3<f64>, max_change: f64| {
+            let change = desired - last;
+            let n = change.norm();
+            if n > max_change { last + change * (max_change / n) } else { desired }
+        };
+        let linear = limit(linear, self.last_linear, self.max_linear_acceleration * ctx.dt_s);
+        let angular = limit(angular, self.last_angular, self.max_angular_acceleration * ctx.dt_s);
+        self.last_linear = linear;
+        self.last_angular = angular;
         out.set_twist(Twist { linear: linear.into(), angular: angular.into() });
         Ok(StepStatus::Running)
     }
@@ -321,6 +363,29 @@ mod tests {
         assert!(max_speed <= 0.2 + 1e-12, "speed {max_speed}");
         // Orientation kept: identity at the start, identity at the end.
         assert!(pose[6].abs() > 1.0 - 1e-9, "orientation drifted: {pose:?}");
+    }
+
+    #[test]
+    fn the_commanded_velocity_never_jumps() {
+        let mut c = build(&[0.6, 0.0, 0.3], &[]);
+        let dt = 0.001;
+        let mut pose = [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
+        let mut last = Vector3::zeros();
+        c.enter(&TickContext::default()).unwrap();
+        for tick in 0..5000 {
+            let frame = SensorFrame::new(&pose, &[0.0]);
+            let ctx = TickContext { tick, dt_s: dt, ..Default::default() };
+            let mut out = ActuatorCommand::default();
+            if c.step(&frame, &ctx, &mut out).unwrap() == StepStatus::Done {
+                break;
+            }
+            let v = Vector3::from(out.twist().linear);
+            assert!((v - last).norm() <= 0.5 * dt + 1e-12, "tick {tick}: jump {}", (v - last).norm());
+            last = v;
+            for (p, v) in pose.iter_mut().zip(out.twist().linear) {
+                *p += v * dt;
+            }
+        }
     }
 
     #[test]

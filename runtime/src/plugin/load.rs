@@ -3,9 +3,19 @@
 
 use std::{
     fs,
-    io::Read,
+    io::{Read, Seek, SeekFrom},
     path::{Path, PathBuf},
 };
+
+#[cfg(unix)]
+fn fd_of(file: &fs::File) -> i32 {
+    std::os::fd::AsRawFd::as_raw_fd(file)
+}
+
+#[cfg(not(unix))]
+fn fd_of(_file: &fs::File) -> i32 {
+    -1
+}
 
 use eima_plugin_api::{
     ApiVersion, BUNDLE_INFO_MAGIC, BUNDLE_INFO_SYMBOL, BundleInfoFn, BundleRootRef, ComponentDescriptor,
@@ -51,7 +61,11 @@ impl std::fmt::Debug for LoadedBundle {
 
 /// The sha256 of a file, lower-case hex.
 pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    let mut file = fs::File::open(path)?;
+    sha256_of(&mut fs::File::open(path)?)
+}
+
+/// The sha256 of what is left to read of `file`, lower-case hex.
+fn sha256_of(file: &mut fs::File) -> std::io::Result<String> {
     let mut hasher = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     loop {
@@ -132,27 +146,39 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
     if !meta.is_file() {
         return Err(LoadError::NotSharedLibrary { path, what: "it is a folder, not a file".to_owned() });
     }
+    let unreadable = |source| LoadError::Unreadable { path: path.clone(), source };
+    let mut file = fs::File::open(&path).map_err(unreadable)?;
     if let Some(expected) = sha256 {
-        let actual = sha256_file(&path).map_err(|source| LoadError::Unreadable { path: path.clone(), source })?;
+        let actual = sha256_of(&mut file).map_err(unreadable)?;
         if !actual.eq_ignore_ascii_case(expected) {
             return Err(LoadError::PinMismatch { path, expected: expected.to_ascii_lowercase(), actual });
         }
+        file.seek(SeekFrom::Start(0)).map_err(unreadable)?;
     }
     if meta.len() == 0 {
         return Err(LoadError::EmptyFile { path });
     }
     let mut head = [0u8; 512];
-    let n = fs::File::open(&path)
-        .and_then(|mut f| f.read(&mut head))
-        .map_err(|source| LoadError::Unreadable { path: path.clone(), source })?;
+    let n = file.read(&mut head).map_err(unreadable)?;
     if let Some(what) = sniff(&head[..n]) {
         return Err(LoadError::NotSharedLibrary { path, what });
     }
+    // A pinned bundle is loaded from the very file that was hashed (the open
+    // descriptor, which stays open for good), so a file swapped in at the
+    // path after the check is never loaded. Elsewhere than on Linux the path
+    // is opened again.
+    let load_path = if sha256.is_some() && cfg!(target_os = "linux") {
+        let proc = PathBuf::from(format!("/proc/self/fd/{}", fd_of(&file)));
+        std::mem::forget(file);
+        proc
+    } else {
+        path.clone()
+    };
 
     // SAFETY: opening a library runs its initialisers. The manifest names the
     // bundles it trusts, as any plugin host must; the file has passed the
     // checks above. The library is never closed (it is leaked below).
-    let library = match unsafe { libloading::Library::new(&path) } {
+    let library = match unsafe { libloading::Library::new(&load_path) } {
         Ok(l) => l,
         Err(e) => {
             let reason = e.to_string();
@@ -221,7 +247,7 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
         })));
     }
 
-    let root = lib_header_from_path(&path)
+    let root = lib_header_from_path(&load_path)
         .and_then(|header| header.init_root_module::<BundleRootRef>())
         .map_err(|e| LoadError::Layout { path: path.clone(), bundle: name.clone(), detail: abridge(&e.to_string()) })?;
     debug_assert_eq!(BundleRootRef::NAME, "eima bundle");

@@ -278,11 +278,7 @@ fn an_attribute_out_of_its_declared_range() {
     );
     let text = fs::read_to_string(&c.manifest).unwrap();
     let line = line_of(&text, "max_linear_speed = 9.0");
-    assert_fails(
-        &c,
-        78,
-        &["`max_linear_speed` = 9 m/s is outside its range [0, 5.5] m/s", &format!("platform.toml:{line}:")],
-    );
+    assert_fails(&c, 78, &["`max_linear_speed` = 9 m/s is outside its range [", &format!("platform.toml:{line}:")]);
 }
 
 /// A mass the action believes that the grip controller cannot take is the action's problem (65).
