@@ -88,7 +88,8 @@ struct Ctx<'a> {
     errors: Vec<TranslateError>,
 }
 
-fn attr_json(v: &AttrValue) -> Value {
+/// An attribute value as JSON: a number, a boolean, a string or an array of numbers.
+pub fn attr_json(v: &AttrValue) -> Value {
     match v {
         AttrValue::Number(x) => json!(x),
         AttrValue::Bool(b) => json!(b),
