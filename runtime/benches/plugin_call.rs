@@ -12,6 +12,18 @@
 //! Criterion's own report it prints the medians and the ratio dlopen/static
 //! (target ≤ 1.10).
 //!
+//! For a figure that does not move with the machine's load, count
+//! instructions instead (run from the workspace root):
+//!
+//! ```text
+//! B=$(ls -t target/release/deps/plugin_call-* | grep -v '\.d$' | head -1)
+//! for v in static dlopen; do for n in 0 100000; do
+//!   PLUGIN_CALL_VARIANT=$v PLUGIN_CALL_COUNT=$n valgrind --tool=callgrind --callgrind-out-file=/dev/null $B 2>&1 | grep refs
+//! done; done
+//! ```
+//!
+//! (instructions per call = (refs at 100000 − refs at 0) / 100000).
+//!
 //! The three loops have one shape: the sensor frame is built once, outside
 //! the measured closure. Building it inside made the *static* loop alone
 //! twice as slow (70 ns against 37 ns) on this machine, an artefact of how
@@ -83,6 +95,25 @@ fn main() {
     let registry = Registry::load(&[request], &SearchPath::with(None, &deps, None)).expect("load eima_common");
     let mut loaded =
         registry.build_controller("common.cartesian_move_to_pose", &attrs, &SLOT).expect("build through the bundle");
+
+    // `PLUGIN_CALL_COUNT=N PLUGIN_CALL_VARIANT=static|abi_shim|dlopen`: run the
+    // variant N times and exit, for counting instructions with
+    // `valgrind --tool=callgrind` (repeatable, unlike wall time on a VM).
+    if let (Ok(n), Ok(variant)) = (std::env::var("PLUGIN_CALL_COUNT"), std::env::var("PLUGIN_CALL_VARIANT")) {
+        let n: u64 = n.parse().expect("PLUGIN_CALL_COUNT is a number");
+        let frame = SensorFrame::new(&POSE, &STAMPS);
+        let mut out = ActuatorCommand::default();
+        for _ in 0..n {
+            let ok = match variant.as_str() {
+                "static" => static_step(&mut plain, black_box(&frame), black_box(&ctx), &mut out),
+                "abi_shim" => shimmed.step(black_box(&frame), black_box(&ctx), &mut out).is_ok(),
+                "dlopen" => loaded.step(black_box(&frame), black_box(&ctx), &mut out).is_ok(),
+                other => panic!("unknown variant {other}"),
+            };
+            black_box(ok);
+        }
+        return;
+    }
 
     let out_dir = target_dir().join("criterion");
     let mut c = Criterion::default()
