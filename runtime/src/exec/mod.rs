@@ -347,7 +347,11 @@ impl Prepared {
         let mut entered_at = 0.0;
         let mut controllers_done = false;
         let mut tick: u64 = 0;
-        report.enter(&self.states[current].name, 0.0, None);
+        // State visits as (state, the transition that entered it, time), in
+        // room reserved now so that a transition does not allocate on the tick;
+        // turned into the report's names after the run.
+        let mut visits: Vec<(usize, Option<(usize, usize)>, f64)> = Vec::with_capacity(4096);
+        visits.push((current, None, 0.0));
         let mut fresh = true;
 
         let outcome = loop {
@@ -415,13 +419,10 @@ impl Prepared {
                 break Outcome::Fault;
             }
             if let Some(i) = fired {
-                let t = &self.states[current].transitions[i];
-                let next = t.destination;
-                let via = t.properties.clone();
-                report.exit(time);
+                let next = self.states[current].transitions[i].destination;
+                visits.push((next, Some((current, i)), time));
                 current = next;
                 entered_at = time;
-                report.enter(&self.states[current].name, time, Some(via));
                 if let Some(end) = self.states[current].end {
                     break end;
                 }
@@ -502,6 +503,13 @@ impl Prepared {
         let time = tick as f64 * dt;
         if outcome == Outcome::Fault {
             self.safe_stop();
+        }
+        for (k, &(state, via, at)) in visits.iter().enumerate() {
+            if k > 0 {
+                report.exit(at);
+            }
+            let via = via.map(|(from, t)| self.states[from].transitions[t].properties.clone());
+            report.enter(&self.states[state].name, at, via);
         }
         for d in &mut self.drivers {
             let _ = d.driver.stop();
