@@ -122,6 +122,14 @@ struct ExecState {
     transitions: Vec<ExecTransition>,
 }
 
+/// A state entered: which, through which transition (state, index), when.
+#[derive(Clone, Copy)]
+struct Visit {
+    state: usize,
+    via: Option<(usize, usize)>,
+    at: f64,
+}
+
 struct Actuator {
     name: String,
     driver: usize,
@@ -350,8 +358,8 @@ impl Prepared {
         // State visits as (state, the transition that entered it, time), in
         // room reserved now so that a transition does not allocate on the tick;
         // turned into the report's names after the run.
-        let mut visits: Vec<(usize, Option<(usize, usize)>, f64)> = Vec::with_capacity(4096);
-        visits.push((current, None, 0.0));
+        let mut visits: Vec<Visit> = Vec::with_capacity(4096);
+        visits.push(Visit { state: current, via: None, at: 0.0 });
         let mut fresh = true;
 
         let outcome = loop {
@@ -420,7 +428,7 @@ impl Prepared {
             }
             if let Some(i) = fired {
                 let next = self.states[current].transitions[i].destination;
-                visits.push((next, Some((current, i)), time));
+                visits.push(Visit { state: next, via: Some((current, i)), at: time });
                 current = next;
                 entered_at = time;
                 if let Some(end) = self.states[current].end {
@@ -504,7 +512,7 @@ impl Prepared {
         if outcome == Outcome::Fault {
             self.safe_stop();
         }
-        for (k, &(state, via, at)) in visits.iter().enumerate() {
+        for (k, &Visit { state, via, at }) in visits.iter().enumerate() {
             if k > 0 {
                 report.exit(at);
             }
