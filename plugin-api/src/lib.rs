@@ -108,6 +108,7 @@
 //! # }
 //! ```
 
+mod alloc;
 mod attr;
 mod component;
 mod data;
@@ -119,6 +120,7 @@ mod ffi;
 mod info;
 mod root;
 
+pub use alloc::{BUNDLE_ALLOCATIONS_SYMBOL, BundleAllocationsFn, CountingAllocator, allocations};
 pub use attr::{AttrRange, AttrSpec, AttrType, AttrValue, Attribute, AttributeSet};
 pub use component::{Component, DriverSetup, HardwareDriver, PrimitiveController, TransitionCondition};
 pub use data::{
@@ -204,6 +206,11 @@ pub mod __private {
 /// }
 /// ```
 ///
+/// The macro also installs [`CountingAllocator`] (the system allocator,
+/// counting) as the bundle's global allocator, and exports its count, so the
+/// runtime can check that nothing allocates inside a tick; a bundle cannot
+/// have another global allocator.
+///
 /// Each list is optional but they come in this order. A type in `controllers`
 /// must implement [`PrimitiveController`], in `conditions`
 /// [`TransitionCondition`], in `drivers` [`HardwareDriver`]; the macro does
@@ -234,6 +241,16 @@ macro_rules! export_bundle {
             #[unsafe(no_mangle)]
             extern "C" fn eima_bundle_info() -> *const $crate::BundleInfo {
                 &__EIMA_BUNDLE_INFO
+            }
+
+            // The bundle's allocations are counted, so the runtime can audit
+            // that nothing allocates inside a tick.
+            #[global_allocator]
+            static __EIMA_ALLOCATOR: $crate::CountingAllocator = $crate::CountingAllocator;
+
+            #[unsafe(no_mangle)]
+            extern "C" fn eima_bundle_allocations() -> u64 {
+                $crate::allocations()
             }
 
             extern "C" fn __components()

@@ -29,7 +29,7 @@ use eima_plugin_api::{
     StepStatus, TickContext,
 };
 
-pub use report::{Fault, Outcome, ReportPose, RunReport, StateVisit};
+pub use report::{Fault, Outcome, ReportPose, RunReport, StateVisit, TickAllocations};
 
 use crate::{
     manifest::Manifest,
@@ -157,6 +157,8 @@ pub struct Prepared {
     pose_slot: Option<ChannelSlot>,
     limits: Option<crate::manifest::Limits>,
     setup: DriverSetup,
+    /// Each loaded bundle's allocation counter.
+    counters: Vec<(String, eima_plugin_api::BundleAllocationsFn)>,
 }
 
 fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
@@ -327,6 +329,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         data: vec![0.0; total],
         limits: manifest.limits.clone(),
         setup,
+        counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
     })
 }
 
@@ -361,6 +364,9 @@ impl Prepared {
         let mut visits: Vec<Visit> = Vec::with_capacity(4096);
         visits.push(Visit { state: current, via: None, at: 0.0 });
         let mut fresh = true;
+        // Allocations counted from here to the end of the loop: every tick.
+        let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
+        let runtime_count = eima_plugin_api::allocations();
 
         let outcome = loop {
             let time = tick as f64 * dt;
@@ -508,6 +514,11 @@ impl Prepared {
             }
         };
 
+        let runtime_allocations = eima_plugin_api::allocations() - runtime_count;
+        let bundle_allocations: Vec<(String, u64)> =
+            self.counters.iter().zip(&bundle_counts).map(|((name, f), before)| (name.clone(), f() - before)).collect();
+        report.tick_allocations =
+            Some(report::TickAllocations { runtime: runtime_allocations, bundles: bundle_allocations });
         let time = tick as f64 * dt;
         if outcome == Outcome::Fault {
             self.safe_stop();

@@ -82,6 +82,30 @@ pub struct RunReport {
     /// The tool pose of the last `arm.pose` sample (world frame).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub final_tool_pose: Option<ReportPose>,
+    /// Heap allocations made during the ticks (start-up excluded): by the
+    /// runtime, and by each bundle. There should be none; a fault's own
+    /// message is the one expected exception.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tick_allocations: Option<TickAllocations>,
+}
+
+/// Allocations counted during a run's ticks.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TickAllocations {
+    /// By the runtime (0 when the host's allocator does not count).
+    pub runtime: u64,
+    /// By each bundle, by name.
+    #[serde(serialize_with = "as_map")]
+    pub bundles: Vec<(String, u64)>,
+}
+
+fn as_map<S: serde::Serializer>(v: &[(String, u64)], s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeMap;
+    let mut m = s.serialize_map(Some(v.len()))?;
+    for (k, n) in v {
+        m.serialize_entry(k, n)?;
+    }
+    m.end()
 }
 
 /// A pose in a report.
@@ -112,6 +136,7 @@ impl RunReport {
             fault: None,
             stopped: None,
             final_tool_pose: None,
+            tick_allocations: None,
         }
     }
 

@@ -43,6 +43,8 @@ pub struct LoadedBundle {
     pub found_in: FoundIn,
     /// Its components, as it describes them.
     pub components: Vec<ComponentDescriptor>,
+    /// The bundle's allocation counter, if it exports one.
+    pub allocations: Option<eima_plugin_api::BundleAllocationsFn>,
     pub(crate) root: BundleRootRef,
 }
 
@@ -204,6 +206,13 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
             }
         }
     };
+    // SAFETY: the symbol, if present, is the bundle's allocation counter of
+    // type `BundleAllocationsFn`, exported by `export_bundle!`.
+    let allocations = unsafe {
+        library.get::<eima_plugin_api::BundleAllocationsFn>(eima_plugin_api::BUNDLE_ALLOCATIONS_SYMBOL.as_bytes())
+    }
+    .ok()
+    .map(|s| *s);
     // Never unloaded: the function pointers stay valid for the process.
     std::mem::forget(library);
 
@@ -258,7 +267,7 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
             return Err(LoadError::Components { path, bundle: name, error });
         }
     };
-    let bundle = LoadedBundle { name, version, api_version, rustc, path, found_in, components, root };
+    let bundle = LoadedBundle { name, version, api_version, rustc, path, found_in, components, allocations, root };
     check_descriptors(&bundle)?;
     Ok(bundle)
 }

@@ -254,3 +254,36 @@ fn the_implicit_timeout_ends_a_stuck_state() {
     assert_eq!(last["via"], serde_json::json!(["timeout"]));
     assert!((last["entered_at"].as_f64().unwrap() - 0.5).abs() < 0.003, "{last}");
 }
+
+// --- no allocation inside a tick, in the runtime or the bundles ---
+
+/// Over more than 10,000 ticks of a real action, neither the runtime nor any
+/// bundle allocates (each bundle counts through the allocator
+/// `export_bundle!` installs; the runtime through the `eima` binary's).
+#[test]
+fn ticks_allocate_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[("control_rate_hz = 500", "control_rate_hz = 1000")]);
+    let (code, report, _) = run(&m, "actions/pick_and_place.xml", &[]);
+    assert_eq!(code, 0, "{report:#}");
+    assert!(report["ticks"].as_u64().unwrap() > 10_000, "{}", report["ticks"]);
+    let a = &report["tick_allocations"];
+    assert_eq!(a["runtime"], 0, "{a}");
+    let bundles = a["bundles"].as_object().unwrap();
+    assert_eq!(bundles.len(), 2, "{a}");
+    for (name, n) in bundles {
+        assert_eq!(n, 0, "bundle {name} allocated on the tick");
+    }
+}
+
+/// The audit is real: a controller that allocates in `step` is counted.
+#[test]
+fn an_allocating_controller_is_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = misbehaving(dir.path(), "fixture.allocating_step");
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert_eq!(code, 0, "{report:#}");
+    let n = report["tick_allocations"]["bundles"]["eima_fixture_misbehaving"].as_u64().unwrap();
+    assert!(n > 0, "{report:#}");
+    assert_eq!(report["tick_allocations"]["runtime"], 0);
+}
