@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use eima_runtime::{
     Manifest, Registry, SearchPath,
     action::ActionOptions,
-    exec::{Outcome, RunOptions, RunReport, prepare},
+    exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
     translate::{Blame, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, translate},
 };
@@ -34,9 +34,19 @@ pub struct Args {
     /// Print the run report as one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// `lockstep`: as fast as possible, deterministic. `realtime`: at the
+    /// manifest's control rate in wall-clock time, lateness measured.
+    #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
+    clock: ClockArg,
     /// Refuse action files larger than this many bytes.
     #[arg(long, default_value_t = ActionOptions::default().max_bytes, value_name = "BYTES")]
     max_bytes: u64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ClockArg {
+    Lockstep,
+    Realtime,
 }
 
 fn read_embodied(path: &std::path::Path) -> Result<EmbodiedMachine, Failure> {
@@ -102,8 +112,15 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
             ),
         ));
     }
-    let prepared = prepare(&machine, &manifest, &registry).map_err(|e| Failure::new(exit::CONFIG_ERROR, e))?;
-    let report = prepared.run_lockstep(&RunOptions::default());
+    let prepared = prepare(&machine, &manifest, &registry).map_err(|e| {
+        let code = if matches!(e, StartError::Inconsistent(_)) { exit::DATA_ERROR } else { exit::CONFIG_ERROR };
+        Failure::new(code, e)
+    })?;
+    let clock = match args.clock {
+        ClockArg::Lockstep => Clock::Lockstep,
+        ClockArg::Realtime => Clock::Realtime,
+    };
+    let report = prepared.run(&RunOptions { clock, ..RunOptions::default() });
     finish(args, &report)
 }
 
@@ -135,6 +152,12 @@ fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
             text += &format!(
                 "  fault: `{}` in `{}`: {}; safe stop (zero twist, the hand holds its last command)\n",
                 f.component, f.during, f.reason
+            );
+        }
+        if let Some(r) = &report.realtime {
+            text += &format!(
+                "  realtime at {} Hz: lateness p50 {} µs, p99 {} µs, p99.9 {} µs, max {:.0} µs; {} overruns\n",
+                r.rate_hz, r.lateness_p50_us, r.lateness_p99_us, r.lateness_p999_us, r.lateness_max_us, r.overruns
             );
         }
         if let Some(s) = &report.stopped {

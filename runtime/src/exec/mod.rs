@@ -12,8 +12,11 @@
 //! the highest priority's → the safety filter clamps the arm's twist to the
 //! manifest's limits → drivers receive the commands and advance one tick.
 //!
-//! Only the `lockstep` clock exists so far: the simulation advances exactly
-//! one tick per control tick on this thread, so a run is deterministic.
+//! Two clocks: `lockstep` (the simulation advances exactly one tick per
+//! control tick, as fast as possible: deterministic) and `realtime` (each
+//! tick starts at its wall-clock deadline, sleeping then spinning; the
+//! report carries the lateness histogram and the overruns). Drivers are
+//! stepped on the control thread under both clocks for now.
 //!
 //! Outcomes: `success` (a success end state), `failure` (a failure end
 //! state, through the machine's own transitions), `fault` (a plugin failed,
@@ -29,7 +32,7 @@ use eima_plugin_api::{
     StepStatus, TickContext,
 };
 
-pub use report::{Fault, Outcome, ReportPose, RunReport, StateVisit, TickAllocations};
+pub use report::{Fault, Outcome, RealtimeFigures, ReportPose, RunReport, StateVisit, TickAllocations};
 
 use crate::{
     manifest::Manifest,
@@ -83,17 +86,88 @@ pub enum StartError {
     Manifest(String),
 }
 
+/// How ticks are paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Clock {
+    /// As fast as the machine allows; the simulation advances exactly one
+    /// tick per tick; deterministic.
+    #[default]
+    Lockstep,
+    /// At the control rate in wall-clock time: each tick starts at its
+    /// deadline (sleep, then spin for the last stretch); lateness is measured.
+    Realtime,
+}
+
 /// Options of a run.
 #[derive(Debug, Clone, Copy)]
 pub struct RunOptions {
     /// Simulated time after which the run is stopped as a failure, s (a
     /// guard against machines whose transitions never fire).
     pub max_sim_time_s: f64,
+    /// The clock.
+    pub clock: Clock,
 }
 
 impl Default for RunOptions {
     fn default() -> Self {
-        Self { max_sim_time_s: 3600.0 }
+        Self { max_sim_time_s: 3600.0, clock: Clock::Lockstep }
+    }
+}
+
+/// Lateness of tick starts against their deadlines, in 1 µs buckets up to
+/// 100 ms (preallocated: recording a tick allocates nothing).
+struct Lateness {
+    buckets: Vec<u64>,
+    max_ns: u64,
+    overruns: u64,
+    ticks: u64,
+}
+
+impl Lateness {
+    const BUCKETS: usize = 100_000;
+
+    fn new() -> Self {
+        Self { buckets: vec![0; Self::BUCKETS + 1], max_ns: 0, overruns: 0, ticks: 0 }
+    }
+
+    #[inline]
+    fn record(&mut self, late_ns: u64, period_ns: u64) {
+        let us = (late_ns / 1000) as usize;
+        self.buckets[us.min(Self::BUCKETS)] += 1;
+        self.max_ns = self.max_ns.max(late_ns);
+        self.overruns += u64::from(late_ns > period_ns);
+        self.ticks += 1;
+    }
+
+    /// The lateness below which a fraction `q` of the ticks started, µs.
+    fn quantile_us(&self, q: f64) -> f64 {
+        let target = (q * self.ticks as f64).ceil().max(1.0) as u64;
+        let mut seen = 0;
+        for (us, n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if seen >= target {
+                return us as f64;
+            }
+        }
+        Self::BUCKETS as f64
+    }
+}
+
+/// Waits until `deadline`: sleeps while more than 200 µs remain, then spins.
+#[inline]
+fn wait_until(deadline: std::time::Instant) {
+    const SPIN: std::time::Duration = std::time::Duration::from_micros(200);
+    loop {
+        let now = std::time::Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > SPIN {
+            std::thread::sleep(left - SPIN);
+        } else {
+            std::hint::spin_loop();
+        }
     }
 }
 
@@ -342,9 +416,9 @@ fn clamp_norm(v: &mut [f64], max: f64) {
 }
 
 impl Prepared {
-    /// Runs the machine on the lockstep clock until an end state, a fault or
+    /// Runs the machine on the chosen clock until an end state, a fault or
     /// the time limit.
-    pub fn run_lockstep(mut self, options: &RunOptions) -> RunReport {
+    pub fn run(mut self, options: &RunOptions) -> RunReport {
         let dt = self.dt;
         let mut report = RunReport::new(self.platform.clone(), self.action.clone());
         for d in &mut self.drivers {
@@ -364,12 +438,21 @@ impl Prepared {
         let mut visits: Vec<Visit> = Vec::with_capacity(4096);
         visits.push(Visit { state: current, via: None, at: 0.0 });
         let mut fresh = true;
+        let realtime = options.clock == Clock::Realtime;
+        let mut lateness = realtime.then(Lateness::new);
+        let period_ns = (dt * 1e9) as u64;
         // Allocations counted from here to the end of the loop: every tick.
         let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
         let runtime_count = eima_plugin_api::allocations();
+        let start = std::time::Instant::now();
 
         let outcome = loop {
             let time = tick as f64 * dt;
+            if let Some(l) = &mut lateness {
+                let deadline = start + std::time::Duration::from_nanos(tick * period_ns);
+                wait_until(deadline);
+                l.record(std::time::Instant::now().saturating_duration_since(deadline).as_nanos() as u64, period_ns);
+            }
             // Sensors.
             for d in &mut self.drivers {
                 let mut writer = ChannelWriter::new(&mut self.data, &mut self.stamps, &d.slots);
@@ -519,6 +602,17 @@ impl Prepared {
             self.counters.iter().zip(&bundle_counts).map(|((name, f), before)| (name.clone(), f() - before)).collect();
         report.tick_allocations =
             Some(report::TickAllocations { runtime: runtime_allocations, bundles: bundle_allocations });
+        if let Some(l) = &lateness {
+            report.realtime = Some(report::RealtimeFigures {
+                rate_hz: 1.0 / dt,
+                overruns: l.overruns,
+                lateness_p50_us: l.quantile_us(0.50),
+                lateness_p99_us: l.quantile_us(0.99),
+                lateness_p999_us: l.quantile_us(0.999),
+                lateness_max_us: l.max_ns as f64 / 1000.0,
+                wall_time_s: start.elapsed().as_secs_f64(),
+            });
+        }
         let time = tick as f64 * dt;
         if outcome == Outcome::Fault {
             self.safe_stop();

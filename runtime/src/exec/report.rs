@@ -87,6 +87,28 @@ pub struct RunReport {
     /// message is the one expected exception.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick_allocations: Option<TickAllocations>,
+    /// Realtime clock only: pacing figures (wall-clock, so not deterministic).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<RealtimeFigures>,
+}
+
+/// How well a realtime run kept its rate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RealtimeFigures {
+    /// The control rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks that started more than one period late.
+    pub overruns: u64,
+    /// Median lateness of a tick's start, µs (1 µs resolution).
+    pub lateness_p50_us: f64,
+    /// 99th percentile, µs.
+    pub lateness_p99_us: f64,
+    /// 99.9th percentile, µs.
+    pub lateness_p999_us: f64,
+    /// The worst, µs.
+    pub lateness_max_us: f64,
+    /// Wall-clock duration of the tick loop, s.
+    pub wall_time_s: f64,
 }
 
 /// Allocations counted during a run's ticks.
@@ -137,6 +159,7 @@ impl RunReport {
             stopped: None,
             final_tool_pose: None,
             tick_allocations: None,
+            realtime: None,
         }
     }
 

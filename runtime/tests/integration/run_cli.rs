@@ -287,3 +287,32 @@ fn an_allocating_controller_is_counted() {
     assert!(n > 0, "{report:#}");
     assert_eq!(report["tick_allocations"]["runtime"], 0);
 }
+
+// --- the realtime clock ---
+
+/// A realtime run keeps wall-clock pace and reports its lateness histogram.
+#[test]
+fn a_realtime_run_keeps_pace_and_reports_its_lateness() {
+    let dir = tempfile::tempdir().unwrap();
+    // Ends after about one second: the driver goes silent at tick 500 (500 Hz).
+    let m = manifest_with(
+        dir.path(),
+        &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { fail_after_ticks = 500 }")],
+    );
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &["--clock", "realtime"]);
+    assert_eq!(code, 1, "{report:#}");
+    let rt = &report["realtime"];
+    assert_eq!(rt["rate_hz"], 500.0);
+    let sim = report["sim_time_s"].as_f64().unwrap();
+    let wall = rt["wall_time_s"].as_f64().unwrap();
+    // Paced, not as fast as possible: the loop took (nearly) the simulated time.
+    assert!(wall >= sim * 0.98, "wall {wall} s for {sim} s simulated");
+    let q: Vec<f64> = ["lateness_p50_us", "lateness_p99_us", "lateness_p999_us", "lateness_max_us"]
+        .iter()
+        .map(|k| rt[*k].as_f64().unwrap())
+        .collect();
+    assert!(q.windows(2).all(|w| w[0] <= w[1] + 1.0), "{rt}");
+    // The same run on the lockstep clock carries no wall-clock figures.
+    let (_, lockstep, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    assert!(lockstep.get("realtime").is_none());
+}
