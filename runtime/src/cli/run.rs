@@ -38,6 +38,10 @@ pub struct Args {
     /// manifest's control rate in wall-clock time, lateness measured.
     #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
     clock: ClockArg,
+    /// Serve the slow asynchronous interface on this Unix socket: JSON lines
+    /// `{"cmd":"status"}`, `{"cmd":"abort"}`, `{"cmd":"set_attribute",…}`.
+    #[arg(long, value_name = "SOCKET")]
+    control: Option<PathBuf>,
     /// Refuse action files larger than this many bytes.
     #[arg(long, default_value_t = ActionOptions::default().max_bytes, value_name = "BYTES")]
     max_bytes: u64,
@@ -112,10 +116,13 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
             ),
         ));
     }
-    let prepared = prepare(&machine, &manifest, &registry).map_err(|e| {
+    let mut prepared = prepare(&machine, &manifest, &registry).map_err(|e| {
         let code = if matches!(e, StartError::Inconsistent(_)) { exit::DATA_ERROR } else { exit::CONFIG_ERROR };
         Failure::new(code, e)
     })?;
+    if let Some(path) = &args.control {
+        prepared.open_control(path).map_err(|e| Failure::new(exit::USAGE, e))?;
+    }
     let clock = match args.clock {
         ClockArg::Lockstep => Clock::Lockstep,
         ClockArg::Realtime => Clock::Realtime,

@@ -23,6 +23,7 @@
 //! panicked or commanded a non-finite value: safe stop — zero twist, the
 //! hand keeps its last command — and the component and reason reported).
 
+mod control;
 mod report;
 
 use std::collections::HashMap;
@@ -32,6 +33,7 @@ use eima_plugin_api::{
     StepStatus, TickContext,
 };
 
+pub use control::ControlSocket;
 pub use report::{Fault, Outcome, RealtimeFigures, ReportPose, RunReport, StateVisit, TickAllocations};
 
 use crate::{
@@ -233,6 +235,9 @@ pub struct Prepared {
     setup: DriverSetup,
     /// Each loaded bundle's allocation counter.
     counters: Vec<(String, eima_plugin_api::BundleAllocationsFn)>,
+    /// The states' components and schemas, for the control socket.
+    catalog: Option<control::Catalog>,
+    control: Option<ControlSocket>,
 }
 
 fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
@@ -323,6 +328,9 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
     };
 
     let index: HashMap<&str, usize> = machine.states.iter().enumerate().map(|(i, s)| (s.name.as_str(), i)).collect();
+    let schema =
+        |id: &str| registry.component(id).map(|(_, d)| d.attributes.iter().cloned().collect()).unwrap_or_default();
+    let mut catalog = control::Catalog { states: Vec::new() };
     let mut states = Vec::new();
     for s in &machine.states {
         let end = match s.ty.as_str() {
@@ -371,6 +379,26 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             }
             transitions.push(ExecTransition { destination, conditions, properties });
         }
+        let mut components: Vec<control::CatalogComponent> = s
+            .controllers
+            .iter()
+            .enumerate()
+            .map(|(i, c)| control::CatalogComponent {
+                id: c.id.clone(),
+                target: control::Target::Controller(i),
+                schema: schema(&c.id),
+            })
+            .collect();
+        for (ti, t) in s.transitions.iter().enumerate() {
+            for (ci, c) in t.conditions.iter().enumerate() {
+                components.push(control::CatalogComponent {
+                    id: c.id.clone(),
+                    target: control::Target::Condition(ti, ci),
+                    schema: schema(&c.id),
+                });
+            }
+        }
+        catalog.states.push((s.name.clone(), components));
         states.push(ExecState { name: s.name.clone(), end, controllers, transitions });
     }
     let initial = *index
@@ -404,6 +432,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         limits: manifest.limits.clone(),
         setup,
         counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
+        catalog: Some(catalog),
+        control: None,
     })
 }
 
@@ -416,6 +446,13 @@ fn clamp_norm(v: &mut [f64], max: f64) {
 }
 
 impl Prepared {
+    /// Serves the control socket at `path` for this run (see [`ControlSocket`]).
+    pub fn open_control(&mut self, path: &std::path::Path) -> Result<(), String> {
+        let catalog = self.catalog.take().ok_or("the control socket is already open")?;
+        self.control = Some(control::open(path, catalog)?);
+        Ok(())
+    }
+
     /// Runs the machine on the chosen clock until an end state, a fault or
     /// the time limit.
     pub fn run(mut self, options: &RunOptions) -> RunReport {
@@ -452,6 +489,33 @@ impl Prepared {
                 let deadline = start + std::time::Duration::from_nanos(tick * period_ns);
                 wait_until(deadline);
                 l.record(std::time::Instant::now().saturating_duration_since(deadline).as_nanos() as u64, period_ns);
+            }
+            // The slow interface: atomics and a lock-free queue, nothing else.
+            if let Some(c) = &self.control {
+                let shared = &c.shared;
+                if shared.abort.load(std::sync::atomic::Ordering::Relaxed) {
+                    report.stopped = Some("aborted through the control socket".to_owned());
+                    break Outcome::Failure;
+                }
+                while let Some(u) = shared.updates.pop() {
+                    let state = &mut self.states[u.state];
+                    let applied = match u.target {
+                        control::Target::Controller(i) => {
+                            state.controllers.get_mut(i).map(|c| c.controller.set_attribute(u.index, &u.value))
+                        }
+                        control::Target::Condition(t, c) => state
+                            .transitions
+                            .get_mut(t)
+                            .and_then(|t| t.conditions.get_mut(c))
+                            .map(|c| c.set_attribute(u.index, &u.value)),
+                    };
+                    if let Some(Err(f)) = applied {
+                        tracing::warn!("attribute change refused: {f}");
+                    }
+                }
+                shared.state.store(current, std::sync::atomic::Ordering::Relaxed);
+                shared.tick.store(tick, std::sync::atomic::Ordering::Relaxed);
+                shared.time_bits.store(time.to_bits(), std::sync::atomic::Ordering::Relaxed);
             }
             // Sensors.
             for d in &mut self.drivers {

@@ -316,3 +316,80 @@ fn a_realtime_run_keeps_pace_and_reports_its_lateness() {
     let (_, lockstep, _) = run(&m, "actions/grasp_lift.xml", &[]);
     assert!(lockstep.get("realtime").is_none());
 }
+
+// --- the slow asynchronous interface ---
+
+/// Status, attribute changes (refused with a reason, or accepted) and abort
+/// over the control socket of a realtime run.
+#[test]
+fn the_control_socket_answers_status_set_attribute_and_abort() {
+    use std::{
+        io::{BufRead, BufReader, Write},
+        os::unix::net::UnixStream,
+        time::{Duration, Instant},
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let sock = dir.path().join("control.sock");
+    let child = eima()
+        .arg("run")
+        .arg("--manifest")
+        .arg(&m)
+        .arg(repo().join("actions/pick_and_place.xml"))
+        .args(["--clock", "realtime", "--json", "--control"])
+        .arg(&sock)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let stream = loop {
+        match UnixStream::connect(&sock) {
+            Ok(s) => break s,
+            Err(_) if t0.elapsed() < Duration::from_secs(20) => std::thread::sleep(Duration::from_millis(20)),
+            Err(e) => panic!("no control socket: {e}"),
+        }
+    };
+    let mut out = stream.try_clone().unwrap();
+    let mut lines = BufReader::new(stream).lines();
+    let mut ask = |req: &str| -> Value {
+        out.write_all(format!("{req}\n").as_bytes()).unwrap();
+        serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap()
+    };
+
+    std::thread::sleep(Duration::from_millis(300));
+    let status = ask(r#"{"cmd":"status"}"#);
+    assert_eq!(status["ok"], true, "{status}");
+    assert!(status["tick"].as_u64().unwrap() > 0, "{status}");
+    assert!(status["state"].is_string(), "{status}");
+
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"aproach","component":"common.cartesian_move_to_pose","name":"max_linear_speed","value":0.1}"#,
+    );
+    assert_eq!(r["ok"], false);
+    assert!(r["error"].as_str().unwrap().contains("did you mean `approach`?"), "{r}");
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"move_away","component":"common.cartesian_move_to_pose","name":"max_linear_speed","value":99}"#,
+    );
+    assert_eq!(r["ok"], false);
+    assert!(r["error"].as_str().unwrap().contains("outside its range"), "{r}");
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"move_away","component":"common.cartesian_move_to_pose","name":"max_speed","value":0.1}"#,
+    );
+    assert!(r["error"].as_str().unwrap().contains("has no attribute `max_speed`"), "{r}");
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"move_away","component":"common.cartesian_move_to_pose","name":"max_linear_speed","value":0.2}"#,
+    );
+    assert_eq!(r["ok"], true, "{r}");
+    let r = ask(r#"{"cmd":"fly"}"#);
+    assert!(r["error"].as_str().unwrap().contains("unknown cmd"), "{r}");
+
+    let r = ask(r#"{"cmd":"abort"}"#);
+    assert_eq!(r["ok"], true);
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(1), "{}", String::from_utf8_lossy(&output.stderr));
+    let report: Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(report["stopped"], "aborted through the control socket");
+    assert!(report["sim_time_s"].as_f64().unwrap() < 10.0, "{report:#}");
+    assert!(!sock.exists(), "the socket file is left behind");
+}

@@ -1,0 +1,205 @@
+//! The slow asynchronous interface (paper Fig. 3): JSON lines on a Unix
+//! socket (`eima run --control PATH`), served by threads of their own.
+//!
+//! Requests, one per line, each answered by one line:
+//! - `{"cmd":"status"}` → `{"ok":true,"state":…,"tick":…,"time_s":…}`
+//! - `{"cmd":"abort"}` → `{"ok":true}`; the run stops safely as a failure (exit 1)
+//! - `{"cmd":"set_attribute","state":…,"component":…,"name":…,"value":…}` →
+//!   `{"ok":true}` or `{"ok":false,"error":"…"}`
+//!
+//! Everything that can fail — the state, the component, the attribute, the
+//! value's type and range — is checked here, off the control thread. The tick
+//! only reads atomics and pops typed updates from a lock-free queue, applied
+//! at the next tick boundary; a value set for a state that is not active
+//! holds from its next entry.
+
+use std::{
+    io::{BufRead, BufReader, Write},
+    os::unix::net::{UnixListener, UnixStream},
+    path::{Path, PathBuf},
+    sync::{
+        Arc,
+        atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering},
+    },
+};
+
+use crossbeam_queue::ArrayQueue;
+use eima_plugin_api::{AttrSpec, AttrValue};
+use serde_json::{Value, json};
+
+/// Which component of a state an update is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Target {
+    /// The state's `i`-th controller.
+    Controller(usize),
+    /// Condition `c` of the state's transition `t`.
+    Condition(usize, usize),
+}
+
+/// A checked, typed attribute change.
+pub(super) struct AttrUpdate {
+    pub state: usize,
+    pub target: Target,
+    pub index: u32,
+    pub value: AttrValue,
+}
+
+/// What the control thread and the socket threads share; all lock-free.
+pub(super) struct Shared {
+    pub state: AtomicUsize,
+    pub tick: AtomicU64,
+    pub time_bits: AtomicU64,
+    pub abort: AtomicBool,
+    pub updates: ArrayQueue<AttrUpdate>,
+}
+
+/// One component of a state, as the socket threads know it.
+pub(super) struct CatalogComponent {
+    pub id: String,
+    pub target: Target,
+    pub schema: Vec<AttrSpec>,
+}
+
+/// The machine's states and their components' schemas.
+pub(super) struct Catalog {
+    pub states: Vec<(String, Vec<CatalogComponent>)>,
+}
+
+/// Keeps the socket file while the run lasts; removes it after.
+pub struct ControlSocket {
+    path: PathBuf,
+    pub(super) shared: Arc<Shared>,
+}
+
+impl Drop for ControlSocket {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+fn value_of(v: &Value) -> Result<AttrValue, String> {
+    Ok(match v {
+        Value::Bool(b) => AttrValue::Bool(*b),
+        Value::Number(n) => AttrValue::Number(n.as_f64().ok_or("not a number")?),
+        Value::String(s) => AttrValue::Text(s.as_str().into()),
+        Value::Array(xs) => AttrValue::Vector(
+            xs.iter()
+                .map(|x| x.as_f64().ok_or("an array of numbers is expected"))
+                .collect::<Result<Vec<_>, _>>()?
+                .into(),
+        ),
+        _ => return Err("`value` is a number, a boolean, a string or an array of numbers".to_owned()),
+    })
+}
+
+fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
+    let fail = |e: String| json!({"ok": false, "error": e});
+    let Ok(req) = serde_json::from_str::<Value>(line) else {
+        return fail("not a JSON object; send one request per line, e.g. {\"cmd\":\"status\"}".to_owned());
+    };
+    match req.get("cmd").and_then(Value::as_str) {
+        Some("status") => {
+            let s = shared.state.load(Ordering::Relaxed);
+            json!({
+                "ok": true,
+                "state": catalog.states.get(s).map(|(n, _)| n.as_str()),
+                "tick": shared.tick.load(Ordering::Relaxed),
+                "time_s": f64::from_bits(shared.time_bits.load(Ordering::Relaxed)),
+            })
+        }
+        Some("abort") => {
+            shared.abort.store(true, Ordering::Relaxed);
+            json!({"ok": true})
+        }
+        Some("set_attribute") => {
+            let field = |k: &str| req.get(k).and_then(Value::as_str);
+            let (Some(state), Some(component), Some(name), Some(value)) =
+                (field("state"), field("component"), field("name"), req.get("value"))
+            else {
+                return fail("set_attribute needs `state`, `component`, `name` and `value`".to_owned());
+            };
+            let Some(si) = catalog.states.iter().position(|(n, _)| n == state) else {
+                let names: Vec<&str> = catalog.states.iter().map(|(n, _)| n.as_str()).collect();
+                let hint = crate::suggest::closest(state, names.iter().copied())
+                    .map(|c| format!(" (did you mean `{c}`?)"))
+                    .unwrap_or_default();
+                return fail(format!("no state `{state}`{hint}"));
+            };
+            let Some(c) = catalog.states[si].1.iter().find(|c| c.id == component) else {
+                let ids: Vec<&str> = catalog.states[si].1.iter().map(|c| c.id.as_str()).collect();
+                return fail(format!("state `{state}` has no component `{component}` (it has: {})", ids.join(", ")));
+            };
+            let Some(index) = c.schema.iter().position(|a| a.name == name) else {
+                let names: Vec<&str> = c.schema.iter().map(|a| a.name.as_str()).collect();
+                return fail(format!("`{component}` has no attribute `{name}` (it has: {})", names.join(", ")));
+            };
+            let value = match value_of(value) {
+                Ok(v) => v,
+                Err(e) => return fail(e),
+            };
+            if let Err(e) = c.schema[index].check(&value) {
+                return fail(e);
+            }
+            let update = AttrUpdate { state: si, target: c.target, index: index as u32, value };
+            if shared.updates.push(update).is_err() {
+                return fail("too many attribute changes waiting for the next tick; try again".to_owned());
+            }
+            json!({"ok": true})
+        }
+        Some(other) => fail(format!("unknown cmd `{other}` (status, abort, set_attribute)")),
+        None => fail("a request needs `cmd`".to_owned()),
+    }
+}
+
+fn serve(stream: UnixStream, shared: Arc<Shared>, catalog: Arc<Catalog>) {
+    let Ok(mut out) = stream.try_clone() else { return };
+    for line in BufReader::new(stream).lines() {
+        let Ok(line) = line else { return };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let mut reply = answer(&shared, &catalog, &line).to_string();
+        reply.push('\n');
+        if out.write_all(reply.as_bytes()).is_err() {
+            return;
+        }
+    }
+}
+
+/// Opens the control socket at `path` and serves it on background threads.
+pub(super) fn open(path: &Path, catalog: Catalog) -> Result<ControlSocket, String> {
+    if path.exists() {
+        if UnixStream::connect(path).is_ok() {
+            return Err(format!("{}: a control socket is already served there (another run?)", path.display()));
+        }
+        use std::os::unix::fs::FileTypeExt;
+        let is_socket = std::fs::symlink_metadata(path).map(|m| m.file_type().is_socket()).unwrap_or(false);
+        if !is_socket {
+            return Err(format!("{}: exists and is not a socket; choose another path", path.display()));
+        }
+        // A socket nobody serves: left by a run that ended abnormally.
+        let _ = std::fs::remove_file(path);
+    }
+    let listener =
+        UnixListener::bind(path).map_err(|e| format!("{}: cannot open the control socket: {e}", path.display()))?;
+    let shared = Arc::new(Shared {
+        state: AtomicUsize::new(0),
+        tick: AtomicU64::new(0),
+        time_bits: AtomicU64::new(0),
+        abort: AtomicBool::new(false),
+        updates: ArrayQueue::new(256),
+    });
+    let catalog = Arc::new(catalog);
+    let s = shared.clone();
+    std::thread::Builder::new()
+        .name("eima-control".to_owned())
+        .spawn(move || {
+            for stream in listener.incoming().flatten() {
+                let (s, c) = (s.clone(), catalog.clone());
+                let _ =
+                    std::thread::Builder::new().name("eima-control-conn".to_owned()).spawn(move || serve(stream, s, c));
+            }
+        })
+        .map_err(|e| format!("cannot start the control thread: {e}"))?;
+    Ok(ControlSocket { path: path.to_path_buf(), shared })
+}
