@@ -6,31 +6,42 @@
 
 use std::{
     alloc::{GlobalAlloc, Layout, System},
-    sync::atomic::{AtomicU64, Ordering},
+    cell::Cell,
 };
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    // Per thread: the audit is of the control thread, whatever the recorder
+    // or the control socket's threads allocate meanwhile.
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
 
-/// The system allocator, counting every allocation (and reallocation).
+#[inline]
+fn count() {
+    // `try_with`: during a thread's teardown the counter may be gone.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+/// The system allocator, counting every allocation (and reallocation) of
+/// each thread.
 pub struct CountingAllocator;
 
 // SAFETY: every call is forwarded unchanged to the system allocator; the
-// counter is a relaxed atomic increment, which allocates nothing.
+// counter is a const-initialised thread-local cell, which allocates nothing.
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: the caller's contract for `alloc` is `System`'s.
         unsafe { System.alloc(layout) }
     }
 
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: as for `alloc`.
         unsafe { System.alloc_zeroed(layout) }
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: `ptr` was allocated by this allocator, that is by `System`.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -41,10 +52,10 @@ unsafe impl GlobalAlloc for CountingAllocator {
     }
 }
 
-/// How many allocations this binary's [`CountingAllocator`] has made (0 if
-/// it is not the global allocator).
+/// How many allocations this binary's [`CountingAllocator`] has made on the
+/// calling thread (0 if it is not the global allocator).
 pub fn allocations() -> u64 {
-    ALLOCATIONS.load(Ordering::Relaxed)
+    ALLOCATIONS.try_with(Cell::get).unwrap_or(0)
 }
 
 /// The name of the symbol through which a bundle reports its count.

@@ -36,6 +36,7 @@ pub mod exec;
 pub mod exit;
 pub mod manifest;
 pub mod plugin;
+pub mod record;
 mod suggest;
 pub mod translate;
 

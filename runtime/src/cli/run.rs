@@ -28,6 +28,10 @@ pub struct Args {
     /// Run an embodied machine (the `eima translate --json` format) instead of an action.
     #[arg(long, value_name = "E.json")]
     embodied: Option<PathBuf>,
+    /// Record the run as MCAP (states, every sensor sample, every command;
+    /// the action and the manifest attached).
+    #[arg(long, value_name = "OUT.mcap")]
+    record: Option<PathBuf>,
     /// Write the run report (JSON) to this file.
     #[arg(long, value_name = "OUT.json")]
     report: Option<PathBuf>,
@@ -120,6 +124,21 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         let code = if matches!(e, StartError::Inconsistent(_)) { exit::DATA_ERROR } else { exit::CONFIG_ERROR };
         Failure::new(code, e)
     })?;
+    if let Some(path) = &args.record {
+        let mut attachments = Vec::new();
+        let source = args
+            .action
+            .as_ref()
+            .map(|a| (a, "application/xml"))
+            .or(args.embodied.as_ref().map(|e| (e, "application/json")));
+        for (file, media) in source.into_iter().chain([(&args.manifest, "application/toml")]) {
+            let bytes =
+                std::fs::read(file).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", file.display())))?;
+            let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            attachments.push((name, media.to_owned(), bytes));
+        }
+        prepared.record_to(path, attachments).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
+    }
     if let Some(path) = &args.control {
         prepared.open_control(path).map_err(|e| Failure::new(exit::USAGE, e))?;
     }
@@ -132,6 +151,9 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
 }
 
 fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
+    if let Some(e) = &report.recording_error {
+        eprintln!("error: the recording is incomplete: {e}");
+    }
     let value = serde_json::to_value(report).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
     if let Some(path) = &args.report {
         let mut text = serde_json::to_string_pretty(&value).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
@@ -171,6 +193,9 @@ fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
             text += &format!("  stopped: {s}\n");
         }
         print_text(&text)?;
+    }
+    if report.recording_error.is_some() && report.result == Outcome::Success {
+        return Ok(exit::IO_ERROR);
     }
     Ok(report.result.exit_code())
 }

@@ -175,6 +175,7 @@ fn wait_until(deadline: std::time::Instant) {
 
 struct Channel {
     name: String,
+    unit: String,
     slot: ChannelSlot,
     period_s: f64,
 }
@@ -238,6 +239,7 @@ pub struct Prepared {
     /// The states' components and schemas, for the control socket.
     catalog: Option<control::Catalog>,
     control: Option<ControlSocket>,
+    recorder: Option<crate::record::Recorder>,
 }
 
 fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
@@ -300,7 +302,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             let slot = ChannelSlot { index: channels.len() as u32, offset, len: c.len };
             offset += c.len;
             slots.push(slot);
-            channels.push(Channel { name: c.name.to_string(), slot, period_s: c.period_s });
+            channels.push(Channel { name: c.name.to_string(), unit: c.unit.to_string(), slot, period_s: c.period_s });
         }
         for (i, a) in d.actuators.iter().enumerate() {
             actuators.push(Actuator { name: a.to_string(), driver: drivers.len(), index: i as u32 });
@@ -434,6 +436,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
         catalog: Some(catalog),
         control: None,
+        recorder: None,
     })
 }
 
@@ -446,6 +449,23 @@ fn clamp_norm(v: &mut [f64], max: f64) {
 }
 
 impl Prepared {
+    /// Records this run into the MCAP file `path` (see [`crate::record`]),
+    /// with `attachments` (name, media type, bytes: the action, the manifest).
+    pub fn record_to(
+        &mut self,
+        path: &std::path::Path,
+        attachments: Vec<(String, String, Vec<u8>)>,
+    ) -> Result<(), String> {
+        let names = crate::record::Names {
+            states: self.states.iter().map(|s| s.name.clone()).collect(),
+            vias: self.states.iter().map(|s| s.transitions.iter().map(|t| t.properties.clone()).collect()).collect(),
+            channels: self.channels.iter().map(|c| (c.name.clone(), c.unit.clone())).collect(),
+            actuators: self.actuators.iter().map(|a| a.name.clone()).collect(),
+        };
+        self.recorder = Some(crate::record::Recorder::start(path, names, attachments)?);
+        Ok(())
+    }
+
     /// Serves the control socket at `path` for this run (see [`ControlSocket`]).
     pub fn open_control(&mut self, path: &std::path::Path) -> Result<(), String> {
         let catalog = self.catalog.take().ok_or("the control socket is already open")?;
@@ -482,6 +502,10 @@ impl Prepared {
         let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
         let runtime_count = eima_plugin_api::allocations();
         let start = std::time::Instant::now();
+        let wait_for_recorder = !realtime;
+        if let Some(r) = &mut self.recorder {
+            r.push(crate::record::Record::State { state: current as u16, via: None, time_s: 0.0 }, wait_for_recorder);
+        }
 
         let outcome = loop {
             let time = tick as f64 * dt;
@@ -536,6 +560,22 @@ impl Prepared {
                 let age = if s.is_nan() { time } else { time - s };
                 age > 3.0 * c.period_s.max(dt) + 1e-9
             });
+            if let Some(r) = &mut self.recorder {
+                for (i, c) in self.channels.iter().enumerate() {
+                    let stamp = self.stamps[c.slot.index as usize];
+                    if stamp != time {
+                        continue; // not published this tick
+                    }
+                    let start = c.slot.offset as usize;
+                    let len = (c.slot.len as usize).min(crate::record::MAX_VALUES);
+                    let mut values = [0.0; crate::record::MAX_VALUES];
+                    values[..len].copy_from_slice(&self.data[start..start + len]);
+                    r.push(
+                        crate::record::Record::Sample { channel: i as u16, time_s: time, len: len as u16, values },
+                        wait_for_recorder,
+                    );
+                }
+            }
             let frame = SensorFrame::new(&self.data, &self.stamps);
             let mut ctx = TickContext {
                 tick,
@@ -582,6 +622,10 @@ impl Prepared {
             if let Some(i) = fired {
                 let next = self.states[current].transitions[i].destination;
                 visits.push(Visit { state: next, via: Some((current, i)), at: time });
+                if let Some(r) = &mut self.recorder {
+                    let via = Some((current as u16, i as u16));
+                    r.push(crate::record::Record::State { state: next as u16, via, time_s: time }, wait_for_recorder);
+                }
                 current = next;
                 entered_at = time;
                 if let Some(end) = self.states[current].end {
@@ -632,6 +676,13 @@ impl Prepared {
                     self.safety(&mut cmd, &frame);
                 }
                 last[a] = cmd;
+                if let Some(r) = &mut self.recorder {
+                    let (len, values) = (cmd.len.min(eima_plugin_api::COMMAND_CAPACITY as u32) as u16, cmd.values);
+                    r.push(
+                        crate::record::Record::Command { actuator: a as u16, time_s: time, len, values },
+                        wait_for_recorder,
+                    );
+                }
             }
             for (a, act) in self.actuators.iter().enumerate() {
                 if commands[a].is_none() {
@@ -678,6 +729,15 @@ impl Prepared {
             });
         }
         let time = tick as f64 * dt;
+        if let Some(r) = self.recorder.take() {
+            let dropped = r.dropped;
+            if let Err(e) = r.finish() {
+                report.recording_error = Some(e);
+            } else if dropped > 0 {
+                report.recording_error =
+                    Some(format!("{dropped} records were dropped: the recorder could not keep up"));
+            }
+        }
         if outcome == Outcome::Fault {
             self.safe_stop();
         }

@@ -87,6 +87,9 @@ pub struct RunReport {
     /// message is the one expected exception.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick_allocations: Option<TickAllocations>,
+    /// Why the recording is incomplete or missing, if it is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_error: Option<String>,
     /// Realtime clock only: pacing figures (wall-clock, so not deterministic).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeFigures>,
@@ -159,6 +162,7 @@ impl RunReport {
             stopped: None,
             final_tool_pose: None,
             tick_allocations: None,
+            recording_error: None,
             realtime: None,
         }
     }

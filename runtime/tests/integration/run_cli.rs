@@ -264,7 +264,9 @@ fn the_implicit_timeout_ends_a_stuck_state() {
 fn ticks_allocate_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let m = manifest_with(dir.path(), &[("control_rate_hz = 500", "control_rate_hz = 1000")]);
-    let (code, report, _) = run(&m, "actions/pick_and_place.xml", &[]);
+    // Recording too: the recorder's thread allocates, the control thread must not.
+    let rec = dir.path().join("run.mcap");
+    let (code, report, _) = run(&m, "actions/pick_and_place.xml", &["--record", rec.to_str().unwrap()]);
     assert_eq!(code, 0, "{report:#}");
     assert!(report["ticks"].as_u64().unwrap() > 10_000, "{}", report["ticks"]);
     let a = &report["tick_allocations"];
@@ -392,4 +394,80 @@ fn the_control_socket_answers_status_set_attribute_and_abort() {
     assert_eq!(report["stopped"], "aborted through the control socket");
     assert!(report["sim_time_s"].as_f64().unwrap() < 10.0, "{report:#}");
     assert!(!sock.exists(), "the socket file is left behind");
+}
+
+// --- recording ---
+
+/// Reads an MCAP file with the independent Python reader (`pip install mcap`,
+/// which `.ci/run` does): topics with their message counts, schemas,
+/// attachments, and a digest of every message (topic, log time, bytes).
+fn read_mcap(path: &std::path::Path) -> Value {
+    const SCRIPT: &str = r#"
+import hashlib, json, sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    s = r.get_summary()
+    counts = {c.topic: s.statistics.channel_message_counts.get(cid, 0) for cid, c in s.channels.items()}
+    schemas = {c.topic: (s.schemas[c.schema_id].name, s.schemas[c.schema_id].encoding, json.loads(s.schemas[c.schema_id].data)) for c in s.channels.values()}
+    digest = hashlib.sha256()
+    first = {}
+    for schema, channel, message in r.iter_messages(log_time_order=False):
+        digest.update(channel.topic.encode()); digest.update(str(message.log_time).encode()); digest.update(message.data)
+        first.setdefault(channel.topic, json.loads(message.data))
+    f.seek(0)
+    attachments = [a.name for a in make_reader(f).iter_attachments()]
+print(json.dumps({"counts": counts, "schemas": schemas, "digest": digest.hexdigest(), "first": first, "attachments": attachments}))
+"#;
+    let out =
+        std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(path).output().expect("python3 is needed");
+    assert!(
+        out.status.success(),
+        "the Python mcap reader failed (is it installed? `python3 -m pip install mcap`):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn a_recording_reads_back_with_an_independent_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let rec = dir.path().join("run.mcap");
+    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &["--record", rec.to_str().unwrap()]);
+    assert_eq!(code, 0, "{report:#}");
+    let mcap = read_mcap(&rec);
+    let counts = &mcap["counts"];
+    let visits = report["states"].as_array().unwrap().len() as u64;
+    let ticks = report["ticks"].as_u64().unwrap();
+    assert_eq!(counts["/state"], visits, "{mcap:#}");
+    for ch in ["arm.pose", "testhand.opening", "testhand.force"] {
+        // Every tick's sample, the final tick's included.
+        assert_eq!(counts[format!("/sensor/{ch}")], ticks + 1, "{ch}: {mcap:#}");
+    }
+    assert_eq!(counts["/command/arm"], ticks);
+    for (topic, schema) in mcap["schemas"].as_object().unwrap() {
+        assert_eq!(schema[1], "jsonschema", "{topic}");
+        assert_eq!(schema[2]["type"], "object", "{topic}");
+    }
+    assert_eq!(mcap["first"]["/state"]["state"], "approach");
+    assert_eq!(mcap["first"]["/sensor/arm.pose"]["values"].as_array().unwrap().len(), 7);
+    assert_eq!(mcap["attachments"], serde_json::json!(["grasp_lift.xml", "platform.toml"]));
+}
+
+/// Two lockstep recordings of one run hold the same messages.
+#[test]
+fn lockstep_recordings_are_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let digests: Vec<Value> = ["a.mcap", "b.mcap"]
+        .iter()
+        .map(|name| {
+            let rec = dir.path().join(name);
+            let (code, _, _) = run(&m, "actions/grasp_lift.xml", &["--record", rec.to_str().unwrap()]);
+            assert_eq!(code, 0);
+            read_mcap(&rec)["digest"].clone()
+        })
+        .collect();
+    assert_eq!(digests[0], digests[1]);
 }

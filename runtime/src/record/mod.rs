@@ -1,0 +1,200 @@
+//! Recording a run as MCAP, written on a thread of its own: the control
+//! thread only copies fixed-size records into a lock-free queue (no
+//! allocation, no lock); the recorder thread turns them into JSON messages
+//! with JSON Schemas, so Foxglove, Lichtblick and Rerun open the file.
+//!
+//! Topics: `/state` (each state entered, with the properties of the
+//! transition that entered it), `/sensor/<channel>` (every sample the
+//! control thread read), `/command/<actuator>` (the arbitrated, safety-
+//! filtered command). Log times are simulated time, so a lockstep recording
+//! is the same every run. The action (XML) and the manifest are attached.
+//! The file is written beside its target and renamed when complete: a run
+//! that ends never leaves a half-written recording behind.
+
+use std::{
+    collections::BTreeMap,
+    fs::File,
+    io::BufWriter,
+    path::{Path, PathBuf},
+    sync::Arc,
+    thread::JoinHandle,
+};
+
+use crossbeam_queue::ArrayQueue;
+use serde_json::json;
+
+/// Most values one recorded sample holds (longer channels are cut, and the
+/// cut is said in the recording's metadata).
+pub const MAX_VALUES: usize = 192;
+
+/// One fixed-size record from the control thread.
+// Fixed size on purpose: records are copied into a queue allocated at
+// start-up; boxing the large variant would allocate on the tick.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy)]
+pub(crate) enum Record {
+    /// A state was entered through `via` (state index, transition index).
+    State { state: u16, via: Option<(u16, u16)>, time_s: f64 },
+    /// A sensor sample.
+    Sample { channel: u16, time_s: f64, len: u16, values: [f64; MAX_VALUES] },
+    /// An arbitrated actuator command.
+    Command { actuator: u16, time_s: f64, len: u16, values: [f64; eima_plugin_api::COMMAND_CAPACITY] },
+}
+
+/// The names the recorder needs to turn records into messages.
+pub(crate) struct Names {
+    pub states: Vec<String>,
+    /// Per state, per transition: the properties.
+    pub vias: Vec<Vec<Vec<String>>>,
+    pub channels: Vec<(String, String)>,
+    pub actuators: Vec<String>,
+}
+
+/// A recording being written.
+pub(crate) struct Recorder {
+    pub queue: Arc<ArrayQueue<Record>>,
+    thread: Option<JoinHandle<Result<(), String>>>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+    pub dropped: u64,
+}
+
+const STATE_SCHEMA: &str = r#"{"type":"object","title":"eima state entry","properties":{"state":{"type":"string"},"time_s":{"type":"number"},"via":{"type":"array","items":{"type":"string"}}},"required":["state","time_s"]}"#;
+const VALUES_SCHEMA: &str = r#"{"type":"object","title":"eima values","properties":{"time_s":{"type":"number"},"values":{"type":"array","items":{"type":"number"}}},"required":["time_s","values"]}"#;
+
+fn temp_beside(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .join(format!(".{name}.{}.part", std::process::id()))
+}
+
+impl Recorder {
+    /// Starts recording into `path` (created at the end, whole).
+    pub fn start(path: &Path, names: Names, attachments: Vec<(String, String, Vec<u8>)>) -> Result<Recorder, String> {
+        let part = temp_beside(path);
+        let file = File::create(&part).map_err(|e| format!("{}: cannot write the recording: {e}", path.display()))?;
+        let queue = Arc::new(ArrayQueue::new(4096));
+        let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (q, d, target) = (queue.clone(), done.clone(), path.to_path_buf());
+        let thread = std::thread::Builder::new()
+            .name("eima-recorder".to_owned())
+            .spawn(move || {
+                let result = write(file, &q, &d, &names, &attachments);
+                match result {
+                    Ok(()) => std::fs::rename(&part, &target).map_err(|e| format!("{}: {e}", target.display())),
+                    Err(e) => {
+                        let _ = std::fs::remove_file(&part);
+                        Err(e)
+                    }
+                }
+            })
+            .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
+        Ok(Recorder { queue, thread: Some(thread), done, dropped: 0 })
+    }
+
+    /// Hands a record to the recorder. `wait`: when the queue is full, wait
+    /// for room (lockstep, no deadline) rather than drop it (realtime).
+    #[inline]
+    pub fn push(&mut self, record: Record, wait: bool) {
+        let mut r = record;
+        loop {
+            match self.queue.push(r) {
+                Ok(()) => return,
+                Err(back) if wait => {
+                    r = back;
+                    std::thread::yield_now();
+                }
+                Err(_) => {
+                    self.dropped += 1;
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Writes what is queued, closes the file and renames it into place.
+    pub fn finish(mut self) -> Result<(), String> {
+        self.done.store(true, std::sync::atomic::Ordering::Release);
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the recorder thread panicked".to_owned()),
+            None => Ok(()),
+        }
+    }
+}
+
+fn write(
+    file: File,
+    queue: &ArrayQueue<Record>,
+    done: &std::sync::atomic::AtomicBool,
+    names: &Names,
+    attachments: &[(String, String, Vec<u8>)],
+) -> Result<(), String> {
+    let err = |e: mcap::McapError| format!("writing the recording: {e}");
+    let mut w = mcap::WriteOptions::new().compression(None).profile("").create(BufWriter::new(file)).map_err(err)?;
+    let none = BTreeMap::new();
+    let state_schema = w.add_schema("eima.StateEntry", "jsonschema", STATE_SCHEMA.as_bytes()).map_err(err)?;
+    let values_schema = w.add_schema("eima.Values", "jsonschema", VALUES_SCHEMA.as_bytes()).map_err(err)?;
+    let state_channel = w.add_channel(state_schema, "/state", "json", &none).map_err(err)?;
+    let mut sensor_channels = Vec::new();
+    for (name, unit) in &names.channels {
+        let meta =
+            BTreeMap::from([("unit".to_owned(), unit.clone()), ("max_values".to_owned(), MAX_VALUES.to_string())]);
+        sensor_channels.push(w.add_channel(values_schema, &format!("/sensor/{name}"), "json", &meta).map_err(err)?);
+    }
+    let mut command_channels = Vec::new();
+    for a in &names.actuators {
+        command_channels.push(w.add_channel(values_schema, &format!("/command/{a}"), "json", &none).map_err(err)?);
+    }
+    for (name, media_type, data) in attachments {
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.clone(),
+            media_type: media_type.clone(),
+            data: data.as_slice().into(),
+        })
+        .map_err(err)?;
+    }
+    let mut sequence = 0u32;
+    let ns = |t: f64| (t * 1e9).round() as u64;
+    loop {
+        let Some(record) = queue.pop() else {
+            if done.load(std::sync::atomic::Ordering::Acquire) && queue.is_empty() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+            continue;
+        };
+        sequence = sequence.wrapping_add(1);
+        let (channel, time_s, body) = match record {
+            Record::State { state, via, time_s } => {
+                let mut m = json!({"state": names.states[state as usize], "time_s": time_s});
+                if let Some((s, t)) = via {
+                    m["via"] = json!(names.vias[s as usize][t as usize]);
+                }
+                (state_channel, time_s, m)
+            }
+            Record::Sample { channel, time_s, len, values } => (
+                sensor_channels[channel as usize],
+                time_s,
+                json!({"time_s": time_s, "values": &values[..len as usize]}),
+            ),
+            Record::Command { actuator, time_s, len, values } => (
+                command_channels[actuator as usize],
+                time_s,
+                json!({"time_s": time_s, "values": &values[..len as usize]}),
+            ),
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence,
+            log_time: ns(time_s),
+            publish_time: ns(time_s),
+        };
+        w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)?;
+    }
+    w.finish().map_err(err)?;
+    Ok(())
+}
