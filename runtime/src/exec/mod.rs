@@ -15,8 +15,10 @@
 //! Two clocks: `lockstep` (the simulation advances exactly one tick per
 //! control tick, as fast as possible: deterministic) and `realtime` (each
 //! tick starts at its wall-clock deadline, sleeping then spinning; the
-//! report carries the lateness histogram and the overruns). Drivers are
-//! stepped on the control thread under both clocks for now.
+//! report carries the lateness histogram and the overruns). Under
+//! `realtime` every driver runs on a thread of its own at the control rate,
+//! and sensor samples and commands cross between threads through lock-free
+//! latest-value channels (triple buffers).
 //!
 //! Outcomes: `success` (a success end state), `failure` (a failure end
 //! state, through the machine's own transitions), `fault` (a plugin failed,
@@ -24,7 +26,9 @@
 //! hand keeps its last command — and the component and reason reported).
 
 mod control;
+mod latest;
 mod report;
+mod threads;
 
 use std::collections::HashMap;
 
@@ -502,6 +506,30 @@ impl Prepared {
         let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
         let runtime_count = eima_plugin_api::allocations();
         let start = std::time::Instant::now();
+        // Realtime: every driver on a thread of its own.
+        let mut driver_threads: Vec<threads::DriverThread> = Vec::new();
+        if realtime {
+            let frame_len = (self.data.len(), self.stamps.len());
+            for (i, d) in std::mem::take(&mut self.drivers).into_iter().enumerate() {
+                let own: Vec<usize> =
+                    self.actuators.iter().enumerate().filter(|(_, a)| a.driver == i).map(|(k, _)| k).collect();
+                match threads::spawn(d, own, start, dt, frame_len) {
+                    Ok(t) => driver_threads.push(t),
+                    Err(e) => {
+                        report.stopped = Some(e);
+                        break;
+                    }
+                }
+            }
+            // The first samples, before the first tick (stale channels would
+            // otherwise raise hardware_failure while threads start).
+            let wait_from = std::time::Instant::now();
+            while !driver_threads.iter_mut().all(|t| t.read(&mut self.data, &mut self.stamps))
+                && wait_from.elapsed() < std::time::Duration::from_secs(1)
+            {
+                std::thread::sleep(std::time::Duration::from_micros(50));
+            }
+        }
         let wait_for_recorder = !realtime;
         if let Some(r) = &mut self.recorder {
             r.push(crate::record::Record::State { state: current as u16, via: None, time_s: 0.0 }, wait_for_recorder);
@@ -545,6 +573,12 @@ impl Prepared {
             for d in &mut self.drivers {
                 let mut writer = ChannelWriter::new(&mut self.data, &mut self.stamps, &d.slots);
                 if let Err(f) = d.driver.publish(time, &mut writer) {
+                    break_fault(&mut report, f);
+                }
+            }
+            for t in &mut driver_threads {
+                t.read(&mut self.data, &mut self.stamps);
+                if let Some(f) = t.fault() {
                     break_fault(&mut report, f);
                 }
             }
@@ -684,8 +718,11 @@ impl Prepared {
                     );
                 }
             }
+            for t in &mut driver_threads {
+                t.send(|a| commands[a].map(|_| last[a]));
+            }
             for (a, act) in self.actuators.iter().enumerate() {
-                if commands[a].is_none() {
+                if commands[a].is_none() || !driver_threads.is_empty() {
                     continue;
                 }
                 if let Err(f) = self.drivers[act.driver].driver.command(act.index, &last[a]) {
@@ -729,6 +766,16 @@ impl Prepared {
             });
         }
         let time = tick as f64 * dt;
+        // Driver threads stop; their drivers come back for the safe stop.
+        if !driver_threads.is_empty() {
+            for t in driver_threads {
+                let id = t.id.clone();
+                match t.join() {
+                    Some(d) => self.drivers.push(d),
+                    None => tracing::error!("the thread of driver `{id}` panicked"),
+                }
+            }
+        }
         if let Some(r) = self.recorder.take() {
             let dropped = r.dropped;
             if let Err(e) = r.finish() {

@@ -227,13 +227,24 @@ fn a_stale_channel_is_a_hardware_failure() {
     let last = report["states"].as_array().unwrap().last().unwrap().clone();
     assert_eq!(last["name"], "fail_end");
     assert_eq!(last["via"], serde_json::json!(["hardware_failure"]));
-    // The last sample is at tick 499; the channel is stale three ticks
-    // later (the test platform runs at 500 Hz, faster than its 1 kHz channels
-    // are published, so a tick is their period).
+    // The last sample is at tick 499; the channel is stale three of its
+    // declared periods later (as the driver declares them, or a tick if
+    // that is longer).
+    let listing: Run = eima().args(["plugins", "--json", "--manifest"]).arg(&m).output().unwrap().into();
+    let listing: Value = serde_json::from_str(&listing.stdout).unwrap();
+    let period = listing["bundles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|b| b["components"].as_array().unwrap())
+        .find(|c| c["id"] == "testhand.sim")
+        .map(|c| c["provides"][0]["period_s"].as_f64().unwrap())
+        .unwrap();
     let dt = 1.0 / 500.0;
     let t = last["entered_at"].as_f64().unwrap();
     let last_sample = 499.0 * dt;
-    assert!(t > last_sample + 3.0 * dt && t <= last_sample + 4.0 * dt + 1e-9, "{t}");
+    let stale_after = 3.0 * period.max(dt);
+    assert!(t > last_sample + stale_after && t <= last_sample + stale_after + dt + 1e-9, "{t}");
 }
 
 /// A state that lasts too long leaves by the implicit timeout.
