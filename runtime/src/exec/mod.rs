@@ -26,7 +26,7 @@
 //! hand keeps its last command — and the component and reason reported).
 
 mod control;
-mod latest;
+pub mod latest;
 mod report;
 mod threads;
 
