@@ -7,14 +7,15 @@ use eima_runtime::{
     action::ActionOptions,
     exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
-    translate::{Blame, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, translate},
+    translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine},
 };
 
 use super::{
     Failure,
     plugins::manifest_failure,
     print_json, print_text,
-    validate::{ActionArgs, read_action, write_whole},
+    translate::translate_action,
+    validate::{ActionArgs, write_whole},
 };
 
 #[derive(Debug, clap::Args)]
@@ -94,20 +95,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     let machine = match (&args.embodied, &args.action) {
         (Some(path), _) => read_embodied(path)?,
         (None, Some(action)) => {
-            let action_args = ActionArgs { action: action.clone(), max_bytes: args.max_bytes };
-            let checked = read_action(&action_args)?;
-            eprint!("{}", checked.render());
-            let Some(abs) = &checked.machine else {
-                return Err(Failure::new(exit::DATA_ERROR, format!("{} is not a valid action", action.display())));
-            };
-            translate(abs, &checked.source, &manifest, &registry).map_err(|errors| {
-                let code = if errors.iter().any(|e| e.blame == Blame::Configuration) {
-                    exit::CONFIG_ERROR
-                } else {
-                    exit::DATA_ERROR
-                };
-                Failure::many(code, errors)
-            })?
+            translate_action(&ActionArgs { action: action.clone(), max_bytes: args.max_bytes }, &manifest, &registry)?
         }
         (None, None) => unreachable!("clap requires an action or --embodied"),
     };

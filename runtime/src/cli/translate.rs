@@ -30,14 +30,24 @@ pub struct Args {
 /// Validates the action, loads the manifest and its bundles, translates.
 pub fn embodied(manifest: &std::path::Path, action: &ActionArgs) -> Result<EmbodiedMachine, Failure> {
     let manifest = Manifest::from_path(manifest).map_err(manifest_failure)?;
+    let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
+        .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
+    translate_action(action, &manifest, &registry)
+}
+
+/// Reads and validates an action (its diagnostics on stderr) and translates
+/// it: exit 65 for the action's problems, 78 for the manifest's or bundles'.
+pub fn translate_action(
+    action: &ActionArgs,
+    manifest: &Manifest,
+    registry: &Registry,
+) -> Result<EmbodiedMachine, Failure> {
     let checked = read_action(action)?;
     eprint!("{}", checked.render());
     let Some(machine) = &checked.machine else {
         return Err(Failure::new(exit::DATA_ERROR, format!("{} is not a valid action", action.action.display())));
     };
-    let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
-        .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
-    translate(machine, &checked.source, &manifest, &registry).map_err(|errors| {
+    translate(machine, &checked.source, manifest, registry).map_err(|errors| {
         let code =
             if errors.iter().any(|e| e.blame == Blame::Configuration) { exit::CONFIG_ERROR } else { exit::DATA_ERROR };
         Failure::many(code, errors)
