@@ -785,9 +785,11 @@ impl Prepared {
                     Some(format!("{dropped} records were dropped: the recorder could not keep up"));
             }
         }
-        if outcome == Outcome::Fault {
-            self.safe_stop();
-        }
+        // Whatever the outcome, the arm stops: an end state runs nothing (the
+        // last twist of the state before would otherwise stay commanded), and
+        // a fault is a safe stop. The hand keeps its last command (holding
+        // the object, or open).
+        self.safe_stop();
         for (k, &Visit { state, via, at }) in visits.iter().enumerate() {
             if k > 0 {
                 report.exit(at);
@@ -826,13 +828,15 @@ impl Prepared {
         cmd.set_twist(t);
     }
 
-    /// Zero twist to the arm; the hand keeps its last command.
+    /// Zero twist to the arm; the hand keeps its last command. A driver the
+    /// run lost (its thread panicked) is not in `drivers` any more: nothing
+    /// is sent to it.
     fn safe_stop(&mut self) {
         if let Some(a) = self.arm {
             let act = &self.actuators[a];
-            let _ = self.drivers[act.driver]
-                .driver
-                .command(act.index, &ActuatorCommand::from_twist(eima_plugin_api::Twist::ZERO));
+            if let Some(d) = self.drivers.get_mut(act.driver) {
+                let _ = d.driver.command(act.index, &ActuatorCommand::from_twist(eima_plugin_api::Twist::ZERO));
+            }
         }
     }
 }
