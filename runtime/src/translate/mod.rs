@@ -417,6 +417,29 @@ impl Ctx<'_> {
                 attributes: attrs_json(&attributes),
             });
         }
+        // A trajectory no controller of the rule follows would be dropped in silence.
+        if let Some(t) = &state.trajectory
+            && !rule.controllers.is_empty()
+            && !out.iter().any(|c| c.attributes.contains_key("positions"))
+            && out.len() == rule.controllers.len()
+        {
+            let ids: Vec<&str> = out.iter().map(|c| c.id.as_str()).collect();
+            let at = rule.at.clone();
+            self.error(
+                Blame::Action,
+                format!(
+                    "state `{}` has a trajectory, but none of the controllers its mapping runs ({}) follows one",
+                    state.name,
+                    ids.join(", ")
+                ),
+                Some(t.span),
+                Some(&at),
+                Some(
+                    "map this kind of state to an arm controller that takes `positions`, or drop the trajectory"
+                        .to_owned(),
+                ),
+            );
+        }
         out
     }
 

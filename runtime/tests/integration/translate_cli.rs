@@ -427,3 +427,25 @@ fn an_invalid_action_is_refused_before_translation() {
     let c = case(&[], "tests/fixtures/actions/table2_typos.xml");
     assert_fails(&c, 65, &["unknown movement `quarded`", "is not a valid action"]);
 }
+
+/// A trajectory in a state whose mapping runs no controller that follows one.
+#[test]
+fn a_trajectory_no_mapped_controller_follows() {
+    let action = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap().replacen(
+        "<hand_shape>pinch_grasp</hand_shape>\n  </state>",
+        "<hand_shape>pinch_grasp</hand_shape>\n    <trajectory><position>0.45 0 0.1</position></trajectory>\n  </state>",
+        1,
+    );
+    let c = case(&[], &action);
+    let line = line_of(&action, "<trajectory><position>0.45 0 0.1</position>");
+    assert_fails(
+        &c,
+        65,
+        &[
+            "state `grasp_object` has a trajectory",
+            "common.hold_position",
+            &format!("action.xml:{line}:"),
+            "`state[2]`",
+        ],
+    );
+}
