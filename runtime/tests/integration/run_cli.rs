@@ -160,9 +160,13 @@ fn misbehaving(dir: &std::path::Path, controller: &str) -> std::path::PathBuf {
                 "[[bundle]]\nname = \"eima_common\"",
                 "[[bundle]]\nname = \"eima_common\"\n\n[[bundle]]\nname = \"eima_fixture_misbehaving\"",
             ),
+            // The fixture outranks the move controller, which stays so the
+            // trajectory has a controller to follow it.
             (
                 "id = \"common.cartesian_move_to_pose\"\npriority = 10\nattributes = { max_linear_speed = 0.25 }",
-                &format!("id = \"{controller}\"\npriority = 10"),
+                &format!(
+                    "id = \"{controller}\"\npriority = 20\n[[state.controller]]\nid = \"common.cartesian_move_to_pose\"\npriority = 10\nattributes = {{ max_linear_speed = 0.25 }}"
+                ),
             ),
         ],
     )
@@ -294,10 +298,12 @@ fn ticks_allocate_nothing() {
 fn an_allocating_controller_is_counted() {
     let dir = tempfile::tempdir().unwrap();
     let m = misbehaving(dir.path(), "fixture.allocating_step");
+    // The fixture's zero twist outranks the move, so the approach times out:
+    // a failure, after many steps of the allocating controller.
     let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
-    assert_eq!(code, 0, "{report:#}");
+    assert_eq!(code, 1, "{report:#}");
     let n = report["tick_allocations"]["bundles"]["eima_fixture_misbehaving"].as_u64().unwrap();
-    assert!(n > 0, "{report:#}");
+    assert!(n > 1000, "{report:#}");
     assert_eq!(report["tick_allocations"]["runtime"], 0);
 }
 
