@@ -194,6 +194,8 @@ struct ExecTransition {
     destination: usize,
     conditions: Vec<Condition>,
     properties: Vec<String>,
+    /// Whether one of its properties is `hardware_failure`.
+    hardware_failure: bool,
 }
 
 struct ExecState {
@@ -383,7 +385,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
                     properties.push(c.property.clone());
                 }
             }
-            transitions.push(ExecTransition { destination, conditions, properties });
+            let hardware_failure = properties.iter().any(|p| p == "hardware_failure");
+            transitions.push(ExecTransition { destination, conditions, properties, hardware_failure });
         }
         let mut components: Vec<control::CatalogComponent> = s
             .controllers
@@ -502,9 +505,6 @@ impl Prepared {
         let realtime = options.clock == Clock::Realtime;
         let mut lateness = realtime.then(Lateness::new);
         let period_ns = (dt * 1e9) as u64;
-        // Allocations counted from here to the end of the loop: every tick.
-        let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
-        let runtime_count = eima_plugin_api::allocations();
         let start = std::time::Instant::now();
         // Realtime: every driver on a thread of its own.
         let mut driver_threads: Vec<threads::DriverThread> = Vec::new();
@@ -516,8 +516,17 @@ impl Prepared {
                 match threads::spawn(d, own, start, dt, frame_len) {
                     Ok(t) => driver_threads.push(t),
                     Err(e) => {
+                        // No run with a driver missing: stop the others, give every
+                        // driver back, end before the first tick.
+                        for t in driver_threads.drain(..) {
+                            self.drivers.extend(t.join());
+                        }
                         report.stopped = Some(e);
-                        break;
+                        for d in &mut self.drivers {
+                            let _ = d.driver.stop();
+                        }
+                        report.finish(Outcome::Failure, 0, 0.0);
+                        return report;
                     }
                 }
             }
@@ -531,9 +540,14 @@ impl Prepared {
             }
         }
         let wait_for_recorder = !realtime;
+        let mut recorded_stamps = vec![f64::NAN; self.channels.len()];
         if let Some(r) = &mut self.recorder {
             r.push(crate::record::Record::State { state: current as u16, via: None, time_s: 0.0 }, wait_for_recorder);
         }
+
+        // Allocations counted from here to the end of the loop: every tick.
+        let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
+        let runtime_count = eima_plugin_api::allocations();
 
         let outcome = loop {
             let time = tick as f64 * dt;
@@ -597,15 +611,16 @@ impl Prepared {
             if let Some(r) = &mut self.recorder {
                 for (i, c) in self.channels.iter().enumerate() {
                     let stamp = self.stamps[c.slot.index as usize];
-                    if stamp != time {
-                        continue; // not published this tick
+                    if stamp.is_nan() || stamp == recorded_stamps[i] {
+                        continue; // no new sample since the last one recorded
                     }
+                    recorded_stamps[i] = stamp;
                     let start = c.slot.offset as usize;
                     let len = (c.slot.len as usize).min(crate::record::MAX_VALUES);
                     let mut values = [0.0; crate::record::MAX_VALUES];
                     values[..len].copy_from_slice(&self.data[start..start + len]);
                     r.push(
-                        crate::record::Record::Sample { channel: i as u16, time_s: time, len: len as u16, values },
+                        crate::record::Record::Sample { channel: i as u16, time_s: stamp, len: len as u16, values },
                         wait_for_recorder,
                     );
                 }
@@ -632,6 +647,7 @@ impl Prepared {
             // conditions, debouncers among them, see every sample); the first
             // transition whose conditions all hold fires.
             let mut fired = None;
+            let mut fired_hw = false;
             for (i, t) in self.states[current].transitions.iter_mut().enumerate() {
                 let mut all = true;
                 for c in &mut t.conditions {
@@ -646,8 +662,11 @@ impl Prepared {
                 if report.fault.is_some() {
                     break;
                 }
-                if all && fired.is_none() {
+                // While the hardware is faulty, a hardware_failure transition
+                // that holds wins over any other: their sensor data is stale.
+                if all && (fired.is_none() || (hardware_fault && t.hardware_failure && !fired_hw)) {
                     fired = Some(i);
+                    fired_hw = t.hardware_failure;
                 }
             }
             if report.fault.is_some() {
@@ -702,6 +721,13 @@ impl Prepared {
                 break Outcome::Fault;
             }
             controllers_done = all_done;
+            // An arm no controller of this state claims holds still (drivers
+            // keep their last command, which may be the last state's motion).
+            if let Some(a) = self.arm
+                && commands[a].is_none()
+            {
+                commands[a] = Some((i64::MIN, ActuatorCommand::from_twist(eima_plugin_api::Twist::ZERO)));
+            }
 
             // The safety filter, then the drivers.
             for (a, cmd) in commands.iter().enumerate() {
@@ -766,14 +792,35 @@ impl Prepared {
             });
         }
         let time = tick as f64 * dt;
-        // Driver threads stop; their drivers come back for the safe stop.
-        if !driver_threads.is_empty() {
+        // The safe stop comes first, before anything slow (joining threads,
+        // flushing the recording): through the driver threads while they
+        // run, then directly once they are back. Whatever the outcome, the
+        // arm stops: an end state runs nothing, and the last twist of the
+        // state before would otherwise stay commanded; a fault is a safe
+        // stop. The hand keeps its last command (holding the object, or open).
+        if driver_threads.is_empty() {
+            self.safe_stop();
+        } else {
+            let stop = ActuatorCommand::from_twist(eima_plugin_api::Twist::ZERO);
+            let arm = self.arm;
+            for t in &mut driver_threads {
+                t.send(|a| (Some(a) == arm).then_some(stop));
+            }
+            std::thread::sleep(std::time::Duration::from_secs_f64(3.0 * dt));
+            let mut lost = false;
             for t in driver_threads {
                 let id = t.id.clone();
                 match t.join() {
                     Some(d) => self.drivers.push(d),
-                    None => tracing::error!("the thread of driver `{id}` panicked"),
+                    None => {
+                        lost = true;
+                        tracing::error!("the thread of driver `{id}` panicked");
+                    }
                 }
+            }
+            // Driver indices hold only while every driver came back.
+            if !lost {
+                self.safe_stop();
             }
         }
         if let Some(r) = self.recorder.take() {
@@ -785,11 +832,6 @@ impl Prepared {
                     Some(format!("{dropped} records were dropped: the recorder could not keep up"));
             }
         }
-        // Whatever the outcome, the arm stops: an end state runs nothing (the
-        // last twist of the state before would otherwise stay commanded), and
-        // a fault is a safe stop. The hand keeps its last command (holding
-        // the object, or open).
-        self.safe_stop();
         for (k, &Visit { state, via, at }) in visits.iter().enumerate() {
             if k > 0 {
                 report.exit(at);
@@ -815,15 +857,27 @@ impl Prepared {
         let mut t = cmd.twist();
         clamp_norm(&mut t.linear, limits.max_linear_speed);
         clamp_norm(&mut t.angular, limits.max_angular_speed);
-        if let Some(pose) = self.pose_slot.and_then(|s| Pose::from_slice(frame.read(s))) {
-            for i in 0..3 {
-                let p = pose.position[i];
-                if (p <= limits.workspace_min[i] && t.linear[i] < 0.0)
-                    || (p >= limits.workspace_max[i] && t.linear[i] > 0.0)
-                {
-                    t.linear[i] = 0.0;
+        let Some(slot) = self.pose_slot else {
+            // No `arm.pose` channel: the box cannot be checked here (the
+            // translation checked the waypoints).
+            cmd.set_twist(t);
+            return;
+        };
+        match Pose::from_slice(frame.read(slot)).filter(|p| p.position.iter().all(|x| x.is_finite())) {
+            // Stop any component of the motion that would take the tool out of
+            // the box by the next tick.
+            Some(pose) => {
+                for i in 0..3 {
+                    let next = pose.position[i] + t.linear[i] * self.dt;
+                    if (next < limits.workspace_min[i] && t.linear[i] < 0.0)
+                        || (next > limits.workspace_max[i] && t.linear[i] > 0.0)
+                    {
+                        t.linear[i] = 0.0;
+                    }
                 }
             }
+            // A pose channel without a valid pose: no motion at all.
+            None => t = eima_plugin_api::Twist::ZERO,
         }
         cmd.set_twist(t);
     }

@@ -101,7 +101,9 @@ impl Recorder {
         loop {
             match self.queue.push(r) {
                 Ok(()) => return,
-                Err(back) if wait => {
+                // Wait for room, unless the recorder thread has stopped (a
+                // write error): then nothing will ever make room.
+                Err(back) if wait && self.thread.as_ref().is_some_and(|t| !t.is_finished()) => {
                     r = back;
                     std::thread::yield_now();
                 }

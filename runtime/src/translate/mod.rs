@@ -12,9 +12,9 @@
 //! action adapts each platform's primitives. Each transition becomes the
 //! conjunction of the conditions its properties map to, in document order
 //! (`timeout` conditions receive the action's seconds, or the manifest's
-//! default). Every working state without its own `hardware_failure` and
-//! `timeout` transitions gets them, marked implicit: `hardware_failure`
-//! checked first, `timeout` last.
+//! default). Every working state without its own transition on
+//! `hardware_failure` alone, or on `timeout` alone, gets one, marked
+//! implicit: `hardware_failure` checked first, `timeout` last.
 //!
 //! Every failure is reported at once, before any run, pointing at the
 //! action's element and the manifest entry involved.
@@ -539,7 +539,10 @@ pub fn translate(
             continue;
         }
         let controllers = cx.state_controllers(state);
-        let has = |p: Property| explicit.iter().any(|t| t.properties.iter().any(|u| u.property == p));
+        // An explicit transition on the property alone replaces the implicit
+        // one; a conjunction with others (`hardware_failure` and `timeout`)
+        // does not, or the property alone would lead nowhere.
+        let has = |p: Property| explicit.iter().any(|t| t.properties.len() == 1 && t.properties[0].property == p);
         let mut transitions = Vec::new();
         if !has(Property::HardwareFailure)
             && let Some(conditions) = cx.conditions(Property::HardwareFailure, None, state.span)
