@@ -56,6 +56,8 @@ pub(super) struct Shared {
 /// One component of a state, as the socket threads know it.
 pub(super) struct CatalogComponent {
     pub id: String,
+    /// For a condition: the property it stands for.
+    pub property: Option<String>,
     pub target: Target,
     pub schema: Vec<AttrSpec>,
 }
@@ -125,9 +127,32 @@ fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
                     .unwrap_or_default();
                 return fail(format!("no state `{state}`{hint}"));
             };
-            let Some(c) = catalog.states[si].1.iter().find(|c| c.id == component) else {
-                let ids: Vec<&str> = catalog.states[si].1.iter().map(|c| c.id.as_str()).collect();
-                return fail(format!("state `{state}` has no component `{component}` (it has: {})", ids.join(", ")));
+            let all = &catalog.states[si].1;
+            let property = field("property");
+            let matching: Vec<&CatalogComponent> = all
+                .iter()
+                .filter(|c| c.id == component && (property.is_none() || c.property.as_deref() == property))
+                .collect();
+            let c = match matching.as_slice() {
+                [c] => *c,
+                [] => {
+                    let ids: Vec<&str> = all.iter().map(|c| c.id.as_str()).collect();
+                    return fail(format!(
+                        "state `{state}` has no component `{component}`{} (it has: {})",
+                        property.map(|p| format!(" for `{p}`")).unwrap_or_default(),
+                        ids.join(", ")
+                    ));
+                }
+                several => {
+                    // One condition component can stand for several properties
+                    // (a collision and a grasp threshold, say): never guess which.
+                    let props: Vec<&str> = several.iter().filter_map(|c| c.property.as_deref()).collect();
+                    return fail(format!(
+                        "state `{state}` runs `{component}` {} times (for {}): add \"property\" to say which",
+                        several.len(),
+                        props.join(", ")
+                    ));
+                }
             };
             let Some(index) = c.schema.iter().position(|a| a.name == name) else {
                 let names: Vec<&str> = c.schema.iter().map(|a| a.name.as_str()).collect();

@@ -294,10 +294,17 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
     let mut offset = 0u32;
     for entry in &manifest.drivers {
         let mut attributes = entry.attributes.clone();
-        if let Some((_, d)) = registry.component(&entry.id)
-            && d.attribute_index("backend").is_some()
-        {
-            attributes.set("backend", AttrValue::Text(entry.backend.as_str().into()));
+        if let Some(backend) = &entry.backend {
+            let offers = registry.component(&entry.id).is_some_and(|(_, d)| d.attribute_index("backend").is_some());
+            if !offers {
+                return Err(StartError::Manifest(format!(
+                    "{}:{}: driver `{}` offers no choice of backend (it has no `backend` attribute), so `backend = \"{backend}\"` cannot be honoured; remove it, or use a driver that has that backend",
+                    manifest.file.display(),
+                    entry.at.line,
+                    entry.id
+                )));
+            }
+            attributes.set("backend", AttrValue::Text(backend.as_str().into()));
         }
         let driver = registry
             .build_driver(&entry.id, &attributes)
@@ -394,6 +401,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             .enumerate()
             .map(|(i, c)| control::CatalogComponent {
                 id: c.id.clone(),
+                property: None,
                 target: control::Target::Controller(i),
                 schema: schema(&c.id),
             })
@@ -402,6 +410,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             for (ci, c) in t.conditions.iter().enumerate() {
                 components.push(control::CatalogComponent {
                     id: c.id.clone(),
+                    property: Some(c.property.clone()),
                     target: control::Target::Condition(ti, ci),
                     schema: schema(&c.id),
                 });

@@ -69,8 +69,9 @@ pub struct Manifest {
 pub struct DriverEntry {
     /// The driver component's id.
     pub id: String,
-    /// `sim` (the simulated device) or another backend the driver offers.
-    pub backend: String,
+    /// The backend asked for (`sim`, or another the driver offers through its
+    /// `backend` attribute); `None`: the driver's default.
+    pub backend: Option<String>,
     /// The driver's attributes.
     pub attributes: AttributeSet,
     /// Where it is.
@@ -348,8 +349,8 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
         w.allow(t, &["id", "backend", "attributes"]);
         let id = w.get(t, "id", true).and_then(|v| w.string(&join(&path, "id"), v)).map(str::to_owned);
         let backend = match w.get(t, "backend", false) {
-            Some(v) => w.string(&join(&path, "backend"), v).map(str::to_owned),
-            None => Some("sim".to_owned()),
+            Some(v) => w.string(&join(&path, "backend"), v).map(|b| Some(b.to_owned())),
+            None => Some(None),
         };
         let (attributes, _) = w.attributes(t, "attributes");
         if let (Some(id), Some(backend)) = (id, backend) {
@@ -520,6 +521,24 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
                 );
             }
             properties.insert(property, PropertyRule { conditions, at: w.locate(&path, &k.span()) });
+        }
+    }
+
+    // A rule for a hand shape the platform does not configure could never
+    // run; most likely a typo, which would let a less specific rule take over.
+    for rule in &states {
+        if let Some(h) = &rule.hand_shape
+            && !hand_shapes.contains_key(h)
+        {
+            let known: Vec<&str> = hand_shapes.keys().map(String::as_str).collect();
+            let hint = crate::suggest::closest(h, known.iter().copied())
+                .map_or_else(|| format!(" (configured: {})", known.join(", ")), |c| format!(" (did you mean `{c}`?)"));
+            w.issues.push(ManifestIssue {
+                toml_path: format!("{}.hand_shape", rule.at.toml_path),
+                line: rule.at.line,
+                column: rule.at.column,
+                message: format!("hand shape `{h}` has no [hand_shape.{h}] table{hint}"),
+            });
         }
     }
 
@@ -699,6 +718,17 @@ mod tests {
         assert!(issues[1].message.contains("not a finite number"), "{:?}", issues[1]);
         assert!(issues[2].message.contains("did you mean `max_linear_speed`?"), "{:?}", issues[2]);
         assert!(issues[3].message.contains("did you mean `transport`?"), "{:?}", issues[3]);
+    }
+
+    #[test]
+    fn a_rule_for_an_unconfigured_hand_shape_is_refused() {
+        let issues = parse(
+            "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n[[state]]\nhand_shape = \"pinch_grsap\"\n[hand_shape.pinch_grasp]\nopening = 0.0\n",
+        )
+        .unwrap_err();
+        assert_eq!(issues.len(), 1, "{issues:?}");
+        assert_eq!(issues[0].toml_path, "state[0].hand_shape");
+        assert!(issues[0].message.contains("did you mean `pinch_grasp`?"), "{issues:?}");
     }
 
     #[test]

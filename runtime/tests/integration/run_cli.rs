@@ -400,6 +400,16 @@ fn the_control_socket_answers_status_set_attribute_and_abort() {
         r#"{"cmd":"set_attribute","state":"move_away","component":"common.cartesian_move_to_pose","name":"max_linear_speed","value":0.2}"#,
     );
     assert_eq!(r["ok"], true, "{r}");
+    // `testhand.force_above` stands for both collision and grasp_stable in
+    // lift_and_move: never a guess which threshold is meant.
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"lift_and_move","component":"testhand.force_above","name":"threshold","value":6}"#,
+    );
+    assert!(r["error"].as_str().unwrap().contains("add \"property\" to say which"), "{r}");
+    let r = ask(
+        r#"{"cmd":"set_attribute","state":"lift_and_move","component":"testhand.force_above","property":"grasp_stable","name":"threshold","value":6}"#,
+    );
+    assert_eq!(r["ok"], true, "{r}");
     let r = ask(r#"{"cmd":"fly"}"#);
     assert!(r["error"].as_str().unwrap().contains("unknown cmd"), "{r}");
 
@@ -487,4 +497,17 @@ fn lockstep_recordings_are_deterministic() {
         })
         .collect();
     assert_eq!(digests[0], digests[1]);
+}
+
+/// A backend the driver cannot switch to is a configuration error, not a
+/// simulated run that says it is hardware.
+#[test]
+fn a_backend_the_driver_does_not_offer_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let m =
+        manifest_with(dir.path(), &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nbackend = \"real_hardware\"")]);
+    let out: Run =
+        eima().arg("run").arg("--manifest").arg(&m).arg(repo().join("actions/grasp_lift.xml")).output().unwrap().into();
+    assert_eq!(out.code, 78, "{}", out.stderr);
+    assert!(out.stderr.contains("driver `testhand.sim` offers no choice of backend"), "{}", out.stderr);
 }
