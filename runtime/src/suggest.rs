@@ -30,6 +30,13 @@ pub fn distance(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
+/// `did you mean `…`?` for the candidate closest to `word`, if one is close
+/// enough (see [`closest`]): the one wording every suggestion of eima has.
+pub fn did_you_mean<S: AsRef<str>>(word: &str, candidates: impl IntoIterator<Item = S>) -> Option<String> {
+    let candidates: Vec<S> = candidates.into_iter().collect();
+    closest(word, candidates.iter().map(AsRef::as_ref)).map(|c| format!("did you mean `{c}`?"))
+}
+
 /// Whether `word` looks like a misspelling of `target`: at most a third of
 /// the target's length away (so one-letter names are never typos of each
 /// other), computed only for names of at most 64 characters.

@@ -10,7 +10,7 @@ use super::{
     source::{Source, Span},
     xml::{Attr, Element},
 };
-use crate::suggest::closest;
+use crate::suggest::did_you_mean;
 
 /// How far from unit length a quaternion may be before it is normalised
 /// with a warning (below: silently, as rounding; a hand-typed
@@ -20,10 +20,6 @@ const QUATERNION_TOLERANCE: f64 = 1e-3;
 struct Builder<'a> {
     source: &'a Source,
     diags: Vec<Diagnostic>,
-}
-
-fn did_you_mean(word: &str, candidates: &[&str]) -> Option<String> {
-    closest(word, candidates.iter().copied()).map(|c| format!("did you mean `{c}`?"))
 }
 
 fn is_identifier(s: &str) -> bool {
@@ -257,7 +253,7 @@ impl Builder<'_> {
             Some(a) => {
                 self.error(
                     Diagnostic::error(a.value_span, format!("unknown frame `{}`", a.value)).help(
-                        did_you_mean(&a.value, &["world", "object"])
+                        did_you_mean(&a.value, ["world", "object"])
                             .unwrap_or_else(|| "the frame is `world` (the default) or `object`".to_owned()),
                     ),
                 );
@@ -404,7 +400,7 @@ impl<'s> MachineBuilder<'s> {
         if root.name != "statemachine" {
             b.error(
                 Diagnostic::error(root.name_span, format!("the root element is <{}>, not <statemachine>", root.name))
-                    .maybe_help(did_you_mean(root.name, &["statemachine"])),
+                    .maybe_help(did_you_mean(root.name, ["statemachine"])),
             );
             return;
         }
@@ -426,7 +422,7 @@ impl<'s> MachineBuilder<'s> {
             "state" => self.state(&el),
             "transition" => self.transition(&el),
             other => {
-                let help = did_you_mean(other, &TOP)
+                let help = did_you_mean(other, TOP)
                     .unwrap_or_else(|| format!("<statemachine> holds: {}", TOP.map(|t| format!("<{t}>")).join(", ")));
                 self.b.error(
                     Diagnostic::error(el.name_span, format!("unknown element <{other}> in <statemachine>")).help(help),
@@ -495,7 +491,7 @@ impl<'s> MachineBuilder<'s> {
             if found.is_none() {
                 b.error(
                     Diagnostic::error(m.text_or_tag_span(), format!("unknown movement `{v}`")).help(
-                        did_you_mean(v, &["free", "guarded"])
+                        did_you_mean(v, ["free", "guarded"])
                             .unwrap_or_else(|| "movement is `free` or `guarded`".to_owned()),
                     ),
                 );
@@ -514,7 +510,7 @@ impl<'s> MachineBuilder<'s> {
                 return None;
             }
             if !SEED_HAND_SHAPES.contains(&v)
-                && let Some(help) = did_you_mean(v, &SEED_HAND_SHAPES)
+                && let Some(help) = did_you_mean(v, SEED_HAND_SHAPES)
             {
                 b.diags.push(
                     Diagnostic::warning(

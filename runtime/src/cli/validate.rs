@@ -131,9 +131,7 @@ pub fn export(args: &ExportArgs) -> Result<u8, Failure> {
 
 /// Writes a file whole or not at all: into a temporary file beside it, then renamed.
 pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = eima_runtime::record::temp_beside(path);
     let fail = |e: std::io::Error| Failure::new(exit::IO_ERROR, format!("{}: cannot write: {e}", path.display()));
     std::fs::write(&tmp, bytes).map_err(fail)?;
     std::fs::rename(&tmp, path).map_err(|e| {

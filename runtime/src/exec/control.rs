@@ -79,21 +79,6 @@ impl Drop for ControlSocket {
     }
 }
 
-fn value_of(v: &Value) -> Result<AttrValue, String> {
-    Ok(match v {
-        Value::Bool(b) => AttrValue::Bool(*b),
-        Value::Number(n) => AttrValue::Number(n.as_f64().ok_or("not a number")?),
-        Value::String(s) => AttrValue::Text(s.as_str().into()),
-        Value::Array(xs) => AttrValue::Vector(
-            xs.iter()
-                .map(|x| x.as_f64().ok_or("an array of numbers is expected"))
-                .collect::<Result<Vec<_>, _>>()?
-                .into(),
-        ),
-        _ => return Err("`value` is a number, a boolean, a string or an array of numbers".to_owned()),
-    })
-}
-
 fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
     let fail = |e: String| json!({"ok": false, "error": e});
     let Ok(req) = serde_json::from_str::<Value>(line) else {
@@ -121,9 +106,8 @@ fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
                 return fail("set_attribute needs `state`, `component`, `name` and `value`".to_owned());
             };
             let Some(si) = catalog.states.iter().position(|(n, _)| n == state) else {
-                let names: Vec<&str> = catalog.states.iter().map(|(n, _)| n.as_str()).collect();
-                let hint = crate::suggest::closest(state, names.iter().copied())
-                    .map(|c| format!(" (did you mean `{c}`?)"))
+                let hint = crate::suggest::did_you_mean(state, catalog.states.iter().map(|(n, _)| n.as_str()))
+                    .map(|h| format!(" ({h})"))
                     .unwrap_or_default();
                 return fail(format!("no state `{state}`{hint}"));
             };
@@ -158,9 +142,9 @@ fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
                 let names: Vec<&str> = c.schema.iter().map(|a| a.name.as_str()).collect();
                 return fail(format!("`{component}` has no attribute `{name}` (it has: {})", names.join(", ")));
             };
-            let value = match value_of(value) {
+            let value = match crate::translate::attr_from_json(value) {
                 Ok(v) => v,
-                Err(e) => return fail(e),
+                Err(e) => return fail(format!("`value`: {e}")),
             };
             if let Err(e) = c.schema[index].check(&value) {
                 return fail(e);

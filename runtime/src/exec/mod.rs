@@ -33,8 +33,8 @@ mod threads;
 use std::collections::HashMap;
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, ChannelWriter, DriverSetup, PluginError, Pose, SensorFrame,
-    StepStatus, TickContext,
+    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, ChannelWriter, DriverSetup, Pose, SensorFrame, StepStatus,
+    TickContext,
 };
 
 pub use control::ControlSocket;
@@ -251,23 +251,7 @@ pub struct Prepared {
 fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
     let mut set = AttributeSet::new();
     for (k, v) in map {
-        let value = match v {
-            serde_json::Value::Bool(b) => AttrValue::Bool(*b),
-            serde_json::Value::Number(n) => {
-                AttrValue::Number(n.as_f64().ok_or_else(|| format!("`{k}`: not a number"))?)
-            }
-            serde_json::Value::String(s) => AttrValue::Text(s.as_str().into()),
-            serde_json::Value::Array(xs) => AttrValue::Vector(
-                xs.iter()
-                    .map(|x| x.as_f64().ok_or_else(|| format!("`{k}`: an array of numbers is expected")))
-                    .collect::<Result<Vec<f64>, _>>()?
-                    .into(),
-            ),
-            serde_json::Value::Null | serde_json::Value::Object(_) => {
-                return Err(format!("`{k}`: a number, boolean, string or array of numbers is expected"));
-            }
-        };
-        set.set(k, value);
+        set.set(k, crate::translate::attr_from_json(v).map_err(|e| format!("`{k}`: {e}"))?);
     }
     Ok(set)
 }
@@ -918,11 +902,6 @@ fn enter(state: &mut ExecState, ctx: &TickContext) -> Result<(), ComponentFault>
 
 fn break_fault(report: &mut RunReport, f: ComponentFault) {
     if report.fault.is_none() {
-        report.fault = Some(Fault { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() });
+        report.fault = Some(f.into());
     }
-}
-
-/// A plugin error as a fault (for drivers failing to start).
-pub fn fault_of(component: &str, during: &'static str, error: PluginError) -> ComponentFault {
-    ComponentFault { component: component.to_owned(), during, error }
 }

@@ -39,6 +39,12 @@ pub struct Fault {
     pub reason: String,
 }
 
+impl From<ComponentFault> for Fault {
+    fn from(f: ComponentFault) -> Self {
+        Self { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() }
+    }
+}
+
 /// One visit of a state.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StateVisit {
@@ -178,7 +184,7 @@ impl RunReport {
     }
 
     pub(super) fn faulted(mut self, f: ComponentFault, ticks: u64, time: f64, state: &str) -> Self {
-        self.fault = Some(Fault { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() });
+        self.fault = Some(f.into());
         if self.states.is_empty() {
             self.enter(state, 0.0, None);
         }

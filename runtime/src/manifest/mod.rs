@@ -434,10 +434,8 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
                 return Some(None);
             }
             if !names.is_empty() && !names.contains(&s) {
-                let hint = crate::suggest::closest(s, names.iter().copied()).map_or_else(
-                    || format!(" (one of: {}, or *)", names.join(", ")),
-                    |c| format!(" (did you mean `{c}`?)"),
-                );
+                let hint = crate::suggest::did_you_mean(s, names)
+                    .map_or_else(|| format!(" (one of: {}, or *)", names.join(", ")), |h| format!(" ({h})"));
                 w.issue(&p, &v.span(), format!("unknown {key} `{s}`{hint}"));
                 return None;
             }
@@ -531,8 +529,8 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             && !hand_shapes.contains_key(h)
         {
             let known: Vec<&str> = hand_shapes.keys().map(String::as_str).collect();
-            let hint = crate::suggest::closest(h, known.iter().copied())
-                .map_or_else(|| format!(" (configured: {})", known.join(", ")), |c| format!(" (did you mean `{c}`?)"));
+            let hint = crate::suggest::did_you_mean(h, &known)
+                .map_or_else(|| format!(" (configured: {})", known.join(", ")), |h| format!(" ({h})"));
             w.issues.push(ManifestIssue {
                 toml_path: format!("{}.hand_shape", rule.at.toml_path),
                 line: rule.at.line,

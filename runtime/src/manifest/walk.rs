@@ -11,7 +11,7 @@ use toml::{
 };
 
 use super::{ManifestIssue, line_col};
-use crate::suggest::closest;
+use crate::suggest::did_you_mean;
 
 /// Where a manifest entry is: its TOML path and its line:column.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -78,8 +78,8 @@ impl<'t> Walker<'t> {
         for (key, _) in t.table.iter() {
             let k: &str = key.get_ref();
             if !allowed.contains(&k) {
-                let hint = match closest(k, allowed.iter().copied()) {
-                    Some(c) => format!(" (did you mean `{c}`?)"),
+                let hint = match did_you_mean(k, allowed) {
+                    Some(h) => format!(" ({h})"),
                     None if allowed.is_empty() => String::new(),
                     None => format!(" (expected one of: {})", allowed.join(", ")),
                 };

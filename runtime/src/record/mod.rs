@@ -61,7 +61,10 @@ pub(crate) struct Recorder {
 const STATE_SCHEMA: &str = r#"{"type":"object","title":"eima state entry","properties":{"state":{"type":"string"},"time_s":{"type":"number"},"via":{"type":"array","items":{"type":"string"}}},"required":["state","time_s"]}"#;
 const VALUES_SCHEMA: &str = r#"{"type":"object","title":"eima values","properties":{"time_s":{"type":"number"},"values":{"type":"array","items":{"type":"number"}}},"required":["time_s","values"]}"#;
 
-fn temp_beside(path: &Path) -> PathBuf {
+/// A temporary name beside `path` (same folder, so a rename is atomic):
+/// outputs are written there and renamed into place when complete, so a
+/// run or command that ends early never leaves a half-written file.
+pub fn temp_beside(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.parent()
         .filter(|p| !p.as_os_str().is_empty())

@@ -88,6 +88,25 @@ struct Ctx<'a> {
     errors: Vec<TranslateError>,
 }
 
+/// An attribute value from JSON (the inverse of [`attr_json`]); the error
+/// says what kind of value is expected.
+pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
+    Ok(match v {
+        Value::Bool(b) => AttrValue::Bool(*b),
+        Value::Number(n) => AttrValue::Number(n.as_f64().ok_or("not a number")?),
+        Value::String(s) => AttrValue::Text(s.as_str().into()),
+        Value::Array(xs) => AttrValue::Vector(
+            xs.iter()
+                .map(|x| x.as_f64().ok_or("an array of numbers is expected"))
+                .collect::<Result<Vec<_>, _>>()?
+                .into(),
+        ),
+        Value::Null | Value::Object(_) => {
+            return Err("a number, a boolean, a string or an array of numbers is expected".to_owned());
+        }
+    })
+}
+
 /// An attribute value as JSON: a number, a boolean, a string or an array of numbers.
 pub fn attr_json(v: &AttrValue) -> Value {
     match v {
@@ -237,8 +256,7 @@ impl Ctx<'_> {
             None => {
                 let ids: Vec<&str> =
                     self.registry.bundles().iter().flat_map(|b| b.components.iter().map(|c| c.id.as_str())).collect();
-                let help = crate::suggest::closest(&u.id, ids.iter().copied())
-                    .map(|c| format!("did you mean `{c}`?"))
+                let help = crate::suggest::did_you_mean(&u.id, &ids)
                     .or_else(|| Some("add the bundle that provides it to the manifest's [[bundle]]s (`eima plugins` lists what is loaded)".to_owned()));
                 self.error(
                     Blame::Configuration,
@@ -314,10 +332,10 @@ impl Ctx<'_> {
                         ),
                         Some(state.span),
                         Some(&rule.at),
-                        Some(crate::suggest::closest(h, known.iter().copied()).map_or_else(
-                            || format!("the platform maps: {}", known.join(", ")),
-                            |c| format!("did you mean `{c}`?"),
-                        )),
+                        Some(
+                            crate::suggest::did_you_mean(h, &known)
+                                .unwrap_or_else(|| format!("the platform maps: {}", known.join(", "))),
+                        ),
                     );
                     None
                 }
