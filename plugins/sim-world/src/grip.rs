@@ -1,0 +1,385 @@
+//! Two opposing finger pads on an object: a parallel-jaw grip with Coulomb
+//! stick and slip (PLATFORMS.md, "Contact models").
+//!
+//! The grasp frame G is the tool centre point: the pads face each other
+//! across G's y axis at y = ±opening/2, each pad spans `width` along G's x
+//! and `height` along G's z, centred on G. The approach direction is −z of G.
+//!
+//! Per step:
+//! 1. the fingers move towards their target opening at their speed; an
+//!    object between the pads stops them at its width, where the pads are
+//!    squeezed (stiffness `stiffness`) until the force reaches the motor's
+//!    force limit (a current-controlled gripper);
+//! 2. closing on an object that rests on a support pushes it to the middle;
+//! 3. squeezed, the object follows the hand while the two soft contacts hold
+//!    the load, (T / 2μF)² + (M / 2eμF)² ≤ 1 with T the tangential load
+//!    m·(a + g) less what the support carries, M the torque about the grip
+//!    axis and e = ⅔·a for the patch's radius a; beyond it the pads slide
+//!    along the object under kinetic friction (the object stays behind on
+//!    its support, or drops through the fingers), re-checked every step
+//!    with μ_k until it sticks again;
+//! 4. once the object's extent leaves the pads, or the fingers open, it is
+//!    free: it falls and lands.
+//!
+//! The object does not rotate in the grip (a torque beyond the limit makes
+//! it slide, not swing); the arm is kinematic, so a contact does not stop
+//! it (the wrench estimate reports it instead).
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::world::{GRAVITY, Phase, Shape, World};
+
+/// The pads' geometry and compliance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PadGeometry {
+    /// Pad extent along the grasp frame's x, m.
+    pub width: f64,
+    /// Pad extent along the grasp frame's z, m.
+    pub height: f64,
+    /// Squeeze stiffness: grip force per metre the opening closes past the
+    /// object's width, N/m.
+    pub stiffness: f64,
+}
+
+/// The contact patch both pads share (mirror images of each other).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripContact {
+    /// Normal force on each pad, N.
+    pub normal_force: f64,
+    /// Patch centre on the pad, grasp-frame x and z, m.
+    pub center: [f64; 2],
+    /// Patch half extents along x and z, m.
+    pub half_extent: [f64; 2],
+    /// The object touched.
+    pub object: usize,
+    /// Where the object's centre lies along the grasp frame's z, m (so a
+    /// pad model can tell which part of the object's surface each cell sees).
+    pub object_z: f64,
+    /// Whether the contacts slip.
+    pub sliding: bool,
+}
+
+/// What one grip step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripStep {
+    /// The finger opening, m.
+    pub opening: f64,
+    /// The contact, if both pads touch an object.
+    pub contact: Option<GripContact>,
+    /// The force the object exerts on the hand, world frame, N.
+    pub load: Vector3<f64>,
+}
+
+/// A parallel-jaw grip in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParallelGrip {
+    /// The pads.
+    pub pad: PadGeometry,
+    /// The largest opening, m.
+    pub max_opening: f64,
+    opening: f64,
+    last_position: Option<Vector3<f64>>,
+    last_velocity: Vector3<f64>,
+}
+
+/// An object's extent in the grasp frame: its centre and half extents along x, y, z.
+struct Extent {
+    center: Vector3<f64>,
+    half: Vector3<f64>,
+}
+
+fn extent(world: &World, i: usize, grasp: &Isometry3<f64>) -> Extent {
+    let o = &world.objects[i];
+    let center = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector)).coords;
+    let axis = |k: usize| grasp.rotation * Vector3::ith(k, 1.0);
+    Extent { center, half: Vector3::new(o.support(&axis(0)), o.support(&axis(1)), o.support(&axis(2))) }
+}
+
+fn overlap(center: f64, half: f64, limit: f64) -> Option<(f64, f64)> {
+    let lo = (center - half).max(-limit);
+    let hi = (center + half).min(limit);
+    (hi > lo).then_some((0.5 * (lo + hi), 0.5 * (hi - lo)))
+}
+
+impl ParallelGrip {
+    /// A grip with `pad`s, fully open at `max_opening`.
+    pub fn new(pad: PadGeometry, max_opening: f64) -> Self {
+        Self { pad, max_opening, opening: max_opening, last_position: None, last_velocity: Vector3::zeros() }
+    }
+
+    /// The finger opening, m.
+    pub fn opening(&self) -> f64 {
+        self.opening
+    }
+
+    /// The object lying between the pads (centre between the fingers, its
+    /// extent overlapping the pads), if any.
+    fn between(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Extent)> {
+        (0..world.objects.len()).find_map(|i| {
+            let e = extent(world, i, grasp);
+            let inside = e.center.y.abs() < 0.5 * self.opening
+                && e.center.x.abs() < 0.5 * self.pad.width + e.half.x
+                && e.center.z.abs() < 0.5 * self.pad.height + e.half.z
+                && (e.half.y < 0.5 * self.opening + 1e-9 || matches!(world.objects[i].phase, Phase::Gripped { .. }));
+            inside.then_some((i, e))
+        })
+    }
+
+    /// Advances the grip by `dt` with the grasp frame at `grasp` (world),
+    /// the fingers driven towards `target` opening at `speed` with at most
+    /// `force_limit` per pad. Every object other than the gripped one is
+    /// left for [`World::step_free`].
+    pub fn step(
+        &mut self,
+        world: &mut World,
+        grasp: &Isometry3<f64>,
+        dt: f64,
+        target: f64,
+        speed: f64,
+        force_limit: f64,
+    ) -> (GripStep, Option<usize>) {
+        // The hand's velocity and acceleration, by differences.
+        let position = grasp.translation.vector;
+        let velocity = self.last_position.map_or(Vector3::zeros(), |p| (position - p) / dt);
+        let acceleration = if self.last_position.is_some() { (velocity - self.last_velocity) / dt } else { velocity };
+        self.last_position = Some(position);
+        self.last_velocity = velocity;
+
+        let target = target.clamp(0.0, self.max_opening);
+        let step = speed.max(0.0) * dt;
+        let mut opening =
+            if target > self.opening { (self.opening + step).min(target) } else { (self.opening - step).max(target) };
+        let y_axis = grasp.rotation * Vector3::y();
+        let mut none = GripStep { opening, contact: None, load: Vector3::zeros() };
+
+        let Some((i, mut e)) = self.between(world, grasp) else {
+            self.opening = opening;
+            none.opening = opening;
+            return (none, None);
+        };
+        let width = 2.0 * e.half.y;
+        // Closing on a resting object pushes it towards the middle.
+        let free_room = (0.5 * opening - e.half.y).max(0.0);
+        if e.center.y.abs() > free_room && !matches!(world.objects[i].phase, Phase::Gripped { .. }) {
+            let shift = e.center.y.signum() * (e.center.y.abs() - free_room);
+            world.objects[i].pose.translation.vector -= y_axis * shift;
+            e.center.y -= shift;
+        }
+        let force_limit = force_limit.max(0.0);
+        let mut force = 0.0;
+        if opening < width {
+            force = self.pad.stiffness * (width - opening);
+            if force > force_limit {
+                opening = width - force_limit / self.pad.stiffness;
+                force = force_limit;
+            }
+        }
+        self.opening = opening;
+        none.opening = opening;
+        if force <= 0.0 {
+            if matches!(world.objects[i].phase, Phase::Gripped { .. }) {
+                world.objects[i].phase = Phase::Falling;
+            }
+            return (none, None);
+        }
+
+        // The contact patch on the pads.
+        let squeeze = force / self.pad.stiffness;
+        let (cx, hx) = match world.objects[i].shape {
+            // A cylinder touches along a line, widened by the pads' give (Hertz-like).
+            Shape::Cylinder => {
+                let radius = 0.5 * world.objects[i].size[0];
+                let b = (2.0 * radius * squeeze).sqrt().min(e.half.x);
+                overlap(e.center.x, b, 0.5 * self.pad.width).unwrap_or((e.center.x, 0.0))
+            }
+            Shape::Box => overlap(e.center.x, e.half.x, 0.5 * self.pad.width).unwrap_or((e.center.x, 0.0)),
+        };
+        let Some((cz, hz)) = overlap(e.center.z, e.half.z, 0.5 * self.pad.height) else {
+            return (none, None);
+        };
+        let area = 4.0 * hx.max(1e-4) * hz;
+        let lever = (2.0 / 3.0) * (area / std::f64::consts::PI).sqrt();
+
+        let top = world.support_top(i);
+        let o = &mut world.objects[i];
+        let (mut offset, was_sliding) = match o.phase {
+            Phase::Gripped { offset, sliding } => (offset, sliding),
+            _ => {
+                o.velocity = velocity;
+                (grasp.inverse() * o.pose, false)
+            }
+        };
+        let m = o.mass;
+        let on_support = o.bottom() <= top + 1e-6;
+        // The force the fingers must apply for the object to follow the hand.
+        let mut needed = m * (acceleration + GRAVITY * Vector3::z());
+        if on_support && velocity.z <= 1e-9 {
+            // The support carries what pushes down.
+            needed.z = needed.z.min(0.0);
+        }
+        let tangential = needed - y_axis * needed.dot(&y_axis);
+        let patch = grasp * Point3::new(cx, 0.0, cz);
+        let torque = y_axis.dot(&(o.pose.translation.vector - patch.coords).cross(&needed)).abs();
+        let mu = if was_sliding { o.kinetic_friction } else { o.static_friction };
+        let capacity = 2.0 * mu * force;
+        let utilisation = (tangential.norm() / capacity).powi(2) + (torque / (lever * capacity)).powi(2);
+        let mut sliding = utilisation > 1.0;
+        let load;
+        if !sliding {
+            o.pose = grasp * offset;
+            o.velocity = velocity;
+            load = -needed;
+        } else {
+            // Kinetic friction opposes the slip; gravity and the support act.
+            let relative = o.velocity - velocity;
+            let relative = relative - y_axis * relative.dot(&y_axis);
+            let kinetic = 2.0 * o.kinetic_friction * force;
+            let direction = if relative.norm() > 1e-6 {
+                -relative.normalize()
+            } else if tangential.norm() > 1e-12 {
+                tangential.normalize()
+            } else {
+                Vector3::zeros()
+            };
+            let friction = direction * kinetic;
+            let mut total = friction - m * GRAVITY * Vector3::z();
+            if on_support {
+                total.z = total.z.max(0.0);
+            }
+            let new_velocity = o.velocity + total / m * dt;
+            let new_relative = new_velocity - velocity;
+            let new_relative = new_relative - y_axis * new_relative.dot(&y_axis);
+            if relative.norm() > 1e-6 && new_relative.dot(&relative) < 0.0 {
+                // Friction brought the slip to rest within the step: stuck again.
+                o.velocity = velocity;
+                sliding = false;
+            } else {
+                o.velocity = new_velocity;
+            }
+            o.pose.translation.vector += o.velocity * dt;
+            load = -friction;
+        }
+        // The support blocks the object: the pads slide along it instead.
+        let bottom = o.bottom();
+        if bottom < top {
+            o.pose.translation.z += top - bottom;
+            o.velocity.z = o.velocity.z.max(0.0);
+            sliding = true;
+        }
+        if sliding {
+            let rotation = o.pose.rotation;
+            offset = grasp.inverse() * o.pose;
+            o.pose.rotation = rotation;
+        }
+        o.phase = Phase::Gripped { offset, sliding };
+        let contact = GripContact {
+            normal_force: force,
+            center: [cx, cz],
+            half_extent: [hx, hz],
+            object: i,
+            object_z: offset.translation.z,
+            sliding,
+        };
+        // Still on the pads after the move?
+        let after = extent(world, i, grasp);
+        if overlap(after.center.z, after.half.z, 0.5 * self.pad.height).is_none() {
+            world.objects[i].phase = Phase::Falling;
+            return (none, None);
+        }
+        (GripStep { opening, contact: Some(contact), load }, Some(i))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{ObjectSpec, ObstacleSpec, Shape, WorldSpec};
+    use nalgebra::Translation3;
+
+    const PAD: PadGeometry = PadGeometry { width: 0.0204, height: 0.0476, stiffness: 2.0e4 };
+
+    fn world(mass: f64, mu_s: f64, mu_k: f64) -> World {
+        World::new(&WorldSpec {
+            seed: 1,
+            noise: false,
+            objects: vec![ObjectSpec {
+                name: "bottle".into(),
+                shape: Shape::Cylinder,
+                position: [0.45, 0.0, 0.08],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+                size: [0.05, 0.05, 0.16],
+                mass,
+                static_friction: mu_s,
+                kinetic_friction: mu_k,
+            }],
+            obstacles: vec![ObstacleSpec {
+                name: "table".into(),
+                position: [0.45, 0.0, -0.01],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+                size: [0.8, 1.2, 0.02],
+            }],
+        })
+    }
+
+    /// Closes on the bottle at `force` per pad, then lifts at 0.1 m/s for
+    /// 1.7 s (0.16 m); returns how far the bottle rose.
+    fn grasp_and_lift(w: &mut World, force: f64) -> f64 {
+        let mut grip = ParallelGrip::new(PAD, 0.068);
+        let dt = 0.001;
+        let mut g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
+        for _ in 0..1000 {
+            grip.step(w, &g, dt, 0.0, 0.083, force);
+        }
+        let z0 = w.objects[0].pose.translation.z;
+        for k in 0..1700 {
+            // Smooth start: accelerate at 0.5 m/s² to 0.1 m/s.
+            let v = (0.5 * k as f64 * dt).min(0.1);
+            g.translation.z += v * dt;
+            let (_, held) = grip.step(w, &g, dt, 0.0, 0.083, force);
+            w.step_free(dt, held);
+        }
+        w.objects[0].pose.translation.z - z0
+    }
+
+    #[test]
+    fn the_slip_threshold_is_the_coulomb_limit() {
+        // Two contacts hold m·(g + a) while 2 μ_s F exceeds it (a = 0.5 m/s² at the start).
+        let (m, mu) = (0.5, 0.6);
+        let limit = m * (GRAVITY + 0.5) / (2.0 * mu);
+        let held = grasp_and_lift(&mut world(m, mu, 0.45), limit * 1.02);
+        assert!(held > 0.155, "2% above the limit the bottle is lifted ({held} m)");
+        let slipped = grasp_and_lift(&mut world(m, mu, 0.45), limit * 0.98);
+        assert!(slipped < 0.01, "2% below the limit the pads slide along it ({slipped} m)");
+    }
+
+    #[test]
+    fn a_gripped_object_stays_centred_and_follows_the_hand() {
+        let mut w = world(0.5, 0.6, 0.45);
+        w.objects[0].pose.translation.y = 0.006;
+        let rose = grasp_and_lift(&mut w, 10.0);
+        assert!((rose - 0.16).abs() < 0.005, "{rose}");
+        assert!(w.objects[0].pose.translation.y.abs() < 1e-9, "pushed to the middle");
+    }
+
+    #[test]
+    fn an_object_that_slips_out_falls_and_lands_on_the_table() {
+        let mut w = world(1.5, 0.6, 0.45);
+        grasp_and_lift(&mut w, 5.0);
+        assert_eq!(w.objects[0].phase, Phase::Resting);
+        assert!((w.objects[0].bottom()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_squeeze_never_exceeds_the_force_limit() {
+        let mut w = world(0.5, 0.6, 0.45);
+        let mut grip = ParallelGrip::new(PAD, 0.068);
+        let g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
+        for _ in 0..1000 {
+            let (s, _) = grip.step(&mut w, &g, 0.001, 0.0, 0.083, 12.0);
+            if let Some(c) = s.contact {
+                assert!(c.normal_force <= 12.0 + 1e-12);
+            }
+        }
+        assert!((grip.opening() - (0.05 - 12.0 / PAD.stiffness)).abs() < 1e-12);
+    }
+}

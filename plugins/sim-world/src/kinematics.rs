@@ -1,0 +1,367 @@
+//! Serial arms by standard Denavit–Hartenberg parameters: forward kinematics,
+//! the geometric Jacobian, the common Cartesian velocity interface by damped
+//! least squares, and a numeric inverse.
+//!
+//! Everything is fixed-size (`N` joints known at compile time) so a velocity
+//! step allocates nothing.
+
+use nalgebra::{Isometry3, Point3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
+
+/// One joint: its standard DH row (`θ = q + theta_offset`), its position
+/// limits and its speed limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DhJoint {
+    /// Offset along the previous z, m.
+    pub d: f64,
+    /// Length along the common normal, m.
+    pub a: f64,
+    /// Twist about the common normal, rad.
+    pub alpha: f64,
+    /// Added to the joint value to give θ, rad.
+    pub theta_offset: f64,
+    /// Lower position limit, rad.
+    pub min: f64,
+    /// Upper position limit, rad.
+    pub max: f64,
+    /// Speed limit, rad/s.
+    pub max_speed: f64,
+}
+
+impl DhJoint {
+    /// The joint's transform from frame i-1 to frame i at joint value `q`:
+    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α).
+    pub fn transform(&self, q: f64) -> Isometry3<f64> {
+        let theta = q + self.theta_offset;
+        let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta);
+        let rx = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), self.alpha);
+        let (s, c) = theta.sin_cos();
+        Isometry3::from_parts(Translation3::new(self.a * c, self.a * s, self.d), rz * rx)
+    }
+}
+
+/// What one Cartesian velocity step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityStep {
+    /// The factor (0–1) the joint velocity was scaled by so that no joint
+    /// exceeds its speed limit or runs into its position limit.
+    pub scale: f64,
+    /// The smallest singular value of the Jacobian (distance from a singularity).
+    pub min_singular_value: f64,
+    /// The damping λ used (0 away from singularities).
+    pub damping: f64,
+    /// Whether some joint limited the step by its position limit.
+    pub at_limit: bool,
+}
+
+/// Below this smallest singular value of the Jacobian the least-squares
+/// inverse is damped (m per rad; about 5 cm of lever).
+const SINGULAR_REGION: f64 = 0.05;
+/// The damping at a singularity.
+const MAX_DAMPING: f64 = 0.05;
+/// The deceleration a joint may use to stop before its limit, rad/s².
+const LIMIT_BRAKING: f64 = 4.0;
+/// Gain of the null-space motion away from the joint limits (redundant arms), 1/s.
+const NULL_SPACE_GAIN: f64 = 0.5;
+
+/// A serial arm of `N` revolute joints, its base in the world and its tool
+/// (the tool centre point) on the flange.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arm<const N: usize> {
+    /// The DH table.
+    pub joints: [DhJoint; N],
+    /// The robot's base in the world.
+    pub base: Isometry3<f64>,
+    /// The tool centre point in the flange frame.
+    pub tool: Isometry3<f64>,
+}
+
+impl<const N: usize> Arm<N> {
+    /// An arm from its DH table, placed at `base`, with `tool` on its flange.
+    pub fn new(joints: [DhJoint; N], base: Isometry3<f64>, tool: Isometry3<f64>) -> Self {
+        Self { joints, base, tool }
+    }
+
+    /// The flange in the robot's base frame.
+    pub fn flange_in_base(&self, q: &[f64; N]) -> Isometry3<f64> {
+        self.joints.iter().zip(q).fold(Isometry3::identity(), |t, (j, qi)| t * j.transform(*qi))
+    }
+
+    /// The tool centre point in the world.
+    pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
+        self.base * self.flange_in_base(q) * self.tool
+    }
+
+    /// The origins of the joint frames 1…N (the last is the flange), world frame.
+    pub fn frame_origins(&self, q: &[f64; N]) -> [Point3<f64>; N] {
+        let mut out = [Point3::origin(); N];
+        let mut t = self.base;
+        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+            t *= j.transform(*qi);
+            out[i] = Point3::from(t.translation.vector);
+        }
+        out
+    }
+
+    /// The geometric Jacobian at the tool centre point, world frame: rows
+    /// 0–2 linear, 3–5 angular velocity per unit joint speed.
+    pub fn jacobian(&self, q: &[f64; N]) -> SMatrix<f64, 6, N> {
+        let tip = self.tool_in_world(q).translation.vector;
+        let mut jac = SMatrix::<f64, 6, N>::zeros();
+        let mut t = self.base;
+        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+            let z = t.rotation * Vector3::z();
+            let o = t.translation.vector;
+            let v = z.cross(&(tip - o));
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+            t *= j.transform(*qi);
+        }
+        jac
+    }
+
+    /// Whether every joint value lies within its limits.
+    pub fn within_limits(&self, q: &[f64; N]) -> bool {
+        self.joints.iter().zip(q).all(|(j, v)| *v >= j.min && *v <= j.max)
+    }
+
+    /// One step of the common Cartesian velocity interface: the joint motion
+    /// that best realises the world-frame `twist` (linear m/s, angular
+    /// rad/s, at the tool centre point) over `dt`, applied to `q`.
+    ///
+    /// Damped least squares with a damping that grows only near a
+    /// singularity, so the arm slows there instead of jumping; for a
+    /// redundant arm (N > 6) a null-space motion away from the joint
+    /// limits. The joint velocity is then scaled as a whole (the Cartesian
+    /// direction is kept) so that no joint exceeds its speed limit and every
+    /// joint can still brake before its position limit; `q` never leaves
+    /// the limits.
+    pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
+        let jac = self.jacobian(q);
+        let sigma_min = smallest_singular_value(&jac);
+        let damping = if sigma_min >= SINGULAR_REGION {
+            0.0
+        } else {
+            MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
+        };
+        let jjt = jac * jac.transpose() + SMatrix::<f64, 6, 6>::identity() * (damping * damping + 1e-12);
+        let Some(chol) = jjt.cholesky() else {
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        };
+        let mut dq: SVector<f64, N> = jac.transpose() * chol.solve(twist);
+        if N > 6 {
+            // Null-space motion towards the middle of each joint's range,
+            // projected so it does not disturb the tool: (I − J⁺J) q̇₀.
+            let mut q0 = SVector::<f64, N>::zeros();
+            for (i, j) in self.joints.iter().enumerate() {
+                let mid = 0.5 * (j.min + j.max);
+                let half = 0.5 * (j.max - j.min);
+                q0[i] = -NULL_SPACE_GAIN * (q[i] - mid) / (half * half) * half.min(1.0);
+            }
+            let projected = q0 - jac.transpose() * chol.solve(&(jac * q0));
+            dq += projected;
+        }
+        let mut scale: f64 = 1.0;
+        let mut at_limit = false;
+        for (i, j) in self.joints.iter().enumerate() {
+            let v = dq[i];
+            if v.abs() < 1e-15 {
+                continue;
+            }
+            // Room left in the direction of motion, and the speed from which
+            // the joint can still stop in it.
+            let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
+            let brake = (2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt);
+            let allowed = j.max_speed.min(brake);
+            if allowed < j.max_speed {
+                at_limit |= allowed < v.abs();
+            }
+            scale = scale.min(allowed / v.abs());
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            q[i] = (q[i] + dq[i] * scale * dt).clamp(j.min, j.max);
+        }
+        VelocityStep { scale, min_singular_value: sigma_min, damping, at_limit }
+    }
+
+    /// A joint configuration that puts the tool centre point at `target`
+    /// (world frame), found by Levenberg–Marquardt from `seed`; `None` if it
+    /// does not converge to 1e-10 within the limits.
+    pub fn inverse(&self, target: &Isometry3<f64>, seed: &[f64; N]) -> Option<[f64; N]> {
+        let mut q = *seed;
+        let mut lambda = 1e-3;
+        let mut err = self.pose_error(target, &q);
+        for _ in 0..500 {
+            if err.norm() < 1e-12 {
+                break;
+            }
+            let jac = self.jacobian(&q);
+            let jjt = jac * jac.transpose() + SMatrix::<f64, 6, 6>::identity() * lambda;
+            let step: SVector<f64, N> = jac.transpose() * jjt.cholesky()?.solve(&err);
+            let mut trial = q;
+            for (i, j) in self.joints.iter().enumerate() {
+                trial[i] = (q[i] + step[i]).clamp(j.min, j.max);
+            }
+            let trial_err = self.pose_error(target, &trial);
+            if trial_err.norm() < err.norm() {
+                q = trial;
+                err = trial_err;
+                lambda = (lambda * 0.3).max(1e-12);
+            } else {
+                lambda *= 10.0;
+                if lambda > 1e6 {
+                    break;
+                }
+            }
+        }
+        (err.norm() < 1e-10 && self.within_limits(&q)).then_some(q)
+    }
+
+    /// The twist (position difference, rotation vector) from the tool's
+    /// pose at `q` to `target`, world frame.
+    fn pose_error(&self, target: &Isometry3<f64>, q: &[f64; N]) -> Vector6<f64> {
+        let now = self.tool_in_world(q);
+        let dp = target.translation.vector - now.translation.vector;
+        let dr = (target.rotation * now.rotation.inverse()).scaled_axis();
+        Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+    }
+}
+
+/// The smallest singular value of a 6×N Jacobian (N ≥ 6: of J; the square
+/// root of the smallest eigenvalue of J Jᵀ).
+fn smallest_singular_value<const N: usize>(jac: &SMatrix<f64, 6, N>) -> f64 {
+    let jjt = jac * jac.transpose();
+    jjt.symmetric_eigenvalues().min().max(0.0).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Rng, pa10, rv3sb};
+
+    fn random_q<const N: usize>(arm: &Arm<N>, rng: &mut Rng, margin: f64) -> [f64; N] {
+        let mut q = [0.0; N];
+        for (v, j) in q.iter_mut().zip(&arm.joints) {
+            let lo = j.min.max(-3.0) + margin;
+            let hi = j.max.min(3.0) - margin;
+            *v = lo + (hi - lo) * rng.uniform();
+        }
+        q
+    }
+
+    fn forward_inverse_roundtrip<const N: usize>(arm: &Arm<N>) {
+        let mut rng = Rng::new(7);
+        let mut checked = 0;
+        for _ in 0..400 {
+            let q = random_q(arm, &mut rng, 0.05);
+            let target = arm.tool_in_world(&q);
+            // A seed near the answer, as a controller has it.
+            let mut seed = q;
+            for v in seed.iter_mut() {
+                *v += 0.05 * (rng.uniform() - 0.5);
+            }
+            let Some(found) = arm.inverse(&target, &seed) else { continue };
+            let back = arm.tool_in_world(&found);
+            assert!((back.translation.vector - target.translation.vector).norm() < 1e-9);
+            assert!(back.rotation.angle_to(&target.rotation) < 1e-9);
+            assert!(arm.within_limits(&found));
+            checked += 1;
+        }
+        assert!(checked >= 300, "only {checked} of 400 random reachable poses were solved");
+    }
+
+    #[test]
+    fn rv3sb_forward_and_inverse_agree_to_1e_9() {
+        forward_inverse_roundtrip(&rv3sb(Isometry3::identity(), Isometry3::identity()));
+    }
+
+    #[test]
+    fn pa10_forward_and_inverse_agree_to_1e_9() {
+        forward_inverse_roundtrip(&pa10(Isometry3::identity(), Isometry3::identity()));
+    }
+
+    fn jacobian_matches_finite_differences<const N: usize>(arm: &Arm<N>) {
+        let mut rng = Rng::new(3);
+        for _ in 0..50 {
+            let q = random_q(arm, &mut rng, 0.01);
+            let jac = arm.jacobian(&q);
+            let t0 = arm.tool_in_world(&q);
+            for i in 0..N {
+                let h = 1e-7;
+                let mut q1 = q;
+                q1[i] += h;
+                let t1 = arm.tool_in_world(&q1);
+                let dv = (t1.translation.vector - t0.translation.vector) / h;
+                let dw = (t1.rotation * t0.rotation.inverse()).scaled_axis() / h;
+                for k in 0..3 {
+                    assert!((jac[(k, i)] - dv[k]).abs() < 1e-5, "linear row {k} joint {i}");
+                    assert!((jac[(k + 3, i)] - dw[k]).abs() < 1e-5, "angular row {k} joint {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn jacobians_match_finite_differences() {
+        jacobian_matches_finite_differences(&rv3sb(Isometry3::identity(), Isometry3::identity()));
+        jacobian_matches_finite_differences(&pa10(Isometry3::identity(), Isometry3::identity()));
+    }
+
+    #[test]
+    fn a_velocity_step_realises_the_twist_away_from_singularities() {
+        let arm = rv3sb(Isometry3::identity(), Isometry3::identity());
+        let mut q = [0.0, 0.3, 1.2, 0.2, 0.8, 0.1];
+        let before = arm.tool_in_world(&q).translation.vector;
+        let twist = Vector6::new(0.05, -0.02, 0.03, 0.0, 0.0, 0.0);
+        let step = arm.velocity_step(&mut q, &twist, 0.001);
+        let moved = (arm.tool_in_world(&q).translation.vector - before) / 0.001;
+        assert_eq!(step.scale, 1.0);
+        assert_eq!(step.damping, 0.0);
+        assert!((moved - Vector3::new(0.05, -0.02, 0.03)).norm() < 1e-4, "{moved}");
+    }
+
+    #[test]
+    fn joint_speed_limits_scale_the_whole_step() {
+        let arm = rv3sb(Isometry3::identity(), Isometry3::identity());
+        let mut q = [0.0, 0.3, 1.2, 0.2, 0.8, 0.1];
+        let q0 = q;
+        let twist = Vector6::new(5.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let step = arm.velocity_step(&mut q, &twist, 0.001);
+        assert!(step.scale < 1.0);
+        for ((a, b), j) in q.iter().zip(&q0).zip(&arm.joints) {
+            assert!((a - b).abs() / 0.001 <= j.max_speed * (1.0 + 1e-9));
+        }
+    }
+
+    #[test]
+    fn pushing_into_a_joint_limit_brakes_and_never_passes_it() {
+        let arm = rv3sb(Isometry3::identity(), Isometry3::identity());
+        let mut q = [0.0, 0.3, 1.2, 0.2, 0.8, 0.1];
+        // Far outside the reach: the arm stretches until a limit or a
+        // singularity stops it; no joint may leave its range and no step may jump.
+        let twist = Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut last = q;
+        for _ in 0..20_000 {
+            arm.velocity_step(&mut q, &twist, 0.001);
+            assert!(arm.within_limits(&q));
+            for ((a, b), j) in q.iter().zip(&last).zip(&arm.joints) {
+                assert!((a - b).abs() <= j.max_speed * 0.001 * (1.0 + 1e-9));
+            }
+            last = q;
+        }
+        let reach = arm.tool_in_world(&q).translation.vector.norm();
+        assert!(reach > 0.6, "the arm did stretch ({reach} m)");
+    }
+
+    #[test]
+    fn the_redundant_arm_moves_away_from_its_limits_without_moving_the_tool() {
+        let arm = pa10(Isometry3::identity(), Isometry3::identity());
+        let mut q = [0.0, 0.4, 2.6, 1.2, 0.0, 0.8, 0.0];
+        let tool = arm.tool_in_world(&q);
+        for _ in 0..2000 {
+            arm.velocity_step(&mut q, &Vector6::zeros(), 0.001);
+        }
+        assert!(q[2] < 2.58, "S3 moved towards the middle of its range: {}", q[2]);
+        let now = arm.tool_in_world(&q);
+        assert!((now.translation.vector - tool.translation.vector).norm() < 2e-3);
+    }
+}

@@ -1,0 +1,467 @@
+//! The world: rigid objects, box obstacles (the table among them), gravity,
+//! and what a hand's fingers do to an object.
+//!
+//! Analytic and deterministic (DESIGN.md, "Simulation"): no physics engine.
+//! Objects keep their orientation (no tipping); they rest on the highest
+//! obstacle top below them (or a floor 1 m below the world origin), fall
+//! under gravity when nothing holds them, and follow a hand while the
+//! contacts' Coulomb friction capacity covers the load.
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::rng::Rng;
+
+/// Gravity, m/s².
+pub const GRAVITY: f64 = 9.81;
+/// Nominal static friction between a finger pad and an object, used when
+/// neither the scenario nor the action says otherwise (rubber-like pad on
+/// plastic, an assumption kept in this one place).
+pub const NOMINAL_STATIC_FRICTION: f64 = 0.6;
+/// Nominal kinetic friction (see [`NOMINAL_STATIC_FRICTION`]).
+pub const NOMINAL_KINETIC_FRICTION: f64 = 0.45;
+/// Where objects stop falling when no obstacle is below them, world z, m.
+pub const FLOOR_Z: f64 = -1.0;
+
+/// The shape of an object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Shape {
+    /// A box of `size` (x y z).
+    #[default]
+    Box,
+    /// An upright cylinder (axis along the object's z): diameter `size[0]`, height `size[2]`.
+    Cylinder,
+}
+
+/// The world as a driver receives it (`DriverSetup::world_json`): the
+/// scenario's truth, or the action's beliefs with nominal friction.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSpec {
+    /// Seed of every noise source.
+    #[serde(default = "one")]
+    pub seed: u64,
+    /// Whether sensors add their noise.
+    #[serde(default = "yes")]
+    pub noise: bool,
+    /// The objects.
+    #[serde(default)]
+    pub objects: Vec<ObjectSpec>,
+    /// The obstacles (boxes).
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+fn one() -> u64 {
+    1
+}
+fn yes() -> bool {
+    true
+}
+fn identity() -> [f64; 4] {
+    [0.0, 0.0, 0.0, 1.0]
+}
+fn nominal_static() -> f64 {
+    NOMINAL_STATIC_FRICTION
+}
+fn nominal_kinetic() -> f64 {
+    NOMINAL_KINETIC_FRICTION
+}
+
+/// One object.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    /// Its name.
+    pub name: String,
+    /// Its shape.
+    #[serde(default)]
+    pub shape: Shape,
+    /// Its centre, world frame, m.
+    pub position: [f64; 3],
+    /// Its orientation `x y z w`.
+    #[serde(default = "identity")]
+    pub orientation: [f64; 4],
+    /// Its size, m.
+    pub size: [f64; 3],
+    /// Its true mass, kg.
+    pub mass: f64,
+    /// Static friction against the finger pads.
+    #[serde(default = "nominal_static")]
+    pub static_friction: f64,
+    /// Kinetic friction against the finger pads.
+    #[serde(default = "nominal_kinetic")]
+    pub kinetic_friction: f64,
+}
+
+/// One obstacle: a box.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Its name.
+    pub name: String,
+    /// Its centre, world frame, m.
+    pub position: [f64; 3],
+    /// Its orientation `x y z w`.
+    #[serde(default = "identity")]
+    pub orientation: [f64; 4],
+    /// Its size, m.
+    pub size: [f64; 3],
+}
+
+impl WorldSpec {
+    /// Reads the JSON a driver is given.
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let spec: WorldSpec =
+            serde_json::from_str(text).map_err(|e| format!("the world description is not valid: {e}"))?;
+        for o in &spec.objects {
+            let ok = o.mass > 0.0
+                && o.size.iter().all(|s| *s > 0.0 && s.is_finite())
+                && o.static_friction > 0.0
+                && o.kinetic_friction > 0.0
+                && o.kinetic_friction <= o.static_friction;
+            if !ok {
+                return Err(format!(
+                    "object `{}`: mass and size must be positive and 0 < kinetic_friction <= static_friction",
+                    o.name
+                ));
+            }
+        }
+        Ok(spec)
+    }
+}
+
+fn rotation(q: [f64; 4]) -> UnitQuaternion<f64> {
+    let [x, y, z, w] = q;
+    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+}
+
+fn pose(p: [f64; 3], q: [f64; 4]) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rotation(q))
+}
+
+/// An oriented box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obb {
+    /// Its centre and orientation, world frame.
+    pub pose: Isometry3<f64>,
+    /// Half its size along its own axes, m.
+    pub half: Vector3<f64>,
+}
+
+impl Obb {
+    /// How deep a world point lies inside the box and the outward normal of
+    /// the nearest face (world frame); `None` if it is outside.
+    pub fn penetration(&self, point: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
+        let local = self.pose.inverse_transform_point(point);
+        let mut best = (f64::INFINITY, Vector3::zeros());
+        for i in 0..3 {
+            let depth = self.half[i] - local[i].abs();
+            if depth <= 0.0 {
+                return None;
+            }
+            if depth < best.0 {
+                let mut n = Vector3::zeros();
+                n[i] = local[i].signum();
+                best = (depth, self.pose.rotation * n);
+            }
+        }
+        Some(best)
+    }
+
+    /// The eight corners, world frame.
+    pub fn corners(&self) -> [Point3<f64>; 8] {
+        let mut out = [Point3::origin(); 8];
+        for (i, c) in out.iter_mut().enumerate() {
+            let s = |bit: usize| if i & (1 << bit) == 0 { -1.0 } else { 1.0 };
+            let local = Point3::new(s(0) * self.half.x, s(1) * self.half.y, s(2) * self.half.z);
+            *c = self.pose * local;
+        }
+        out
+    }
+
+    /// The half extent of the box along a world direction `d` (unit).
+    pub fn support(&self, d: &Vector3<f64>) -> f64 {
+        let local = self.pose.rotation.inverse() * d;
+        (0..3).map(|i| local[i].abs() * self.half[i]).sum()
+    }
+}
+
+/// An obstacle in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Obstacle {
+    /// Its name.
+    pub name: String,
+    /// Its box.
+    pub bounds: Obb,
+}
+
+/// What an object is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    /// On a support, at rest.
+    Resting,
+    /// Squeezed between fingers; `offset` is its pose in the grasp frame,
+    /// `sliding` whether the contacts are slipping.
+    Gripped {
+        /// The object's pose in the grasp frame.
+        offset: Isometry3<f64>,
+        /// Whether the contacts slip (kinetic friction).
+        sliding: bool,
+    },
+    /// In free fall.
+    Falling,
+}
+
+/// One rigid object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    /// Its name.
+    pub name: String,
+    /// Its shape.
+    pub shape: Shape,
+    /// Its size, m.
+    pub size: [f64; 3],
+    /// Its mass, kg.
+    pub mass: f64,
+    /// Static friction against the pads.
+    pub static_friction: f64,
+    /// Kinetic friction against the pads.
+    pub kinetic_friction: f64,
+    /// Its pose, world frame.
+    pub pose: Isometry3<f64>,
+    /// Its linear velocity, world frame, m/s.
+    pub velocity: Vector3<f64>,
+    /// What it is doing.
+    pub phase: Phase,
+    /// Its surface texture: (relative amplitude, wavelength m, phase rad) of
+    /// two stiffness ripples along its height. A real surface is never
+    /// perfectly even, and it is by such features that a tactile array sees
+    /// an object slide.
+    pub texture: [(f64, f64, f64); 2],
+}
+
+impl Object {
+    /// Half the object's extent along a world direction `d` (unit).
+    pub fn support(&self, d: &Vector3<f64>) -> f64 {
+        match self.shape {
+            Shape::Box => self.bounds().support(d),
+            Shape::Cylinder => {
+                let axis = self.pose.rotation * Vector3::z();
+                let along = axis.dot(d).abs();
+                0.5 * self.size[0] * (1.0 - along * along).max(0.0).sqrt() + 0.5 * self.size[2] * along
+            }
+        }
+    }
+
+    /// Its bounding box.
+    pub fn bounds(&self) -> Obb {
+        Obb { pose: self.pose, half: Vector3::new(self.size[0], self.size[1], self.size[2]) * 0.5 }
+    }
+
+    /// The world z of its lowest point.
+    pub fn bottom(&self) -> f64 {
+        self.pose.translation.z - self.support(&Vector3::z())
+    }
+
+    /// The relative pad-pressure factor at height `s` (m) along its surface.
+    pub fn texture_at(&self, s: f64) -> f64 {
+        1.0 + self.texture.iter().map(|(a, l, p)| a * (std::f64::consts::TAU * s / l + p).sin()).sum::<f64>()
+    }
+}
+
+/// The simulated world.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The objects.
+    pub objects: Vec<Object>,
+    /// The obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Whether sensors add noise.
+    pub noise: bool,
+    rng: Rng,
+}
+
+impl World {
+    /// Builds the world and lets every object settle onto its support.
+    pub fn new(spec: &WorldSpec) -> Self {
+        let mut rng = Rng::new(spec.seed);
+        let obstacles = spec
+            .obstacles
+            .iter()
+            .map(|o| Obstacle {
+                name: o.name.clone(),
+                bounds: Obb { pose: pose(o.position, o.orientation), half: Vector3::from(o.size) * 0.5 },
+            })
+            .collect();
+        let mut texture_rng = rng.fork();
+        let objects = spec
+            .objects
+            .iter()
+            .map(|o| {
+                let mut ripple = |l: f64| (0.15, l * (0.8 + 0.4 * texture_rng.uniform()), texture_rng.uniform() * 6.3);
+                Object {
+                    name: o.name.clone(),
+                    shape: o.shape,
+                    size: o.size,
+                    mass: o.mass,
+                    static_friction: o.static_friction,
+                    kinetic_friction: o.kinetic_friction,
+                    pose: pose(o.position, o.orientation),
+                    velocity: Vector3::zeros(),
+                    phase: Phase::Resting,
+                    texture: [ripple(0.018), ripple(0.007)],
+                }
+            })
+            .collect();
+        let mut world = Self { objects, obstacles, noise: spec.noise, rng };
+        for i in 0..world.objects.len() {
+            let top = world.support_top(i);
+            let o = &mut world.objects[i];
+            let lift = top - o.bottom();
+            o.pose.translation.z += lift;
+        }
+        world
+    }
+
+    /// A noise source for one device, derived from the world's seed.
+    pub fn noise_source(&mut self) -> Rng {
+        self.rng.fork()
+    }
+
+    /// The highest obstacle top under object `i`'s centre (or the floor).
+    pub fn support_top(&self, i: usize) -> f64 {
+        let o = &self.objects[i];
+        let c = o.pose.translation.vector;
+        let bottom = o.bottom();
+        self.obstacles
+            .iter()
+            .filter_map(|ob| {
+                let local = ob.bounds.pose.inverse_transform_point(&Point3::from(c));
+                let inside = local.x.abs() <= ob.bounds.half.x && local.y.abs() <= ob.bounds.half.y;
+                let top = ob.bounds.pose.translation.z + ob.bounds.support(&Vector3::z());
+                (inside && top <= bottom + 0.02).then_some(top)
+            })
+            .fold(FLOOR_Z, f64::max)
+    }
+
+    /// Moves every object that nothing holds (falling ones fall, and land).
+    pub fn step_free(&mut self, dt: f64, skip: Option<usize>) {
+        for i in 0..self.objects.len() {
+            if Some(i) == skip {
+                continue;
+            }
+            let top = self.support_top(i);
+            let o = &mut self.objects[i];
+            if matches!(o.phase, Phase::Gripped { .. }) {
+                o.phase = Phase::Falling;
+            }
+            if o.bottom() > top + 1e-6 {
+                o.phase = Phase::Falling;
+            }
+            if o.phase == Phase::Falling {
+                o.velocity.z -= GRAVITY * dt;
+                o.pose.translation.vector += o.velocity * dt;
+                let b = o.bottom();
+                if b <= top {
+                    o.pose.translation.z += top - b;
+                    o.velocity = Vector3::zeros();
+                    o.phase = Phase::Resting;
+                }
+            } else {
+                o.velocity = Vector3::zeros();
+            }
+        }
+    }
+}
+
+impl World {
+    /// The force (and its torque about `about`) the obstacles and the
+    /// objects other than `skip` exert on a body made of `boxes` (each
+    /// tested by its corners and centre) and `points`: a stiff penalty,
+    /// `stiffness` N/m times the penetration depth, along the nearest face's
+    /// normal. This is the contact a current-residual or force/torque
+    /// sensor sees; the kinematic arm itself is not stopped by it.
+    pub fn contact_wrench(
+        &self,
+        boxes: &[Obb],
+        points: &[Point3<f64>],
+        skip: Option<usize>,
+        stiffness: f64,
+        about: &Point3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let mut force = Vector3::zeros();
+        let mut torque = Vector3::zeros();
+        let mut push = |p: &Point3<f64>| {
+            let hits = self
+                .obstacles
+                .iter()
+                .map(|o| o.bounds)
+                .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
+            for b in hits {
+                if let Some((depth, normal)) = b.penetration(p) {
+                    let f = normal * (stiffness * depth);
+                    force += f;
+                    torque += (p - about).cross(&f);
+                }
+            }
+        };
+        for b in boxes {
+            for c in b.corners() {
+                push(&c);
+            }
+            push(&Point3::from(b.pose.translation.vector));
+        }
+        for p in points {
+            push(p);
+        }
+        (force, torque)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> WorldSpec {
+        WorldSpec::from_json(
+            r#"{"seed":3,"objects":[{"name":"salt","shape":"box","position":[0.4,0.1,0.5],
+                "size":[0.05,0.05,0.12],"mass":0.5}],
+               "obstacles":[{"name":"table","position":[0.45,0,-0.01],"size":[0.8,1.2,0.02]}]}"#,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn objects_settle_onto_the_table_and_a_dropped_one_lands() {
+        let mut w = World::new(&spec());
+        assert!(w.objects[0].bottom().abs() < 1e-12, "settled at start");
+        w.objects[0].pose.translation.z += 0.1;
+        for _ in 0..1000 {
+            w.step_free(0.001, None);
+        }
+        assert_eq!(w.objects[0].phase, Phase::Resting);
+        assert!(w.objects[0].bottom().abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_worlds_are_refused_with_the_object_named() {
+        let bad = r#"{"objects":[{"name":"jar","position":[0,0,0],"size":[0.1,0.1,0.1],"mass":0.5,
+                       "static_friction":0.3,"kinetic_friction":0.5}]}"#;
+        let e = WorldSpec::from_json(bad).unwrap_err();
+        assert!(e.contains("jar"), "{e}");
+        assert!(WorldSpec::from_json(r#"{"objects":[],"gravity":1}"#).is_err());
+    }
+
+    #[test]
+    fn a_box_pressed_into_the_table_feels_a_force_upwards() {
+        let w = World::new(&spec());
+        let finger = Obb { pose: Isometry3::translation(0.3, 0.0, 0.004), half: Vector3::new(0.01, 0.005, 0.005) };
+        let (f, _) = w.contact_wrench(&[finger], &[], None, 5000.0, &Point3::origin());
+        assert!(f.z > 0.0 && f.x.abs() < 1e-12, "{f}");
+        let above = Obb { pose: Isometry3::translation(0.3, 0.0, 0.1), ..finger };
+        let (f, _) = w.contact_wrench(&[above], &[], None, 5000.0, &Point3::origin());
+        assert_eq!(f, Vector3::zeros());
+    }
+}
