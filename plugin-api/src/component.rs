@@ -94,6 +94,30 @@ pub struct DriverSetup {
 /// A hardware driver (arm, hand or sensors), with a `sim` or a hardware
 /// backend. It receives one command per actuator it drives and publishes the
 /// channels its real device has, no others.
+///
+/// # The arm convention
+///
+/// A driver of an arm with N joints provides, besides `arm.pose` (the tool
+/// pose in the world, 7 values `x y z qx qy qz qw`):
+///
+/// - the channel `arm.joints`: N values, the joint positions, rad, in joint
+///   order (the runtime names them `J1` … `JN`);
+/// - the channel `arm.flange_pose`: 7 values `x y z qx qy qz qw`, the
+///   flange in the robot's **base** frame (m, unit quaternion), as the
+///   joints put it by the arm's kinematics;
+/// - in its descriptor's attribute schema, the vector attributes
+///   `joint_min` and `joint_max` (rad) and `joint_max_speed` (rad/s), each N
+///   long, with defaults (the arm's real limits). The runtime reads their
+///   values — defaults filled in, as the driver was built with them — and
+///   reports them beside what the run did (`eima run` report: `joints`
+///   with each joint's `min`, `max` and `max_speed` over the run against
+///   `limit_min`, `limit_max` and `speed_limit`; `arm` with the last
+///   `final_joints` and `final_flange_pose`). Speeds are finite differences
+///   of consecutive `arm.joints` samples with distinct stamps, so stamp each
+///   sample with the time it was taken.
+///
+/// The runtime summarises the first driver of the manifest that provides
+/// `arm.joints`; without one, the report has neither field.
 pub trait HardwareDriver: Component {
     /// Builds the driver from its attributes (backend, device settings).
     fn build(attributes: &AttributeSet) -> Result<Self, PluginError>;

@@ -29,7 +29,8 @@
 //! ```
 //!
 //! Modules: [`plugin`] finds and loads bundles; [`manifest`] reads platform
-//! manifests; [`exit`] holds the command's exit codes.
+//! manifests; [`scenario`] reads scenarios, the true world of a simulated
+//! run; [`exit`] holds the command's exit codes.
 
 pub mod action;
 pub mod exec;
@@ -37,6 +38,7 @@ pub mod exit;
 pub mod manifest;
 pub mod plugin;
 pub mod record;
+pub mod scenario;
 mod suggest;
 pub mod translate;
 

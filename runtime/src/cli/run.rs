@@ -1,4 +1,4 @@
-//! `eima run --manifest M.toml (ACTION.xml | --embodied E.json) [--report OUT.json] [--json]`.
+//! `eima run --manifest M.toml (ACTION.xml | --embodied E.json) [--scenario S.toml] [--report OUT.json] [--json]`.
 
 use std::path::PathBuf;
 
@@ -7,6 +7,7 @@ use eima_runtime::{
     action::ActionOptions,
     exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
+    scenario::{Scenario, ScenarioError},
     translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine},
 };
 
@@ -29,8 +30,13 @@ pub struct Args {
     /// Run an embodied machine (the `eima translate --json` format) instead of an action.
     #[arg(long, value_name = "E.json")]
     embodied: Option<PathBuf>,
+    /// The true world to simulate (TOML): objects with their true mass,
+    /// friction and pose, obstacles, the noise seed. Without it the world is
+    /// the action's beliefs, with nominal friction.
+    #[arg(long, value_name = "S.toml")]
+    scenario: Option<PathBuf>,
     /// Record the run as MCAP (states, every sensor sample, every command;
-    /// the action and the manifest attached).
+    /// the action, the manifest and the scenario attached).
     #[arg(long, value_name = "OUT.mcap")]
     record: Option<PathBuf>,
     /// Write the run report (JSON) to this file.
@@ -108,10 +114,21 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
             ),
         ));
     }
+    // Checked before anything is built or written: a bad scenario leaves
+    // no report and no recording behind.
+    let scenario = args
+        .scenario
+        .as_deref()
+        .map(|path| Scenario::from_path(path, &machine.world))
+        .transpose()
+        .map_err(scenario_failure)?;
     let mut prepared = prepare(&machine, &manifest, &registry).map_err(|e| {
         let code = if matches!(e, StartError::Inconsistent(_)) { exit::DATA_ERROR } else { exit::CONFIG_ERROR };
         Failure::new(code, e)
     })?;
+    if let Some(s) = &scenario {
+        prepared.use_scenario(s);
+    }
     if let Some(path) = &args.record {
         let mut attachments = Vec::new();
         let source = args
@@ -119,7 +136,9 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
             .as_ref()
             .map(|a| (a, "application/xml"))
             .or(args.embodied.as_ref().map(|e| (e, "application/json")));
-        for (file, media) in source.into_iter().chain([(&args.manifest, "application/toml")]) {
+        let toml =
+            [Some(&args.manifest), args.scenario.as_ref()].into_iter().flatten().map(|f| (f, "application/toml"));
+        for (file, media) in source.into_iter().chain(toml) {
             let bytes =
                 std::fs::read(file).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", file.display())))?;
             let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -136,6 +155,17 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     };
     let report = prepared.run(&RunOptions { clock, ..RunOptions::default() });
     finish(args, &report)
+}
+
+/// A scenario that cannot be used: exit 78, one line per problem, and what to do.
+fn scenario_failure(e: ScenarioError) -> Failure {
+    let mut errors = e.messages();
+    if matches!(e, ScenarioError::Invalid { .. }) {
+        errors.push(
+            "nothing was run: fix the scenario (its format is in DESIGN.md, \"Scenarios (TOML)\"), or run without `--scenario` to simulate the action's own beliefs".to_owned(),
+        );
+    }
+    Failure::many(exit::CONFIG_ERROR, errors)
 }
 
 fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {

@@ -26,6 +26,7 @@
 //! hand keeps its last command — and the component and reason reported).
 
 mod control;
+mod joints;
 pub mod latest;
 mod report;
 mod threads;
@@ -38,11 +39,16 @@ use eima_plugin_api::{
 };
 
 pub use control::ControlSocket;
-pub use report::{Fault, Outcome, RealtimeFigures, ReportPose, RunReport, StateVisit, TickAllocations};
+pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
+pub use report::{
+    ArmSummary, Fault, JointSummary, Outcome, RealtimeFigures, ReportPose, RunReport, ScenarioInfo, StateVisit,
+    TickAllocations,
+};
 
 use crate::{
     manifest::Manifest,
     plugin::{BuildError, ComponentFault, Condition, Controller, Driver, Registry},
+    scenario::{Scenario, SimWorld},
     translate::EmbodiedMachine,
 };
 
@@ -240,6 +246,10 @@ pub struct Prepared {
     pose_slot: Option<ChannelSlot>,
     limits: Option<crate::manifest::Limits>,
     setup: DriverSetup,
+    /// The arm's joint figures, if a driver provides `arm.joints`.
+    joints: Option<joints::JointStats>,
+    /// The scenario simulated, for the report.
+    scenario: Option<ScenarioInfo>,
     /// Each loaded bundle's allocation counter.
     counters: Vec<(String, eima_plugin_api::BundleAllocationsFn)>,
     /// The states' components and schemas, for the control socket.
@@ -276,6 +286,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
     let mut actuators: Vec<Actuator> = Vec::new();
     let mut drivers = Vec::new();
     let mut offset = 0u32;
+    // The limits declared by the driver providing `arm.joints`.
+    let mut joint_limits = None;
     for entry in &manifest.drivers {
         let mut attributes = entry.attributes.clone();
         if let Some(backend) = &entry.backend {
@@ -294,6 +306,13 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             .build_driver(&entry.id, &attributes)
             .map_err(|error| StartError::Build { state: "drivers".to_owned(), error })?;
         let (_, d) = registry.component(&entry.id).expect("built, so known");
+        if joint_limits.is_none()
+            && let Some(c) = d.provides.iter().find(|c| c.name == JOINTS_CHANNEL)
+        {
+            // The values the driver was built with, defaults filled in.
+            let resolved = AttributeSet::resolve(&d.attributes, &attributes).unwrap_or_default();
+            joint_limits = Some(joints::JointLimits::from_attributes(&resolved, c.len as usize, &entry.id));
+        }
         let mut slots = Vec::new();
         for c in d.provides.iter() {
             let slot = ChannelSlot { index: channels.len() as u32, offset, len: c.len };
@@ -415,8 +434,11 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             orientation: robot.map_or([0.0, 0.0, 0.0, 1.0], |r| r.base_orientation),
         },
         home_joints: robot.map(|r| r.home_joints.iter().copied().collect()).unwrap_or_default(),
-        world_json: serde_json::to_string(&machine.world).unwrap_or_default().into(),
+        world_json: SimWorld::from_beliefs(&machine.world).to_json().into(),
     };
+    let joints = by_name.get(JOINTS_CHANNEL).map(|&slot| {
+        joints::JointStats::new(slot, by_name.get(FLANGE_CHANNEL).copied(), joint_limits.unwrap_or_default())
+    });
     let total = offset as usize;
     Ok(Prepared {
         platform: machine.platform.clone(),
@@ -433,6 +455,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         data: vec![0.0; total],
         limits: manifest.limits.clone(),
         setup,
+        joints,
+        scenario: None,
         counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
         catalog: Some(catalog),
         control: None,
@@ -466,6 +490,18 @@ impl Prepared {
         Ok(())
     }
 
+    /// Runs in the world of `scenario` instead of the action's beliefs: the
+    /// drivers receive its [`SimWorld`], and the report names it.
+    pub fn use_scenario(&mut self, scenario: &Scenario) {
+        self.setup.world_json = scenario.world.to_json().into();
+        self.scenario = Some(ScenarioInfo { path: scenario.path.display().to_string(), seed: scenario.seed });
+    }
+
+    /// The world JSON the drivers will receive (`DriverSetup::world_json`).
+    pub fn world_json(&self) -> &str {
+        self.setup.world_json.as_str()
+    }
+
     /// Serves the control socket at `path` for this run (see [`ControlSocket`]).
     pub fn open_control(&mut self, path: &std::path::Path) -> Result<(), String> {
         let catalog = self.catalog.take().ok_or("the control socket is already open")?;
@@ -478,6 +514,7 @@ impl Prepared {
     pub fn run(mut self, options: &RunOptions) -> RunReport {
         let dt = self.dt;
         let mut report = RunReport::new(self.platform.clone(), self.action.clone());
+        report.scenario = self.scenario.clone();
         for d in &mut self.drivers {
             if let Err(f) = d.driver.start(&self.setup) {
                 return report.faulted(f, 0, 0.0, &self.states[self.initial].name);
@@ -591,6 +628,9 @@ impl Prepared {
             }
             if report.fault.is_some() {
                 break Outcome::Fault;
+            }
+            if let Some(j) = &mut self.joints {
+                j.record(&SensorFrame::new(&self.data, &self.stamps));
             }
             // A channel is stale when older than three of its periods (one that
             // never published gets those three periods from the start). A
@@ -838,6 +878,11 @@ impl Prepared {
         if let Some(slot) = self.pose_slot {
             report.final_tool_pose =
                 Pose::from_slice(SensorFrame::new(&self.data, &self.stamps).read(slot)).map(Into::into);
+        }
+        if let Some(j) = &self.joints {
+            let (joints, arm) = j.summary(&SensorFrame::new(&self.data, &self.stamps));
+            report.joints = Some(joints);
+            report.arm = arm;
         }
         report.finish(outcome, tick, time);
         report

@@ -61,7 +61,7 @@ pub struct StateVisit {
 }
 
 /// What a run did. Deterministic on the lockstep clock: no wall-clock
-/// figures, paths or arguments are part of it.
+/// figures are part of it, and the only path is the scenario's, as given.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
     /// How it ended.
@@ -74,11 +74,22 @@ pub struct RunReport {
     pub ticks: u64,
     /// Simulated time, s.
     pub sim_time_s: f64,
+    /// The arm's joints over the run (absent when no driver provides
+    /// `arm.joints`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joints: Option<Vec<JointSummary>>,
+    /// Where the arm ended (absent when no driver provides `arm.joints`, or
+    /// it never published).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub arm: Option<ArmSummary>,
     /// The platform.
     pub platform: String,
     /// The action.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub action: Option<String>,
+    /// The scenario the run simulated (absent without `--scenario`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<ScenarioInfo>,
     /// The fault, if the result is `fault`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fault: Option<Fault>,
@@ -99,6 +110,47 @@ pub struct RunReport {
     /// Realtime clock only: pacing figures (wall-clock, so not deterministic).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeFigures>,
+}
+
+/// One joint of the arm over a run: the range it moved through and its
+/// fastest speed, beside the limits its driver declares.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JointSummary {
+    /// `J1` … `JN`.
+    pub name: String,
+    /// The lowest position sampled, rad (null if none was).
+    pub min: Option<f64>,
+    /// The highest position sampled, rad (null if none was).
+    pub max: Option<f64>,
+    /// The highest |speed|, rad/s: finite differences of consecutive
+    /// samples with distinct stamps.
+    pub max_speed: f64,
+    /// The driver's `joint_min`, rad (null if it declares none).
+    pub limit_min: Option<f64>,
+    /// The driver's `joint_max`, rad (null if it declares none).
+    pub limit_max: Option<f64>,
+    /// The driver's `joint_max_speed`, rad/s (null if it declares none).
+    pub speed_limit: Option<f64>,
+}
+
+/// The arm's last joint sample and the flange pose it gives.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ArmSummary {
+    /// The last `arm.joints` sample, rad.
+    pub final_joints: Vec<f64>,
+    /// The last `arm.flange_pose` sample, in the robot's base frame (absent
+    /// when no driver provides the channel).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_flange_pose: Option<ReportPose>,
+}
+
+/// The scenario of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioInfo {
+    /// The scenario file, as given on the command line.
+    pub path: String,
+    /// Its seed.
+    pub seed: u64,
 }
 
 /// How well a realtime run kept its rate.
@@ -162,8 +214,11 @@ impl RunReport {
             states: Vec::new(),
             ticks: 0,
             sim_time_s: 0.0,
+            joints: None,
+            arm: None,
             platform,
             action,
+            scenario: None,
             fault: None,
             stopped: None,
             final_tool_pose: None,

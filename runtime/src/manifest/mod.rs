@@ -9,7 +9,7 @@
 //! line. Only the `[[bundle]]` part is needed to list plugins; translation
 //! needs the rest.
 
-mod walk;
+pub(crate) mod walk;
 
 use std::{
     collections::BTreeMap,
@@ -274,7 +274,7 @@ impl Manifest {
                 });
             }
         };
-        let mut w = Walker { text, issues: Vec::new() };
+        let mut w = Walker { text, issues: Vec::new(), document: "the manifest" };
         let whole = 0..text.len().min(1);
         let top = Table { table: root.get_ref(), path: "", span: &whole };
         let manifest = read_manifest(&mut w, top, &file);

@@ -1,6 +1,7 @@
 //! Reading a TOML document against a fixed schema by hand, so that every
 //! problem is reported at once with its TOML path and line (serde stops at
-//! the first).
+//! the first). Platform manifests and scenarios (`crate::scenario`) are both
+//! read with it.
 
 use std::{borrow::Cow, ops::Range};
 
@@ -34,6 +35,8 @@ impl std::fmt::Display for Located {
 pub struct Walker<'t> {
     pub text: &'t str,
     pub issues: Vec<ManifestIssue>,
+    /// What the document is, for messages about its top level (`the manifest`).
+    pub document: &'static str,
 }
 
 /// A table being read, with its path.
@@ -91,7 +94,7 @@ impl<'t> Walker<'t> {
     pub fn get<'a, 'i>(&mut self, t: Table<'a, 'i>, key: &str, required: bool) -> Option<Value<'a, 'i>> {
         let v = t.table.get(key);
         if v.is_none() && required {
-            let what = if t.path.is_empty() { "the manifest".to_owned() } else { format!("`{}`", t.path) };
+            let what = if t.path.is_empty() { self.document.to_owned() } else { format!("`{}`", t.path) };
             self.issue(&join(t.path, key), t.span, format!("{what} needs `{key}`"));
         }
         v
@@ -119,6 +122,33 @@ impl<'t> Walker<'t> {
             }
             None => {
                 self.issue(path, &v.span(), "not a number this runtime can read");
+                None
+            }
+        }
+    }
+
+    /// A whole number (a TOML integer).
+    pub fn integer_value(&mut self, path: &str, v: Value<'_, '_>) -> Option<i64> {
+        match v.get_ref() {
+            DeValue::Integer(i) => match i64::from_str_radix(&i.as_str().replace('_', ""), i.radix()) {
+                Ok(x) => Some(x),
+                Err(_) => {
+                    self.issue(path, &v.span(), "not a whole number this runtime can read");
+                    None
+                }
+            },
+            _ => {
+                self.expected(path, v, "a whole number");
+                None
+            }
+        }
+    }
+
+    pub fn boolean(&mut self, path: &str, v: Value<'_, '_>) -> Option<bool> {
+        match v.get_ref() {
+            DeValue::Boolean(b) => Some(*b),
+            _ => {
+                self.expected(path, v, "`true` or `false`");
                 None
             }
         }

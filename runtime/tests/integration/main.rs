@@ -30,3 +30,11 @@ mod translate_cli;
 /// `eima run`: actions run end to end on the test platform's simulation,
 /// determinism, embodied machines, and fault containment.
 mod run_cli;
+
+/// `eima run --scenario`: the true world changes the outcome (mass,
+/// friction, position), and every bad scenario is refused, located, exit 78.
+mod scenario_cli;
+
+/// The run report's `joints` and `arm`, from a driver's `arm.joints`,
+/// `arm.flange_pose` and its declared joint limits.
+mod joints_cli;
