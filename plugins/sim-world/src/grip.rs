@@ -115,7 +115,14 @@ impl ParallelGrip {
     /// The object lying between the pads (centre between the fingers, its
     /// extent overlapping the pads), if any.
     fn between(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Extent)> {
+        let reach = 0.5 * self.pad.width.hypot(self.pad.height).hypot(self.opening);
         (0..world.objects.len()).find_map(|i| {
+            // Broad phase: the pads' bounding sphere against the object's.
+            let o = &world.objects[i];
+            let radius = 0.5 * (o.size[0] * o.size[0] + o.size[1] * o.size[1] + o.size[2] * o.size[2]).sqrt();
+            if (o.pose.translation.vector - grasp.translation.vector).norm() > reach + radius {
+                return None;
+            }
             let e = extent(world, i, grasp);
             let inside = e.center.y.abs() < 0.5 * self.opening
                 && e.center.x.abs() < 0.5 * self.pad.width + e.half.x
@@ -281,8 +288,10 @@ impl ParallelGrip {
             sliding,
         };
         // Still on the pads after the move?
-        let after = extent(world, i, grasp);
-        if overlap(after.center.z, after.half.z, 0.5 * self.pad.height).is_none() {
+        let z_axis = grasp.rotation * Vector3::z();
+        let o = &world.objects[i];
+        let after_z = z_axis.dot(&(o.pose.translation.vector - grasp.translation.vector));
+        if overlap(after_z, o.support(&z_axis), 0.5 * self.pad.height).is_none() {
             world.objects[i].phase = Phase::Falling;
             return (none, None);
         }

@@ -5,7 +5,11 @@
 //! Everything is fixed-size (`N` joints known at compile time) so a velocity
 //! step allocates nothing.
 
-use nalgebra::{Isometry3, Point3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
+use std::cell::Cell;
+
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 /// One joint: its standard DH row (`θ = q + theta_offset`), its position
 /// limits and its speed limit.
@@ -53,6 +57,41 @@ pub struct VelocityStep {
     pub at_limit: bool,
 }
 
+/// A rigid transform as a rotation matrix and an origin (cheaper to chain
+/// than quaternions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Frame {
+    r: Matrix3<f64>,
+    p: Vector3<f64>,
+}
+
+impl Frame {
+    const IDENTITY: Frame =
+        Frame { r: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), p: Vector3::new(0.0, 0.0, 0.0) };
+
+    fn from_isometry(t: &Isometry3<f64>) -> Self {
+        Frame { r: *t.rotation.to_rotation_matrix().matrix(), p: t.translation.vector }
+    }
+
+    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α).
+    fn dh(j: &DhJoint, (sa, ca): (f64, f64), q: f64) -> Self {
+        let (st, ct) = (q + j.theta_offset).sin_cos();
+        Frame {
+            r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
+            p: Vector3::new(j.a * ct, j.a * st, j.d),
+        }
+    }
+
+    fn then(&self, next: &Frame) -> Frame {
+        Frame { r: self.r * next.r, p: self.p + self.r * next.p }
+    }
+
+    fn to_isometry(self) -> Isometry3<f64> {
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.r));
+        Isometry3::from_parts(Translation3::from(self.p), rotation)
+    }
+}
+
 /// Below this smallest singular value of the Jacobian the least-squares
 /// inverse is damped (m per rad; about 5 cm of lever).
 const SINGULAR_REGION: f64 = 0.05;
@@ -65,56 +104,117 @@ const NULL_SPACE_GAIN: f64 = 0.5;
 
 /// A serial arm of `N` revolute joints, its base in the world and its tool
 /// (the tool centre point) on the flange.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Arm<const N: usize> {
-    /// The DH table.
-    pub joints: [DhJoint; N],
-    /// The robot's base in the world.
-    pub base: Isometry3<f64>,
-    /// The tool centre point in the flange frame.
-    pub tool: Isometry3<f64>,
+    joints: [DhJoint; N],
+    /// sin α, cos α of each joint (constant, so computed once).
+    twist: [(f64, f64); N],
+    base: Isometry3<f64>,
+    base_frame: Frame,
+    tool: Isometry3<f64>,
+    /// The last estimate of J Jᵀ's least eigenvector: inverse iteration
+    /// started from it converges in a few solves, the arm having moved little.
+    least_direction: Cell<Vector6<f64>>,
+    /// The last chain computed and its joint values: a driver asks for the
+    /// pose, the Jacobian and the frame origins at one configuration several
+    /// times a tick.
+    last_chain: Cell<Option<([f64; N], [Frame; N])>>,
 }
 
 impl<const N: usize> Arm<N> {
     /// An arm from its DH table, placed at `base`, with `tool` on its flange.
     pub fn new(joints: [DhJoint; N], base: Isometry3<f64>, tool: Isometry3<f64>) -> Self {
-        Self { joints, base, tool }
+        Self {
+            twist: joints.map(|j| j.alpha.sin_cos()),
+            joints,
+            base_frame: Frame::from_isometry(&base),
+            base,
+            tool,
+            least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
+            last_chain: Cell::new(None),
+        }
+    }
+
+    /// The DH table.
+    pub fn joints(&self) -> &[DhJoint; N] {
+        &self.joints
+    }
+
+    /// The robot's base in the world.
+    pub fn base(&self) -> &Isometry3<f64> {
+        &self.base
+    }
+
+    /// The tool centre point in the flange frame.
+    pub fn tool(&self) -> &Isometry3<f64> {
+        &self.tool
+    }
+
+    /// Replaces joint `i`'s position limits and speed limit (a manifest's
+    /// correction of the datasheet figures).
+    pub fn set_limits(&mut self, i: usize, min: f64, max: f64, max_speed: f64) {
+        let j = &mut self.joints[i];
+        (j.min, j.max, j.max_speed) = (min, max, max_speed);
+    }
+
+    /// The frames after each joint (1…N; the last is the flange), world
+    /// frame, as rotation matrices and origins: one sine and cosine per
+    /// joint, the cheapest form for the Jacobian.
+    fn chain(&self, q: &[f64; N]) -> [Frame; N] {
+        if let Some((at, frames)) = self.last_chain.get()
+            && at == *q
+        {
+            return frames;
+        }
+        let mut out = [self.base_frame; N];
+        let mut t = self.base_frame;
+        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+            t = t.then(&Frame::dh(j, self.twist[i], *qi));
+            out[i] = t;
+        }
+        self.last_chain.set(Some((*q, out)));
+        out
     }
 
     /// The flange in the robot's base frame.
     pub fn flange_in_base(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.joints.iter().zip(q).fold(Isometry3::identity(), |t, (j, qi)| t * j.transform(*qi))
+        let mut t = Frame::IDENTITY;
+        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+            t = t.then(&Frame::dh(j, self.twist[i], *qi));
+        }
+        t.to_isometry()
     }
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.base * self.flange_in_base(q) * self.tool
+        self.chain(q)[N - 1].to_isometry() * self.tool
+    }
+
+    /// The tool centre point in the world and the origins of the joint
+    /// frames 1…N (the last is the flange), from one pass over the chain.
+    pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
+        let frames = self.chain(q);
+        (frames[N - 1].to_isometry() * self.tool, frames.map(|f| Point3::from(f.p)))
     }
 
     /// The origins of the joint frames 1…N (the last is the flange), world frame.
     pub fn frame_origins(&self, q: &[f64; N]) -> [Point3<f64>; N] {
-        let mut out = [Point3::origin(); N];
-        let mut t = self.base;
-        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-            t *= j.transform(*qi);
-            out[i] = Point3::from(t.translation.vector);
-        }
-        out
+        self.chain(q).map(|f| Point3::from(f.p))
     }
 
     /// The geometric Jacobian at the tool centre point, world frame: rows
     /// 0–2 linear, 3–5 angular velocity per unit joint speed.
     pub fn jacobian(&self, q: &[f64; N]) -> SMatrix<f64, 6, N> {
-        let tip = self.tool_in_world(q).translation.vector;
+        let frames = self.chain(q);
+        let flange = frames[N - 1];
+        let tip = flange.p + flange.r * self.tool.translation.vector;
         let mut jac = SMatrix::<f64, 6, N>::zeros();
-        let mut t = self.base;
-        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-            let z = t.rotation * Vector3::z();
-            let o = t.translation.vector;
-            let v = z.cross(&(tip - o));
+        for i in 0..N {
+            let before = if i == 0 { self.base_frame } else { frames[i - 1] };
+            let z: Vector3<f64> = before.r.column(2).into();
+            let v = z.cross(&(tip - before.p));
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
             jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
-            t *= j.transform(*qi);
         }
         jac
     }
@@ -137,14 +237,24 @@ impl<const N: usize> Arm<N> {
     /// the limits.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         let jac = self.jacobian(q);
-        let sigma_min = smallest_singular_value(&jac);
+        let jjt = jac * jac.transpose();
+        let Some(plain) = (jjt + SMatrix::<f64, 6, 6>::identity() * 1e-12).cholesky() else {
+            return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
+        };
+        let mut direction = self.least_direction.get();
+        let sigma_min = smallest_singular_value(&jjt, &plain, &mut direction, 2);
+        self.least_direction.set(direction);
         let damping = if sigma_min >= SINGULAR_REGION {
             0.0
         } else {
             MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
         };
-        let jjt = jac * jac.transpose() + SMatrix::<f64, 6, 6>::identity() * (damping * damping + 1e-12);
-        let Some(chol) = jjt.cholesky() else {
+        let damped = if damping > 0.0 {
+            (jjt + SMatrix::<f64, 6, 6>::identity() * (damping * damping + 1e-12)).cholesky()
+        } else {
+            Some(plain)
+        };
+        let Some(chol) = damped else {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         };
         let mut dq: SVector<f64, N> = jac.transpose() * chol.solve(twist);
@@ -226,11 +336,28 @@ impl<const N: usize> Arm<N> {
     }
 }
 
-/// The smallest singular value of a 6×N Jacobian (N ≥ 6: of J; the square
-/// root of the smallest eigenvalue of J Jᵀ).
-fn smallest_singular_value<const N: usize>(jac: &SMatrix<f64, 6, N>) -> f64 {
-    let jjt = jac * jac.transpose();
-    jjt.symmetric_eigenvalues().min().max(0.0).sqrt()
+/// The smallest singular value of a Jacobian from J Jᵀ and its Cholesky
+/// factor, by inverse iteration from `direction` (updated): a few Cholesky solves, far cheaper than an
+/// eigendecomposition, and an upper bound that is tight near a singularity
+/// (where it matters). Zero if J Jᵀ is singular.
+fn smallest_singular_value(
+    jjt: &SMatrix<f64, 6, 6>,
+    chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
+    direction: &mut Vector6<f64>,
+    iterations: usize,
+) -> f64 {
+    let mut rayleigh = f64::INFINITY;
+    for _ in 0..iterations {
+        let w = chol.solve(direction);
+        let n = w.norm();
+        if !n.is_finite() || n == 0.0 {
+            *direction = Vector6::from_element(1.0 / 6.0_f64.sqrt());
+            return 0.0;
+        }
+        *direction = w / n;
+        rayleigh = direction.dot(&(jjt * *direction));
+    }
+    rayleigh.max(0.0).sqrt()
 }
 
 #[cfg(test)]
@@ -240,7 +367,7 @@ mod tests {
 
     fn random_q<const N: usize>(arm: &Arm<N>, rng: &mut Rng, margin: f64) -> [f64; N] {
         let mut q = [0.0; N];
-        for (v, j) in q.iter_mut().zip(&arm.joints) {
+        for (v, j) in q.iter_mut().zip(arm.joints()) {
             let lo = j.min.max(-3.0) + margin;
             let hi = j.max.min(3.0) - margin;
             *v = lo + (hi - lo) * rng.uniform();
@@ -301,6 +428,27 @@ mod tests {
     }
 
     #[test]
+    fn the_smallest_singular_value_matches_the_eigendecomposition() {
+        let arm = rv3sb(Isometry3::identity(), Isometry3::identity());
+        let mut rng = Rng::new(11);
+        for k in 0..200 {
+            let mut q = random_q(&arm, &mut rng, 0.01);
+            if k % 4 == 0 {
+                q[4] = 1e-3 * (rng.uniform() - 0.5); // near the wrist singularity
+            }
+            let jac = arm.jacobian(&q);
+            let jjt = jac * jac.transpose();
+            let exact = jjt.symmetric_eigenvalues().min().max(0.0).sqrt();
+            let mut cold = Vector6::from_element(1.0 / 6.0_f64.sqrt());
+            let estimate = smallest_singular_value(&jjt, &jjt.cholesky().unwrap(), &mut cold, 12);
+            assert!(estimate >= exact - 1e-9, "an upper bound: {estimate} < {exact}");
+            // Where damping is decided (near a singularity) the estimate is tight.
+            let slack = if exact < 2.0 * SINGULAR_REGION { 1.03 } else { 1.15 };
+            assert!(estimate <= exact * slack + 1e-6, "{estimate} vs {exact}");
+        }
+    }
+
+    #[test]
     fn jacobians_match_finite_differences() {
         jacobian_matches_finite_differences(&rv3sb(Isometry3::identity(), Isometry3::identity()));
         jacobian_matches_finite_differences(&pa10(Isometry3::identity(), Isometry3::identity()));
@@ -327,7 +475,7 @@ mod tests {
         let twist = Vector6::new(5.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let step = arm.velocity_step(&mut q, &twist, 0.001);
         assert!(step.scale < 1.0);
-        for ((a, b), j) in q.iter().zip(&q0).zip(&arm.joints) {
+        for ((a, b), j) in q.iter().zip(&q0).zip(arm.joints()) {
             assert!((a - b).abs() / 0.001 <= j.max_speed * (1.0 + 1e-9));
         }
     }
@@ -343,7 +491,7 @@ mod tests {
         for _ in 0..20_000 {
             arm.velocity_step(&mut q, &twist, 0.001);
             assert!(arm.within_limits(&q));
-            for ((a, b), j) in q.iter().zip(&last).zip(&arm.joints) {
+            for ((a, b), j) in q.iter().zip(&last).zip(arm.joints()) {
                 assert!((a - b).abs() <= j.max_speed * 0.001 * (1.0 + 1e-9));
             }
             last = q;

@@ -29,7 +29,7 @@ mod rng;
 mod robots;
 mod world;
 
-pub use grip::{GripContact, GripStep, ParallelGrip};
+pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
 pub use rng::Rng;
 pub use robots::{pa10, rv3sb};

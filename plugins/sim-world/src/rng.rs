@@ -42,6 +42,16 @@ impl Rng {
         r * c
     }
 
+    /// Approximately standard normal, cheaply: the sum of four uniforms,
+    /// centred and scaled to unit variance (Irwin–Hall; tails end at ±3.46).
+    /// What sensor noise needs, at a fraction of [`normal`](Self::normal)'s cost.
+    pub fn noise(&mut self) -> f64 {
+        // The four uniforms are the four 16-bit quarters of one draw.
+        let r = self.next_u64();
+        let sum = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+        (sum as f64 / 65536.0 - 2.0) * 3.0_f64.sqrt()
+    }
+
     /// A derived, independent source (for one device's noise).
     pub fn fork(&mut self) -> Rng {
         Rng::new(self.next_u64())
@@ -63,10 +73,13 @@ mod tests {
     }
 
     #[test]
-    fn normal_has_unit_variance() {
+    fn normal_and_noise_have_unit_variance() {
         let mut r = Rng::new(1);
         let n = 100_000;
         let xs: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let ys: Vec<f64> = (0..n).map(|_| r.noise()).collect();
+        let var = ys.iter().map(|y| y * y).sum::<f64>() / n as f64;
+        assert!((var - 1.0).abs() < 0.02, "noise variance {var}");
         let mean = xs.iter().sum::<f64>() / n as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         assert!(mean.abs() < 0.02, "mean {mean}");

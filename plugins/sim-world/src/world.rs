@@ -170,6 +170,13 @@ impl Obb {
         Some(best)
     }
 
+    /// Whether a sphere (world centre, radius) may touch the box: false
+    /// only if it certainly does not.
+    pub fn may_touch(&self, center: &Vector3<f64>, radius: f64) -> bool {
+        let local = self.pose.inverse_transform_point(&Point3::from(*center));
+        (0..3).all(|i| local[i].abs() <= self.half[i] + radius)
+    }
+
     /// The eight corners, world frame.
     pub fn corners(&self) -> [Point3<f64>; 8] {
         let mut out = [Point3::origin(); 8];
@@ -347,9 +354,15 @@ impl World {
     }
 
     /// Moves every object that nothing holds (falling ones fall, and land).
+    /// A resting object is left alone: whoever lifts one off its support
+    /// marks it [`Phase::Falling`].
     pub fn step_free(&mut self, dt: f64, skip: Option<usize>) {
         for i in 0..self.objects.len() {
             if Some(i) == skip {
+                continue;
+            }
+            // A resting object stays where it is (nothing here moves it).
+            if self.objects[i].phase == Phase::Resting {
                 continue;
             }
             let top = self.support_top(i);
@@ -393,28 +406,32 @@ impl World {
     ) -> (Vector3<f64>, Vector3<f64>) {
         let mut force = Vector3::zeros();
         let mut torque = Vector3::zeros();
-        let mut push = |p: &Point3<f64>| {
-            let hits = self
-                .obstacles
-                .iter()
-                .map(|o| o.bounds)
-                .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
-            for b in hits {
-                if let Some((depth, normal)) = b.penetration(p) {
-                    let f = normal * (stiffness * depth);
-                    force += f;
-                    torque += (p - about).cross(&f);
-                }
+        let mut push = |b: &Obb, p: &Point3<f64>| {
+            if let Some((depth, normal)) = b.penetration(p) {
+                let f = normal * (stiffness * depth);
+                force += f;
+                torque += (p - about).cross(&f);
             }
         };
-        for b in boxes {
-            for c in b.corners() {
-                push(&c);
+        let world = self
+            .obstacles
+            .iter()
+            .map(|o| o.bounds)
+            .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
+        for w in world {
+            for b in boxes {
+                // Broad phase: the body box's bounding sphere against the world box.
+                if !w.may_touch(&b.pose.translation.vector, b.half.norm()) {
+                    continue;
+                }
+                for c in b.corners() {
+                    push(&w, &c);
+                }
+                push(&w, &Point3::from(b.pose.translation.vector));
             }
-            push(&Point3::from(b.pose.translation.vector));
-        }
-        for p in points {
-            push(p);
+            for p in points {
+                push(&w, p);
+            }
         }
         (force, torque)
     }
@@ -438,6 +455,7 @@ mod tests {
         let mut w = World::new(&spec());
         assert!(w.objects[0].bottom().abs() < 1e-12, "settled at start");
         w.objects[0].pose.translation.z += 0.1;
+        w.objects[0].phase = Phase::Falling;
         for _ in 0..1000 {
             w.step_free(0.001, None);
         }

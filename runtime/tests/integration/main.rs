@@ -38,3 +38,9 @@ mod scenario_cli;
 /// The run report's `joints` and `arm`, from a driver's `arm.joints`,
 /// `arm.flange_pose` and its declared joint limits.
 mod joints_cli;
+
+/// The Melfa RV-3SB + PG70 + Weiss platform through `eima run`: the seed
+/// actions on the bottle and the salt, the behaviour envelope (what holds,
+/// what slips and is felt to slip), noise, determinism, collisions and a dead
+/// device link.
+mod melfa_cli;

@@ -1,0 +1,225 @@
+use std::{
+    fs,
+    path::{Path, PathBuf},
+};
+
+use serde_json::Value;
+
+use crate::support::*;
+
+fn manifest() -> PathBuf {
+    repo().join("manifests/melfa_rv3sb_pg70.toml")
+}
+
+/// `eima run --manifest M ACTION [--scenario S] --json`, and its report.
+fn run(manifest: &Path, action: &str, scenario: Option<&Path>) -> (Run, Value) {
+    let mut cmd = eima();
+    cmd.arg("run").arg("--manifest").arg(manifest).arg(repo().join(action)).arg("--json");
+    if let Some(s) = scenario {
+        cmd.arg("--scenario").arg(s);
+    }
+    let r: Run = cmd.output().unwrap().into();
+    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+    let report = serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("{e}: {}\n{}", r.stdout, r.stderr));
+    (r, report)
+}
+
+fn visited(report: &Value) -> Vec<String> {
+    report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap().to_owned()).collect()
+}
+
+/// The states a successful run of `action` passes through: its states in
+/// document order (the seed actions are written in execution order), less
+/// the failure end states.
+fn success_path(action: &str) -> Vec<String> {
+    let text = fs::read_to_string(repo().join(action)).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    doc.descendants()
+        .filter(|n| n.has_tag_name("state") && n.attribute("type") != Some("failure"))
+        .map(|n| n.attribute("name").unwrap().to_owned())
+        .collect()
+}
+
+/// The type of state `name` in `action`.
+fn state_type(action: &str, name: &str) -> String {
+    let text = fs::read_to_string(repo().join(action)).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let n = doc.descendants().find(|n| n.has_tag_name("state") && n.attribute("name") == Some(name)).unwrap();
+    n.attribute("type").unwrap().to_owned()
+}
+
+/// The bottle scenario with its mass and friction scaled.
+fn scaled_bottle(dir: &Path, mass_factor: f64, friction_factor: f64) -> PathBuf {
+    let text = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
+    let value: toml::Table = text.parse().unwrap();
+    let o = &value["object"][0];
+    let (m, s, k) = (
+        o["mass"].as_float().unwrap(),
+        o["static_friction"].as_float().unwrap(),
+        o["kinetic_friction"].as_float().unwrap(),
+    );
+    let p = dir.join(format!("bottle_m{mass_factor}_mu{friction_factor}.toml"));
+    let scaled = format!(
+        "[[object]]\nname = \"bottle\"\nshape = \"cylinder\"\nsize = [0.05, 0.05, 0.16]\nmass = {}\n\
+         static_friction = {}\nkinetic_friction = {}\n",
+        m * mass_factor,
+        s * friction_factor,
+        k * friction_factor
+    );
+    fs::write(&p, scaled).unwrap();
+    p
+}
+
+fn assert_joints_within_limits(report: &Value, n: usize) {
+    let joints = report["joints"].as_array().expect("a joints summary");
+    assert_eq!(joints.len(), n);
+    for j in joints {
+        let f = |k: &str| j[k].as_f64().unwrap_or_else(|| panic!("{k} in {j}"));
+        assert!(f("min") >= f("limit_min") && f("max") <= f("limit_max"), "{j}");
+        assert!(f("min") < f("max"), "the joint moved: {j}");
+        assert!(f("max_speed") <= f("speed_limit"), "{j}");
+    }
+}
+
+// --- the seed actions on the seed objects ---
+
+/// Both seed actions reach their success end state with the bottle and the
+/// salt container (another shape, size and friction), visiting every state
+/// in order, the six joints always within their limits.
+#[test]
+fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
+    for action in ["actions/grasp_lift.xml", "actions/pick_and_place.xml"] {
+        for scenario in ["scenarios/bottle.toml", "scenarios/salt.toml"] {
+            let (r, rep) = run(&manifest(), action, Some(&repo().join(scenario)));
+            assert_eq!(r.code, 0, "{action} with {scenario}: {rep:#}\n{}", r.stderr);
+            assert_eq!(visited(&rep), success_path(action), "{action} with {scenario}");
+            assert_joints_within_limits(&rep, 6);
+            let allocations = &rep["tick_allocations"];
+            assert_eq!(allocations["runtime"], 0, "{allocations:#}");
+            for (bundle, n) in allocations["bundles"].as_object().unwrap() {
+                assert_eq!(n, 0, "{bundle} allocated in the tick");
+            }
+            assert!(allocations["bundles"].get("eima_melfa_rv3sb_pg70").is_some(), "{allocations:#}");
+        }
+    }
+}
+
+/// Without a scenario the world is the action's beliefs, and they hold.
+#[test]
+fn without_a_scenario_the_beliefs_are_grasped() {
+    let (r, rep) = run(&manifest(), "actions/grasp_lift.xml", None);
+    assert_eq!(r.code, 0, "{rep:#}");
+    assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"));
+}
+
+// --- the behaviour envelope of DESIGN.md, beliefs unchanged ---
+
+/// The grip force comes from the believed 0.5 kg with a safety factor of 2.
+/// Up to 1.5× the mass it holds, and 1.5× with twice the friction too.
+#[test]
+fn the_grasp_holds_up_to_one_and_a_half_times_the_believed_mass() {
+    let dir = tempfile::tempdir().unwrap();
+    for (mass, friction) in [(1.5, 1.0), (1.5, 2.0)] {
+        let s = scaled_bottle(dir.path(), mass, friction);
+        let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 0, "{mass}× mass, {friction}× friction: {rep:#}");
+        assert_eq!(visited(&rep), success_path("actions/pick_and_place.xml"));
+    }
+}
+
+/// From 3× the mass, or at a friction far below nominal, the bottle slips as
+/// it is lifted: the pads feel it, `grasp_lost` fires in the lift (a
+/// transport state), the failure end state is reached, exit 1.
+#[test]
+fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (repo().join("scenarios/heavy_bottle.toml"), "actions/pick_and_place.xml"),
+        (scaled_bottle(dir.path(), 3.0, 1.0), "actions/grasp_lift.xml"),
+        (scaled_bottle(dir.path(), 1.0, 0.25), "actions/grasp_lift.xml"),
+    ];
+    for (scenario, action) in cases {
+        let (r, rep) = run(&manifest(), action, Some(&scenario));
+        assert_eq!(r.code, 1, "{}: {rep:#}", scenario.display());
+        assert_eq!(rep["result"], "failure");
+        let states = rep["states"].as_array().unwrap();
+        let (before, last) = (&states[states.len() - 2], &states[states.len() - 1]);
+        assert_eq!(last["via"], serde_json::json!(["grasp_lost"]), "{}", scenario.display());
+        assert_eq!(state_type(action, before["name"].as_str().unwrap()), "transport");
+        assert_eq!(state_type(action, last["name"].as_str().unwrap()), "failure");
+    }
+}
+
+// --- the sensors' noise and determinism ---
+
+/// With noise on, no seed raises a false collision or contact: the
+/// pick-and-place, which watches for collisions in three states, succeeds
+/// on every seed.
+#[test]
+fn noise_raises_no_false_collision_on_any_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
+    for seed in 11..15 {
+        let s = dir.path().join(format!("seed{seed}.toml"));
+        fs::write(&s, bottle.replace("seed = 1", &format!("seed = {seed}"))).unwrap();
+        let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 0, "seed {seed}: {rep:#}");
+    }
+}
+
+/// The lockstep clock is deterministic: the same inputs give the same report, byte for byte.
+#[test]
+fn the_same_run_gives_the_same_report_byte_for_byte() {
+    let s = repo().join("scenarios/salt.toml");
+    let (a, _) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+    let (b, _) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+    assert_eq!(a.stdout, b.stdout);
+}
+
+// --- faults of the world and of the devices ---
+
+/// An obstacle the action does not know of, in the way of the approach: the
+/// arm's wrench estimate sees the hand run into it, `collision` fires and
+/// the failure end state is reached.
+#[test]
+fn an_unexpected_obstacle_in_the_way_is_a_collision() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("shelf.toml");
+    let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
+    fs::write(
+        &s,
+        format!(
+            "{bottle}\n[[obstacle]]\nname = \"table\"\nposition = [0.45, 0, -0.01]\nsize = [0.8, 1.2, 0.02]\n\
+             [[obstacle]]\nname = \"shelf\"\nposition = [0.40, 0.0, 0.30]\nsize = [0.04, 0.3, 0.02]\n"
+        ),
+    )
+    .unwrap();
+    let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+    assert_eq!(r.code, 1, "{rep:#}");
+    let states = visited(&rep);
+    assert_eq!(states, ["approach", "fail_end"], "{rep:#}");
+    assert_eq!(rep["states"][1]["via"], serde_json::json!(["collision"]));
+}
+
+/// A dead link to the devices (the sim stops answering at 2 s): the
+/// channels go stale, `hardware_failure` takes the machine to its failure
+/// end state, exit 1.
+#[test]
+fn a_dead_device_link_ends_in_hardware_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(manifest()).unwrap();
+    let broken = text.replace(
+        "id = \"melfa.sim\"\nbackend = \"sim\"\n",
+        "id = \"melfa.sim\"\nbackend = \"sim\"\nattributes = { fail_at_s = 2.0 }\n",
+    );
+    assert_ne!(broken, text, "the manifest's driver entry changed shape");
+    let m = dir.path().join("melfa_dead_link.toml");
+    fs::write(&m, broken).unwrap();
+    let (r, rep) = run(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
+    assert_eq!(r.code, 1, "{rep:#}");
+    let states = rep["states"].as_array().unwrap();
+    let last = &states[states.len() - 1];
+    assert_eq!(last["via"], serde_json::json!(["hardware_failure"]));
+    let at = last["entered_at"].as_f64().unwrap();
+    assert!(at > 2.0 && at < 2.1, "stale after three periods, at {at} s");
+}
