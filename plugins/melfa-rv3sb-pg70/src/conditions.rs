@@ -165,22 +165,22 @@ impl TransitionCondition for FingerContactLost {
     }
 }
 
-/// Frames kept for the steadiness window of [`GraspStable`] (≥ 0.25 s at 230 Hz).
-const WINDOW: usize = 64;
-
 /// `grasp_stable`: both pads in contact with at least `min_force` and
-/// `min_cells`, and over the last `window_s` neither pad's centre of
-/// pressure moved more than `max_cop_motion` nor its force by more than
-/// `max_force_change` (relative).
+/// `min_cells`, and for the last `window_s` steady against the images at the
+/// window's start: neither pad's centre of pressure moved more than
+/// `max_cop_motion`, its force by more than `max_force_change` (relative) or
+/// its pattern by more than `max_pattern_change`. Anything beyond restarts
+/// the window.
 pub struct GraspStable {
     pads: Pads,
     s: PadSettings,
     window_s: f64,
     max_cop_motion: f64,
     max_force_change: f64,
-    history: [(f64, [PadReading; 2]); WINDOW],
-    len: usize,
-    head: usize,
+    max_pattern_change: f64,
+    /// When the window started, and the pads then.
+    since: Option<(f64, [PadReading; 2])>,
+    images: [[f64; WEISS_CELLS]; 2],
     holds: bool,
 }
 
@@ -189,12 +189,12 @@ impl Component for GraspStable {
     fn descriptor() -> ComponentDescriptor {
         pad_descriptor(
             Self::ID,
-            "Holds while both pads touch and their centres of pressure and forces have been steady over `window_s`.",
+            "Holds while both pads touch and their centres of pressure, forces and patterns have been steady for `window_s`.",
         )
         .attribute(
             AttrSpec::number("window_s", "s")
                 .doc("How long the grasp must have been steady.")
-                .range(0.005, 0.25)
+                .range(0.005, 5.0)
                 .default_number(0.05),
         )
         .attribute(
@@ -209,27 +209,31 @@ impl Component for GraspStable {
                 .range(0.001, 1.0)
                 .default_number(0.15),
         )
+        .attribute(
+            AttrSpec::number("max_pattern_change", "")
+                .doc("Largest change of a pad's normalised image in the window (see grasp_lost).")
+                .range(0.005, 1.0)
+                .default_number(0.03),
+        )
     }
 }
 
 impl TransitionCondition for GraspStable {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        let mut s = PadSettings::new(a)?;
-        s.min_force = s.min_force.max(0.0);
         Ok(Self {
             pads: Pads::new(channels),
-            s,
+            s: PadSettings::new(a)?,
             window_s: a.number("window_s")?,
             max_cop_motion: a.number("max_cop_motion")?,
             max_force_change: a.number("max_force_change")?,
-            history: [(0.0, [PadReading::default(); 2]); WINDOW],
-            len: 0,
-            head: 0,
+            max_pattern_change: a.number("max_pattern_change")?,
+            since: None,
+            images: [[0.0; WEISS_CELLS]; 2],
             holds: false,
         })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
-        self.len = 0;
+        self.since = None;
         self.holds = false;
         Ok(())
     }
@@ -239,29 +243,26 @@ impl TransitionCondition for GraspStable {
             return Ok(self.holds);
         };
         if !now.iter().all(|r| self.s.touches(r)) {
-            self.len = 0;
+            self.since = None;
             self.holds = false;
             return Ok(false);
         }
-        self.history[self.head] = (stamp, now);
-        self.head = (self.head + 1) % WINDOW;
-        self.len = (self.len + 1).min(WINDOW);
-        // Steady over the window: compare every kept frame within it with now.
-        let mut covered = 0.0_f64;
-        let mut steady = true;
-        for k in 1..self.len {
-            let (t, past) = self.history[(self.head + WINDOW - 1 - k) % WINDOW];
-            if stamp - t > self.window_s + 1e-9 {
-                break;
-            }
-            covered = stamp - t;
-            for (p, n) in past.iter().zip(&now) {
+        let steady = self.since.is_some_and(|(_, then)| {
+            then.iter().zip(&now).zip(&self.images).zip(self.pads.slots).all(|(((p, n), image), slot)| {
                 let motion = ((p.cop[0] - n.cop[0]).powi(2) + (p.cop[1] - n.cop[1]).powi(2)).sqrt();
                 let change = (p.force - n.force).abs() / n.force.max(1e-9);
-                steady &= motion <= self.max_cop_motion && change <= self.max_force_change;
+                let pattern = pattern_change(frame.read(slot), image, self.s.threshold);
+                motion <= self.max_cop_motion && change <= self.max_force_change && pattern <= self.max_pattern_change
+            })
+        });
+        if !steady {
+            // (Re)start the window here.
+            self.since = Some((stamp, now));
+            for (img, slot) in self.images.iter_mut().zip(self.pads.slots) {
+                img.copy_from_slice(&frame.read(slot)[..WEISS_CELLS]);
             }
         }
-        self.holds = steady && covered >= self.window_s - 0.5 * crate::spec::WEISS_FRAME_PERIOD;
+        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
         Ok(self.holds)
     }
 }
@@ -405,5 +406,163 @@ impl TransitionCondition for Collision {
         let hit = norm(0) > self.force || norm(3) > self.torque;
         self.holds = self.debounce.update(hit, self.samples);
         Ok(self.holds)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The conditions fed synthetic frames: noise alone, steady patches,
+    //! moving ones, lost ones.
+
+    use eima_plugin_api::{AttrValue, ComponentKind};
+    use eima_sim_world::Rng;
+
+    use super::*;
+    use crate::spec::{WEISS_COLS, WEISS_FRAME_PERIOD, WEISS_NOISE_COUNTS, WEISS_ROWS};
+
+    const LEFT: ChannelSlot = ChannelSlot { index: 0, offset: 0, len: WEISS_CELLS as u32 };
+    const RIGHT: ChannelSlot = ChannelSlot { index: 1, offset: WEISS_CELLS as u32, len: WEISS_CELLS as u32 };
+
+    fn build<T: TransitionCondition>(given: &[(&str, f64)], channels: &[ChannelSlot]) -> T {
+        let d = eima_plugin_api::__private::describe::<T>(ComponentKind::Condition);
+        let mut set = AttributeSet::new();
+        for (k, v) in given {
+            set.set(k, AttrValue::Number(*v));
+        }
+        T::build(&AttributeSet::resolve(&d.attributes, &set).unwrap(), channels).unwrap()
+    }
+
+    /// A pad image: rows `rows` of the middle three columns pressed at
+    /// `counts`, rippled along the rows from `shift` (m, the object's surface
+    /// moving over the pad), plus the pads' noise.
+    fn image(rows: std::ops::Range<usize>, counts: f64, shift: f64, rng: &mut Rng) -> [f64; WEISS_CELLS] {
+        let mut cells = [0.0; WEISS_CELLS];
+        for (i, c) in cells.iter_mut().enumerate() {
+            let (row, col) = (i / WEISS_COLS, i % WEISS_COLS);
+            if rows.contains(&row) && (2..5).contains(&col) {
+                let z = row as f64 * crate::spec::WEISS_PITCH + shift;
+                *c = counts * (1.0 + 0.2 * (std::f64::consts::TAU * z / 0.007).sin());
+            }
+            *c = (*c + rng.noise() * WEISS_NOISE_COUNTS).max(0.0).round();
+        }
+        cells
+    }
+
+    /// Feeds `frames` frames made by `make(k)` for both pads; returns the
+    /// first frame at which the condition held.
+    fn first_hold<T: TransitionCondition>(
+        c: &mut T,
+        frames: usize,
+        mut make: impl FnMut(usize) -> ([f64; WEISS_CELLS], [f64; WEISS_CELLS]),
+    ) -> Option<usize> {
+        c.enter(&TickContext::default()).unwrap();
+        let mut data = vec![0.0; 2 * WEISS_CELLS];
+        for k in 0..frames {
+            let (l, r) = make(k);
+            data[..WEISS_CELLS].copy_from_slice(&l);
+            data[WEISS_CELLS..].copy_from_slice(&r);
+            let t = k as f64 * WEISS_FRAME_PERIOD;
+            let stamps = [t, t];
+            let frame = SensorFrame::new(&data, &stamps);
+            // Several control ticks per frame: a condition looks at new frames only.
+            for _ in 0..4 {
+                if c.check(&frame, &TickContext { time_s: t, ..TickContext::default() }).unwrap() {
+                    return Some(k);
+                }
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn noise_alone_is_no_contact_and_a_touch_is_after_three_frames() {
+        let mut rng = Rng::new(5);
+        let mut contact = build::<FingerContact>(&[], &[LEFT, RIGHT]);
+        assert_eq!(
+            first_hold(&mut contact, 2000, |_| (image(0..0, 0.0, 0.0, &mut rng), image(0..0, 0.0, 0.0, &mut rng))),
+            None
+        );
+        let touched = first_hold(&mut contact, 100, |k| {
+            let rows = if k >= 10 { 5..9 } else { 0..0 };
+            (image(rows, 300.0, 0.0, &mut rng), image(0..0, 0.0, 0.0, &mut rng))
+        });
+        assert_eq!(touched, Some(12), "three frames of contact, the first at frame 10");
+        let mut lost = build::<FingerContactLost>(&[], &[LEFT, RIGHT]);
+        let gone = first_hold(&mut lost, 100, |k| {
+            let rows = if k >= 20 { 0..0 } else { 5..9 };
+            (image(rows.clone(), 300.0, 0.0, &mut rng), image(rows, 300.0, 0.0, &mut rng))
+        });
+        assert_eq!(gone, Some(22));
+    }
+
+    #[test]
+    fn a_steady_grasp_is_stable_and_a_sliding_one_is_not() {
+        let mut rng = Rng::new(6);
+        let mut stable = build::<GraspStable>(&[], &[LEFT, RIGHT]);
+        let at =
+            first_hold(&mut stable, 200, |_| (image(2..12, 280.0, 0.0, &mut rng), image(2..12, 280.0, 0.0, &mut rng)))
+                .expect("a steady grasp becomes stable");
+        let window = (0.05 / WEISS_FRAME_PERIOD) as usize;
+        assert!((window..window + 3).contains(&at), "after its window of {window} frames: {at}");
+        // Sliding at 50 mm/s: the ripple moves under the cells and the centre of pressure wanders.
+        let sliding = first_hold(&mut stable, 200, |k| {
+            let s = k as f64 * WEISS_FRAME_PERIOD * 0.05;
+            (image(2..12, 280.0, s, &mut rng), image(2..12, 280.0, s, &mut rng))
+        });
+        assert_eq!(sliding, None);
+        // One pad only: no grasp.
+        let one =
+            first_hold(&mut stable, 200, |_| (image(2..12, 280.0, 0.0, &mut rng), image(0..0, 0.0, 0.0, &mut rng)));
+        assert_eq!(one, None);
+    }
+
+    #[test]
+    fn grasp_lost_sees_slip_and_release_but_not_noise_or_a_firmer_grip() {
+        let mut rng = Rng::new(7);
+        let mut lost = build::<GraspLost>(&[], &[LEFT, RIGHT]);
+        // Held with noise, the force wandering ±10 %: never lost.
+        let held = first_hold(&mut lost, 3000, |k| {
+            let f = 280.0 * (1.0 + 0.1 * (k as f64 * 0.01).sin());
+            (image(2..12, f, 0.0, &mut rng), image(2..12, f, 0.0, &mut rng))
+        });
+        assert_eq!(held, None);
+        // Sliding at 50 mm/s from frame 50: lost within 3 mm of slip.
+        let slid = first_hold(&mut lost, 400, |k| {
+            let s = k.saturating_sub(50) as f64 * WEISS_FRAME_PERIOD * 0.05;
+            (image(2..12, 280.0, s, &mut rng), image(2..12, 280.0, s, &mut rng))
+        })
+        .expect("a slip is felt");
+        let slip_mm = (slid - 50) as f64 * WEISS_FRAME_PERIOD * 50.0;
+        assert!(slid > 50 && slip_mm < 3.0, "felt after {slip_mm} mm");
+        // The pads let go at frame 30.
+        let released = first_hold(&mut lost, 100, |k| {
+            let rows = if k >= 30 { 0..0 } else { 2..12 };
+            (image(rows.clone(), 280.0, 0.0, &mut rng), image(rows, 280.0, 0.0, &mut rng))
+        });
+        assert_eq!(released, Some(32));
+        let _ = WEISS_ROWS;
+    }
+
+    #[test]
+    fn a_collision_is_a_sustained_wrench_beyond_the_tare() {
+        let mut rng = Rng::new(8);
+        let slot = ChannelSlot { index: 0, offset: 0, len: 6 };
+        let mut c = build::<Collision>(&[], &[slot]);
+        c.enter(&TickContext::default()).unwrap();
+        let mut fired = None;
+        for k in 0..3000 {
+            // A held 1.5 kg object (tared at entry), the estimate's noise and
+            // 5 N quantisation; a 40 N push from sample 2000, and a single
+            // 40 N spike at sample 1000.
+            let push = if k >= 2000 || k == 1000 { 40.0 } else { 0.0 };
+            let q = |v: f64| (v / 5.0).round() * 5.0;
+            let w = [q(rng.noise() * 2.0 + push), q(rng.noise() * 2.0), q(-14.7 + rng.noise() * 2.0), 0.0, 0.0, 0.0];
+            let stamps = [k as f64 * 0.0071];
+            if c.check(&SensorFrame::new(&w, &stamps), &TickContext::default()).unwrap() {
+                fired = Some(k);
+                break;
+            }
+        }
+        assert_eq!(fired, Some(2002));
     }
 }

@@ -223,3 +223,76 @@ fn a_dead_device_link_ends_in_hardware_failure() {
     let at = last["entered_at"].as_f64().unwrap();
     assert!(at > 2.0 && at < 2.1, "stale after three periods, at {at} s");
 }
+
+// --- the mapping ---
+
+/// The manifest covers every state type × movement × seed hand shape and all
+/// eight transition properties: an action that uses each combination once
+/// translates, and every working state gets an arm and a hand controller.
+#[test]
+fn the_mapping_covers_every_state_movement_hand_shape_and_property() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut states = String::new();
+    let mut transitions = String::new();
+    let mut names = Vec::new();
+    for ty in ["move", "transport", "grasp", "release"] {
+        for movement in ["free", "guarded"] {
+            for hand in eima_runtime::action::SEED_HAND_SHAPES {
+                names.push(format!("{ty}_{movement}_{hand}"));
+                let trajectory = if matches!(ty, "move" | "transport") {
+                    "<trajectory frame=\"object\"><position>0 0 0.1</position></trajectory>"
+                } else {
+                    ""
+                };
+                states.push_str(&format!(
+                    "<state name=\"{}\" type=\"{ty}\"><movement>{movement}</movement>\
+                     <hand_shape>{hand}</hand_shape>{trajectory}</state>\n",
+                    names.last().unwrap()
+                ));
+            }
+        }
+    }
+    let properties = [
+        "<grasp_stable/>",
+        "<grasp_lost/>",
+        "<finger_contact/>",
+        "<finger_contact_lost/>",
+        "<timeout>5</timeout>",
+        "<collision/>",
+        "<hardware_failure/>",
+    ];
+    for (i, name) in names.iter().enumerate() {
+        let next = names.get(i + 1).map_or("done", String::as_str);
+        transitions
+            .push_str(&format!("<transition origin=\"{name}\" destination=\"{next}\"><success/></transition>\n"));
+        let p = properties[i % properties.len()];
+        transitions.push_str(&format!("<transition origin=\"{name}\" destination=\"failed\">{p}</transition>\n"));
+    }
+    let action = format!(
+        "<statemachine name=\"coverage\">\n<object name=\"bottle\"><pose><position>0.45 0 0.08</position></pose>\
+         <mass>0.5</mass><size>0.05 0.05 0.16</size></object>\n{states}\
+         <state name=\"done\" type=\"success\"/><state name=\"failed\" type=\"failure\"/>\n{transitions}</statemachine>\n"
+    );
+    let file = dir.path().join("coverage.xml");
+    fs::write(&file, action).unwrap();
+    let r: Run =
+        eima().arg("translate").arg("--manifest").arg(manifest()).arg(&file).arg("--json").output().unwrap().into();
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let machine: Value = serde_json::from_str(&r.stdout).unwrap();
+    let mut used = std::collections::BTreeSet::new();
+    for s in machine["states"].as_array().unwrap() {
+        if !names.iter().any(|n| n == s["name"].as_str().unwrap()) {
+            continue;
+        }
+        let actuators: Vec<&str> =
+            s["controllers"].as_array().unwrap().iter().map(|c| c["actuator"].as_str().unwrap()).collect();
+        assert_eq!(actuators.len(), 2, "{}: {actuators:?}", s["name"]);
+        assert!(actuators.contains(&"arm") && actuators.contains(&"hand"), "{}: {actuators:?}", s["name"]);
+        for t in s["transitions"].as_array().unwrap() {
+            for c in t["conditions"].as_array().unwrap() {
+                used.insert(c["property"].as_str().unwrap().to_owned());
+            }
+        }
+    }
+    assert_eq!(used.len(), 8, "{used:?}");
+}
