@@ -21,8 +21,8 @@ struct Pads {
 }
 
 impl Pads {
-    fn new(channels: &[ChannelSlot]) -> Self {
-        Self { slots: [channels[0], channels[1]], last: f64::NAN }
+    fn new(channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self { slots: pad_slots(channels)?, last: f64::NAN })
     }
 
     /// Both pads' readings if a new frame arrived since the last call.
@@ -33,6 +33,18 @@ impl Pads {
         }
         self.last = stamp;
         Some(self.slots.map(|s| PadReading::new(frame.read(s), threshold)))
+    }
+}
+
+/// The two pad channels, checked to be Weiss images (84 cells each), so
+/// nothing on the hot path can index past them.
+pub(crate) fn pad_slots(channels: &[ChannelSlot]) -> Result<[ChannelSlot; 2], PluginError> {
+    match channels {
+        [l, r, ..] if l.len as usize == WEISS_CELLS && r.len as usize == WEISS_CELLS => Ok([*l, *r]),
+        _ => Err(PluginError::new(format!(
+            "the pad channels must hold {WEISS_CELLS} cells each (6 × 14 Weiss images); got {:?}",
+            channels.iter().map(|c| c.len).collect::<Vec<_>>()
+        ))),
     }
 }
 
@@ -118,7 +130,7 @@ impl Component for FingerContact {
 
 impl TransitionCondition for FingerContact {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { pads: Pads::new(channels), s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
+        Ok(Self { pads: Pads::new(channels)?, s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
         self.debounce = Debounce::default();
@@ -150,7 +162,7 @@ impl Component for FingerContactLost {
 
 impl TransitionCondition for FingerContactLost {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { pads: Pads::new(channels), s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
+        Ok(Self { pads: Pads::new(channels)?, s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
         self.debounce = Debounce::default();
@@ -221,7 +233,7 @@ impl Component for GraspStable {
 impl TransitionCondition for GraspStable {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
         Ok(Self {
-            pads: Pads::new(channels),
+            pads: Pads::new(channels)?,
             s: PadSettings::new(a)?,
             window_s: a.number("window_s")?,
             max_cop_motion: a.number("max_cop_motion")?,
@@ -300,7 +312,7 @@ impl Component for GraspLost {
 impl TransitionCondition for GraspLost {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
         Ok(Self {
-            pads: Pads::new(channels),
+            pads: Pads::new(channels)?,
             s: PadSettings::new(a)?,
             max_drift: a.number("max_drift")?,
             max_pattern_change: a.number("max_pattern_change")?,
@@ -342,14 +354,17 @@ impl TransitionCondition for GraspLost {
 }
 
 /// `collision`: an unexpected external wrench. The arm's current-residual
-/// estimate is tared when the state is entered (so a held object's weight
-/// is expected), then a force beyond `force` or a torque beyond `torque`
-/// for `samples` consecutive samples is a collision.
+/// estimate is tared when the state is entered; beyond the tare, a downward
+/// pull of up to `payload_allowance` is a load being carried (an object
+/// lifted during the state), not a collision. Any other force beyond
+/// `force`, or a torque beyond `torque`, for `samples` consecutive samples
+/// is a collision.
 pub struct Collision {
     slot: ChannelSlot,
     force: f64,
     torque: f64,
     samples: u32,
+    payload_allowance: f64,
     tare: Option<[f64; 6]>,
     last: f64,
     debounce: Debounce,
@@ -365,16 +380,27 @@ impl Component for Collision {
             .attribute(AttrSpec::number("force", "N").doc("Force beyond the tare that is a collision.").range(1.0, 500.0).default_number(25.0))
             .attribute(AttrSpec::number("torque", "N·m").doc("Torque beyond the tare that is a collision.").range(0.1, 100.0).default_number(5.0))
             .attribute(AttrSpec::number("samples", "").doc("Consecutive samples that must agree.").range(1.0, 100.0).default_number(3.0))
+            .attribute(
+                AttrSpec::number("payload_allowance", "N")
+                    .doc("Downward load taken as a carried object: the RV-3SB's 3 kg payload (assumed) at g plus 2 m/s².")
+                    .range(0.0, 500.0)
+                    .default_number(3.0 * 11.81),
+            )
     }
 }
 
 impl TransitionCondition for Collision {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        let slot = match channels {
+            [s, ..] if s.len == 6 => *s,
+            _ => return Err(PluginError::new("melfa.collision reads arm.wrench, which must have 6 values")),
+        };
         Ok(Self {
-            slot: channels[0],
+            slot,
             force: a.number("force")?,
             torque: a.number("torque")?,
             samples: a.number("samples")? as u32,
+            payload_allowance: a.number("payload_allowance")?,
             tare: None,
             last: f64::NAN,
             debounce: Debounce::default(),
@@ -400,10 +426,12 @@ impl TransitionCondition for Collision {
             self.tare = Some(w);
             return Ok(false);
         };
-        let norm = |a: usize| {
-            ((w[a] - tare[a]).powi(2) + (w[a + 1] - tare[a + 1]).powi(2) + (w[a + 2] - tare[a + 2]).powi(2)).sqrt()
-        };
-        let hit = norm(0) > self.force || norm(3) > self.torque;
+        let d = [0, 1, 2, 3, 4, 5].map(|i| w[i] - tare[i]);
+        // A downward pull up to the allowance is a carried load.
+        let carried = d[2].clamp(-self.payload_allowance, 0.0);
+        let force = (d[0] * d[0] + d[1] * d[1] + (d[2] - carried) * (d[2] - carried)).sqrt();
+        let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
+        let hit = force > self.force || torque > self.torque;
         self.holds = self.debounce.update(hit, self.samples);
         Ok(self.holds)
     }
@@ -551,12 +579,14 @@ mod tests {
         c.enter(&TickContext::default()).unwrap();
         let mut fired = None;
         for k in 0..3000 {
-            // A held 1.5 kg object (tared at entry), the estimate's noise and
-            // 5 N quantisation; a 40 N push from sample 2000, and a single
-            // 40 N spike at sample 1000.
+            // A 2.5 kg object (within the arm's payload) lifted from sample
+            // 100 on, so its weight is not in the tare; the estimate's noise
+            // and 5 N quantisation; a 40 N push from sample 2000, and a
+            // single 40 N spike at sample 1000.
             let push = if k >= 2000 || k == 1000 { 40.0 } else { 0.0 };
+            let load = if k >= 100 { -2.5 * 9.81 } else { 0.0 };
             let q = |v: f64| (v / 5.0).round() * 5.0;
-            let w = [q(rng.noise() * 2.0 + push), q(rng.noise() * 2.0), q(-14.7 + rng.noise() * 2.0), 0.0, 0.0, 0.0];
+            let w = [q(rng.noise() * 2.0 + push), q(rng.noise() * 2.0), q(load + rng.noise() * 2.0), 0.0, 0.0, 0.0];
             let stamps = [k as f64 * 0.0071];
             if c.check(&SensorFrame::new(&w, &stamps), &TickContext::default()).unwrap() {
                 fired = Some(k);

@@ -111,7 +111,7 @@ impl PrimitiveController for Release {
                 tolerance: 1e-3,
                 slot: channels[0],
             },
-            pads: [channels[1], channels[2]],
+            pads: crate::conditions::pad_slots(&channels[1..])?,
         })
     }
 
@@ -201,7 +201,7 @@ impl PrimitiveController for TactileGrasp {
             max_force,
             gain: a.number("gain")?,
             contact_force: a.number("contact_force")?,
-            pads: [channels[0], channels[1]],
+            pads: crate::conditions::pad_slots(channels)?,
             limit: target,
             in_contact: false,
             within_since: None,

@@ -224,7 +224,7 @@ impl HardwareDriver for MelfaSim {
         };
         self.running = Some(Running {
             arm,
-            grip: ParallelGrip::new(pad, PG70_MAX_OPENING),
+            grip: ParallelGrip::new(pad, PG70_MAX_OPENING, PG70_MAX_ACCELERATION),
             contact: None,
             held: None,
             wrench: [0.0; 6],
@@ -239,6 +239,9 @@ impl HardwareDriver for MelfaSim {
     }
 
     fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+        if !command.is_finite() {
+            return Err(PluginError::new(format!("melfa.sim: a non-finite command for actuator {actuator}")));
+        }
         match actuator {
             0 => {
                 let t = command.twist();

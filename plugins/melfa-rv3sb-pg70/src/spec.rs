@@ -4,8 +4,12 @@
 
 /// PG70 total opening, m (0–68 mm; schunk_description, RobWork MAXPOS).
 pub const PG70_MAX_OPENING: f64 = 0.068;
-/// PG70 finger speed, m/s (≤ 83 mm/s; schunk_grippers).
+/// PG70 jaw speed, m/s (≤ 83 mm/s; schunk_grippers), applied to the
+/// opening: whether the figure is per finger (the opening then closing at
+/// twice it) is not said; the slower reading is used.
 pub const PG70_MAX_SPEED: f64 = 0.083;
+/// PG70 jaw acceleration, m/s² (≤ 320 mm/s²; schunk_grippers), applied to the opening.
+pub const PG70_MAX_ACCELERATION: f64 = 0.32;
 /// PG70 largest grip force per jaw, N (**assumed**: 200 N).
 pub const PG70_MAX_FORCE: f64 = 200.0;
 /// How often the gripper's state (position, force from the motor current)

@@ -77,7 +77,10 @@ pub struct ParallelGrip {
     pub pad: PadGeometry,
     /// The largest opening, m.
     pub max_opening: f64,
+    /// The jaws' largest acceleration, m/s².
+    pub max_acceleration: f64,
     opening: f64,
+    jaw_velocity: f64,
     last_position: Option<Vector3<f64>>,
     last_velocity: Vector3<f64>,
 }
@@ -102,9 +105,18 @@ fn overlap(center: f64, half: f64, limit: f64) -> Option<(f64, f64)> {
 }
 
 impl ParallelGrip {
-    /// A grip with `pad`s, fully open at `max_opening`.
-    pub fn new(pad: PadGeometry, max_opening: f64) -> Self {
-        Self { pad, max_opening, opening: max_opening, last_position: None, last_velocity: Vector3::zeros() }
+    /// A grip with `pad`s, fully open at `max_opening`, its jaws
+    /// accelerating at most `max_acceleration` (m/s², of the opening).
+    pub fn new(pad: PadGeometry, max_opening: f64, max_acceleration: f64) -> Self {
+        Self {
+            pad,
+            max_opening,
+            max_acceleration,
+            opening: max_opening,
+            jaw_velocity: 0.0,
+            last_position: None,
+            last_velocity: Vector3::zeros(),
+        }
     }
 
     /// The finger opening, m.
@@ -124,10 +136,17 @@ impl ParallelGrip {
                 return None;
             }
             let e = extent(world, i, grasp);
-            let inside = e.center.y.abs() < 0.5 * self.opening
-                && e.center.x.abs() < 0.5 * self.pad.width + e.half.x
-                && e.center.z.abs() < 0.5 * self.pad.height + e.half.z
-                && (e.half.y < 0.5 * self.opening + 1e-9 || matches!(world.objects[i].phase, Phase::Gripped { .. }));
+            // It fits between the fingers (else a finger is on it, not beside
+            // it: a collision, not a grasp), it reaches the pads across x (a
+            // cylinder touches along its axis line, which must lie on the
+            // pad) and along z.
+            let gripped = matches!(o.phase, Phase::Gripped { .. });
+            let fits = e.center.y.abs() + e.half.y <= 0.5 * self.opening + 1e-9;
+            let across = match o.shape {
+                Shape::Cylinder => e.center.x.abs() < 0.5 * self.pad.width,
+                Shape::Box => e.center.x.abs() < 0.5 * self.pad.width + e.half.x,
+            };
+            let inside = (fits || gripped) && across && e.center.z.abs() < 0.5 * self.pad.height + e.half.z;
             inside.then_some((i, e))
         })
     }
@@ -152,10 +171,19 @@ impl ParallelGrip {
         self.last_position = Some(position);
         self.last_velocity = velocity;
 
+        // The jaws accelerate at most `max_acceleration` towards `speed` and
+        // brake to stop at the target.
         let target = target.clamp(0.0, self.max_opening);
-        let step = speed.max(0.0) * dt;
-        let mut opening =
-            if target > self.opening { (self.opening + step).min(target) } else { (self.opening - step).max(target) };
+        let to_go = target - self.opening;
+        let stop_speed = (2.0 * self.max_acceleration * to_go.abs()).sqrt();
+        let wanted = to_go.signum() * speed.max(0.0).min(stop_speed).min(to_go.abs() / dt);
+        let dv = self.max_acceleration * dt;
+        self.jaw_velocity = wanted.clamp(self.jaw_velocity - dv, self.jaw_velocity + dv);
+        let mut opening = (self.opening + self.jaw_velocity * dt).clamp(0.0, self.max_opening);
+        if (to_go > 0.0 && opening > target) || (to_go < 0.0 && opening < target) || to_go == 0.0 {
+            opening = target;
+            self.jaw_velocity = 0.0;
+        }
         let y_axis = grasp.rotation * Vector3::y();
         let mut none = GripStep { opening, contact: None, load: Vector3::zeros() };
 
@@ -164,8 +192,32 @@ impl ParallelGrip {
             none.opening = opening;
             return (none, None);
         };
-        let width = 2.0 * e.half.y;
-        // Closing on a resting object pushes it towards the middle.
+        let mut width = 2.0 * e.half.y;
+        // A box standing askew is turned square to the pads as they close on
+        // it (real jaws rotate it so; modelled as done on first touch).
+        if opening < width
+            && world.objects[i].shape == Shape::Box
+            && !matches!(world.objects[i].phase, Phase::Gripped { .. })
+        {
+            let z = grasp.rotation * Vector3::z();
+            let o = &mut world.objects[i];
+            let upright = (o.pose.rotation * Vector3::z()).dot(&z).abs() > 1.0 - 1e-6;
+            if upright {
+                let x = grasp.rotation.inverse() * (o.pose.rotation * Vector3::x());
+                let angle = x.y.atan2(x.x);
+                let quarter = std::f64::consts::FRAC_PI_2;
+                let turn = -(angle - (angle / quarter).round() * quarter);
+                if turn.abs() > 1e-9 {
+                    o.pose.rotation =
+                        nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(z), turn)
+                            * o.pose.rotation;
+                    e = extent(world, i, grasp);
+                    width = 2.0 * e.half.y;
+                }
+            }
+        }
+        // Closing on a resting object pushes it towards the middle (by at
+        // most the fingers' travel: it fitted between them before).
         let free_room = (0.5 * opening - e.half.y).max(0.0);
         if e.center.y.abs() > free_room && !matches!(world.objects[i].phase, Phase::Gripped { .. }) {
             let shift = e.center.y.signum() * (e.center.y.abs() - free_room);
@@ -179,6 +231,7 @@ impl ParallelGrip {
             if force > force_limit {
                 opening = width - force_limit / self.pad.stiffness;
                 force = force_limit;
+                self.jaw_velocity = 0.0;
             }
         }
         self.opening = opening;
@@ -230,7 +283,13 @@ impl ParallelGrip {
         let mu = if was_sliding { o.kinetic_friction } else { o.static_friction };
         let capacity = 2.0 * mu * force;
         let utilisation = (tangential.norm() / capacity).powi(2) + (torque / (lever * capacity)).powi(2);
-        let mut sliding = utilisation > 1.0;
+        // A slipping object keeps slipping (kinetic friction) until its
+        // motion relative to the pads has stopped.
+        let slip_speed = {
+            let r = o.velocity - velocity;
+            (r - y_axis * r.dot(&y_axis)).norm()
+        };
+        let mut sliding = utilisation > 1.0 || (was_sliding && slip_speed > 1e-6);
         let load;
         if !sliding {
             o.pose = grasp * offset;
@@ -333,7 +392,7 @@ mod tests {
     /// Closes on the bottle at `force` per pad, then lifts at 0.1 m/s for
     /// 1.7 s (0.16 m); returns how far the bottle rose.
     fn grasp_and_lift(w: &mut World, force: f64) -> f64 {
-        let mut grip = ParallelGrip::new(PAD, 0.068);
+        let mut grip = ParallelGrip::new(PAD, 0.068, 0.32);
         let dt = 0.001;
         let mut g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
         for _ in 0..1000 {
@@ -381,7 +440,7 @@ mod tests {
     #[test]
     fn the_squeeze_never_exceeds_the_force_limit() {
         let mut w = world(0.5, 0.6, 0.45);
-        let mut grip = ParallelGrip::new(PAD, 0.068);
+        let mut grip = ParallelGrip::new(PAD, 0.068, 0.32);
         let g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
         for _ in 0..1000 {
             let (s, _) = grip.step(&mut w, &g, 0.001, 0.0, 0.083, 12.0);

@@ -270,6 +270,10 @@ impl<const N: usize> Arm<N> {
             let projected = q0 - jac.transpose() * chol.solve(&(jac * q0));
             dq += projected;
         }
+        if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
+            // A non-finite twist (or step) moves nothing.
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        }
         let mut scale: f64 = 1.0;
         let mut at_limit = false;
         for (i, j) in self.joints.iter().enumerate() {

@@ -170,11 +170,27 @@ impl Obb {
         Some(best)
     }
 
-    /// Whether a sphere (world centre, radius) may touch the box: false
-    /// only if it certainly does not.
-    pub fn may_touch(&self, center: &Vector3<f64>, radius: f64) -> bool {
-        let local = self.pose.inverse_transform_point(&Point3::from(*center));
-        (0..3).all(|i| local[i].abs() <= self.half[i] + radius)
+    /// How far `other` overlaps this box and the direction (world, unit)
+    /// that pushes it out along the least overlap, over the six face axes of
+    /// both boxes; `None` if they are apart.
+    pub fn overlap(&self, other: &Obb) -> Option<(f64, Vector3<f64>)> {
+        let d = other.pose.translation.vector - self.pose.translation.vector;
+        // Broad phase: the bounding spheres.
+        if d.norm_squared() > (self.half.norm() + other.half.norm()).powi(2) {
+            return None;
+        }
+        let mut best = (f64::INFINITY, Vector3::zeros());
+        for (owner, k) in [(self, 0), (self, 1), (self, 2), (other, 0), (other, 1), (other, 2)] {
+            let axis = owner.pose.rotation * Vector3::ith(k, 1.0);
+            let depth = self.support(&axis) + other.support(&axis) - d.dot(&axis).abs();
+            if depth <= 0.0 {
+                return None;
+            }
+            if depth < best.0 {
+                best = (depth, if d.dot(&axis) >= 0.0 { axis } else { -axis });
+            }
+        }
+        Some(best)
     }
 
     /// The eight corners, world frame.
@@ -391,11 +407,14 @@ impl World {
 
 impl World {
     /// The force (and its torque about `about`) the obstacles and the
-    /// objects other than `skip` exert on a body made of `boxes` (each
-    /// tested by its corners and centre) and `points`: a stiff penalty,
-    /// `stiffness` N/m times the penetration depth, along the nearest face's
-    /// normal. This is the contact a current-residual or force/torque
-    /// sensor sees; the kinematic arm itself is not stopped by it.
+    /// objects other than `skip` exert on a body made of `boxes` and
+    /// `points`: a stiff penalty, `stiffness` N/m times the penetration
+    /// depth. A box is pushed out along its minimum-translation direction
+    /// (the least-overlapping of the two boxes' face axes), from its deepest
+    /// point; a point out of the nearest face. This is the contact a
+    /// current-residual or force/torque sensor sees; the kinematic arm itself
+    /// is not stopped by it (a hand driven deep into a box reads the face it
+    /// is nearest to, not the one it came through).
     pub fn contact_wrench(
         &self,
         boxes: &[Obb],
@@ -406,13 +425,6 @@ impl World {
     ) -> (Vector3<f64>, Vector3<f64>) {
         let mut force = Vector3::zeros();
         let mut torque = Vector3::zeros();
-        let mut push = |b: &Obb, p: &Point3<f64>| {
-            if let Some((depth, normal)) = b.penetration(p) {
-                let f = normal * (stiffness * depth);
-                force += f;
-                torque += (p - about).cross(&f);
-            }
-        };
         let world = self
             .obstacles
             .iter()
@@ -420,17 +432,19 @@ impl World {
             .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
         for w in world {
             for b in boxes {
-                // Broad phase: the body box's bounding sphere against the world box.
-                if !w.may_touch(&b.pose.translation.vector, b.half.norm()) {
-                    continue;
+                if let Some((depth, normal)) = w.overlap(b) {
+                    let f = normal * (stiffness * depth);
+                    let deepest = b.pose.translation.vector - normal * b.support(&normal);
+                    force += f;
+                    torque += (deepest - about.coords).cross(&f);
                 }
-                for c in b.corners() {
-                    push(&w, &c);
-                }
-                push(&w, &Point3::from(b.pose.translation.vector));
             }
             for p in points {
-                push(&w, p);
+                if let Some((depth, normal)) = w.penetration(p) {
+                    let f = normal * (stiffness * depth);
+                    force += f;
+                    torque += (p - about).cross(&f);
+                }
             }
         }
         (force, torque)
@@ -481,5 +495,16 @@ mod tests {
         let above = Obb { pose: Isometry3::translation(0.3, 0.0, 0.1), ..finger };
         let (f, _) = w.contact_wrench(&[above], &[], None, 5000.0, &Point3::origin());
         assert_eq!(f, Vector3::zeros());
+        // Two fingers straddling the salt box's top, 2 mm into it: both are
+        // pushed up, the forces add (they do not cancel sideways).
+        let o = w.objects[0].pose.translation.vector;
+        let top = w.objects[0].bounds().pose.translation.z + 0.06;
+        let left = Obb {
+            pose: Isometry3::translation(o.x, o.y + 0.02, top + 0.005 - 0.002),
+            half: Vector3::new(0.01, 0.005, 0.005),
+        };
+        let right = Obb { pose: Isometry3::translation(o.x, o.y - 0.02, top + 0.005 - 0.002), ..left };
+        let (f, _) = w.contact_wrench(&[left, right], &[], None, 5000.0, &Point3::origin());
+        assert!((f - Vector3::new(0.0, 0.0, 2.0 * 5000.0 * 0.002)).norm() < 1e-9, "{f}");
     }
 }
