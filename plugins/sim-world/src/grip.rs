@@ -437,6 +437,25 @@ mod tests {
         assert!((w.objects[0].bottom()).abs() < 1e-9);
     }
 
+    /// Regression (review): a bottle 25 mm aside does not fit between the
+    /// open jaws (a finger comes down on it): it is neither grasped nor
+    /// moved as the hand descends and closes.
+    #[test]
+    fn an_object_that_does_not_fit_between_the_jaws_is_not_pulled_in() {
+        let mut w = world(0.5, 0.6, 0.45);
+        w.objects[0].pose.translation.y = 0.025;
+        let mut grip = ParallelGrip::new(PAD, 0.066, 0.32);
+        let mut g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.20), Default::default());
+        for k in 0..3000 {
+            g.translation.z = (0.20 - 0.0001 * k as f64).max(0.08);
+            let target = if k > 1500 { 0.0 } else { 0.066 };
+            let (s, held) = grip.step(&mut w, &g, 0.001, target, 0.083, 10.0);
+            assert!(s.contact.is_none() && held.is_none(), "at step {k}");
+            w.step_free(0.001, held);
+        }
+        assert_eq!(w.objects[0].pose.translation.y, 0.025);
+    }
+
     #[test]
     fn the_squeeze_never_exceeds_the_force_limit() {
         let mut w = world(0.5, 0.6, 0.45);

@@ -296,3 +296,14 @@ fn the_mapping_covers_every_state_movement_hand_shape_and_property() {
     }
     assert_eq!(used.len(), 8, "{used:?}");
 }
+
+/// Regression (review): lifting a heavy object the grip does hold is a
+/// carried load, not a collision — the tare was taken while it still rested
+/// on the table.
+#[test]
+fn a_heavy_object_held_by_high_friction_is_carried_not_a_collision() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scaled_bottle(dir.path(), 5.0, 3.3);
+    let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
+    assert_eq!(r.code, 0, "{rep:#}");
+}
