@@ -106,6 +106,17 @@ impl ApiVersion {
     }
 }
 
+impl ApiVersion {
+    /// Whether a bundle built against `self` loads in a runtime built
+    /// against `runtime` (the compatibility policy): the same release line,
+    /// and not newer than the runtime — a runtime reads every root-module
+    /// field an older bundle of its line has, and treats the ones appended
+    /// since as absent; it cannot know what a newer bundle added.
+    pub fn loads_in(&self, runtime: &ApiVersion) -> bool {
+        self.same_line(runtime) && self <= runtime
+    }
+}
+
 impl std::fmt::Display for ApiVersion {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}.{}.{}", self.major, self.minor, self.patch)

@@ -34,6 +34,12 @@
 //! `#[repr(C)]` plain data by reference and write outputs through `&mut`;
 //! nothing on that path allocates.
 //!
+//! The guide for plugin authors is `docs/writing-plugins.md` in the
+//! repository (components, the sensor channel contract, the hot-path rules,
+//! testing, dropping a bundle into a manifest, and the compatibility policy:
+//! a bundle loads in a runtime of its release line that is the same or
+//! newer); `templates/bundle/` is a bundle to start from.
+//!
 //! ## A complete minimal bundle
 //!
 //! ```
@@ -107,6 +113,8 @@
 //! assert_eq!(after.check(&frame, &ctx).unwrap(), true);
 //! # }
 //! ```
+
+#![deny(missing_docs)]
 
 mod alloc;
 mod attr;
@@ -187,6 +195,28 @@ pub mod __private {
     /// Builds a driver of type `T`.
     pub fn build_driver<T: HardwareDriver>(attributes: &AttributeSet) -> Result<DriverBox, PluginError> {
         Ok(crate::driver_box(T::build(attributes)?))
+    }
+
+    /// The root module of a bundle from its functions. Built here, not in
+    /// the macro's expansion, so the root's fields are the ones of the
+    /// plugin-api the bundle is compiled against.
+    pub fn root(
+        components: crate::ComponentsFn,
+        build_controller: crate::BuildControllerFn,
+        build_condition: crate::BuildConditionFn,
+        build_driver: crate::BuildDriverFn,
+        description: extern "C" fn() -> RStr<'static>,
+    ) -> crate::BundleRootRef {
+        #[cfg(eima_api_snapshot_0_1_0)]
+        let _ = description;
+        PrefixTypeTrait::leak_into_prefix(crate::BundleRoot {
+            components,
+            build_controller,
+            build_condition,
+            build_driver,
+            #[cfg(not(eima_api_snapshot_0_1_0))]
+            description,
+        })
     }
 
     /// The error for an id this bundle does not provide.
@@ -306,13 +336,12 @@ macro_rules! export_bundle {
                 })
             }
 
+            extern "C" fn __description() -> __p::RStr<'static> {
+                __p::RStr::from_str(env!("CARGO_PKG_DESCRIPTION"))
+            }
+
             fn __root() -> $crate::BundleRootRef {
-                __p::PrefixTypeTrait::leak_into_prefix($crate::BundleRoot {
-                    components: __components,
-                    build_controller: __build_controller,
-                    build_condition: __build_condition,
-                    build_driver: __build_driver,
-                })
+                __p::root(__components, __build_controller, __build_condition, __build_driver, __description)
             }
 
             extern "C" fn __erased_root() -> __p::RootModuleResult {

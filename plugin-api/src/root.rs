@@ -48,6 +48,14 @@ pub struct BundleRoot {
     /// Builds one of its hardware drivers.
     #[sabi(last_prefix_field)]
     pub build_driver: extern "C" fn(RStr<'_>, &AttributeSet) -> RResult<DriverBox, PluginError>,
+    /// The bundle's one-line description (its package's `description`).
+    /// Since plugin-api 0.1.1: a bundle built against 0.1.0 does not have it,
+    /// and the runtime reads it as absent (`missing_field(option)`). Fields
+    /// appended after `build_driver` are how a compatible release adds to
+    /// the root module (docs/writing-plugins.md, "Compatibility policy").
+    #[cfg(not(eima_api_snapshot_0_1_0))]
+    #[sabi(missing_field(option))]
+    pub description: extern "C" fn() -> RStr<'static>,
 }
 
 impl RootModule for BundleRootRef {

@@ -76,6 +76,7 @@ fn bundle_json(b: &LoadedBundle) -> Value {
         "rustc": b.rustc,
         "path": b.path.display().to_string(),
         "found_in": b.found_in.key(),
+        "description": b.description,
         "components": b.components.iter().map(component_json).collect::<Vec<_>>(),
     })
 }
@@ -131,6 +132,9 @@ fn listing_text(manifest: &Manifest, registry: &Registry) -> String {
             b.path.display(),
             b.found_in
         );
+        if let Some(d) = &b.description {
+            s += &format!("  {d}\n");
+        }
         for d in &b.components {
             s += &format!("\n  {} {}", d.kind, d.id);
             if !d.doc.is_empty() {

@@ -81,6 +81,13 @@ pub enum LoadError {
         .0.path.display(), .0.bundle, .0.bundle_version, .0.bundle_api, .0.rustc, .0.runtime_api, .0.runtime_api
     )]
     ApiMismatch(Box<ApiMismatch>),
+    /// Built against a newer plugin-api of this runtime's line.
+    #[error(
+        "{}: bundle `{}` {} was built against plugin-api {}, newer than this runtime's plugin-api {}: a runtime cannot use what a newer plugin-api added
+  help: upgrade eima to a release built with plugin-api {} or later, or rebuild the bundle against plugin-api {}",
+        .0.path.display(), .0.bundle, .0.bundle_version, .0.bundle_api, .0.runtime_api, .0.bundle_api, .0.runtime_api
+    )]
+    BundleNewer(Box<ApiMismatch>),
     /// Built with `panic = "abort"`: its panics cannot be contained.
     #[error(
         "{}: bundle `{bundle}` was built with panic = \"abort\": a panic inside it would end the whole process, not only the run\n  help: rebuild it with panic = \"unwind\" (Cargo's default) in its [profile] sections",

@@ -41,6 +41,8 @@ pub struct LoadedBundle {
     pub path: PathBuf,
     /// How the file was found.
     pub found_in: FoundIn,
+    /// Its one-line description, if its plugin-api has it (0.1.1 on) and it gave one.
+    pub description: Option<String>,
     /// Its components, as it describes them.
     pub components: Vec<ComponentDescriptor>,
     /// The bundle's allocation counter, if it exports one.
@@ -256,9 +258,22 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
         })));
     }
 
-    let root = lib_header_from_path(&load_path)
-        .and_then(|header| header.init_root_module::<BundleRootRef>())
-        .map_err(|e| LoadError::Layout { path: path.clone(), bundle: name.clone(), detail: abridge(&e.to_string()) })?;
+    if !api_version.loads_in(&runtime) {
+        return Err(LoadError::BundleNewer(Box::new(ApiMismatch {
+            path,
+            bundle: name,
+            bundle_version: version,
+            bundle_api: api_version.to_string(),
+            rustc,
+            runtime_api: runtime.to_string(),
+        })));
+    }
+
+    let root = init_root(&load_path).map_err(|e| LoadError::Layout {
+        path: path.clone(),
+        bundle: name.clone(),
+        detail: abridge(&e),
+    })?;
     debug_assert_eq!(BundleRootRef::NAME, "eima bundle");
 
     let components = match (root.components())() {
@@ -267,9 +282,41 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
             return Err(LoadError::Components { path, bundle: name, error });
         }
     };
-    let bundle = LoadedBundle { name, version, api_version, rustc, path, found_in, components, allocations, root };
+    // Absent from bundles built against plugin-api 0.1.0.
+    let description = root.description().map(|f| f().as_str().to_owned()).filter(|d| !d.is_empty());
+    let bundle =
+        LoadedBundle { name, version, api_version, rustc, path, found_in, description, components, allocations, root };
     check_descriptors(&bundle)?;
     Ok(bundle)
+}
+
+/// Initialises a bundle's root module, checking its layout the way the
+/// compatibility policy needs (docs/writing-plugins.md).
+///
+/// abi_stable's own `init_root_module` takes the runtime's layout as the
+/// interface and the bundle's as the implementation, so a bundle built
+/// against an older plugin-api of the line — whose root module lacks the
+/// fields appended since — is refused ("too many fields"). Here the check is
+/// the other way round: the bundle's layout is the interface, and this
+/// runtime's must be a compatible extension of it (the same types, field for
+/// field, plus prefix fields appended after the last one the bundle has).
+/// Every other type reachable from the root must still match exactly. A
+/// field the bundle does not have is then read as absent, since every
+/// appended field is `missing_field(option)`. abi_stable's version check
+/// runs as before.
+fn init_root(load_path: &Path) -> Result<BundleRootRef, String> {
+    use eima_plugin_api::abi_stable::{StableAbi, abi_stability::abi_checking::check_layout_compatibility};
+
+    let header = lib_header_from_path(load_path).map_err(|e| e.to_string())?;
+    let bundle_layout = header
+        .layout()
+        .ok_or_else(|| "its root module carries no layout to check (built without abi_stable's checks)".to_owned())?;
+    check_layout_compatibility(bundle_layout, <BundleRootRef as StableAbi>::LAYOUT).map_err(|e| e.to_string())?;
+    // SAFETY: the layout check above established that the bundle's root
+    // module is a prefix of this runtime's `BundleRootRef`: every type
+    // reachable from it matches, and the prefix fields the bundle lacks are
+    // read through accessors that check the bundle's own field count.
+    unsafe { header.init_root_module_with_unchecked_layout::<BundleRootRef>() }.map_err(|e| e.to_string())
 }
 
 /// abi_stable's layout reports run to hundreds of lines. Keep its `Error:`
