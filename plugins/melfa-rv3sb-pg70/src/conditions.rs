@@ -8,10 +8,9 @@ use eima_plugin_api::{
     TransitionCondition,
 };
 
-use crate::{
-    spec::WEISS_CELLS,
-    tactile::{PadReading, pattern_change},
-};
+use eima_tactile::{Debounce, PadReading, pattern_change};
+
+use crate::spec::{WEISS_CELLS, WEISS_PAD};
 
 /// The two pads' channel slots and the last frame stamp seen.
 #[derive(Debug, Clone, Copy)]
@@ -32,7 +31,7 @@ impl Pads {
             return None;
         }
         self.last = stamp;
-        Some(self.slots.map(|s| PadReading::new(frame.read(s), threshold)))
+        Some(self.slots.map(|s| WEISS_PAD.read(frame.read(s), threshold)))
     }
 }
 
@@ -97,19 +96,6 @@ impl PadSettings {
     }
     fn touches(&self, r: &PadReading) -> bool {
         r.touches(self.min_force, self.min_cells)
-    }
-}
-
-/// A count of consecutive agreeing samples.
-#[derive(Debug, Clone, Copy, Default)]
-struct Debounce {
-    run: u32,
-}
-
-impl Debounce {
-    fn update(&mut self, now: bool, needed: u32) -> bool {
-        self.run = if now { self.run.saturating_add(1) } else { 0 };
-        self.run >= needed
     }
 }
 

@@ -7,10 +7,9 @@ use eima_plugin_api::{
     PrimitiveController, SensorFrame, StepStatus, TickContext,
 };
 
-use crate::{
-    spec::{PG70_MAX_FORCE, PG70_MAX_OPENING, PG70_MAX_SPEED},
-    tactile::PadReading,
-};
+use eima_tactile::PadReading;
+
+use crate::spec::{PG70_MAX_FORCE, PG70_MAX_OPENING, PG70_MAX_SPEED, WEISS_PAD};
 
 /// Cells at or below this many counts are taken as unloaded by the hand
 /// controllers (ten times the pads' noise).
@@ -122,7 +121,7 @@ impl PrimitiveController for Release {
         out: &mut ActuatorCommand,
     ) -> Result<StepStatus, PluginError> {
         let open = self.inner.step(frame, ctx, out)?;
-        let free = self.pads.iter().all(|p| PadReading::new(frame.read(*p), CONTROL_THRESHOLD_COUNTS).active == 0);
+        let free = self.pads.iter().all(|p| WEISS_PAD.read(frame.read(*p), CONTROL_THRESHOLD_COUNTS).active == 0);
         Ok(if open == StepStatus::Done && free { StepStatus::Done } else { StepStatus::Running })
     }
 }
@@ -230,7 +229,7 @@ impl PrimitiveController for TactileGrasp {
         let dt = if self.last_stamp.is_finite() && fresh { stamp - self.last_stamp } else { 0.0 };
         if fresh {
             self.last_stamp = stamp;
-            self.readings = self.pads.map(|p| PadReading::new(frame.read(p), CONTROL_THRESHOLD_COUNTS));
+            self.readings = self.pads.map(|p| WEISS_PAD.read(frame.read(p), CONTROL_THRESHOLD_COUNTS));
         }
         let [left, right] = self.readings;
         let both = left.force >= self.contact_force && right.force >= self.contact_force;

@@ -23,21 +23,21 @@
 //! these components.
 //!
 //! ```
-//! use eima_melfa_rv3sb_pg70::{tactile::PadReading, spec};
+//! use eima_melfa_rv3sb_pg70::spec;
 //!
-//! // A pad pressed evenly over its middle two rows at 1000 counts.
+//! // A pad pressed evenly over its middle two rows at 1000 counts: 12 cells
+//! // of 1000 / 3500 × 250 kPa × (3.4 mm)².
 //! let mut cells = [0.0; spec::WEISS_CELLS];
 //! cells[6 * spec::WEISS_COLS..8 * spec::WEISS_COLS].fill(1000.0);
-//! let r = PadReading::new(&cells, 30.0);
+//! let r = spec::WEISS_PAD.read(&cells, 30.0);
 //! assert_eq!(r.active, 12);
-//! assert!(r.cop[1].abs() < 1e-12); // centred on the pad
+//! assert!((r.force - 12.0 * 1000.0 / 3500.0 * 250e3 * 0.0034 * 0.0034).abs() < 1e-9);
 //! ```
 
 mod conditions;
 mod hand;
 mod sim;
 pub mod spec;
-pub mod tactile;
 
 pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable};
 pub use hand::{CONTROL_THRESHOLD_COUNTS, MoveToOpening, Release, TactileGrasp};

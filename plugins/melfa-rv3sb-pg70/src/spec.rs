@@ -61,19 +61,12 @@ pub const WRENCH_NOISE: [f64; 2] = [2.0, 0.2];
 /// Stiffness of a contact between the robot and the world, N/m (**assumed**).
 pub const CONTACT_STIFFNESS: f64 = 5000.0;
 
-/// Force on one cell, N, for a reading in counts.
-#[inline]
-pub fn cell_force(counts: f64) -> f64 {
-    counts / WEISS_COUNTS_AT_FULL_SCALE * WEISS_FULL_SCALE_PA * WEISS_PITCH * WEISS_PITCH
-}
+/// The pads' layout and scale, for reading their images (`eima-tactile`).
+pub const WEISS_PAD: eima_tactile::TactileArray = eima_tactile::WEISS_6X14;
 
 /// The centre of cell `index` (row-major, row 0 nearest the fingertip) on
 /// its pad, grasp-frame x and z, m.
 #[inline]
 pub fn cell_center(index: usize) -> [f64; 2] {
-    let (row, col) = (index / WEISS_COLS, index % WEISS_COLS);
-    [
-        (col as f64 - 0.5 * (WEISS_COLS as f64 - 1.0)) * WEISS_PITCH,
-        (row as f64 - 0.5 * (WEISS_ROWS as f64 - 1.0)) * WEISS_PITCH,
-    ]
+    WEISS_PAD.cell_center(index)
 }

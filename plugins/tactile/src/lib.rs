@@ -1,0 +1,177 @@
+//! Reading a tactile array (Weiss DSA-style: a grid of pressure cells
+//! reporting counts): its total force, its contact area, its centre of
+//! pressure, and how much its pattern changed — the signals platform
+//! bundles' hand controllers and grasp conditions use. No allocation.
+//!
+//! ```
+//! use eima_tactile::WEISS_6X14;
+//!
+//! // A pad pressed evenly over its middle two rows at 1000 counts.
+//! let mut cells = [0.0; 84];
+//! cells[6 * 6..8 * 6].fill(1000.0);
+//! let r = WEISS_6X14.read(&cells, 30.0);
+//! assert_eq!(r.active, 12);
+//! assert!(r.cop[1].abs() < 1e-12); // centred on the pad
+//! ```
+
+/// A tactile array's layout and scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TactileArray {
+    /// Rows (along the finger).
+    pub rows: usize,
+    /// Columns (across the finger).
+    pub cols: usize,
+    /// Cell pitch, m.
+    pub pitch: f64,
+    /// Pressure at full scale, Pa.
+    pub full_scale_pa: f64,
+    /// Counts at full scale.
+    pub counts_at_full_scale: f64,
+}
+
+/// The Weiss pad of a PG70 finger: 6 × 14 cells of 3.4 mm (pitch **assumed**),
+/// 250 kPa ≈ 3500 counts of 12 bits (PLATFORMS.md).
+pub const WEISS_6X14: TactileArray =
+    TactileArray { rows: 14, cols: 6, pitch: 0.0034, full_scale_pa: 250e3, counts_at_full_scale: 3500.0 };
+
+/// The Weiss fingertip array the paper added to each Barrett finger: 6 × 13
+/// cells (**assumed**, like the SDH distal pads), otherwise as [`WEISS_6X14`].
+pub const WEISS_6X13: TactileArray = TactileArray { rows: 13, ..WEISS_6X14 };
+
+/// The largest number of cells of any array here (for fixed-size buffers).
+pub const MAX_CELLS: usize = 84;
+
+/// What one array's image says.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PadReading {
+    /// Total normal force, N (from the cells above the threshold).
+    pub force: f64,
+    /// Cells above the threshold.
+    pub active: usize,
+    /// Centre of pressure on the pad (across, along), m from its centre; zero without contact.
+    pub cop: [f64; 2],
+}
+
+impl PadReading {
+    /// Whether the pad touches something: at least `min_cells` cells loaded
+    /// and `min_force` in total.
+    pub fn touches(&self, min_force: f64, min_cells: usize) -> bool {
+        self.active >= min_cells && self.force >= min_force
+    }
+
+    /// How far the centre of pressure lies from `other`'s, m.
+    pub fn cop_distance(&self, other: &PadReading) -> f64 {
+        (self.cop[0] - other.cop[0]).hypot(self.cop[1] - other.cop[1])
+    }
+}
+
+impl TactileArray {
+    /// Its number of cells.
+    pub const fn cells(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// Force on one cell, N, for a reading in counts.
+    #[inline]
+    pub fn cell_force(&self, counts: f64) -> f64 {
+        counts / self.counts_at_full_scale * self.full_scale_pa * self.pitch * self.pitch
+    }
+
+    /// Counts for a pressure, Pa (unclamped, unrounded).
+    #[inline]
+    pub fn counts(&self, pressure_pa: f64) -> f64 {
+        pressure_pa / self.full_scale_pa * self.counts_at_full_scale
+    }
+
+    /// The centre of cell `index` (row-major, row 0 nearest the fingertip)
+    /// on its pad, (across, along) in m from the pad's centre.
+    #[inline]
+    pub fn cell_center(&self, index: usize) -> [f64; 2] {
+        let (row, col) = (index / self.cols, index % self.cols);
+        [
+            (col as f64 - 0.5 * (self.cols as f64 - 1.0)) * self.pitch,
+            (row as f64 - 0.5 * (self.rows as f64 - 1.0)) * self.pitch,
+        ]
+    }
+
+    /// Reads one image (counts); cells at or below `threshold` counts are unloaded.
+    pub fn read(&self, cells: &[f64], threshold: f64) -> PadReading {
+        let mut r = PadReading::default();
+        let mut moment = [0.0; 2];
+        for (i, &c) in cells.iter().take(self.cells()).enumerate() {
+            if c > threshold {
+                let f = self.cell_force(c);
+                let [x, z] = self.cell_center(i);
+                r.force += f;
+                r.active += 1;
+                moment[0] += f * x;
+                moment[1] += f * z;
+            }
+        }
+        if r.force > 0.0 {
+            r.cop = [moment[0] / r.force, moment[1] / r.force];
+        }
+        r
+    }
+}
+
+/// How different two images are once each is normalised by its total: half
+/// the sum of absolute differences of the normalised images (0: the same
+/// pattern, 1: disjoint). A textured object sliding over the pad changes the
+/// pattern while the force stays; a grip that only squeezes harder does not.
+pub fn pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
+    let keep = |c: f64| if c > threshold { c } else { 0.0 };
+    let a: f64 = now.iter().map(|c| keep(*c)).sum();
+    let b: f64 = reference.iter().map(|c| keep(*c)).sum();
+    if a <= 0.0 || b <= 0.0 {
+        return if a == b { 0.0 } else { 1.0 };
+    }
+    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) / a - keep(*y) / b).abs()).sum::<f64>()
+}
+
+/// A count of consecutive agreeing samples (debouncing against noise).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Debounce {
+    run: u32,
+}
+
+impl Debounce {
+    /// Records one sample; whether `needed` consecutive ones agreed.
+    pub fn update(&mut self, now: bool, needed: u32) -> bool {
+        self.run = if now { self.run.saturating_add(1) } else { 0 };
+        self.run >= needed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn force_and_centre_of_pressure_of_a_patch() {
+        let a = WEISS_6X14;
+        let mut cells = [2.0; 84];
+        for c in 0..a.cols {
+            cells[6 * a.cols + c] = 1000.0;
+            cells[7 * a.cols + c] = 1000.0;
+        }
+        let r = a.read(&cells, 20.0);
+        assert_eq!(r.active, 12);
+        assert!((r.force - 12.0 * a.cell_force(1000.0)).abs() < 1e-12);
+        assert!(r.cop[0].abs() < 1e-12 && r.cop[1].abs() < 1e-12, "{:?}", r.cop);
+        let mut up = [0.0; 84];
+        up[7 * a.cols..9 * a.cols].copy_from_slice(&cells[6 * a.cols..8 * a.cols]);
+        let r2 = a.read(&up, 20.0);
+        assert!((r2.cop_distance(&r) - a.pitch).abs() < 1e-12);
+        assert!(pattern_change(&up, &cells, 20.0) > 0.4);
+        let doubled: Vec<f64> = cells.iter().map(|c| c * 2.0).collect();
+        assert!(pattern_change(&doubled, &cells, 20.0) < 1e-12);
+    }
+
+    #[test]
+    fn the_fingertip_array_is_centred_too() {
+        let a = WEISS_6X13;
+        assert_eq!(a.cells(), 78);
+        assert!((a.cell_center(0)[1] + a.cell_center(77)[1]).abs() < 1e-12);
+    }
+}
