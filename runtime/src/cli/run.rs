@@ -1,6 +1,11 @@
 //! `eima run --manifest M.toml (ACTION.xml | --embodied E.json) [--scenario S.toml] [--report OUT.json] [--json]`.
+//!
+//! A realtime run without `--json` whose stderr is a terminal shows a
+//! one-line status view there (platform, state, simulated time, overruns),
+//! cleared when the run ends; anywhere else (a pipe, a file, a test) nothing
+//! of it is written.
 
-use std::path::PathBuf;
+use std::{io::IsTerminal, path::PathBuf};
 
 use eima_runtime::{
     Manifest, Registry, SearchPath,
@@ -98,6 +103,9 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     let manifest = Manifest::from_path(&args.manifest).map_err(manifest_failure)?;
     let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
         .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
+    for b in registry.bundles() {
+        tracing::info!("bundle `{}` from {}", b.name, b.path.display());
+    }
     let machine = match (&args.embodied, &args.action) {
         (Some(path), _) => read_embodied(path)?,
         (None, Some(action)) => {
@@ -153,8 +161,16 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         ClockArg::Lockstep => Clock::Lockstep,
         ClockArg::Realtime => Clock::Realtime,
     };
+    if show_status(clock, args.json, std::io::stderr().is_terminal()) {
+        prepared.show_status(Box::new(std::io::stderr()));
+    }
     let report = prepared.run(&RunOptions { clock, ..RunOptions::default() });
     finish(args, &report)
+}
+
+/// Whether the status line is drawn: a realtime run, no `--json`, stderr a terminal.
+fn show_status(clock: Clock, json: bool, stderr_is_terminal: bool) -> bool {
+    clock == Clock::Realtime && !json && stderr_is_terminal
 }
 
 /// A scenario that cannot be used: exit 78, one line per problem, and what to do.
@@ -216,4 +232,17 @@ fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
         return Ok(exit::IO_ERROR);
     }
     Ok(report.result.exit_code())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_status_line_is_for_realtime_runs_on_a_terminal_without_json() {
+        assert!(show_status(Clock::Realtime, false, true));
+        assert!(!show_status(Clock::Realtime, false, false));
+        assert!(!show_status(Clock::Realtime, true, true));
+        assert!(!show_status(Clock::Lockstep, false, true));
+    }
 }

@@ -22,13 +22,30 @@
 //!
 //! Outcomes: `success` (a success end state), `failure` (a failure end
 //! state, through the machine's own transitions), `fault` (a plugin failed,
-//! panicked or commanded a non-finite value: safe stop — zero twist, the
-//! hand keeps its last command — and the component and reason reported).
+//! panicked, commanded a non-finite value or overran its time budget: safe
+//! stop — zero twist, the hand keeps its last command — and the component
+//! and reason reported).
+//!
+//! Time budgets (the manifest's `[budgets]`, opt-in) apply on the realtime
+//! clock only: each controller call (`enter`, `step`) and condition call
+//! (`enter`, `check`) on the control thread, and each driver call
+//! (`command`, `publish`, `advance`) on its driver thread, is measured in
+//! that thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`); one that takes longer
+//! than its kind's budget is a fault: "exceeded its budget of N µs of CPU
+//! time (took M µs)". The lockstep clock ignores budgets: it has no
+//! wall-clock budget at all, and its runs stay deterministic. A driver's
+//! `start` and `stop` are not budgeted (they are outside the ticks).
+//!
+//! A realtime run can show a one-line status view ([`Prepared::show_status`]):
+//! platform, state, simulated time and overruns, redrawn a few times a
+//! second from a thread of its own out of atomics the tick stores.
 
+mod budget;
 mod control;
 mod joints;
 pub mod latest;
 mod report;
+mod status;
 mod threads;
 
 use std::collections::HashMap;
@@ -44,6 +61,7 @@ pub use report::{
     ArmSummary, Fault, JointSummary, Outcome, RealtimeFigures, ReportPose, RunReport, ScenarioInfo, StateVisit,
     TickAllocations,
 };
+pub use status::status_line;
 
 use crate::{
     manifest::Manifest,
@@ -256,6 +274,10 @@ pub struct Prepared {
     catalog: Option<control::Catalog>,
     control: Option<ControlSocket>,
     recorder: Option<crate::record::Recorder>,
+    /// The manifest's per-call budgets (honoured on the realtime clock).
+    budgets: budget::Budgets,
+    /// Where the realtime status line is drawn, if it is.
+    status: Option<Box<dyn std::io::Write + Send>>,
 }
 
 fn attributes_from_json(map: &serde_json::Map<String, serde_json::Value>) -> Result<AttributeSet, String> {
@@ -461,6 +483,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         catalog: Some(catalog),
         control: None,
         recorder: None,
+        budgets: budget::Budgets::from_manifest(manifest.budgets.as_ref()),
+        status: None,
     })
 }
 
@@ -502,6 +526,13 @@ impl Prepared {
         self.setup.world_json.as_str()
     }
 
+    /// Draws the one-line status view of a realtime run on `out` (a
+    /// terminal: the line is redrawn in place with `\r` and cleared at the
+    /// end). Ignored on the lockstep clock.
+    pub fn show_status(&mut self, out: Box<dyn std::io::Write + Send>) {
+        self.status = Some(out);
+    }
+
     /// Serves the control socket at `path` for this run (see [`ControlSocket`]).
     pub fn open_control(&mut self, path: &std::path::Path) -> Result<(), String> {
         let catalog = self.catalog.take().ok_or("the control socket is already open")?;
@@ -533,6 +564,27 @@ impl Prepared {
         visits.push(Visit { state: current, via: None, at: 0.0 });
         let mut fresh = true;
         let realtime = options.clock == Clock::Realtime;
+        // Budgets hold on the realtime clock only.
+        let budgets = if realtime { self.budgets } else { budget::Budgets::default() };
+        tracing::info!(
+            "running `{}` on `{}`: {} states, {} clock at {} Hz",
+            self.action.as_deref().unwrap_or("(unnamed)"),
+            self.platform,
+            self.states.len(),
+            if realtime { "realtime" } else { "lockstep" },
+            1.0 / dt
+        );
+        if budgets.any() {
+            let show = |b: budget::Budget| b.us().map_or_else(|| "none".to_owned(), |us| format!("{us} µs"));
+            tracing::info!(
+                "budgets of thread CPU time per call: controller {}, condition {}, driver {}",
+                show(budgets.controller),
+                show(budgets.condition),
+                show(budgets.driver)
+            );
+        } else if self.budgets.any() {
+            tracing::info!("the manifest's [budgets] are ignored on the lockstep clock");
+        }
         let mut lateness = realtime.then(Lateness::new);
         let period_ns = (dt * 1e9) as u64;
         let start = std::time::Instant::now();
@@ -543,7 +595,7 @@ impl Prepared {
             for (i, d) in std::mem::take(&mut self.drivers).into_iter().enumerate() {
                 let own: Vec<usize> =
                     self.actuators.iter().enumerate().filter(|(_, a)| a.driver == i).map(|(k, _)| k).collect();
-                match threads::spawn(d, own, start, dt, frame_len) {
+                match threads::spawn(d, own, start, dt, frame_len, budgets.driver) {
                     Ok(t) => driver_threads.push(t),
                     Err(e) => {
                         // No run with a driver missing: stop the others, give every
@@ -573,6 +625,19 @@ impl Prepared {
         let mut recorded_stamps = vec![f64::NAN; self.channels.len()];
         if let Some(r) = &mut self.recorder {
             r.push(crate::record::Record::State { state: current as u16, via: None, time_s: 0.0 }, wait_for_recorder);
+        }
+
+        // The status view (realtime, when asked for): its own thread reads
+        // what the tick stores.
+        let mut progress = None;
+        let mut view = None;
+        if let Some(out) = self.status.take()
+            && realtime
+        {
+            let p = std::sync::Arc::new(status::Progress::default());
+            let names = self.states.iter().map(|s| s.name.clone()).collect();
+            view = status::start(out, self.platform.clone(), names, p.clone());
+            progress = view.is_some().then_some(p);
         }
 
         // Allocations counted from here to the end of the loop: every tick.
@@ -612,6 +677,9 @@ impl Prepared {
                 shared.state.store(current, std::sync::atomic::Ordering::Relaxed);
                 shared.tick.store(tick, std::sync::atomic::Ordering::Relaxed);
                 shared.time_bits.store(time.to_bits(), std::sync::atomic::Ordering::Relaxed);
+            }
+            if let (Some(p), Some(l)) = (&progress, &lateness) {
+                p.publish(current, time, l.overruns);
             }
             // Sensors.
             for d in &mut self.drivers {
@@ -669,7 +737,7 @@ impl Prepared {
             };
 
             if fresh {
-                if let Err(f) = enter(&mut self.states[current], &ctx) {
+                if let Err(f) = enter(&mut self.states[current], &ctx, &budgets) {
                     break_fault(&mut report, f);
                     break Outcome::Fault;
                 }
@@ -684,7 +752,8 @@ impl Prepared {
             for (i, t) in self.states[current].transitions.iter_mut().enumerate() {
                 let mut all = true;
                 for c in &mut t.conditions {
-                    match c.check(&frame, &ctx) {
+                    let measured = budgets.condition.measure(|| c.check(&frame, &ctx));
+                    match budgets.condition.check(measured, c.id(), "check") {
                         Ok(holds) => all &= holds,
                         Err(f) => {
                             break_fault(&mut report, f);
@@ -719,7 +788,7 @@ impl Prepared {
                 }
                 ctx.state_time_s = 0.0;
                 ctx.controllers_done = false;
-                if let Err(f) = enter(&mut self.states[current], &ctx) {
+                if let Err(f) = enter(&mut self.states[current], &ctx, &budgets) {
                     break_fault(&mut report, f);
                     break Outcome::Fault;
                 }
@@ -730,7 +799,8 @@ impl Prepared {
             let mut all_done = true;
             for c in &mut self.states[current].controllers {
                 let mut out = ActuatorCommand::default();
-                match c.controller.step(&frame, &ctx, &mut out) {
+                let measured = budgets.controller.measure(|| c.controller.step(&frame, &ctx, &mut out));
+                match budgets.controller.check(measured, c.controller.id(), "step") {
                     Ok(status) => all_done &= status == StepStatus::Done,
                     Err(f) => {
                         break_fault(&mut report, f);
@@ -856,6 +926,9 @@ impl Prepared {
                 self.safe_stop();
             }
         }
+        if let Some(v) = view {
+            v.finish();
+        }
         if let Some(r) = self.recorder.take() {
             let dropped = r.dropped;
             if let Err(e) = r.finish() {
@@ -885,6 +958,21 @@ impl Prepared {
             report.arm = arm;
         }
         report.finish(outcome, tick, time);
+        for v in &report.states {
+            match &v.via {
+                Some(via) => tracing::debug!("entered `{}` at {:.3} s via {}", v.name, v.entered_at, via.join(" ∧ ")),
+                None => tracing::debug!("entered `{}` at {:.3} s", v.name, v.entered_at),
+            }
+        }
+        if let Some(f) = &report.fault {
+            tracing::info!("fault: `{}` in `{}`: {}", f.component, f.during, f.reason);
+        }
+        let result = match outcome {
+            Outcome::Success => "success",
+            Outcome::Failure => "failure",
+            Outcome::Fault => "fault",
+        };
+        tracing::info!("{result} in `{}` after {tick} ticks ({time:.3} s)", report.final_state);
         report
     }
 
@@ -933,13 +1021,15 @@ impl Prepared {
     }
 }
 
-fn enter(state: &mut ExecState, ctx: &TickContext) -> Result<(), ComponentFault> {
+fn enter(state: &mut ExecState, ctx: &TickContext, budgets: &budget::Budgets) -> Result<(), ComponentFault> {
     for c in &mut state.controllers {
-        c.controller.enter(ctx)?;
+        let measured = budgets.controller.measure(|| c.controller.enter(ctx));
+        budgets.controller.check(measured, c.controller.id(), "enter")?;
     }
     for t in &mut state.transitions {
         for c in &mut t.conditions {
-            c.enter(ctx)?;
+            let measured = budgets.condition.measure(|| c.enter(ctx));
+            budgets.condition.check(measured, c.id(), "enter")?;
         }
     }
     Ok(())

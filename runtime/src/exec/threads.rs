@@ -1,6 +1,9 @@
 //! Realtime clock: each driver on a thread of its own, at the control rate,
 //! talking to the control thread only through lock-free latest-value
 //! channels ([`super::latest`]): sensor samples one way, commands the other.
+//! With a driver budget (`[budgets] driver_us`), each `command`, `publish`
+//! and `advance` is measured in the driver thread's CPU time; an overrun is
+//! the thread's fault, as a failed call is.
 
 use std::{
     ops::Range,
@@ -15,7 +18,7 @@ use std::{
 use crossbeam_queue::ArrayQueue;
 use eima_plugin_api::{ActuatorCommand, COMMAND_CAPACITY, ChannelWriter};
 
-use super::{ExecDriver, latest};
+use super::{ExecDriver, budget::Budget, latest};
 use crate::plugin::ComponentFault;
 
 /// Numbers per actuator in a command block: the length, then the values.
@@ -43,13 +46,15 @@ fn ranges(d: &ExecDriver) -> (Range<usize>, Range<usize>) {
     (data_start..data_end.max(data_start), stamp_start..stamp_end.max(stamp_start))
 }
 
-/// Moves `driver` onto its own thread, paced from `start` at `dt`.
+/// Moves `driver` onto its own thread, paced from `start` at `dt`, each of
+/// its calls within `budget`.
 pub(super) fn spawn(
     mut driver: ExecDriver,
     actuators: Vec<usize>,
     start: Instant,
     dt: f64,
     frame_len: (usize, usize),
+    budget: Budget,
 ) -> Result<DriverThread, String> {
     let (data, stamps) = ranges(&driver);
     let (mut sensor_out, sensors) = latest::channel(data.len() + stamps.len());
@@ -57,7 +62,7 @@ pub(super) fn spawn(
     let faults = Arc::new(ArrayQueue::new(1));
     let stop = Arc::new(AtomicBool::new(false));
     let id = driver.driver.id().to_owned();
-    let (f, s, dr, sr) = (faults.clone(), stop.clone(), data.clone(), stamps.clone());
+    let (f, s, dr, sr, tid) = (faults.clone(), stop.clone(), data.clone(), stamps.clone(), id.clone());
     let count = actuators.len();
     let handle = std::thread::Builder::new()
         .name(format!("eima-driver-{id}"))
@@ -76,20 +81,23 @@ pub(super) fn spawn(
                         if len > 0 && result.is_ok() {
                             let mut cmd = ActuatorCommand::default();
                             cmd.set(&block[k * STRIDE + 1..k * STRIDE + 1 + len.min(COMMAND_CAPACITY)]);
-                            result = driver.driver.command(k as u32, &cmd);
+                            let measured = budget.measure(|| driver.driver.command(k as u32, &cmd));
+                            result = budget.check(measured, &tid, "command");
                         }
                     }
                 }
                 if result.is_ok() {
                     let mut writer = ChannelWriter::new(&mut frame, &mut stamp, &driver.slots);
-                    result = driver.driver.publish(time, &mut writer);
+                    let measured = budget.measure(|| driver.driver.publish(time, &mut writer));
+                    result = budget.check(measured, &tid, "publish");
                 }
                 if result.is_ok() {
                     let buf = sensor_out.buffer();
                     buf[..dr.len()].copy_from_slice(&frame[dr.clone()]);
                     buf[dr.len()..].copy_from_slice(&stamp[sr.clone()]);
                     sensor_out.publish();
-                    result = driver.driver.advance(dt);
+                    let measured = budget.measure(|| driver.driver.advance(dt));
+                    result = budget.check(measured, &tid, "advance");
                 }
                 if let Err(fault) = result {
                     let _ = f.push(fault);

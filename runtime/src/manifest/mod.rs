@@ -8,6 +8,20 @@
 //! range (NaN never passes) — is reported at once with its TOML path and
 //! line. Only the `[[bundle]]` part is needed to list plugins; translation
 //! needs the rest.
+//!
+//! An optional `[budgets]` table sets per-call time budgets, in µs of the
+//! calling thread's CPU time (each key optional, each from 1 to 100,000):
+//!
+//! ```toml
+//! [budgets]
+//! controller_us = 200   # each controller call: enter, step
+//! condition_us = 50     # each condition call: enter, check
+//! driver_us = 500       # each driver call on its thread: command, publish, advance
+//! ```
+//!
+//! They apply on the `realtime` clock only (`lockstep` has no wall-clock
+//! budget and ignores them): a call that exceeds its budget is a fault, a
+//! safe stop, exit 70 (see [`crate::exec`]).
 
 pub(crate) mod walk;
 
@@ -54,6 +68,8 @@ pub struct Manifest {
     pub robot: Option<Robot>,
     /// Safety limits.
     pub limits: Option<Limits>,
+    /// Per-call time budgets (realtime clock only); `None` without `[budgets]`.
+    pub budgets: Option<Budgets>,
     /// Abstract state → primitive controllers.
     pub states: Vec<StateRule>,
     /// Abstract hand shape → the platform's hand configuration.
@@ -110,6 +126,23 @@ pub struct Limits {
     /// Where `[limits]` is.
     pub at: Located,
 }
+
+/// Per-call time budgets, in µs of the calling thread's CPU time
+/// (`[budgets]`). Honoured on the realtime clock only; each is optional.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Budgets {
+    /// Each controller call (`enter`, `step`), µs.
+    pub controller_us: Option<f64>,
+    /// Each condition call (`enter`, `check`), µs.
+    pub condition_us: Option<f64>,
+    /// Each driver call on its driver thread (`command`, `publish`, `advance`), µs.
+    pub driver_us: Option<f64>,
+    /// Where `[budgets]` is.
+    pub at: Located,
+}
+
+/// The range of every budget, µs.
+pub const BUDGET_RANGE_US: (f64, f64) = (1.0, 100_000.0);
 
 /// A component used by the mapping, with its attributes.
 #[derive(Debug, Clone)]
@@ -290,7 +323,18 @@ impl Manifest {
 fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifest {
     w.allow(
         top,
-        &["manifest_version", "platform", "bundle", "driver", "robot", "limits", "state", "hand_shape", "property"],
+        &[
+            "manifest_version",
+            "platform",
+            "bundle",
+            "driver",
+            "robot",
+            "limits",
+            "budgets",
+            "state",
+            "hand_shape",
+            "property",
+        ],
     );
     if let Some(v) = w.get(top, "manifest_version", true)
         && let Some(x) = w.number_value("manifest_version", v)
@@ -417,6 +461,30 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             workspace_min: min?,
             workspace_max: max?,
             at: w.locate("limits", &span),
+        })
+    });
+
+    // [budgets]
+    let budgets = w.get(top, "budgets", false).and_then(|v| {
+        let table = w.table("budgets", v)?;
+        let span = v.span();
+        let t = Table { table, path: "budgets", span: &span };
+        w.allow(t, &["controller_us", "condition_us", "driver_us"]);
+        let (lo, hi) = BUDGET_RANGE_US;
+        let get = |w: &mut Walker<'_>, key: &str| -> Result<Option<f64>, ()> {
+            match t.table.get(key) {
+                None => Ok(None),
+                Some(_) => w.number_in(t, key, false, lo, hi, "µs").map(Some).ok_or(()),
+            }
+        };
+        let controller_us = get(w, "controller_us");
+        let condition_us = get(w, "condition_us");
+        let driver_us = get(w, "driver_us");
+        Some(Budgets {
+            controller_us: controller_us.ok()?,
+            condition_us: condition_us.ok()?,
+            driver_us: driver_us.ok()?,
+            at: w.locate("budgets", &span),
         })
     });
 
@@ -552,6 +620,7 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
         drivers,
         robot,
         limits,
+        budgets,
         states,
         hand_shapes,
         properties,
@@ -727,6 +796,44 @@ mod tests {
         assert_eq!(issues.len(), 1, "{issues:?}");
         assert_eq!(issues[0].toml_path, "state[0].hand_shape");
         assert!(issues[0].message.contains("did you mean `pinch_grasp`?"), "{issues:?}");
+    }
+
+    #[test]
+    fn budgets_are_optional_and_each_key_too() {
+        let base = "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n";
+        assert_eq!(parse(base).unwrap().budgets, None);
+        let m = parse(&format!("{base}[budgets]\ncontroller_us = 200\ndriver_us = 12.5\n")).unwrap();
+        let b = m.budgets.unwrap();
+        assert_eq!((b.controller_us, b.condition_us, b.driver_us), (Some(200.0), None, Some(12.5)));
+        assert_eq!((b.at.toml_path.as_str(), b.at.line), ("budgets", 6));
+    }
+
+    #[test]
+    fn every_budget_problem_is_reported_at_once() {
+        let issues = parse(
+            "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n[budgets]\ncontroller_us = nan\ncondition_us = 0\ndriver_us = 100001\ncontroler_us = 5\n",
+        )
+        .unwrap_err();
+        let got: Vec<(&str, usize)> = issues.iter().map(|i| (i.toml_path.as_str(), i.line)).collect();
+        assert_eq!(
+            got,
+            vec![
+                ("budgets.controller_us", 7),
+                ("budgets.condition_us", 8),
+                ("budgets.driver_us", 9),
+                ("budgets.controler_us", 10),
+            ],
+            "{issues:#?}"
+        );
+        assert!(issues[0].message.contains("not a finite number"), "{:?}", issues[0]);
+        assert!(issues[1].message.contains("outside [1, 100000] µs"), "{:?}", issues[1]);
+        assert!(issues[3].message.contains("did you mean `controller_us`?"), "{:?}", issues[3]);
+        let issues = parse(
+            "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n[budgets]\ndriver_us = \"5\"\n",
+        )
+        .unwrap_err();
+        assert_eq!(issues.len(), 1, "{issues:?}");
+        assert!(issues[0].message.contains("expected a number, found a string"), "{issues:?}");
     }
 
     #[test]

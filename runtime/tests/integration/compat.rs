@@ -123,5 +123,8 @@ fn bundles_load_from_the_same_or_an_older_plugin_api_of_the_line_only() {
 
     let newer = build_fixture(dir.path(), "eima_compat_newer", Api::Newer("0.1.99"));
     let (r, _) = plugins_json(dir.path(), &newer);
-    assert_refused(&r, &["plugin-api 0.1.99", &format!("plugin-api {runtime_api}"), "upgrade eima", "rebuild the bundle"]);
+    assert_refused(
+        &r,
+        &["plugin-api 0.1.99", &format!("plugin-api {runtime_api}"), "upgrade eima", "rebuild the bundle"],
+    );
 }

@@ -44,3 +44,17 @@ mod joints_cli;
 /// what slips and is felt to slip), noise, determinism, collisions and a dead
 /// device link.
 mod melfa_cli;
+
+/// The realtime clock's per-call time budgets in thread CPU time (a
+/// controller, a condition and a driver of the misbehaving fixture burning
+/// CPU: a fault, exit 70; a generous budget: none; lockstep: ignored), its
+/// status line (on a terminal only) and `-v` logs.
+mod realtime_cli;
+
+/// Third-party development: the template bundle, built outside the
+/// workspace against its plugin-api, dropped into a manifest and really used.
+mod third_party;
+
+/// The compatibility policy: bundles built against the same, an older and a
+/// newer plugin-api of the line.
+mod compat;
