@@ -23,12 +23,16 @@
 //! assert!((after.z - before.z - 1e-4).abs() < 1e-6);
 //! ```
 
+mod barrett;
+mod friction;
 mod grip;
 mod kinematics;
 mod rng;
 mod robots;
 mod world;
 
+pub use barrett::{BarrettGeometry, BarrettHand, Finger, HandCommand, HandStep};
+pub use friction::{MAX_CONTACTS, PointContact, friction_capacity};
 pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
 pub use rng::Rng;
