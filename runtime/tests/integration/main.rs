@@ -39,11 +39,11 @@ mod scenario_cli;
 /// `arm.flange_pose` and its declared joint limits.
 mod joints_cli;
 
-/// The Melfa RV-3SB + PG70 + Weiss platform through `eima run`: the seed
-/// actions on the bottle and the salt, the behaviour envelope (what holds,
-/// what slips and is felt to slip), noise, determinism, collisions and a dead
-/// device link.
-mod melfa_cli;
+/// Both seed platforms (Melfa RV-3SB + PG70 + Weiss, PA-10 + Barrett + JR3)
+/// through `eima run`: the same seed actions on the bottle and the salt, the
+/// behaviour envelope (what holds, what slips and is felt to slip), noise,
+/// determinism, collisions, a dead device link, and the mappings.
+mod platforms_cli;
 
 /// The realtime clock's per-call time budgets in thread CPU time (a
 /// controller, a condition and a driver of the misbehaving fixture burning

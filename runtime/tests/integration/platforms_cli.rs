@@ -7,8 +7,22 @@ use serde_json::Value;
 
 use crate::support::*;
 
-fn manifest() -> PathBuf {
-    repo().join("manifests/melfa_rv3sb_pg70.toml")
+/// Each seed platform: its manifest, its arm's joint count and its sim driver.
+struct Platform {
+    manifest: &'static str,
+    joints: usize,
+    driver: &'static str,
+}
+
+const PLATFORMS: [Platform; 2] = [
+    Platform { manifest: "manifests/melfa_rv3sb_pg70.toml", joints: 6, driver: "melfa.sim" },
+    Platform { manifest: "manifests/pa10_barrett_jr3.toml", joints: 7, driver: "pa10.sim" },
+];
+
+impl Platform {
+    fn manifest(&self) -> PathBuf {
+        repo().join(self.manifest)
+    }
 }
 
 /// `eima run --manifest M ACTION [--scenario S] --json`, and its report.
@@ -83,23 +97,28 @@ fn assert_joints_within_limits(report: &Value, n: usize) {
 
 // --- the seed actions on the seed objects ---
 
-/// Both seed actions reach their success end state with the bottle and the
-/// salt container (another shape, size and friction), visiting every state
-/// in order, the six joints always within their limits.
+/// On both platforms, both seed actions — the same files — reach their
+/// success end state with the bottle and the salt container (another shape,
+/// size and friction), visiting every state in order, every joint (6 on the
+/// Melfa, 7 on the PA-10) always within its limits.
 #[test]
 fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
-    for action in ["actions/grasp_lift.xml", "actions/pick_and_place.xml"] {
-        for scenario in ["scenarios/bottle.toml", "scenarios/salt.toml"] {
-            let (r, rep) = run(&manifest(), action, Some(&repo().join(scenario)));
-            assert_eq!(r.code, 0, "{action} with {scenario}: {rep:#}\n{}", r.stderr);
-            assert_eq!(visited(&rep), success_path(action), "{action} with {scenario}");
-            assert_joints_within_limits(&rep, 6);
+    for (p, action, scenario) in PLATFORMS.iter().flat_map(|p| {
+        ["actions/grasp_lift.xml", "actions/pick_and_place.xml"]
+            .into_iter()
+            .flat_map(move |a| ["scenarios/bottle.toml", "scenarios/salt.toml"].map(|s| (p, a, s)))
+    }) {
+        {
+            let (r, rep) = run(&p.manifest(), action, Some(&repo().join(scenario)));
+            assert_eq!(r.code, 0, "{}: {action} with {scenario}: {rep:#}\n{}", p.manifest, r.stderr);
+            assert_eq!(visited(&rep), success_path(action), "{}: {action} with {scenario}", p.manifest);
+            assert_joints_within_limits(&rep, p.joints);
             let allocations = &rep["tick_allocations"];
             assert_eq!(allocations["runtime"], 0, "{allocations:#}");
             for (bundle, n) in allocations["bundles"].as_object().unwrap() {
                 assert_eq!(n, 0, "{bundle} allocated in the tick");
             }
-            assert!(allocations["bundles"].get("eima_melfa_rv3sb_pg70").is_some(), "{allocations:#}");
+            assert_eq!(allocations["bundles"].as_object().unwrap().len(), 2, "{allocations:#}");
         }
     }
 }
@@ -107,9 +126,11 @@ fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
 /// Without a scenario the world is the action's beliefs, and they hold.
 #[test]
 fn without_a_scenario_the_beliefs_are_grasped() {
-    let (r, rep) = run(&manifest(), "actions/grasp_lift.xml", None);
-    assert_eq!(r.code, 0, "{rep:#}");
-    assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"));
+    for p in &PLATFORMS {
+        let (r, rep) = run(&p.manifest(), "actions/grasp_lift.xml", None);
+        assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
+        assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"));
+    }
 }
 
 // --- the behaviour envelope of DESIGN.md, beliefs unchanged ---
@@ -119,17 +140,18 @@ fn without_a_scenario_the_beliefs_are_grasped() {
 #[test]
 fn the_grasp_holds_up_to_one_and_a_half_times_the_believed_mass() {
     let dir = tempfile::tempdir().unwrap();
-    for (mass, friction) in [(1.5, 1.0), (1.5, 2.0)] {
+    for (p, (mass, friction)) in PLATFORMS.iter().flat_map(|p| [(1.5, 1.0), (1.5, 2.0)].map(|c| (p, c))) {
         let s = scaled_bottle(dir.path(), mass, friction);
-        let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-        assert_eq!(r.code, 0, "{mass}× mass, {friction}× friction: {rep:#}");
+        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 0, "{}: {mass}× mass, {friction}× friction: {rep:#}", p.manifest);
         assert_eq!(visited(&rep), success_path("actions/pick_and_place.xml"));
     }
 }
 
 /// From 3× the mass, or at a friction far below nominal, the bottle slips as
-/// it is lifted: the pads feel it, `grasp_lost` fires in the lift (a
-/// transport state), the failure end state is reached, exit 1.
+/// it is lifted: each platform's own sensors feel it (the PG70's pads, the
+/// Barrett's fingertips), `grasp_lost` fires in the lift (a transport state),
+/// the failure end state is reached, exit 1.
 #[test]
 fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
     let dir = tempfile::tempdir().unwrap();
@@ -138,9 +160,9 @@ fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
         (scaled_bottle(dir.path(), 3.0, 1.0), "actions/grasp_lift.xml"),
         (scaled_bottle(dir.path(), 1.0, 0.25), "actions/grasp_lift.xml"),
     ];
-    for (scenario, action) in cases {
-        let (r, rep) = run(&manifest(), action, Some(&scenario));
-        assert_eq!(r.code, 1, "{}: {rep:#}", scenario.display());
+    for (p, (scenario, action)) in PLATFORMS.iter().flat_map(|p| cases.clone().map(|c| (p, c))) {
+        let (r, rep) = run(&p.manifest(), action, Some(&scenario));
+        assert_eq!(r.code, 1, "{}: {}: {rep:#}", p.manifest, scenario.display());
         assert_eq!(rep["result"], "failure");
         let states = rep["states"].as_array().unwrap();
         let (before, last) = (&states[states.len() - 2], &states[states.len() - 1]);
@@ -162,8 +184,10 @@ fn noise_raises_no_false_collision_on_any_seed() {
     for seed in 11..15 {
         let s = dir.path().join(format!("seed{seed}.toml"));
         fs::write(&s, bottle.replace("seed = 1", &format!("seed = {seed}"))).unwrap();
-        let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-        assert_eq!(r.code, 0, "seed {seed}: {rep:#}");
+        for p in &PLATFORMS {
+            let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+            assert_eq!(r.code, 0, "{}: seed {seed}: {rep:#}", p.manifest);
+        }
     }
 }
 
@@ -171,16 +195,19 @@ fn noise_raises_no_false_collision_on_any_seed() {
 #[test]
 fn the_same_run_gives_the_same_report_byte_for_byte() {
     let s = repo().join("scenarios/salt.toml");
-    let (a, _) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-    let (b, _) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-    assert_eq!(a.stdout, b.stdout);
+    for p in &PLATFORMS {
+        let (a, _) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (b, _) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(a.stdout, b.stdout, "{}", p.manifest);
+    }
 }
 
 // --- faults of the world and of the devices ---
 
 /// An obstacle the action does not know of, in the way of the approach: the
-/// arm's wrench estimate sees the hand run into it, `collision` fires and
-/// the failure end state is reached.
+/// platform's own sensing (the Melfa's current-residual wrench, the PA-10's
+/// JR3) feels the hand run into it, `collision` fires and the failure end
+/// state is reached.
 #[test]
 fn an_unexpected_obstacle_in_the_way_is_a_collision() {
     let dir = tempfile::tempdir().unwrap();
@@ -194,39 +221,42 @@ fn an_unexpected_obstacle_in_the_way_is_a_collision() {
         ),
     )
     .unwrap();
-    let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-    assert_eq!(r.code, 1, "{rep:#}");
-    let states = visited(&rep);
-    assert_eq!(states, ["approach", "fail_end"], "{rep:#}");
-    assert_eq!(rep["states"][1]["via"], serde_json::json!(["collision"]));
+    for p in &PLATFORMS {
+        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
+        assert_eq!(visited(&rep), ["approach", "fail_end"], "{}: {rep:#}", p.manifest);
+        assert_eq!(rep["states"][1]["via"], serde_json::json!(["collision"]));
+    }
 }
 
-/// A dead link to the devices (the sim stops answering at 2 s): the
+/// A dead link to the devices from 2 s on (the Melfa's sim stops
+/// answering; the PA-10's commands stop reaching its servo, whose watchdog
+/// brakes it after three missed 2 ms cycles and stops answering): the
 /// channels go stale, `hardware_failure` takes the machine to its failure
 /// end state, exit 1.
 #[test]
 fn a_dead_device_link_ends_in_hardware_failure() {
     let dir = tempfile::tempdir().unwrap();
-    let text = fs::read_to_string(manifest()).unwrap();
-    let broken = text.replace(
-        "id = \"melfa.sim\"\nbackend = \"sim\"\n",
-        "id = \"melfa.sim\"\nbackend = \"sim\"\nattributes = { fail_at_s = 2.0 }\n",
-    );
-    assert_ne!(broken, text, "the manifest's driver entry changed shape");
-    let m = dir.path().join("melfa_dead_link.toml");
-    fs::write(&m, broken).unwrap();
-    let (r, rep) = run(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
-    assert_eq!(r.code, 1, "{rep:#}");
-    let states = rep["states"].as_array().unwrap();
-    let last = &states[states.len() - 1];
-    assert_eq!(last["via"], serde_json::json!(["hardware_failure"]));
-    let at = last["entered_at"].as_f64().unwrap();
-    assert!(at > 2.0 && at < 2.1, "stale after three periods, at {at} s");
+    for p in &PLATFORMS {
+        let text = fs::read_to_string(p.manifest()).unwrap();
+        let entry = format!("id = \"{}\"\nbackend = \"sim\"\n", p.driver);
+        let broken = text.replace(&entry, &format!("{entry}attributes = {{ fail_at_s = 2.0 }}\n"));
+        assert_ne!(broken, text, "{}: the manifest's driver entry changed shape", p.manifest);
+        let m = dir.path().join(format!("{}_dead_link.toml", p.driver));
+        fs::write(&m, broken).unwrap();
+        let (r, rep) = run(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
+        assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
+        let states = rep["states"].as_array().unwrap();
+        let last = &states[states.len() - 1];
+        assert_eq!(last["via"], serde_json::json!(["hardware_failure"]), "{}", p.manifest);
+        let at = last["entered_at"].as_f64().unwrap();
+        assert!(at > 2.0 && at < 2.1, "{}: stale after three periods, at {at} s", p.manifest);
+    }
 }
 
 // --- the mapping ---
 
-/// The manifest covers every state type × movement × seed hand shape and all
+/// Each manifest covers every state type × movement × seed hand shape and all
 /// eight transition properties: an action that uses each combination once
 /// translates, and every working state gets an arm and a hand controller.
 #[test]
@@ -275,26 +305,35 @@ fn the_mapping_covers_every_state_movement_hand_shape_and_property() {
     );
     let file = dir.path().join("coverage.xml");
     fs::write(&file, action).unwrap();
-    let r: Run =
-        eima().arg("translate").arg("--manifest").arg(manifest()).arg(&file).arg("--json").output().unwrap().into();
-    assert_eq!(r.code, 0, "{}", r.stderr);
-    let machine: Value = serde_json::from_str(&r.stdout).unwrap();
-    let mut used = std::collections::BTreeSet::new();
-    for s in machine["states"].as_array().unwrap() {
-        if !names.iter().any(|n| n == s["name"].as_str().unwrap()) {
-            continue;
-        }
-        let actuators: Vec<&str> =
-            s["controllers"].as_array().unwrap().iter().map(|c| c["actuator"].as_str().unwrap()).collect();
-        assert_eq!(actuators.len(), 2, "{}: {actuators:?}", s["name"]);
-        assert!(actuators.contains(&"arm") && actuators.contains(&"hand"), "{}: {actuators:?}", s["name"]);
-        for t in s["transitions"].as_array().unwrap() {
-            for c in t["conditions"].as_array().unwrap() {
-                used.insert(c["property"].as_str().unwrap().to_owned());
+    for p in &PLATFORMS {
+        let r: Run = eima()
+            .arg("translate")
+            .arg("--manifest")
+            .arg(p.manifest())
+            .arg(&file)
+            .arg("--json")
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(r.code, 0, "{}: {}", p.manifest, r.stderr);
+        let machine: Value = serde_json::from_str(&r.stdout).unwrap();
+        let mut used = std::collections::BTreeSet::new();
+        for s in machine["states"].as_array().unwrap() {
+            if !names.iter().any(|n| n == s["name"].as_str().unwrap()) {
+                continue;
+            }
+            let actuators: Vec<&str> =
+                s["controllers"].as_array().unwrap().iter().map(|c| c["actuator"].as_str().unwrap()).collect();
+            assert_eq!(actuators.len(), 2, "{}: {actuators:?}", s["name"]);
+            assert!(actuators.contains(&"arm") && actuators.contains(&"hand"), "{}: {actuators:?}", s["name"]);
+            for t in s["transitions"].as_array().unwrap() {
+                for c in t["conditions"].as_array().unwrap() {
+                    used.insert(c["property"].as_str().unwrap().to_owned());
+                }
             }
         }
+        assert_eq!(used.len(), 8, "{}: {used:?}", p.manifest);
     }
-    assert_eq!(used.len(), 8, "{used:?}");
 }
 
 /// Regression (review): lifting a heavy object the grip does hold is a
@@ -304,6 +343,66 @@ fn the_mapping_covers_every_state_movement_hand_shape_and_property() {
 fn a_heavy_object_held_by_high_friction_is_carried_not_a_collision() {
     let dir = tempfile::tempdir().unwrap();
     let s = scaled_bottle(dir.path(), 5.0, 3.3);
-    let (r, rep) = run(&manifest(), "actions/pick_and_place.xml", Some(&s));
-    assert_eq!(r.code, 0, "{rep:#}");
+    for p in &PLATFORMS {
+        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
+    }
+}
+
+/// The same action translated for both platforms: the arm controllers are
+/// the same components (the common Cartesian interface), the hand
+/// controllers and the grasp conditions are each platform's own.
+#[test]
+fn both_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing() {
+    let translated: Vec<Value> = PLATFORMS
+        .iter()
+        .map(|p| {
+            let r: Run = eima()
+                .arg("translate")
+                .arg("--manifest")
+                .arg(p.manifest())
+                .arg(repo().join("actions/pick_and_place.xml"))
+                .arg("--json")
+                .output()
+                .unwrap()
+                .into();
+            assert_eq!(r.code, 0, "{}", r.stderr);
+            serde_json::from_str(&r.stdout).unwrap()
+        })
+        .collect();
+    let ids = |m: &Value, pick: &dyn Fn(&Value) -> bool| -> Vec<String> {
+        m["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|s| {
+                s["controllers"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .filter(|c| pick(c))
+                    .map(|c| c["id"].as_str().unwrap().to_owned())
+            })
+            .collect()
+    };
+    let arm = |c: &Value| c["actuator"] == "arm";
+    let hand = |c: &Value| c["actuator"] == "hand";
+    assert_eq!(ids(&translated[0], &arm), ids(&translated[1], &arm));
+    let (h0, h1) = (ids(&translated[0], &hand), ids(&translated[1], &hand));
+    assert_eq!(h0.len(), h1.len());
+    assert!(h0.iter().zip(&h1).all(|(a, b)| a != b), "{h0:?} vs {h1:?}");
+    let grasp_conditions = |m: &Value| -> Vec<String> {
+        m["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|s| s["transitions"].as_array().unwrap().iter())
+            .flat_map(|t| t["conditions"].as_array().unwrap().iter())
+            .filter(|c| c["property"] == "grasp_stable" || c["property"] == "grasp_lost")
+            .map(|c| c["id"].as_str().unwrap().to_owned())
+            .collect()
+    };
+    let (g0, g1) = (grasp_conditions(&translated[0]), grasp_conditions(&translated[1]));
+    assert!(!g0.is_empty() && g0.len() == g1.len());
+    assert!(g0.iter().zip(&g1).all(|(a, b)| a != b), "{g0:?} vs {g1:?}");
 }

@@ -1,0 +1,407 @@
+//! The platform's transition conditions, from its own sensors only: the
+//! Barrett's strain gauges and fingertip arrays, and the JR3. Each looks at
+//! new samples only and is debounced over consecutive samples.
+
+use eima_plugin_api::{
+    AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
+    TransitionCondition,
+};
+use eima_tactile::{Debounce, PadReading, WEISS_6X13, pattern_change};
+
+use crate::{
+    hand::finger_forces,
+    spec::{STRAIN_COUNTS_PER_NM, STRAIN_LEVER, STRAIN_ZERO},
+};
+
+const CELLS: usize = WEISS_6X13.cells();
+/// Cells at or below this many counts are unloaded (ten times the arrays' noise).
+const THRESHOLD: f64 = 30.0;
+
+fn checked(channels: &[ChannelSlot], i: usize, len: u32, name: &str) -> Result<ChannelSlot, PluginError> {
+    match channels.get(i) {
+        Some(s) if s.len == len => Ok(*s),
+        _ => Err(PluginError::new(format!("{name} must have {len} values"))),
+    }
+}
+
+/// The strain gauges' slot and the last stamp seen.
+#[derive(Debug, Clone, Copy)]
+struct Strain {
+    slot: ChannelSlot,
+    last: f64,
+    contact_torque: f64,
+}
+
+impl Strain {
+    /// Which fingers feel contact, if a new sample arrived.
+    fn fresh(&mut self, frame: &SensorFrame<'_>) -> Option<[bool; 3]> {
+        let stamp = frame.stamp(self.slot);
+        if !stamp.is_finite() || stamp == self.last {
+            return None;
+        }
+        self.last = stamp;
+        let s = frame.read(self.slot);
+        Some([0, 1, 2].map(|i| s.get(i).is_some_and(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM > self.contact_torque)))
+    }
+}
+
+fn strain_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
+    ComponentDescriptor::condition(id)
+        .doc(doc)
+        .requires("barrett.strain")
+        .attribute(
+            AttrSpec::number("contact_torque", "N·m")
+                .doc("Strain that counts as contact (the gauges' noise is about 0.002 N·m).")
+                .range(0.001, 1.0)
+                .default_number(0.03),
+        )
+        .attribute(AttrSpec::number("samples", "").doc("Consecutive samples that must agree.").range(1.0, 100.0).default_number(3.0))
+}
+
+/// `finger_contact`: a finger's strain gauge feels something.
+pub struct FingerContact {
+    strain: Strain,
+    samples: u32,
+    debounce: Debounce,
+    holds: bool,
+}
+
+/// `finger_contact_lost`: no finger's strain gauge feels anything.
+pub struct FingerContactLost {
+    strain: Strain,
+    samples: u32,
+    debounce: Debounce,
+    holds: bool,
+}
+
+macro_rules! strain_condition {
+    ($t:ty, $id:literal, $doc:literal, $test:expr) => {
+        impl Component for $t {
+            const ID: &'static str = $id;
+            fn descriptor() -> ComponentDescriptor {
+                strain_descriptor(Self::ID, $doc)
+            }
+        }
+        impl TransitionCondition for $t {
+            fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+                Ok(Self {
+                    strain: Strain {
+                        slot: checked(channels, 0, 3, "barrett.strain")?,
+                        last: f64::NAN,
+                        contact_torque: a.number("contact_torque")?,
+                    },
+                    samples: a.number("samples")? as u32,
+                    debounce: Debounce::default(),
+                    holds: false,
+                })
+            }
+            fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
+                self.debounce = Debounce::default();
+                self.holds = false;
+                Ok(())
+            }
+            fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
+                if let Some(touch) = self.strain.fresh(frame) {
+                    let test: fn(&[bool; 3]) -> bool = $test;
+                    self.holds = self.debounce.update(test(&touch), self.samples);
+                }
+                Ok(self.holds)
+            }
+        }
+    };
+}
+
+strain_condition!(FingerContact, "barrett.finger_contact", "Holds once a finger's strain gauge has felt contact for `samples` samples.", |t| t.iter().any(|x| *x));
+strain_condition!(
+    FingerContactLost,
+    "barrett.finger_contact_lost",
+    "Holds once no finger's strain gauge has felt contact for `samples` samples.",
+    |t| !t.iter().any(|x| *x)
+);
+
+/// Whether the fingers in contact oppose each other across the object: F3
+/// and at least one of F1, F2.
+fn opposing(touch: &[bool; 3]) -> bool {
+    touch[2] && (touch[0] || touch[1])
+}
+
+/// The three fingertip arrays.
+#[derive(Debug, Clone, Copy)]
+struct Tips {
+    slots: [ChannelSlot; 3],
+    last: f64,
+}
+
+impl Tips {
+    fn new(channels: &[ChannelSlot], first: usize) -> Result<Self, PluginError> {
+        let s = |k: usize| checked(channels, first + k, CELLS as u32, "a Barrett fingertip array (6 × 13)");
+        Ok(Self { slots: [s(0)?, s(1)?, s(2)?], last: f64::NAN })
+    }
+    fn fresh(&mut self, frame: &SensorFrame<'_>) -> Option<[PadReading; 3]> {
+        let stamp = frame.stamp(self.slots[0]);
+        if !stamp.is_finite() || stamp == self.last {
+            return None;
+        }
+        self.last = stamp;
+        Some(self.slots.map(|s| WEISS_6X13.read(frame.read(s), THRESHOLD)))
+    }
+}
+
+fn grasp_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
+    ComponentDescriptor::condition(id)
+        .doc(doc)
+        .requires("barrett.strain")
+        .requires("weiss.f1")
+        .requires("weiss.f2")
+        .requires("weiss.f3")
+        .attribute(
+            AttrSpec::number("contact_torque", "N·m")
+                .doc("Strain that counts as contact.")
+                .range(0.001, 1.0)
+                .default_number(0.03),
+        )
+}
+
+/// `grasp_stable`: fingers in contact that oppose each other (F3 and F1 or
+/// F2), their forces and fingertip patterns steady for `window_s` against the
+/// window's start (a relative force change beyond `max_force_change`, or a
+/// pattern change beyond `max_pattern_change`, restarts the window).
+pub struct GraspStable {
+    strain: Strain,
+    tips: Tips,
+    window_s: f64,
+    max_force_change: f64,
+    max_pattern_change: f64,
+    since: Option<(f64, [f64; 3])>,
+    images: [[f64; CELLS]; 3],
+    touch: [bool; 3],
+    holds: bool,
+}
+
+impl Component for GraspStable {
+    const ID: &'static str = "barrett.grasp_stable";
+    fn descriptor() -> ComponentDescriptor {
+        grasp_descriptor(
+            Self::ID,
+            "Holds while opposing fingers touch with steady forces and no fingertip slip for `window_s`.",
+        )
+        .attribute(AttrSpec::number("window_s", "s").range(0.005, 5.0).default_number(0.05))
+        .attribute(AttrSpec::number("max_force_change", "").range(0.001, 1.0).default_number(0.15))
+        .attribute(AttrSpec::number("max_pattern_change", "").range(0.005, 1.0).default_number(0.03))
+    }
+}
+
+impl TransitionCondition for GraspStable {
+    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self {
+            strain: Strain {
+                slot: checked(channels, 0, 3, "barrett.strain")?,
+                last: f64::NAN,
+                contact_torque: a.number("contact_torque")?,
+            },
+            tips: Tips::new(channels, 1)?,
+            window_s: a.number("window_s")?,
+            max_force_change: a.number("max_force_change")?,
+            max_pattern_change: a.number("max_pattern_change")?,
+            since: None,
+            images: [[0.0; CELLS]; 3],
+            touch: [false; 3],
+            holds: false,
+        })
+    }
+    fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
+        self.since = None;
+        self.touch = [false; 3];
+        self.holds = false;
+        Ok(())
+    }
+    fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
+        if let Some(t) = self.strain.fresh(frame) {
+            self.touch = t;
+        }
+        let stamp = frame.stamp(self.tips.slots[0]);
+        if self.tips.fresh(frame).is_none() {
+            return Ok(self.holds);
+        }
+        if !opposing(&self.touch) {
+            self.since = None;
+            self.holds = false;
+            return Ok(false);
+        }
+        let forces = finger_forces(frame.read(self.strain.slot), STRAIN_LEVER);
+        let steady = self.since.is_some_and(|(_, then)| {
+            (0..3).filter(|k| self.touch[*k]).all(|k| {
+                let change = (then[k] - forces[k]).abs() / forces[k].abs().max(1e-9);
+                let pattern = pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD);
+                change <= self.max_force_change && pattern <= self.max_pattern_change
+            })
+        });
+        if !steady {
+            self.since = Some((stamp, forces));
+            for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
+                img.copy_from_slice(&frame.read(slot)[..CELLS]);
+            }
+        }
+        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
+        Ok(self.holds)
+    }
+}
+
+/// `grasp_lost`: against the first grasp of the state (opposing fingers in
+/// contact): a finger that touched lost its contact (strain gauge), or its
+/// fingertip's centre of pressure drifted beyond `max_drift`, or its pattern
+/// changed beyond `max_pattern_change` (the object sliding through the
+/// fingers) — for `frames` consecutive fingertip frames. The JR3's load is
+/// not used: it drops when the object is set down while the fingers keep
+/// their contact, and a light object is not a lost one.
+pub struct GraspLost {
+    strain: Strain,
+    tips: Tips,
+    max_drift: f64,
+    max_pattern_change: f64,
+    frames: u32,
+    reference: Option<([bool; 3], [PadReading; 3])>,
+    images: [[f64; CELLS]; 3],
+    touch: [bool; 3],
+    debounce: Debounce,
+    holds: bool,
+}
+
+impl Component for GraspLost {
+    const ID: &'static str = "barrett.grasp_lost";
+    fn descriptor() -> ComponentDescriptor {
+        grasp_descriptor(
+            Self::ID,
+            "Holds when a finger that held loses contact, or its fingertip image drifts or changes, for `frames` frames.",
+        )
+        .attribute(AttrSpec::number("max_drift", "m").range(1e-4, 0.05).default_number(1.5e-3))
+        .attribute(AttrSpec::number("max_pattern_change", "").range(0.01, 1.0).default_number(0.05))
+        .attribute(AttrSpec::number("frames", "").range(1.0, 1000.0).default_number(3.0))
+    }
+}
+
+impl TransitionCondition for GraspLost {
+    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self {
+            strain: Strain {
+                slot: checked(channels, 0, 3, "barrett.strain")?,
+                last: f64::NAN,
+                contact_torque: a.number("contact_torque")?,
+            },
+            tips: Tips::new(channels, 1)?,
+            max_drift: a.number("max_drift")?,
+            max_pattern_change: a.number("max_pattern_change")?,
+            frames: a.number("frames")? as u32,
+            reference: None,
+            images: [[0.0; CELLS]; 3],
+            touch: [false; 3],
+            debounce: Debounce::default(),
+            holds: false,
+        })
+    }
+    fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
+        self.reference = None;
+        self.touch = [false; 3];
+        self.debounce = Debounce::default();
+        self.holds = false;
+        Ok(())
+    }
+    fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
+        if let Some(t) = self.strain.fresh(frame) {
+            self.touch = t;
+        }
+        let Some(now) = self.tips.fresh(frame) else { return Ok(self.holds) };
+        let Some((touched, then)) = self.reference else {
+            if opposing(&self.touch) && (0..3).all(|k| !self.touch[k] || now[k].active > 0) {
+                self.reference = Some((self.touch, now));
+                for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
+                    img.copy_from_slice(&frame.read(slot)[..CELLS]);
+                }
+            }
+            return Ok(false);
+        };
+        let lost = (0..3).filter(|k| touched[*k]).any(|k| {
+            !self.touch[k]
+                || now[k].cop_distance(&then[k]) > self.max_drift
+                || pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD) > self.max_pattern_change
+        });
+        self.holds = self.debounce.update(lost, self.frames);
+        Ok(self.holds)
+    }
+}
+
+/// `collision`: an unexpected wrench at the JR3, tared at the state's entry;
+/// beyond the tare, a pull of up to `payload_allowance` along the approach
+/// (the sensor's −z: a carried object) is expected. Any other force beyond
+/// `force`, or torque beyond `torque`, for `samples` consecutive samples.
+pub struct Collision {
+    slot: ChannelSlot,
+    force: f64,
+    torque: f64,
+    samples: u32,
+    payload_allowance: f64,
+    tare: Option<[f64; 6]>,
+    last: f64,
+    debounce: Debounce,
+    holds: bool,
+}
+
+impl Component for Collision {
+    const ID: &'static str = "jr3.collision";
+    fn descriptor() -> ComponentDescriptor {
+        ComponentDescriptor::condition(Self::ID)
+            .doc("Holds when the JR3's wrench, tared at the state's entry, exceeds `force` or `torque` for `samples` samples.")
+            .requires("jr3.wrench")
+            .attribute(AttrSpec::number("force", "N").range(1.0, 200.0).default_number(25.0))
+            .attribute(AttrSpec::number("torque", "N·m").range(0.1, 12.0).default_number(3.0))
+            .attribute(AttrSpec::number("samples", "").range(1.0, 1000.0).default_number(5.0))
+            .attribute(
+                AttrSpec::number("payload_allowance", "N")
+                    .doc("Pull along the approach taken as a carried object (3 kg at g + 2 m/s², assumed).")
+                    .range(0.0, 200.0)
+                    .default_number(3.0 * 11.81),
+            )
+    }
+}
+
+impl TransitionCondition for Collision {
+    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+        Ok(Self {
+            slot: checked(channels, 0, 6, "jr3.wrench")?,
+            force: a.number("force")?,
+            torque: a.number("torque")?,
+            samples: a.number("samples")? as u32,
+            payload_allowance: a.number("payload_allowance")?,
+            tare: None,
+            last: f64::NAN,
+            debounce: Debounce::default(),
+            holds: false,
+        })
+    }
+    fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
+        self.tare = None;
+        self.debounce = Debounce::default();
+        self.holds = false;
+        Ok(())
+    }
+    fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
+        let stamp = frame.stamp(self.slot);
+        if !stamp.is_finite() || stamp == self.last {
+            return Ok(self.holds);
+        }
+        self.last = stamp;
+        let w = frame.read(self.slot);
+        let mut now = [0.0; 6];
+        now.copy_from_slice(&w[..6]);
+        let Some(tare) = self.tare else {
+            self.tare = Some(now);
+            return Ok(false);
+        };
+        let d = [0, 1, 2, 3, 4, 5].map(|i| now[i] - tare[i]);
+        let carried = d[2].clamp(-self.payload_allowance, 0.0);
+        let force = (d[0] * d[0] + d[1] * d[1] + (d[2] - carried) * (d[2] - carried)).sqrt();
+        let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
+        self.holds = self.debounce.update(force > self.force || torque > self.torque, self.samples);
+        Ok(self.holds)
+    }
+}

@@ -1,0 +1,74 @@
+//! # eima_pa10_barrett_jr3
+//!
+//! The platform bundle of the paper's second robot: a Mitsubishi PA-10 arm
+//! (7 DOF), a JR3 force/torque sensor at its wrist and a Barrett BH8-280
+//! hand with Weiss tactile arrays on its fingertips.
+//!
+//! - **Driver** `pa10.sim` ([`Pa10Sim`]): the three devices simulated in the
+//!   shared world, each with its real channels, rate, resolution and noise
+//!   (figures in [`spec`], the assumed ones marked); the PA-10's servo
+//!   watchdog brakes the arm when its commands stop.
+//! - **Hand controllers**: `barrett.preshape` (spread and finger angles of a
+//!   hand shape), `barrett.strain_grasp` (each finger closes until its own
+//!   strain gauge feels the object, then all squeeze to balanced force
+//!   targets from the believed mass, a friction estimate and a safety
+//!   factor), `barrett.release`.
+//! - **Conditions**, from the sensor frame alone: `barrett.finger_contact`,
+//!   `barrett.finger_contact_lost` (strain gauges), `barrett.grasp_stable`
+//!   (opposing fingers, steady forces, no fingertip slip),
+//!   `barrett.grasp_lost` (a finger losing contact, a fingertip image drifting
+//!   or changing), `jr3.collision` (the JR3's wrench).
+//!
+//! The arm is driven by the common bundle's Cartesian controllers, the same
+//! ones the Melfa uses. `manifests/pa10_barrett_jr3.toml` maps the abstract
+//! vocabulary to these components.
+//!
+//! ```
+//! use eima_pa10_barrett_jr3::{force_targets, spec::centre_spread};
+//!
+//! // 0.5 kg, safety factor 2, fingertip friction estimated at 0.5:
+//! let t = force_targets(0.5 * 9.81 * 2.0, 0.5, centre_spread());
+//! assert!(t[2] > t[0]); // F3 opposes F1 and F2 together
+//! assert!((0.5 * (t[0] + t[1] + t[2]) - 9.81).abs() < 1e-9);
+//! ```
+
+mod conditions;
+mod hand;
+mod sim;
+pub mod spec;
+
+pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable};
+pub use hand::{Preshape, Release, StrainGrasp, finger_forces, force_targets};
+pub use sim::{Pa10Sim, tool};
+
+eima_plugin_api::export_bundle! {
+    controllers: [Preshape, StrainGrasp, Release],
+    conditions: [FingerContact, FingerContactLost, GraspStable, GraspLost, Collision],
+    drivers: [Pa10Sim],
+}
+
+#[cfg(test)]
+mod tests {
+    use eima_sim_world::pa10;
+    use nalgebra::{Isometry3, Translation3};
+
+    use crate::tool;
+
+    /// The manifest's placement (base 0.4 m behind the world origin) and home
+    /// configuration: home points the tool down above the table, and every
+    /// seed waypoint is reachable top-down from it, clear of the joint limits.
+    #[test]
+    fn home_and_the_seed_waypoints_are_reachable_top_down() {
+        let arm = pa10(Isometry3::translation(-0.4, 0.0, 0.0), tool());
+        let home = [0.0, -0.16, 0.0, 1.19, 0.0, -2.6, 0.0];
+        let at_home = arm.tool_in_world(&home);
+        assert!(at_home.rotation.angle() < 0.02, "home points the tool down: {at_home}");
+        assert!(at_home.translation.z > 0.3, "{at_home}");
+        for p in [[0.45, 0.0, 0.23], [0.45, 0.0, 0.08], [0.45, 0.2, 0.23], [0.45, 0.2, 0.08]] {
+            let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), Default::default());
+            let q = arm.inverse(&target, &home).unwrap_or_else(|| panic!("{p:?} is out of reach"));
+            let margin = q.iter().zip(arm.joints()).map(|(v, j)| (v - j.min).min(j.max - v)).fold(f64::INFINITY, f64::min);
+            assert!(margin > 0.2, "{p:?}: {q:?} within {margin} rad of a limit");
+        }
+    }
+}

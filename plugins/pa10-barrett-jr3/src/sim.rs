@@ -1,0 +1,434 @@
+//! `pa10.sim`: the platform's simulation backend: the PA-10 arm, the JR3
+//! at its wrist and the Barrett BH8-280 with fingertip tactile arrays, in
+//! the shared world (`eima-sim-world`). One driver, as for the Melfa: the
+//! devices share one physical world and one lockstep clock; each keeps its
+//! own channels, rate, resolution and noise.
+//!
+//! - **PA-10**: 7-DOF DH kinematics of PLATFORMS.md, joint and speed
+//!   limits (the `joint_*` attributes), the common Cartesian velocity
+//!   interface with null-space motion away from the joint limits. Its servo
+//!   link has a watchdog like the real one: when no arm command has arrived
+//!   for three 2 ms cycles the servo brakes and stops answering, and its
+//!   channels go stale (`hardware_failure`). Publishes `arm.pose`,
+//!   `arm.joints`, `arm.flange_pose` at the 2 ms cycle.
+//! - **JR3**: the wrench the hand and what it holds exert on the sensor
+//!   (the held object's load, contacts of the hand with the world, the
+//!   hand's own inertia; its weight biased out at start, as the driver's
+//!   bias call does), sampled at 8 kHz with noise, low-pass filtered at the
+//!   selected cut-off (`jr3_filter_hz`), quantised to ±16384 counts of full
+//!   scale and published at the control rate in the sensor's frame (the
+//!   tool's axes) as `jr3.wrench`; its accelerometer as `jr3.acceleration`.
+//! - **BH8-280**: spread and three fingers with coupled joints and the
+//!   breakaway (`eima_sim_world::BarrettHand`). Command `[spread, θ₁, θ₂, θ₃,
+//!   speed rad/s, f₁, f₂, f₃ N]`: each finger moves towards its proximal
+//!   target and pushes with at most its force. Publishes `barrett.position`
+//!   (three proximal angles, then the spread) and `barrett.strain` (counts:
+//!   ≈ 2000 at no load, ±2000 per N·m about the distal joint) at 250 Hz,
+//!   and each fingertip's 6 × 13 Weiss array (`weiss.f1`, `weiss.f2`,
+//!   `weiss.f3`) at 230 Hz.
+//!
+//! Attribute `fail_at_s` (> 0): from that time the arm's commands no longer
+//! reach the servo (a cut link), so its watchdog brakes it.
+
+use eima_plugin_api::{
+    ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
+    HardwareDriver, PluginError,
+};
+use eima_sim_world::{Arm, BarrettHand, HandCommand, HandStep, Obb, Rng, World, WorldSpec, pa10};
+use eima_tactile::WEISS_6X13;
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use crate::spec::*;
+
+const CELLS: usize = WEISS_6X13.cells();
+
+/// The simulated PA-10, JR3 and Barrett hand (see the module docs).
+pub struct Pa10Sim {
+    limits: [[f64; 7]; 3],
+    fail_at: f64,
+    filter_hz: f64,
+    q: [f64; 7],
+    twist: Vector6<f64>,
+    hand_command: HandCommand,
+    time: f64,
+    since_command: f64,
+    braked: bool,
+    running: Option<Running>,
+}
+
+struct Running {
+    arm: Arm<7>,
+    world: World,
+    hand: BarrettHand,
+    step: HandStep,
+    tool: Isometry3<f64>,
+    true_wrench: [f64; 6],
+    filtered: [f64; 6],
+    acceleration: Vector3<f64>,
+    last_velocity: Option<Vector3<f64>>,
+    last_position: Option<Vector3<f64>>,
+    tactile: [[f64; CELLS]; 3],
+    tactile_noise: Rng,
+    jr3_noise: Rng,
+    strain_noise: Rng,
+    next: [f64; 3],
+}
+
+mod ch {
+    pub const POSE: usize = 0;
+    pub const JOINTS: usize = 1;
+    pub const FLANGE: usize = 2;
+    pub const WRENCH: usize = 3;
+    pub const ACCELERATION: usize = 4;
+    pub const POSITION: usize = 5;
+    pub const STRAIN: usize = 6;
+    pub const TIPS: usize = 7;
+}
+
+fn default_limits() -> [[f64; 7]; 3] {
+    let arm = pa10(Isometry3::identity(), Isometry3::identity());
+    let mut out = [[0.0; 7]; 3];
+    for (i, j) in arm.joints().iter().enumerate() {
+        out[0][i] = j.min;
+        out[1][i] = j.max;
+        out[2][i] = j.max_speed;
+    }
+    out
+}
+
+/// The tool centre point (between the fingertips) in the flange frame.
+pub fn tool() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, TOOL_OFFSET),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
+fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
+    let t = p.translation.vector;
+    let q = p.rotation.coords;
+    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+}
+
+impl Component for Pa10Sim {
+    const ID: &'static str = "pa10.sim";
+
+    fn descriptor() -> ComponentDescriptor {
+        let [min, max, speed] = default_limits();
+        ComponentDescriptor::driver(Self::ID, &["arm", "hand"])
+            .doc("Simulated Mitsubishi PA-10 arm, JR3 wrist force/torque sensor and Barrett BH8-280 hand in the shared world.")
+            .provides("arm.pose", 7, SERVO_PERIOD, "m, quaternion (tool centre point, world)")
+            .provides("arm.joints", 7, SERVO_PERIOD, "rad")
+            .provides("arm.flange_pose", 7, SERVO_PERIOD, "m, quaternion (flange, base frame)")
+            .provides("jr3.wrench", 6, 0.001, "N, N·m (on the sensor, its axes: the tool's)")
+            .provides("jr3.acceleration", 3, 0.001, "m/s² (the sensor's, world axes)")
+            .provides("barrett.position", 4, HAND_PERIOD, "rad (F1, F2, F3 proximal, spread)")
+            .provides("barrett.strain", 3, HAND_PERIOD, "counts (F1, F2, F3; ≈ 2000 at no load)")
+            .provides("weiss.f1", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
+            .provides("weiss.f2", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
+            .provides("weiss.f3", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
+            .attribute(
+                AttrSpec::text("backend")
+                    .doc("`sim`: this simulation (the only backend of this build).")
+                    .default_value(AttrValue::Text("sim".into())),
+            )
+            .attribute(AttrSpec::vector("joint_min", "rad", 7).doc("Lower joint limits (OpenHRP3 PA10).").range(-7.0, 7.0).default_vector(&min))
+            .attribute(AttrSpec::vector("joint_max", "rad", 7).doc("Upper joint limits (OpenHRP3 PA10).").range(-7.0, 7.0).default_vector(&max))
+            .attribute(
+                AttrSpec::vector("joint_max_speed", "rad/s", 7)
+                    .doc("Joint speed limits (assumed, PLATFORMS.md).")
+                    .range(0.0, 20.0)
+                    .default_vector(&speed),
+            )
+            .attribute(
+                AttrSpec::number("jr3_filter_hz", "Hz")
+                    .doc("The JR3 low-pass cut-off: one of 500, 125, 31.25, 7.813, 1.953, 0.4883.")
+                    .range(0.4, 501.0)
+                    .default_number(31.25),
+            )
+            .attribute(
+                AttrSpec::number("fail_at_s", "s")
+                    .doc("Simulated link failure: from this time the arm's commands no longer arrive (0: never).")
+                    .range(0.0, 1e6)
+                    .default_number(0.0),
+            )
+    }
+}
+
+impl HardwareDriver for Pa10Sim {
+    fn build(a: &AttributeSet) -> Result<Self, PluginError> {
+        let backend = a.text("backend")?;
+        if backend != "sim" {
+            return Err(PluginError::new(format!("backend `{backend}` is not in this build of pa10.sim; only `sim` is")));
+        }
+        let mut limits = [[0.0; 7]; 3];
+        for (row, name) in limits.iter_mut().zip(["joint_min", "joint_max", "joint_max_speed"]) {
+            row.copy_from_slice(a.vector(name)?);
+        }
+        if (0..7).any(|i| limits[0][i] >= limits[1][i]) {
+            return Err(PluginError::new("every joint_min must be below its joint_max"));
+        }
+        let filter_hz = a.number("jr3_filter_hz")?;
+        if !JR3_FILTERS.iter().any(|f| (f - filter_hz).abs() < 1e-3) {
+            return Err(PluginError::new(format!(
+                "jr3_filter_hz {filter_hz} is not one of the JR3's cut-offs {JR3_FILTERS:?}"
+            )));
+        }
+        Ok(Self {
+            limits,
+            fail_at: a.number("fail_at_s")?,
+            filter_hz,
+            q: [0.0; 7],
+            twist: Vector6::zeros(),
+            hand_command: HandCommand {
+                spread: 0.0,
+                targets: [0.0; 3],
+                speed: FINGER_SPEED,
+                force_limits: [FINGER_MAX_FORCE; 3],
+            },
+            time: 0.0,
+            since_command: 0.0,
+            braked: false,
+            running: None,
+        })
+    }
+
+    fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
+        if setup.home_joints.len() != 7 {
+            return Err(PluginError::new(format!(
+                "the PA-10 has 7 joints; the manifest's robot.home_joints has {}",
+                setup.home_joints.len()
+            )));
+        }
+        self.q.copy_from_slice(&setup.home_joints);
+        let b = setup.base_pose;
+        let [x, y, z, w] = b.orientation;
+        let base = Isometry3::from_parts(
+            Translation3::new(b.position[0], b.position[1], b.position[2]),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        );
+        let mut arm = pa10(base, tool());
+        for i in 0..7 {
+            arm.set_limits(i, self.limits[0][i], self.limits[1][i], self.limits[2][i]);
+        }
+        if !arm.within_limits(&self.q) {
+            return Err(PluginError::new(format!("robot.home_joints {:?} is outside the joint limits", self.q)));
+        }
+        if setup.world_json.is_empty() {
+            return Err(PluginError::new("the sim backend needs a world (objects, obstacles); none was given"));
+        }
+        let spec = WorldSpec::from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
+        let mut world = World::new(&spec);
+        self.running = Some(Running {
+            tool: arm.tool_in_world(&self.q),
+            arm,
+            hand: BarrettHand::new(barrett_geometry()),
+            step: HandStep { held: None, load: Vector3::zeros(), sliding: false, object_z: 0.0 },
+            true_wrench: [0.0; 6],
+            filtered: [0.0; 6],
+            acceleration: Vector3::zeros(),
+            last_velocity: None,
+            last_position: None,
+            tactile: [[0.0; CELLS]; 3],
+            tactile_noise: world.noise_source(),
+            jr3_noise: world.noise_source(),
+            strain_noise: world.noise_source(),
+            next: [0.0; 3],
+            world,
+        });
+        Ok(())
+    }
+
+    fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+        if !command.is_finite() {
+            return Err(PluginError::new(format!("pa10.sim: a non-finite command for actuator {actuator}")));
+        }
+        match actuator {
+            0 => {
+                if self.fail_at > 0.0 && self.time >= self.fail_at {
+                    return Ok(()); // the link is cut: the servo never hears it
+                }
+                let t = command.twist();
+                self.twist =
+                    Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
+                self.since_command = 0.0;
+            }
+            1 => {
+                let v = command.as_slice();
+                let get = |i: usize, d: f64| v.get(i).copied().unwrap_or(d);
+                let c = &mut self.hand_command;
+                c.spread = get(0, c.spread);
+                c.targets = [get(1, c.targets[0]), get(2, c.targets[1]), get(3, c.targets[2])];
+                c.speed = get(4, c.speed).clamp(0.0, FINGER_SPEED);
+                c.force_limits = [5, 6, 7].map(|i| get(i, FINGER_MAX_FORCE).clamp(0.0, FINGER_MAX_FORCE));
+            }
+            _ => return Err(PluginError::new(format!("pa10.sim drives actuators 0 (arm) and 1 (hand), not {actuator}"))),
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, dt: f64) -> Result<(), PluginError> {
+        let Some(r) = &mut self.running else {
+            return Err(PluginError::new("pa10.sim was advanced before it was started"));
+        };
+        self.time += dt;
+        self.since_command += dt;
+        if self.since_command > WATCHDOG_CYCLES * SERVO_PERIOD + 1e-9 {
+            self.braked = true;
+        }
+        if !self.braked {
+            r.arm.velocity_step(&mut self.q, &self.twist, dt);
+        }
+        let (grasp, origins) = r.arm.tool_and_origins(&self.q);
+        r.tool = grasp;
+        r.step = r.hand.step(&mut r.world, &grasp, dt, &self.hand_command);
+        r.world.step_free(dt, r.step.held);
+
+        // The sensor's acceleration (by differences) and the hand's inertia.
+        let p = grasp.translation.vector;
+        let v = r.last_position.map_or(Vector3::zeros(), |l| (p - l) / dt);
+        r.acceleration = r.last_velocity.map_or(Vector3::zeros(), |l| (v - l) / dt);
+        r.last_position = Some(p);
+        r.last_velocity = Some(v);
+
+        // What the JR3 feels: the held object's load, contacts of the palm
+        // and fingers with the world, the hand's inertia (its weight biased out).
+        let g = r.hand.geometry;
+        let palm = grasp * Isometry3::translation(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
+        let mut boxes = [Obb { pose: palm, half: Vector3::new(0.045, 0.045, 0.5 * BARRETT_BASE_TO_PALM) }; 4];
+        for (k, f) in r.hand.fingers.iter().enumerate() {
+            let (u, w) = g.tip(f.proximal, f.distal);
+            let d = g.direction(k, r.hand.spread);
+            let mid = g.knuckles[k] + d * (0.5 * u);
+            boxes[k + 1] = Obb {
+                pose: grasp * Isometry3::translation(mid.x, mid.y, g.palm_height - 0.5 * w),
+                half: Vector3::new(0.012, 0.012, 0.5 * w),
+            };
+        }
+        let sensor = Point3::from(p + grasp.rotation * Vector3::new(0.0, 0.0, g.palm_height + BARRETT_BASE_TO_PALM));
+        let (mut force, mut torque) =
+            r.world.contact_wrench(&boxes, &origins[1..6], r.step.held, CONTACT_STIFFNESS, &sensor);
+        force += r.step.load - HAND_MASS * r.acceleration;
+        torque += (p - sensor.coords).cross(&r.step.load);
+        // Into the sensor's (the tool's) axes.
+        let inv = grasp.rotation.inverse();
+        let (f, t) = (inv * force, inv * torque);
+        r.true_wrench = [f.x, f.y, f.z, t.x, t.y, t.z];
+        // 8 kHz raw samples through the selected low-pass.
+        let samples = (JR3_RAW_RATE * dt).round().max(1.0) as usize;
+        let alpha = 1.0 - (-std::f64::consts::TAU * self.filter_hz / JR3_RAW_RATE).exp();
+        let noisy = r.world.noise;
+        for _ in 0..samples {
+            for (k, y) in r.filtered.iter_mut().enumerate() {
+                let noise = if noisy { r.jr3_noise.noise() * JR3_NOISE[usize::from(k >= 3)] } else { 0.0 };
+                *y += alpha * (r.true_wrench[k] + noise - *y);
+            }
+        }
+        if self.time + 1e-9 >= r.next[2] {
+            render_tips(&mut r.tactile, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<(), PluginError> {
+        let Some(r) = &mut self.running else {
+            return Err(PluginError::new("pa10.sim published before it was started"));
+        };
+        let due = |next: &mut f64, period: f64| {
+            if time_s + 1e-9 < *next {
+                return false;
+            }
+            while *next <= time_s + 1e-9 {
+                *next += period;
+            }
+            true
+        };
+        // A braked servo no longer answers: the arm's channels go stale.
+        if !self.braked && due(&mut r.next[0], SERVO_PERIOD) {
+            out.write(ch::POSE, &pose_array(&r.tool), time_s);
+            out.write(ch::JOINTS, &self.q, time_s);
+            out.write(ch::FLANGE, &pose_array(&r.arm.flange_in_base(&self.q)), time_s);
+        }
+        // The JR3 at the control rate, quantised to its counts.
+        let mut w = r.filtered;
+        for (k, v) in w.iter_mut().enumerate() {
+            let lsb = JR3_FULL_SCALE[usize::from(k >= 3)] / JR3_COUNTS;
+            *v = ((*v / lsb).round().clamp(-JR3_COUNTS, JR3_COUNTS)) * lsb;
+        }
+        out.write(ch::WRENCH, &w, time_s);
+        let a = r.acceleration;
+        out.write(ch::ACCELERATION, &[a.x, a.y, a.z], time_s);
+        if due(&mut r.next[1], HAND_PERIOD) {
+            let f = &r.hand.fingers;
+            out.write(ch::POSITION, &[f[0].proximal, f[1].proximal, f[2].proximal, r.hand.spread], time_s);
+            let noisy = r.world.noise;
+            let mut strain = [0.0; 3];
+            for (s, finger) in strain.iter_mut().zip(f) {
+                let noise = if noisy { r.strain_noise.noise() * STRAIN_NOISE } else { 0.0 };
+                let counts = STRAIN_ZERO + finger.force * STRAIN_LEVER * STRAIN_COUNTS_PER_NM + noise;
+                *s = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
+            }
+            out.write(ch::STRAIN, &strain, time_s);
+        }
+        if due(&mut r.next[2], TACTILE_PERIOD) {
+            for k in 0..3 {
+                out.write(ch::TIPS + k, &r.tactile[k], time_s);
+            }
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        self.twist = Vector6::zeros();
+        Ok(())
+    }
+}
+
+/// Where on the object's surface each fingertip's texture starts (the three
+/// fingertips touch different sides), m.
+const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
+
+/// Renders the fingertip arrays: each touching fingertip's force spread over
+/// its contact patch (a line widened by the pad's give on a cylinder, the
+/// pad's width on a box face; along the pad, where the object's side
+/// overlaps it), modulated by the surface texture under each row.
+fn render_tips(out: &mut [[f64; CELLS]; 3], hand: &BarrettHand, step: &HandStep, world: &World, noise: &mut Rng, noisy: bool) {
+    let a = WEISS_6X13;
+    let g = hand.geometry;
+    for (k, cells) in out.iter_mut().enumerate() {
+        let f = hand.fingers[k];
+        let object = step.held.map(|i| &world.objects[i]);
+        let patch = object.filter(|_| f.force > 0.0).and_then(|o| {
+            let half_across = match o.shape {
+                eima_sim_world::Shape::Cylinder => (o.size[0] * f.force / g.stiffness).sqrt().min(0.5 * g.pad[0]),
+                eima_sim_world::Shape::Box => 0.5 * g.pad[0],
+            };
+            // Along the pad (rows run along the fingertip, row 0 at the tip:
+            // downwards in G), where the object's side overlaps it.
+            let half_height = 0.5 * o.size[2];
+            let lo = (step.object_z - half_height).max(f.contact_along - 0.5 * g.pad[1]);
+            let hi = (step.object_z + half_height).min(f.contact_along + 0.5 * g.pad[1]);
+            (hi > lo).then_some((half_across, lo, hi, o))
+        });
+        for (i, cell) in cells.iter_mut().enumerate() {
+            let mut counts = 0.0;
+            if let Some((half_across, lo, hi, o)) = patch {
+                let [x, along] = a.cell_center(i);
+                // Row 0 at the fingertip: the lowest point of the pad.
+                let z = f.contact_along + along;
+                let cover = |c: f64, l: f64, h: f64| (((c + 0.5 * a.pitch).min(h) - (c - 0.5 * a.pitch).max(l)) / a.pitch).max(0.0);
+                let fx = cover(x, -half_across, half_across);
+                let fz = cover(z, lo, hi);
+                if fx > 0.0 && fz > 0.0 {
+                    let area = 2.0 * half_across * (hi - lo);
+                    let texture = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
+                    counts = a.counts(f.force / area * texture) * fx * fz;
+                }
+            }
+            if noisy {
+                counts += noise.noise() * TACTILE_NOISE;
+            }
+            *cell = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
+        }
+    }
+}

@@ -1,0 +1,78 @@
+//! Every figure of the platform, in one place, with its source
+//! (`PLATFORMS.md`) or marked **assumed** where no public figure was found.
+
+use eima_sim_world::BarrettGeometry;
+use nalgebra::Vector2;
+
+/// The PA-10's servo command cycle, s (2 ms; orca-robotics MhiPA10Arcnet docs).
+pub const SERVO_PERIOD: f64 = 0.002;
+/// Missed command cycles after which the servo brakes (3; same source).
+pub const WATCHDOG_CYCLES: f64 = 3.0;
+
+/// The JR3's thickness between flange and hand, m (**assumed**).
+pub const JR3_THICKNESS: f64 = 0.0381;
+/// The Barrett's base (flange side) to its palm, m (**assumed**).
+pub const BARRETT_BASE_TO_PALM: f64 = 0.08;
+/// The tool centre point (between the fingertips) below the palm, m.
+pub const PALM_TO_TCP: f64 = 0.125;
+/// The tool centre point below the flange, m.
+pub const TOOL_OFFSET: f64 = JR3_THICKNESS + BARRETT_BASE_TO_PALM + PALM_TO_TCP;
+
+/// The BH8-280's finger speed, rad/s (**assumed**: 2.0 rad/s proximal).
+pub const FINGER_SPEED: f64 = 2.0;
+/// Largest fingertip force, N (≈ 20 N stall; BH8 manual).
+pub const FINGER_MAX_FORCE: f64 = 20.0;
+/// Strain gauge counts at no load (≈ 2000 of 12 bits; Barrett wiki).
+pub const STRAIN_ZERO: f64 = 2000.0;
+/// Strain gauge counts per N·m about the distal joint (±1 N·m over the 12-bit range, **assumed** linear).
+pub const STRAIN_COUNTS_PER_NM: f64 = 2000.0;
+/// Strain gauge noise, counts standard deviation (**assumed**).
+pub const STRAIN_NOISE: f64 = 3.0;
+/// The lever from the distal joint to the fingertip pad's centre, m (**assumed**).
+pub const STRAIN_LEVER: f64 = 0.04;
+/// How often the hand's positions and strain gauges are read, s (**assumed**: 250 Hz).
+pub const HAND_PERIOD: f64 = 0.004;
+/// Proximal torque at which the TorqueSwitch releases the distal link, N·m (**assumed**).
+pub const BREAKAWAY_TORQUE: f64 = 1.0;
+
+/// The BH8-280's geometry (bh280.urdf.xacro; distal length and stiffness **assumed**).
+pub fn barrett_geometry() -> BarrettGeometry {
+    BarrettGeometry {
+        knuckles: [Vector2::new(0.025, 0.05), Vector2::new(-0.025, 0.05), Vector2::new(0.0, -0.05)],
+        palm_height: PALM_TO_TCP,
+        proximal: 0.0699,
+        distal: 0.058,
+        coupling: 48.0 / 140.0,
+        max_angles: [140f64.to_radians(), 48f64.to_radians()],
+        max_spread: std::f64::consts::PI,
+        breakaway_torque: BREAKAWAY_TORQUE,
+        stiffness: 2.0e4,
+        pad: [eima_tactile::WEISS_6X13.cols as f64 * eima_tactile::WEISS_6X13.pitch, eima_tactile::WEISS_6X13.rows as f64 * eima_tactile::WEISS_6X13.pitch],
+    }
+}
+
+/// The spread at which F1 and F2 close towards the palm's centre, opposing
+/// F3 across it (the three-finger grasp of an upright object), rad.
+pub fn centre_spread() -> f64 {
+    (0.025f64 / 0.05).atan()
+}
+
+/// Fingertip arrays' frame period, s (**assumed**: 230 Hz, as the PG70's pads).
+pub const TACTILE_PERIOD: f64 = 1.0 / 230.0;
+/// Fingertip arrays' noise, counts standard deviation (**assumed**).
+pub const TACTILE_NOISE: f64 = 3.0;
+
+/// JR3 full scale: force N, torque N·m (**assumed** from the part number 85M35A3).
+pub const JR3_FULL_SCALE: [f64; 2] = [200.0, 12.0];
+/// JR3 counts at full scale (±16384; jr3_pci.h).
+pub const JR3_COUNTS: f64 = 16384.0;
+/// JR3 raw sample rate, Hz (8 kHz; jr3_pci.h).
+pub const JR3_RAW_RATE: f64 = 8000.0;
+/// The JR3's cascaded low-pass cut-offs, Hz (jr3_pci.h).
+pub const JR3_FILTERS: [f64; 6] = [500.0, 125.0, 31.25, 7.813, 1.953, 0.4883];
+/// Raw-sample noise: force N, torque N·m standard deviation (**assumed**).
+pub const JR3_NOISE: [f64; 2] = [0.3, 0.02];
+/// The hand's mass below the JR3, kg (**assumed**: the BH8-280's 1.2 kg).
+pub const HAND_MASS: f64 = 1.2;
+/// Stiffness of a contact between the robot and the world, N/m (**assumed**).
+pub const CONTACT_STIFFNESS: f64 = 5000.0;
