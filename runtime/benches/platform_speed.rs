@@ -81,4 +81,5 @@ fn main() {
     }
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo").to_path_buf();
     platform(&repo, "manifests/melfa_rv3sb_pg70.toml", "scenarios/bottle.toml");
+    platform(&repo, "manifests/pa10_barrett_jr3.toml", "scenarios/bottle.toml");
 }

@@ -41,7 +41,9 @@ impl Strain {
         }
         self.last = stamp;
         let s = frame.read(self.slot);
-        Some([0, 1, 2].map(|i| s.get(i).is_some_and(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM > self.contact_torque)))
+        Some(
+            [0, 1, 2].map(|i| s.get(i).is_some_and(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM > self.contact_torque)),
+        )
     }
 }
 
@@ -55,7 +57,12 @@ fn strain_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
                 .range(0.001, 1.0)
                 .default_number(0.03),
         )
-        .attribute(AttrSpec::number("samples", "").doc("Consecutive samples that must agree.").range(1.0, 100.0).default_number(3.0))
+        .attribute(
+            AttrSpec::number("samples", "")
+                .doc("Consecutive samples that must agree.")
+                .range(1.0, 100.0)
+                .default_number(3.0),
+        )
 }
 
 /// `finger_contact`: a finger's strain gauge feels something.
@@ -111,7 +118,12 @@ macro_rules! strain_condition {
     };
 }
 
-strain_condition!(FingerContact, "barrett.finger_contact", "Holds once a finger's strain gauge has felt contact for `samples` samples.", |t| t.iter().any(|x| *x));
+strain_condition!(
+    FingerContact,
+    "barrett.finger_contact",
+    "Holds once a finger's strain gauge has felt contact for `samples` samples.",
+    |t| t.iter().any(|x| *x)
+);
 strain_condition!(
     FingerContactLost,
     "barrett.finger_contact_lost",
@@ -403,5 +415,150 @@ impl TransitionCondition for Collision {
         let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
         self.holds = self.debounce.update(force > self.force || torque > self.torque, self.samples);
         Ok(self.holds)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The conditions fed synthetic frames: noise alone, fingers touching
+    //! and letting go, a fingertip image sliding, a JR3 push.
+
+    use eima_plugin_api::{AttrValue, ComponentKind};
+    use eima_sim_world::Rng;
+
+    use super::*;
+    use crate::spec::{STRAIN_NOISE, TACTILE_NOISE, TACTILE_PERIOD};
+
+    const STRAIN: ChannelSlot = ChannelSlot { index: 0, offset: 0, len: 3 };
+    const TIPS: [ChannelSlot; 3] = [
+        ChannelSlot { index: 1, offset: 3, len: CELLS as u32 },
+        ChannelSlot { index: 2, offset: 3 + CELLS as u32, len: CELLS as u32 },
+        ChannelSlot { index: 3, offset: 3 + 2 * CELLS as u32, len: CELLS as u32 },
+    ];
+
+    fn build<T: TransitionCondition>(given: &[(&str, f64)], channels: &[ChannelSlot]) -> T {
+        let d = eima_plugin_api::__private::describe::<T>(ComponentKind::Condition);
+        let mut set = AttributeSet::new();
+        for (k, v) in given {
+            set.set(k, AttrValue::Number(*v));
+        }
+        T::build(&AttributeSet::resolve(&d.attributes, &set).unwrap(), channels).unwrap()
+    }
+
+    /// One frame: the fingers' forces (N at the pad) and each fingertip's
+    /// image (a patch along rows 3..10 of the middle columns, rippled from
+    /// `shift` m), with the sensors' noise.
+    fn frame(forces: [f64; 3], shift: f64, rng: &mut Rng) -> Vec<f64> {
+        let mut data = vec![0.0; 3 + 3 * CELLS];
+        for k in 0..3 {
+            data[k] = STRAIN_ZERO + forces[k] * STRAIN_LEVER * STRAIN_COUNTS_PER_NM + rng.noise() * STRAIN_NOISE;
+            for i in 0..CELLS {
+                let (row, col) = (i / WEISS_6X13.cols, i % WEISS_6X13.cols);
+                let mut c = 0.0;
+                if forces[k] > 0.0 && (3..10).contains(&row) && (2..4).contains(&col) {
+                    let z = row as f64 * WEISS_6X13.pitch + shift;
+                    c = 60.0 * forces[k] * (1.0 + 0.2 * (std::f64::consts::TAU * z / 0.007).sin());
+                }
+                data[3 + k * CELLS + i] = (c + rng.noise() * TACTILE_NOISE).max(0.0).round();
+            }
+        }
+        data
+    }
+
+    /// Feeds `n` frames from `make(k)`; the first frame at which `c` held.
+    fn first_hold<T: TransitionCondition>(
+        c: &mut T,
+        n: usize,
+        mut make: impl FnMut(usize) -> Vec<f64>,
+    ) -> Option<usize> {
+        c.enter(&TickContext::default()).unwrap();
+        for k in 0..n {
+            let data = make(k);
+            let t = k as f64 * TACTILE_PERIOD;
+            let stamps = [t; 4];
+            for _ in 0..4 {
+                if c.check(&SensorFrame::new(&data, &stamps), &TickContext { time_s: t, ..TickContext::default() })
+                    .unwrap()
+                {
+                    return Some(k);
+                }
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn finger_contact_is_the_strain_gauges_above_their_noise() {
+        let mut rng = Rng::new(1);
+        let mut contact = build::<FingerContact>(&[], &[STRAIN]);
+        assert_eq!(first_hold(&mut contact, 2000, |_| frame([0.0; 3], 0.0, &mut rng)), None, "noise is no contact");
+        let touched =
+            first_hold(&mut contact, 100, |k| frame([if k >= 20 { 1.5 } else { 0.0 }, 0.0, 0.0], 0.0, &mut rng));
+        assert_eq!(touched, Some(22));
+        let mut lost = build::<FingerContactLost>(&[], &[STRAIN]);
+        let gone = first_hold(&mut lost, 100, |k| frame(if k >= 30 { [0.0; 3] } else { [2.0; 3] }, 0.0, &mut rng));
+        assert_eq!(gone, Some(32));
+    }
+
+    #[test]
+    fn a_grasp_is_stable_with_opposing_fingers_and_steady_tips_only() {
+        let mut rng = Rng::new(2);
+        let channels = [STRAIN, TIPS[0], TIPS[1], TIPS[2]];
+        let mut stable = build::<GraspStable>(&[], &channels);
+        let at = first_hold(&mut stable, 200, |_| frame([5.0, 5.0, 9.0], 0.0, &mut rng)).expect("steady and opposing");
+        let window = (0.05 / TACTILE_PERIOD) as usize;
+        assert!((window..window + 3).contains(&at), "after its window: {at}");
+        // F1 and F2 alone do not oppose each other (F3 is missing).
+        assert_eq!(first_hold(&mut stable, 200, |_| frame([5.0, 5.0, 0.0], 0.0, &mut rng)), None);
+        // Sliding through the fingers at 50 mm/s: never stable.
+        let slide =
+            first_hold(&mut stable, 200, |k| frame([5.0, 5.0, 9.0], k as f64 * TACTILE_PERIOD * 0.05, &mut rng));
+        assert_eq!(slide, None);
+    }
+
+    #[test]
+    fn grasp_lost_is_a_finger_letting_go_or_a_fingertip_slip() {
+        let mut rng = Rng::new(3);
+        let channels = [STRAIN, TIPS[0], TIPS[1], TIPS[2]];
+        let mut lost = build::<GraspLost>(&[], &channels);
+        // Held with noise and the force wandering ±10 %: never lost.
+        let held = first_hold(&mut lost, 3000, |k| {
+            let s = 1.0 + 0.1 * (k as f64 * 0.01).sin();
+            frame([5.0 * s, 5.0 * s, 9.0 * s], 0.0, &mut rng)
+        });
+        assert_eq!(held, None);
+        // Sliding from frame 50: lost within 3 mm.
+        let slid = first_hold(&mut lost, 400, |k| {
+            frame([5.0, 5.0, 9.0], k.saturating_sub(50) as f64 * TACTILE_PERIOD * 0.05, &mut rng)
+        })
+        .expect("a slip is felt");
+        assert!(slid > 50 && (slid - 50) as f64 * TACTILE_PERIOD * 50.0 < 3.0, "at frame {slid}");
+        // F3 lets go at frame 40.
+        let released =
+            first_hold(&mut lost, 100, |k| frame([5.0, 5.0, if k >= 40 { 0.0 } else { 9.0 }], 0.0, &mut rng));
+        assert_eq!(released, Some(42));
+    }
+
+    #[test]
+    fn a_jr3_collision_is_a_sustained_push_not_a_carried_load() {
+        let mut rng = Rng::new(4);
+        let slot = ChannelSlot { index: 0, offset: 0, len: 6 };
+        let mut c = build::<Collision>(&[], &[slot]);
+        c.enter(&TickContext::default()).unwrap();
+        let mut fired = None;
+        for k in 0..4000 {
+            // A 2.5 kg object lifted from sample 200 (not in the tare), a
+            // 1 ms spike of 40 N at 1000, a sustained 40 N push from 3000.
+            let load = if k >= 200 { -2.5 * 9.81 } else { 0.0 };
+            let push = if k == 1000 || k >= 3000 { 40.0 } else { 0.0 };
+            let q = |v: f64| (v / 0.0122).round() * 0.0122;
+            let w = [q(push + rng.noise() * 0.05), q(rng.noise() * 0.05), q(load + rng.noise() * 0.05), 0.0, 0.0, 0.0];
+            let stamps = [k as f64 * 0.001];
+            if c.check(&SensorFrame::new(&w, &stamps), &TickContext::default()).unwrap() {
+                fired = Some(k);
+                break;
+            }
+        }
+        assert_eq!(fired, Some(3004));
     }
 }

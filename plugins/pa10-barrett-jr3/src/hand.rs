@@ -53,11 +53,15 @@ impl Component for Preshape {
             .requires("barrett.position")
             .attribute(
                 AttrSpec::number("spread", "rad")
-                    .doc("Spread of F1 and F2 (0: parallel; the default points them at the palm's centre, opposing F3).")
+                    .doc(
+                        "Spread of F1 and F2 (0: parallel; the default points them at the palm's centre, opposing F3).",
+                    )
                     .range(0.0, std::f64::consts::PI)
                     .default_number(centre_spread()),
             )
-            .attribute(AttrSpec::vector("fingers", "rad", 3).doc("Proximal angles of F1, F2, F3.").range(0.0, MAX_PROXIMAL))
+            .attribute(
+                AttrSpec::vector("fingers", "rad", 3).doc("Proximal angles of F1, F2, F3.").range(0.0, MAX_PROXIMAL),
+            )
             .attribute(AttrSpec::number("speed", "rad/s").range(0.01, FINGER_SPEED).default_number(1.0))
             .attribute(
                 AttrSpec::number("force", "N")
@@ -80,7 +84,12 @@ impl PrimitiveController for Preshape {
         })
     }
 
-    fn step(&mut self, frame: &SensorFrame<'_>, _: &TickContext, out: &mut ActuatorCommand) -> Result<StepStatus, PluginError> {
+    fn step(
+        &mut self,
+        frame: &SensorFrame<'_>,
+        _: &TickContext,
+        out: &mut ActuatorCommand,
+    ) -> Result<StepStatus, PluginError> {
         out.set(&self.command);
         let p = frame.read(self.position);
         let there = p.len() == 4
@@ -118,7 +127,9 @@ impl Component for Release {
             .doc("Opens the fingers to a hand shape; done there, with no finger feeling the object.")
             .requires("barrett.position")
             .requires("barrett.strain")
-            .attribute(AttrSpec::number("spread", "rad").range(0.0, std::f64::consts::PI).default_number(centre_spread()))
+            .attribute(
+                AttrSpec::number("spread", "rad").range(0.0, std::f64::consts::PI).default_number(centre_spread()),
+            )
             .attribute(AttrSpec::vector("fingers", "rad", 3).range(0.0, MAX_PROXIMAL).default_vector(&[0.0; 3]))
             .attribute(AttrSpec::number("speed", "rad/s").range(0.01, FINGER_SPEED).default_number(1.0))
             .attribute(AttrSpec::number("contact_torque", "N·m").range(0.001, 1.0).default_number(0.03))
@@ -139,9 +150,15 @@ impl PrimitiveController for Release {
         })
     }
 
-    fn step(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext, out: &mut ActuatorCommand) -> Result<StepStatus, PluginError> {
+    fn step(
+        &mut self,
+        frame: &SensorFrame<'_>,
+        ctx: &TickContext,
+        out: &mut ActuatorCommand,
+    ) -> Result<StepStatus, PluginError> {
         let open = self.inner.step(frame, ctx, out)?;
-        let free = frame.read(self.strain).iter().all(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM < self.contact_torque);
+        let free =
+            frame.read(self.strain).iter().all(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM < self.contact_torque);
         Ok(if open == StepStatus::Done && free { StepStatus::Done } else { StepStatus::Running })
     }
 }
@@ -250,7 +267,12 @@ impl PrimitiveController for StrainGrasp {
         Ok(())
     }
 
-    fn step(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext, out: &mut ActuatorCommand) -> Result<StepStatus, PluginError> {
+    fn step(
+        &mut self,
+        frame: &SensorFrame<'_>,
+        ctx: &TickContext,
+        out: &mut ActuatorCommand,
+    ) -> Result<StepStatus, PluginError> {
         let position = frame.read(self.position);
         let spread = position.get(3).copied().unwrap_or(centre_spread());
         let forces = finger_forces(frame.read(self.strain), self.lever);
@@ -316,11 +338,7 @@ mod tests {
     fn the_force_targets_balance_and_carry_the_weight() {
         let spread = centre_spread();
         let t = force_targets(10.0, 0.5, spread);
-        let d = [
-            (-spread.sin(), -spread.cos()),
-            (spread.sin(), -spread.cos()),
-            (0.0, 1.0),
-        ];
+        let d = [(-spread.sin(), -spread.cos()), (spread.sin(), -spread.cos()), (0.0, 1.0)];
         let sum = (0..3).fold((0.0, 0.0), |s, i| (s.0 + t[i] * d[i].0, s.1 + t[i] * d[i].1));
         assert!(sum.0.abs() < 1e-12 && sum.1.abs() < 1e-12, "{sum:?}");
         assert!((0.5 * t.iter().sum::<f64>() - 10.0).abs() < 1e-12);

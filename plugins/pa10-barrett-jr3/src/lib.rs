@@ -67,7 +67,8 @@ mod tests {
         for p in [[0.45, 0.0, 0.23], [0.45, 0.0, 0.08], [0.45, 0.2, 0.23], [0.45, 0.2, 0.08]] {
             let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), Default::default());
             let q = arm.inverse(&target, &home).unwrap_or_else(|| panic!("{p:?} is out of reach"));
-            let margin = q.iter().zip(arm.joints()).map(|(v, j)| (v - j.min).min(j.max - v)).fold(f64::INFINITY, f64::min);
+            let margin =
+                q.iter().zip(arm.joints()).map(|(v, j)| (v - j.min).min(j.max - v)).fold(f64::INFINITY, f64::min);
             assert!(margin > 0.2, "{p:?}: {q:?} within {margin} rad of a limit");
         }
     }

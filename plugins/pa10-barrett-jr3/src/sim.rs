@@ -159,7 +159,9 @@ impl HardwareDriver for Pa10Sim {
     fn build(a: &AttributeSet) -> Result<Self, PluginError> {
         let backend = a.text("backend")?;
         if backend != "sim" {
-            return Err(PluginError::new(format!("backend `{backend}` is not in this build of pa10.sim; only `sim` is")));
+            return Err(PluginError::new(format!(
+                "backend `{backend}` is not in this build of pa10.sim; only `sim` is"
+            )));
         }
         let mut limits = [[0.0; 7]; 3];
         for (row, name) in limits.iter_mut().zip(["joint_min", "joint_max", "joint_max_speed"]) {
@@ -262,7 +264,9 @@ impl HardwareDriver for Pa10Sim {
                 c.speed = get(4, c.speed).clamp(0.0, FINGER_SPEED);
                 c.force_limits = [5, 6, 7].map(|i| get(i, FINGER_MAX_FORCE).clamp(0.0, FINGER_MAX_FORCE));
             }
-            _ => return Err(PluginError::new(format!("pa10.sim drives actuators 0 (arm) and 1 (hand), not {actuator}"))),
+            _ => {
+                return Err(PluginError::new(format!("pa10.sim drives actuators 0 (arm) and 1 (hand), not {actuator}")));
+            }
         }
         Ok(())
     }
@@ -314,15 +318,19 @@ impl HardwareDriver for Pa10Sim {
         let inv = grasp.rotation.inverse();
         let (f, t) = (inv * force, inv * torque);
         r.true_wrench = [f.x, f.y, f.z, t.x, t.y, t.z];
-        // 8 kHz raw samples through the selected low-pass.
-        let samples = (JR3_RAW_RATE * dt).round().max(1.0) as usize;
+        // The tick's n = 8 raw 8 kHz samples through the selected one-pole
+        // low-pass, in closed form: with the input held over the tick the
+        // filter moves by (1 − β) of the way, β = (1 − α)ⁿ, and the raw
+        // samples' independent noise reaches its output with the standard
+        // deviation σ·α·√(Σ β_k²) — one draw per axis instead of n.
+        let samples = (JR3_RAW_RATE * dt).round().max(1.0);
         let alpha = 1.0 - (-std::f64::consts::TAU * self.filter_hz / JR3_RAW_RATE).exp();
+        let keep = (1.0 - alpha).powf(samples);
+        let gain = alpha * ((1.0 - keep * keep) / (1.0 - (1.0 - alpha) * (1.0 - alpha))).sqrt();
         let noisy = r.world.noise;
-        for _ in 0..samples {
-            for (k, y) in r.filtered.iter_mut().enumerate() {
-                let noise = if noisy { r.jr3_noise.noise() * JR3_NOISE[usize::from(k >= 3)] } else { 0.0 };
-                *y += alpha * (r.true_wrench[k] + noise - *y);
-            }
+        for (k, y) in r.filtered.iter_mut().enumerate() {
+            let noise = if noisy { r.jr3_noise.noise() * JR3_NOISE[usize::from(k >= 3)] * gain } else { 0.0 };
+            *y = r.true_wrench[k] + keep * (*y - r.true_wrench[k]) + noise;
         }
         if self.time + 1e-9 >= r.next[2] {
             render_tips(&mut r.tactile, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
@@ -392,7 +400,14 @@ const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
 /// its contact patch (a line widened by the pad's give on a cylinder, the
 /// pad's width on a box face; along the pad, where the object's side
 /// overlaps it), modulated by the surface texture under each row.
-fn render_tips(out: &mut [[f64; CELLS]; 3], hand: &BarrettHand, step: &HandStep, world: &World, noise: &mut Rng, noisy: bool) {
+fn render_tips(
+    out: &mut [[f64; CELLS]; 3],
+    hand: &BarrettHand,
+    step: &HandStep,
+    world: &World,
+    noise: &mut Rng,
+    noisy: bool,
+) {
     let a = WEISS_6X13;
     let g = hand.geometry;
     for (k, cells) in out.iter_mut().enumerate() {
@@ -410,19 +425,28 @@ fn render_tips(out: &mut [[f64; CELLS]; 3], hand: &BarrettHand, step: &HandStep,
             let hi = (step.object_z + half_height).min(f.contact_along + 0.5 * g.pad[1]);
             (hi > lo).then_some((half_across, lo, hi, o))
         });
+        // The texture under each row (it varies along the object's height only).
+        let mut texture = [1.0; WEISS_6X13.rows];
+        if let Some((_, _, _, o)) = patch {
+            for (row, t) in texture.iter_mut().enumerate() {
+                let z = f.contact_along + a.cell_center(row * a.cols)[1];
+                *t = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
+            }
+        }
         for (i, cell) in cells.iter_mut().enumerate() {
             let mut counts = 0.0;
-            if let Some((half_across, lo, hi, o)) = patch {
+            if let Some((half_across, lo, hi, _)) = patch {
                 let [x, along] = a.cell_center(i);
                 // Row 0 at the fingertip: the lowest point of the pad.
                 let z = f.contact_along + along;
-                let cover = |c: f64, l: f64, h: f64| (((c + 0.5 * a.pitch).min(h) - (c - 0.5 * a.pitch).max(l)) / a.pitch).max(0.0);
+                let cover = |c: f64, l: f64, h: f64| {
+                    (((c + 0.5 * a.pitch).min(h) - (c - 0.5 * a.pitch).max(l)) / a.pitch).max(0.0)
+                };
                 let fx = cover(x, -half_across, half_across);
                 let fz = cover(z, lo, hi);
                 if fx > 0.0 && fz > 0.0 {
                     let area = 2.0 * half_across * (hi - lo);
-                    let texture = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
-                    counts = a.counts(f.force / area * texture) * fx * fz;
+                    counts = a.counts(f.force / area * texture[i / a.cols]) * fx * fz;
                 }
             }
             if noisy {

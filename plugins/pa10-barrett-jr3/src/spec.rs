@@ -47,7 +47,10 @@ pub fn barrett_geometry() -> BarrettGeometry {
         max_spread: std::f64::consts::PI,
         breakaway_torque: BREAKAWAY_TORQUE,
         stiffness: 2.0e4,
-        pad: [eima_tactile::WEISS_6X13.cols as f64 * eima_tactile::WEISS_6X13.pitch, eima_tactile::WEISS_6X13.rows as f64 * eima_tactile::WEISS_6X13.pitch],
+        pad: [
+            eima_tactile::WEISS_6X13.cols as f64 * eima_tactile::WEISS_6X13.pitch,
+            eima_tactile::WEISS_6X13.rows as f64 * eima_tactile::WEISS_6X13.pitch,
+        ],
     }
 }
 

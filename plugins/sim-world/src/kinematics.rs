@@ -509,8 +509,16 @@ mod tests {
         let arm = pa10(Isometry3::identity(), Isometry3::identity());
         let mut q = [0.0, 0.4, 2.6, 1.2, 0.0, 0.8, 0.0];
         let tool = arm.tool_in_world(&q);
+        let mut last = tool.translation.vector;
         for _ in 0..2000 {
             arm.velocity_step(&mut q, &Vector6::zeros(), 0.001);
+            let now = arm.tool_in_world(&q).translation.vector;
+            assert!(
+                (now - last).norm() <= 1e-6,
+                "the null-space motion moved the tool {} m in a tick",
+                (now - last).norm()
+            );
+            last = now;
         }
         assert!(q[2] < 2.58, "S3 moved towards the middle of its range: {}", q[2]);
         let now = arm.tool_in_world(&q);

@@ -175,8 +175,14 @@ impl Obb {
     /// both boxes; `None` if they are apart.
     pub fn overlap(&self, other: &Obb) -> Option<(f64, Vector3<f64>)> {
         let d = other.pose.translation.vector - self.pose.translation.vector;
-        // Broad phase: the bounding spheres.
-        if d.norm_squared() > (self.half.norm() + other.half.norm()).powi(2) {
+        // Broad phase: the bounding spheres, then the other's sphere against
+        // this box's slabs.
+        let reach = other.half.norm();
+        if d.norm_squared() > (self.half.norm() + reach).powi(2) {
+            return None;
+        }
+        let local = self.pose.rotation.inverse() * d;
+        if (0..3).any(|i| local[i].abs() > self.half[i] + reach) {
             return None;
         }
         let mut best = (f64::INFINITY, Vector3::zeros());
