@@ -87,6 +87,8 @@ impl PrimitiveController for MoveToOpening {
 pub struct Release {
     inner: MoveToOpening,
     pads: [ChannelSlot; 2],
+    last_stamp: f64,
+    free: bool,
 }
 
 impl Component for Release {
@@ -111,7 +113,15 @@ impl PrimitiveController for Release {
                 slot: channels[0],
             },
             pads: crate::conditions::pad_slots(&channels[1..])?,
+            last_stamp: f64::NAN,
+            free: false,
         })
+    }
+
+    fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
+        self.last_stamp = f64::NAN;
+        self.free = false;
+        Ok(())
     }
 
     fn step(
@@ -121,7 +131,13 @@ impl PrimitiveController for Release {
         out: &mut ActuatorCommand,
     ) -> Result<StepStatus, PluginError> {
         let open = self.inner.step(frame, ctx, out)?;
-        let free = self.pads.iter().all(|p| WEISS_PAD.read(frame.read(*p), CONTROL_THRESHOLD_COUNTS).active == 0);
+        // The pads' images change only with a new frame.
+        let stamp = frame.stamp(self.pads[0]);
+        if stamp != self.last_stamp {
+            self.last_stamp = stamp;
+            self.free = self.pads.iter().all(|p| WEISS_PAD.read(frame.read(*p), CONTROL_THRESHOLD_COUNTS).active == 0);
+        }
+        let free = self.free;
         Ok(if open == StepStatus::Done && free { StepStatus::Done } else { StepStatus::Running })
     }
 }

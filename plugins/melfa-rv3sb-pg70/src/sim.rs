@@ -37,7 +37,7 @@ use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
-use eima_sim_world::{Arm, GripContact, Obb, PadGeometry, ParallelGrip, Rng, World, WorldSpec, rv3sb};
+use eima_sim_world::{Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, WorldSpec, rv3sb};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use crate::spec::*;
@@ -61,7 +61,7 @@ struct Running {
     held: Option<usize>,
     wrench: [f64; 6],
     tactile: [[f64; WEISS_CELLS]; 2],
-    tactile_noise: Rng,
+    tactile_noise: NoiseTable,
     wrench_noise: Rng,
     force_noise: Rng,
     next: [f64; 3],
@@ -229,7 +229,7 @@ impl HardwareDriver for MelfaSim {
             held: None,
             wrench: [0.0; 6],
             tactile: [[0.0; WEISS_CELLS]; 2],
-            tactile_noise: world.noise_source(),
+            tactile_noise: NoiseTable::new(&mut world.noise_source()),
             wrench_noise: world.noise_source(),
             force_noise: world.noise_source(),
             next: [0.0; 3],
@@ -372,7 +372,7 @@ fn render_pads(
     out: &mut [[f64; WEISS_CELLS]; 2],
     contact: Option<&GripContact>,
     world: &World,
-    noise: &mut Rng,
+    noise: &mut NoiseTable,
     noisy: bool,
 ) {
     for (side, cells) in out.iter_mut().enumerate() {
@@ -402,7 +402,7 @@ fn render_pads(
                 }
             }
             if noisy {
-                counts += noise.noise() * WEISS_NOISE_COUNTS;
+                counts += noise.sample() * WEISS_NOISE_COUNTS;
             }
             // Rounded to a count by a cast (in range after the clamp; far
             // cheaper than `round`, which is a library call).

@@ -34,7 +34,7 @@ use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
-use eima_sim_world::{Arm, BarrettHand, HandCommand, HandStep, Obb, Rng, World, WorldSpec, pa10};
+use eima_sim_world::{Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, WorldSpec, pa10};
 use eima_tactile::WEISS_6X13;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
@@ -68,7 +68,7 @@ struct Running {
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
     tactile: [[f64; CELLS]; 3],
-    tactile_noise: Rng,
+    tactile_noise: NoiseTable,
     jr3_noise: Rng,
     strain_noise: Rng,
     next: [f64; 3],
@@ -232,7 +232,7 @@ impl HardwareDriver for Pa10Sim {
             last_velocity: None,
             last_position: None,
             tactile: [[0.0; CELLS]; 3],
-            tactile_noise: world.noise_source(),
+            tactile_noise: NoiseTable::new(&mut world.noise_source()),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
             next: [0.0; 3],
@@ -265,7 +265,9 @@ impl HardwareDriver for Pa10Sim {
                 c.force_limits = [5, 6, 7].map(|i| get(i, FINGER_MAX_FORCE).clamp(0.0, FINGER_MAX_FORCE));
             }
             _ => {
-                return Err(PluginError::new(format!("pa10.sim drives actuators 0 (arm) and 1 (hand), not {actuator}")));
+                return Err(PluginError::new(format!(
+                    "pa10.sim drives actuators 0 (arm) and 1 (hand), not {actuator}"
+                )));
             }
         }
         Ok(())
@@ -301,7 +303,7 @@ impl HardwareDriver for Pa10Sim {
         let palm = grasp * Isometry3::translation(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
         let mut boxes = [Obb { pose: palm, half: Vector3::new(0.045, 0.045, 0.5 * BARRETT_BASE_TO_PALM) }; 4];
         for (k, f) in r.hand.fingers.iter().enumerate() {
-            let (u, w) = g.tip(f.proximal, f.distal);
+            let (u, w) = f.tip;
             let d = g.direction(k, r.hand.spread);
             let mid = g.knuckles[k] + d * (0.5 * u);
             boxes[k + 1] = Obb {
@@ -361,7 +363,9 @@ impl HardwareDriver for Pa10Sim {
         let mut w = r.filtered;
         for (k, v) in w.iter_mut().enumerate() {
             let lsb = JR3_FULL_SCALE[usize::from(k >= 3)] / JR3_COUNTS;
-            *v = ((*v / lsb).round().clamp(-JR3_COUNTS, JR3_COUNTS)) * lsb;
+            // To whole counts (a cast: `round` is a library call, and this runs every tick).
+            let counts = (*v / lsb).clamp(-JR3_COUNTS, JR3_COUNTS);
+            *v = ((counts + 0.5 * counts.signum()) as i32) as f64 * lsb;
         }
         out.write(ch::WRENCH, &w, time_s);
         let a = r.acceleration;
@@ -405,7 +409,7 @@ fn render_tips(
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,
-    noise: &mut Rng,
+    noise: &mut NoiseTable,
     noisy: bool,
 ) {
     let a = WEISS_6X13;
@@ -427,10 +431,12 @@ fn render_tips(
         });
         // The texture under each row (it varies along the object's height only).
         let mut texture = [1.0; WEISS_6X13.rows];
-        if let Some((_, _, _, o)) = patch {
+        if let Some((_, lo, hi, o)) = patch {
             for (row, t) in texture.iter_mut().enumerate() {
                 let z = f.contact_along + a.cell_center(row * a.cols)[1];
-                *t = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
+                if (lo - a.pitch..=hi + a.pitch).contains(&z) {
+                    *t = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
+                }
             }
         }
         for (i, cell) in cells.iter_mut().enumerate() {
@@ -450,7 +456,7 @@ fn render_tips(
                 }
             }
             if noisy {
-                counts += noise.noise() * TACTILE_NOISE;
+                counts += noise.sample() * TACTILE_NOISE;
             }
             *cell = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
         }

@@ -76,6 +76,9 @@ pub struct Finger {
     pub contact_along: f64,
     /// Whether its fingertip touches the object.
     pub touching: bool,
+    /// Its fingertip's inward travel and depth below the palm, m (as
+    /// [`BarrettGeometry::tip`] gives them for its angles).
+    pub tip: (f64, f64),
 }
 
 /// The hand's command: spread, three proximal targets, speed and three force limits.
@@ -170,9 +173,10 @@ fn side_along(
 impl BarrettHand {
     /// A hand with `geometry`, fingers open, spread 0.
     pub fn new(geometry: BarrettGeometry) -> Self {
+        let open = Finger { tip: geometry.tip(0.0, 0.0), ..Finger::default() };
         Self {
             geometry,
-            fingers: [Finger::default(); 3],
+            fingers: [open; 3],
             spread: 0.0,
             last_position: None,
             last_velocity: Vector3::zeros(),
@@ -220,8 +224,7 @@ impl BarrettHand {
         let mut squeeze = [0.0; 3];
         for (i, f) in self.fingers.iter_mut().enumerate() {
             let d = g.direction(i, self.spread);
-            let (_, w_now) = g.tip(f.proximal, f.distal);
-            let tip_z = g.palm_height - w_now;
+            let tip_z = g.palm_height - f.tip.1;
             let overlaps = extent.is_some_and(|(oz, half)| (oz - tip_z).abs() < half + 0.5 * g.pad[1]);
             let side = object
                 .filter(|_| overlaps)
@@ -245,7 +248,8 @@ impl BarrettHand {
                 q = (q - step).max(p * g.coupling).min(g.max_angles[1]);
             }
             let limit = cmd.force_limits[i].max(0.0);
-            let (u, w) = g.tip(p, q);
+            let mut tip = g.tip(p, q);
+            let u = tip.0;
             let mut force = 0.0;
             if let Some(side) = side {
                 let depth = u - side;
@@ -261,6 +265,7 @@ impl BarrettHand {
                             p -= excess / (du_p + g.coupling * du_q).max(1e-6);
                             q = (p * g.coupling).min(g.max_angles[1]);
                         }
+                        tip = g.tip(p, q); // backed off: where the fingertip really is
                         force = limit;
                     }
                     // The proximal link's torque past the threshold: breakaway.
@@ -271,9 +276,10 @@ impl BarrettHand {
             }
             f.proximal = p;
             f.distal = q;
+            f.tip = tip;
             f.touching = force > 0.0;
             squeeze[i] = force;
-            f.contact_along = g.palm_height - w;
+            f.contact_along = g.palm_height - tip.1;
         }
 
         // The largest balanced set of normal forces within each finger's squeeze.

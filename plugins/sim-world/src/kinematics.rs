@@ -5,7 +5,7 @@
 //! Everything is fixed-size (`N` joints known at compile time) so a velocity
 //! step allocates nothing.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
@@ -66,9 +66,6 @@ struct Frame {
 }
 
 impl Frame {
-    const IDENTITY: Frame =
-        Frame { r: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), p: Vector3::new(0.0, 0.0, 0.0) };
-
     fn from_isometry(t: &Isometry3<f64>) -> Self {
         Frame { r: *t.rotation.to_rotation_matrix().matrix(), p: t.translation.vector }
     }
@@ -95,6 +92,9 @@ impl Frame {
 /// Below this smallest singular value of the Jacobian the least-squares
 /// inverse is damped (m per rad; about 5 cm of lever).
 const SINGULAR_REGION: f64 = 0.05;
+/// Far from a singularity (σ_min above twice the damped region), the
+/// steps between two estimates of σ_min.
+const SIGMA_REFRESH: u32 = 10;
 /// The damping at a singularity.
 const MAX_DAMPING: f64 = 0.05;
 /// The deceleration a joint may use to stop before its limit, rad/s².
@@ -115,10 +115,14 @@ pub struct Arm<const N: usize> {
     /// The last estimate of J Jᵀ's least eigenvector: inverse iteration
     /// started from it converges in a few solves, the arm having moved little.
     least_direction: Cell<Vector6<f64>>,
+    /// The last σ_min estimate and how many steps ago it was made.
+    last_sigma: Cell<(f64, u32)>,
     /// The last chain computed and its joint values: a driver asks for the
     /// pose, the Jacobian and the frame origins at one configuration several
     /// times a tick.
-    last_chain: Cell<Option<([f64; N], [Frame; N])>>,
+    last_chain: RefCell<Option<([f64; N], [Frame; N])>>,
+    /// The base's inverse, for the flange in the base frame.
+    base_inverse: Frame,
 }
 
 impl<const N: usize> Arm<N> {
@@ -131,7 +135,9 @@ impl<const N: usize> Arm<N> {
             base,
             tool,
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
-            last_chain: Cell::new(None),
+            last_sigma: Cell::new((0.0, 0)),
+            last_chain: RefCell::new(None),
+            base_inverse: Frame::from_isometry(&base.inverse()),
         }
     }
 
@@ -160,11 +166,14 @@ impl<const N: usize> Arm<N> {
     /// The frames after each joint (1…N; the last is the flange), world
     /// frame, as rotation matrices and origins: one sine and cosine per
     /// joint, the cheapest form for the Jacobian.
-    fn chain(&self, q: &[f64; N]) -> [Frame; N] {
-        if let Some((at, frames)) = self.last_chain.get()
-            && at == *q
+    /// (The closures given here never call back into the cache, so the
+    /// `RefCell` is never borrowed twice.)
+    fn with_chain<R>(&self, q: &[f64; N], f: impl FnOnce(&[Frame; N]) -> R) -> R {
+        let mut cache = self.last_chain.borrow_mut();
+        if let Some((at, frames)) = &*cache
+            && at == q
         {
-            return frames;
+            return f(frames);
         }
         let mut out = [self.base_frame; N];
         let mut t = self.base_frame;
@@ -172,40 +181,39 @@ impl<const N: usize> Arm<N> {
             t = t.then(&Frame::dh(j, self.twist[i], *qi));
             out[i] = t;
         }
-        self.last_chain.set(Some((*q, out)));
-        out
+        let result = f(&out);
+        *cache = Some((*q, out));
+        result
     }
 
     /// The flange in the robot's base frame.
     pub fn flange_in_base(&self, q: &[f64; N]) -> Isometry3<f64> {
-        let mut t = Frame::IDENTITY;
-        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-            t = t.then(&Frame::dh(j, self.twist[i], *qi));
-        }
-        t.to_isometry()
+        self.with_chain(q, |frames| self.base_inverse.then(&frames[N - 1]).to_isometry())
     }
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.chain(q)[N - 1].to_isometry() * self.tool
+        self.with_chain(q, |frames| frames[N - 1].to_isometry() * self.tool)
     }
 
     /// The tool centre point in the world and the origins of the joint
     /// frames 1…N (the last is the flange), from one pass over the chain.
     pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
-        let frames = self.chain(q);
-        (frames[N - 1].to_isometry() * self.tool, frames.map(|f| Point3::from(f.p)))
+        self.with_chain(q, |frames| (frames[N - 1].to_isometry() * self.tool, frames.map(|f| Point3::from(f.p))))
     }
 
     /// The origins of the joint frames 1…N (the last is the flange), world frame.
     pub fn frame_origins(&self, q: &[f64; N]) -> [Point3<f64>; N] {
-        self.chain(q).map(|f| Point3::from(f.p))
+        self.with_chain(q, |frames| frames.map(|f| Point3::from(f.p)))
     }
 
     /// The geometric Jacobian at the tool centre point, world frame: rows
     /// 0–2 linear, 3–5 angular velocity per unit joint speed.
     pub fn jacobian(&self, q: &[f64; N]) -> SMatrix<f64, 6, N> {
-        let frames = self.chain(q);
+        self.with_chain(q, |frames| self.jacobian_of(frames))
+    }
+
+    fn jacobian_of(&self, frames: &[Frame; N]) -> SMatrix<f64, 6, N> {
         let flange = frames[N - 1];
         let tip = flange.p + flange.r * self.tool.translation.vector;
         let mut jac = SMatrix::<f64, 6, N>::zeros();
@@ -241,9 +249,19 @@ impl<const N: usize> Arm<N> {
         let Some(plain) = (jjt + SMatrix::<f64, 6, 6>::identity() * 1e-12).cholesky() else {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         };
-        let mut direction = self.least_direction.get();
-        let sigma_min = smallest_singular_value(&jjt, &plain, &mut direction, 2);
-        self.least_direction.set(direction);
+        // Far from a singularity the estimate is refreshed every few steps
+        // only (σ_min changes slowly as the arm moves); near one, every step.
+        let (last_sigma, age) = self.last_sigma.get();
+        let sigma_min = if last_sigma > 2.0 * SINGULAR_REGION && age < SIGMA_REFRESH {
+            self.last_sigma.set((last_sigma, age + 1));
+            last_sigma
+        } else {
+            let mut direction = self.least_direction.get();
+            let sigma = smallest_singular_value(&jjt, &plain, &mut direction, 2);
+            self.least_direction.set(direction);
+            self.last_sigma.set((sigma, 0));
+            sigma
+        };
         let damping = if sigma_min >= SINGULAR_REGION {
             0.0
         } else {

@@ -58,9 +58,59 @@ impl Rng {
     }
 }
 
+/// Sensor noise for many cells at a time: 1024 standard-normal values drawn
+/// once from a seed, then picked ten bits at a time (six picks per draw of
+/// the generator). A tactile array's hundreds of cells per frame cost a few
+/// nanoseconds each; the values are Gaussian, the picks independent.
+#[derive(Debug, Clone)]
+pub struct NoiseTable {
+    values: Box<[f64; 1024]>,
+    rng: Rng,
+    bits: u64,
+    left: u32,
+}
+
+impl NoiseTable {
+    /// A table and its picking source, from `rng` (which it forks).
+    pub fn new(rng: &mut Rng) -> Self {
+        let mut values = Box::new([0.0; 1024]);
+        let mut fill = rng.fork();
+        for v in values.iter_mut() {
+            *v = fill.normal();
+        }
+        Self { values, rng: rng.fork(), bits: 0, left: 0 }
+    }
+
+    /// The next standard-normal value.
+    #[inline]
+    pub fn sample(&mut self) -> f64 {
+        if self.left == 0 {
+            self.bits = self.rng.next_u64();
+            self.left = 6;
+        }
+        let i = (self.bits & 1023) as usize;
+        self.bits >>= 10;
+        self.left -= 1;
+        self.values[i]
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::Rng;
+    use super::{NoiseTable, Rng};
+
+    #[test]
+    fn the_noise_table_is_standard_normal_and_seeded() {
+        let mut a = NoiseTable::new(&mut Rng::new(5));
+        let mut b = NoiseTable::new(&mut Rng::new(5));
+        let n = 60_000;
+        let xs: Vec<f64> = (0..n).map(|_| a.sample()).collect();
+        let ys: Vec<f64> = (0..n).map(|_| b.sample()).collect();
+        assert_eq!(xs, ys);
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(mean.abs() < 0.05 && (var - 1.0).abs() < 0.1, "mean {mean}, variance {var}");
+    }
 
     #[test]
     fn equal_seeds_give_equal_noise_and_different_seeds_do_not() {

@@ -126,7 +126,8 @@ pub fn pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
     if a <= 0.0 || b <= 0.0 {
         return if a == b { 0.0 } else { 1.0 };
     }
-    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) / a - keep(*y) / b).abs()).sum::<f64>()
+    let (ia, ib) = (1.0 / a, 1.0 / b);
+    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) * ia - keep(*y) * ib).abs()).sum::<f64>()
 }
 
 /// A count of consecutive agreeing samples (debouncing against noise).
