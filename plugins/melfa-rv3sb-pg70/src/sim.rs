@@ -37,7 +37,10 @@ use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
-use eima_sim_world::{Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, WorldSpec, rv3sb};
+use eima_sim_world::{
+    Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, WorldSpec, due, pose_array, rv3sb,
+    tool_along_flange,
+};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use crate::spec::*;
@@ -80,28 +83,12 @@ mod ch {
 }
 
 fn default_limits() -> [[f64; 6]; 3] {
-    let arm = rv3sb(Isometry3::identity(), Isometry3::identity());
-    let mut out = [[0.0; 6]; 3];
-    for (i, j) in arm.joints().iter().enumerate() {
-        out[0][i] = j.min;
-        out[1][i] = j.max;
-        out[2][i] = j.max_speed;
-    }
-    out
+    rv3sb(Isometry3::identity(), Isometry3::identity()).limit_table()
 }
 
 /// The tool centre point in the flange frame.
 pub fn tool() -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(0.0, 0.0, TOOL_OFFSET),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-    )
-}
-
-fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
-    let t = p.translation.vector;
-    let q = p.rotation.coords; // x y z w
-    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+    tool_along_flange(TOOL_OFFSET)
 }
 
 fn quantise(v: f64, step: f64) -> f64 {
@@ -319,15 +306,7 @@ impl HardwareDriver for MelfaSim {
         let Some(r) = &mut self.running else {
             return Err(PluginError::new("melfa.sim published before it was started"));
         };
-        let due = |next: &mut f64, period: f64| {
-            if time_s + 1e-9 < *next {
-                return false;
-            }
-            while *next <= time_s + 1e-9 {
-                *next += period;
-            }
-            true
-        };
+        let due = |next: &mut f64, period: f64| due(next, period, time_s);
         let noisy = r.world.noise;
         if due(&mut r.next[0], MXT_PERIOD) {
             let grasp = r.arm.tool_in_world(&self.q);

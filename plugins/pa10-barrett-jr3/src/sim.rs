@@ -34,7 +34,10 @@ use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
-use eima_sim_world::{Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, WorldSpec, pa10};
+use eima_sim_world::{
+    Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, WorldSpec, due, pa10, pose_array,
+    tool_along_flange,
+};
 use eima_tactile::WEISS_6X13;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
@@ -86,28 +89,12 @@ mod ch {
 }
 
 fn default_limits() -> [[f64; 7]; 3] {
-    let arm = pa10(Isometry3::identity(), Isometry3::identity());
-    let mut out = [[0.0; 7]; 3];
-    for (i, j) in arm.joints().iter().enumerate() {
-        out[0][i] = j.min;
-        out[1][i] = j.max;
-        out[2][i] = j.max_speed;
-    }
-    out
+    pa10(Isometry3::identity(), Isometry3::identity()).limit_table()
 }
 
 /// The tool centre point (between the fingertips) in the flange frame.
 pub fn tool() -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(0.0, 0.0, TOOL_OFFSET),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-    )
-}
-
-fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
-    let t = p.translation.vector;
-    let q = p.rotation.coords;
-    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+    tool_along_flange(TOOL_OFFSET)
 }
 
 impl Component for Pa10Sim {
@@ -344,15 +331,7 @@ impl HardwareDriver for Pa10Sim {
         let Some(r) = &mut self.running else {
             return Err(PluginError::new("pa10.sim published before it was started"));
         };
-        let due = |next: &mut f64, period: f64| {
-            if time_s + 1e-9 < *next {
-                return false;
-            }
-            while *next <= time_s + 1e-9 {
-                *next += period;
-            }
-            true
-        };
+        let due = |next: &mut f64, period: f64| due(next, period, time_s);
         // A braked servo no longer answers: the arm's channels go stale.
         if !self.braked && due(&mut r.next[0], SERVO_PERIOD) {
             out.write(ch::POSE, &pose_array(&r.tool), time_s);
