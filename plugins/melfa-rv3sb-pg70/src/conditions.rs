@@ -8,7 +8,7 @@ use eima_plugin_api::{
     TransitionCondition,
 };
 
-use eima_tactile::{Debounce, PadReading, pattern_change};
+use eima_sensing::{Debounce, PadReading, WrenchWatch, pattern_change};
 
 use crate::spec::{WEISS_CELLS, WEISS_PAD};
 
@@ -99,54 +99,39 @@ impl PadSettings {
     }
 }
 
-/// `finger_contact`: either pad touches something.
-pub struct FingerContact {
+/// Whether any pad touches something, debounced: `LOST = false` is
+/// `finger_contact` (either pad touches), `LOST = true` is
+/// `finger_contact_lost` (neither does).
+pub struct PadContact<const LOST: bool> {
     pads: Pads,
     s: PadSettings,
     debounce: Debounce,
     holds: bool,
 }
 
-impl Component for FingerContact {
+/// `finger_contact`: either pad touches something.
+pub type FingerContact = PadContact<false>;
+/// `finger_contact_lost`: neither pad touches anything.
+pub type FingerContactLost = PadContact<true>;
+
+impl Component for PadContact<false> {
     const ID: &'static str = "weiss.finger_contact";
     fn descriptor() -> ComponentDescriptor {
         pad_descriptor(Self::ID, "Holds once either pad has been touching something for `frames` frames.")
     }
 }
 
-impl TransitionCondition for FingerContact {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { pads: Pads::new(channels)?, s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
-    }
-    fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
-        self.debounce = Debounce::default();
-        self.holds = false;
-        Ok(())
-    }
-    fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        if let Some([l, r]) = self.pads.fresh(frame, self.s.threshold) {
-            self.holds = self.debounce.update(self.s.touches(&l) || self.s.touches(&r), self.s.frames);
-        }
-        Ok(self.holds)
-    }
-}
-
-/// `finger_contact_lost`: neither pad touches anything.
-pub struct FingerContactLost {
-    pads: Pads,
-    s: PadSettings,
-    debounce: Debounce,
-    holds: bool,
-}
-
-impl Component for FingerContactLost {
+impl Component for PadContact<true> {
     const ID: &'static str = "weiss.finger_contact_lost";
     fn descriptor() -> ComponentDescriptor {
         pad_descriptor(Self::ID, "Holds once neither pad has touched anything for `frames` frames.")
     }
 }
 
-impl TransitionCondition for FingerContactLost {
+impl<const LOST: bool> TransitionCondition for PadContact<LOST>
+where
+    PadContact<LOST>: Component,
+{
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
         Ok(Self { pads: Pads::new(channels)?, s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
     }
@@ -157,7 +142,8 @@ impl TransitionCondition for FingerContactLost {
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
         if let Some([l, r]) = self.pads.fresh(frame, self.s.threshold) {
-            self.holds = self.debounce.update(!self.s.touches(&l) && !self.s.touches(&r), self.s.frames);
+            let touching = self.s.touches(&l) || self.s.touches(&r);
+            self.holds = self.debounce.update(touching != LOST, self.s.frames);
         }
         Ok(self.holds)
     }
@@ -347,14 +333,8 @@ impl TransitionCondition for GraspLost {
 /// is a collision.
 pub struct Collision {
     slot: ChannelSlot,
-    force: f64,
-    torque: f64,
-    samples: u32,
-    payload_allowance: f64,
-    tare: Option<[f64; 6]>,
+    watch: WrenchWatch,
     last: f64,
-    debounce: Debounce,
-    holds: bool,
 }
 
 impl Component for Collision {
@@ -383,43 +363,28 @@ impl TransitionCondition for Collision {
         };
         Ok(Self {
             slot,
-            force: a.number("force")?,
-            torque: a.number("torque")?,
-            samples: a.number("samples")? as u32,
-            payload_allowance: a.number("payload_allowance")?,
-            tare: None,
+            watch: WrenchWatch::new(
+                a.number("force")?,
+                a.number("torque")?,
+                a.number("samples")? as u32,
+                a.number("payload_allowance")?,
+            ),
             last: f64::NAN,
-            debounce: Debounce::default(),
-            holds: false,
         })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
-        self.tare = None;
-        self.debounce = Debounce::default();
-        self.holds = false;
+        self.watch.reset();
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
         let stamp = frame.stamp(self.slot);
         if !stamp.is_finite() || stamp == self.last {
-            return Ok(self.holds);
+            return Ok(self.watch.holds());
         }
         self.last = stamp;
-        let Ok(w): Result<[f64; 6], _> = frame.read(self.slot).try_into() else {
-            return Err(PluginError::new("arm.wrench must have 6 values"));
-        };
-        let Some(tare) = self.tare else {
-            self.tare = Some(w);
-            return Ok(false);
-        };
-        let d = [0, 1, 2, 3, 4, 5].map(|i| w[i] - tare[i]);
-        // A downward pull up to the allowance is a carried load.
-        let carried = d[2].clamp(-self.payload_allowance, 0.0);
-        let force = (d[0] * d[0] + d[1] * d[1] + (d[2] - carried) * (d[2] - carried)).sqrt();
-        let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
-        let hit = force > self.force || torque > self.torque;
-        self.holds = self.debounce.update(hit, self.samples);
-        Ok(self.holds)
+        let mut w = [0.0; 6];
+        w.copy_from_slice(&frame.read(self.slot)[..6]);
+        Ok(self.watch.update(&w))
     }
 }
 

@@ -7,7 +7,7 @@ use eima_plugin_api::{
     PrimitiveController, SensorFrame, StepStatus, TickContext,
 };
 
-use eima_tactile::PadReading;
+use eima_sensing::PadReading;
 
 use crate::spec::{PG70_MAX_FORCE, PG70_MAX_OPENING, PG70_MAX_SPEED, WEISS_PAD};
 

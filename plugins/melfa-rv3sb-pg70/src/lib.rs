@@ -39,7 +39,7 @@ mod hand;
 mod sim;
 pub mod spec;
 
-pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable};
+pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable, PadContact};
 pub use hand::{CONTROL_THRESHOLD_COUNTS, MoveToOpening, Release, TactileGrasp};
 pub use sim::{MelfaSim, tool};
 

@@ -61,8 +61,8 @@ pub const WRENCH_NOISE: [f64; 2] = [2.0, 0.2];
 /// Stiffness of a contact between the robot and the world, N/m (**assumed**).
 pub const CONTACT_STIFFNESS: f64 = 5000.0;
 
-/// The pads' layout and scale, for reading their images (`eima-tactile`).
-pub const WEISS_PAD: eima_tactile::TactileArray = eima_tactile::WEISS_6X14;
+/// The pads' layout and scale, for reading their images (`eima-sensing`).
+pub const WEISS_PAD: eima_sensing::TactileArray = eima_sensing::WEISS_6X14;
 
 /// The centre of cell `index` (row-major, row 0 nearest the fingertip) on
 /// its pad, grasp-frame x and z, m.

@@ -6,7 +6,7 @@ use eima_plugin_api::{
     AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
     TransitionCondition,
 };
-use eima_tactile::{Debounce, PadReading, WEISS_6X13, pattern_change};
+use eima_sensing::{Debounce, PadReading, WEISS_6X13, WrenchWatch, pattern_change};
 
 use crate::{
     hand::finger_forces,
@@ -348,14 +348,8 @@ impl TransitionCondition for GraspLost {
 /// `force`, or torque beyond `torque`, for `samples` consecutive samples.
 pub struct Collision {
     slot: ChannelSlot,
-    force: f64,
-    torque: f64,
-    samples: u32,
-    payload_allowance: f64,
-    tare: Option<[f64; 6]>,
+    watch: WrenchWatch,
     last: f64,
-    debounce: Debounce,
-    holds: bool,
 }
 
 impl Component for Collision {
@@ -380,41 +374,28 @@ impl TransitionCondition for Collision {
     fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
         Ok(Self {
             slot: checked(channels, 0, 6, "jr3.wrench")?,
-            force: a.number("force")?,
-            torque: a.number("torque")?,
-            samples: a.number("samples")? as u32,
-            payload_allowance: a.number("payload_allowance")?,
-            tare: None,
+            watch: WrenchWatch::new(
+                a.number("force")?,
+                a.number("torque")?,
+                a.number("samples")? as u32,
+                a.number("payload_allowance")?,
+            ),
             last: f64::NAN,
-            debounce: Debounce::default(),
-            holds: false,
         })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
-        self.tare = None;
-        self.debounce = Debounce::default();
-        self.holds = false;
+        self.watch.reset();
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
         let stamp = frame.stamp(self.slot);
         if !stamp.is_finite() || stamp == self.last {
-            return Ok(self.holds);
+            return Ok(self.watch.holds());
         }
         self.last = stamp;
-        let w = frame.read(self.slot);
-        let mut now = [0.0; 6];
-        now.copy_from_slice(&w[..6]);
-        let Some(tare) = self.tare else {
-            self.tare = Some(now);
-            return Ok(false);
-        };
-        let d = [0, 1, 2, 3, 4, 5].map(|i| now[i] - tare[i]);
-        let carried = d[2].clamp(-self.payload_allowance, 0.0);
-        let force = (d[0] * d[0] + d[1] * d[1] + (d[2] - carried) * (d[2] - carried)).sqrt();
-        let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
-        self.holds = self.debounce.update(force > self.force || torque > self.torque, self.samples);
-        Ok(self.holds)
+        let mut w = [0.0; 6];
+        w.copy_from_slice(&frame.read(self.slot)[..6]);
+        Ok(self.watch.update(&w))
     }
 }
 

@@ -34,11 +34,11 @@ use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
+use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
     Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, WorldSpec, due, pa10, pose_array,
     tool_along_flange,
 };
-use eima_tactile::WEISS_6X13;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
 use crate::spec::*;

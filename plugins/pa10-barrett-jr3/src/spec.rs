@@ -48,8 +48,8 @@ pub fn barrett_geometry() -> BarrettGeometry {
         breakaway_torque: BREAKAWAY_TORQUE,
         stiffness: 2.0e4,
         pad: [
-            eima_tactile::WEISS_6X13.cols as f64 * eima_tactile::WEISS_6X13.pitch,
-            eima_tactile::WEISS_6X13.rows as f64 * eima_tactile::WEISS_6X13.pitch,
+            eima_sensing::WEISS_6X13.cols as f64 * eima_sensing::WEISS_6X13.pitch,
+            eima_sensing::WEISS_6X13.rows as f64 * eima_sensing::WEISS_6X13.pitch,
         ],
     }
 }

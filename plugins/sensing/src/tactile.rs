@@ -1,18 +1,4 @@
-//! Reading a tactile array (Weiss DSA-style: a grid of pressure cells
-//! reporting counts): its total force, its contact area, its centre of
-//! pressure, and how much its pattern changed — the signals platform
-//! bundles' hand controllers and grasp conditions use. No allocation.
-//!
-//! ```
-//! use eima_tactile::WEISS_6X14;
-//!
-//! // A pad pressed evenly over its middle two rows at 1000 counts.
-//! let mut cells = [0.0; 84];
-//! cells[6 * 6..8 * 6].fill(1000.0);
-//! let r = WEISS_6X14.read(&cells, 30.0);
-//! assert_eq!(r.active, 12);
-//! assert!(r.cop[1].abs() < 1e-12); // centred on the pad
-//! ```
+//! Tactile arrays: layout, scale and what an image says.
 
 /// A tactile array's layout and scale.
 #[derive(Debug, Clone, Copy, PartialEq)]
