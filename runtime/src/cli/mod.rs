@@ -5,6 +5,7 @@ use std::{io::Write, process::ExitCode};
 use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
+mod demo;
 mod plugins;
 mod run;
 mod translate;
@@ -25,6 +26,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The paper's demonstrations on both platforms: pick-and-place with the bottle and the salt, and the heavy bottle that slips.
+    Demo(demo::Args),
     /// Check an abstract action (XML): every problem, with file:line:col. Exit 0 valid, 65 invalid.
     Validate(validate::ValidateArgs),
     /// Write an abstract action in another format (W3C SCXML).
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
     };
     init_logging(cli.verbose);
     let result = match cli.command {
+        Command::Demo(args) => demo::run(&args),
         Command::Validate(args) => validate::validate(&args),
         Command::Export(args) => validate::export(&args),
         Command::Translate(args) => translate::run(&args),

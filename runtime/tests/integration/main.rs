@@ -58,3 +58,6 @@ mod third_party;
 /// The compatibility policy: bundles built against the same, an older and a
 /// newer plugin-api of the line.
 mod compat;
+
+/// `eima demo`: both platforms, the paper's demonstrations, from any folder.
+mod demo_cli;
