@@ -10,12 +10,15 @@ use eima_sensing::{Debounce, PadReading, WEISS_6X13, WrenchWatch, pattern_change
 
 use crate::{
     hand::finger_forces,
-    spec::{STRAIN_COUNTS_PER_NM, STRAIN_LEVER, STRAIN_ZERO},
+    spec::{STRAIN_COUNTS_PER_NM, STRAIN_LEVER, STRAIN_ZERO, TACTILE_NOISE},
 };
 
 const CELLS: usize = WEISS_6X13.cells();
 /// Cells at or below this many counts are unloaded (ten times the arrays' noise).
 const THRESHOLD: f64 = 30.0;
+/// How many times the arrays' own pattern noise a pattern change must exceed
+/// beyond its limit (a light touch's pattern wavers with the noise alone).
+const NOISE_MARGIN: f64 = 3.0;
 
 fn checked(channels: &[ChannelSlot], i: usize, len: u32, name: &str) -> Result<ChannelSlot, PluginError> {
     match channels.get(i) {
@@ -232,9 +235,9 @@ impl TransitionCondition for GraspStable {
             self.touch = t;
         }
         let stamp = frame.stamp(self.tips.slots[0]);
-        if self.tips.fresh(frame).is_none() {
+        let Some(now) = self.tips.fresh(frame) else {
             return Ok(self.holds);
-        }
+        };
         if !opposing(&self.touch) {
             self.since = None;
             self.holds = false;
@@ -245,7 +248,8 @@ impl TransitionCondition for GraspStable {
             (0..3).filter(|k| self.touch[*k]).all(|k| {
                 let change = (then[k] - forces[k]).abs() / forces[k].abs().max(1e-9);
                 let pattern = pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD);
-                change <= self.max_force_change && pattern <= self.max_pattern_change
+                let allowed = self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE);
+                change <= self.max_force_change && pattern <= allowed
             })
         });
         if !steady {
@@ -335,7 +339,8 @@ impl TransitionCondition for GraspLost {
         let lost = (0..3).filter(|k| touched[*k]).any(|k| {
             !self.touch[k]
                 || now[k].cop_distance(&then[k]) > self.max_drift
-                || pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD) > self.max_pattern_change
+                || pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD)
+                    > self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE)
         });
         self.holds = self.debounce.update(lost, self.frames);
         Ok(self.holds)

@@ -22,6 +22,9 @@ pub const TOOL_OFFSET: f64 = JR3_THICKNESS + BARRETT_BASE_TO_PALM + PALM_TO_TCP;
 pub const FINGER_SPEED: f64 = 2.0;
 /// Largest fingertip force, N (≈ 20 N stall; BH8 manual).
 pub const FINGER_MAX_FORCE: f64 = 20.0;
+/// The force a finger holding still resists: its worm drive is not
+/// back-drivable (BH8 manual); twice the stall force (**assumed**).
+pub const FINGER_HOLD_FORCE: f64 = 40.0;
 /// Strain gauge counts at no load (≈ 2000 of 12 bits; Barrett wiki).
 pub const STRAIN_ZERO: f64 = 2000.0;
 /// Strain gauge counts per N·m about the distal joint (±1 N·m over the 12-bit range, **assumed** linear).
@@ -35,10 +38,17 @@ pub const HAND_PERIOD: f64 = 0.004;
 /// Proximal torque at which the TorqueSwitch releases the distal link, N·m (**assumed**).
 pub const BREAKAWAY_TORQUE: f64 = 1.0;
 
+/// F1 and F2's proximal joints stand 25 mm either side of the palm's
+/// centre line (bh280.urdf.xacro) and this far across from it, so that all
+/// three proximal joints are 50 mm from the point where the closing lines
+/// meet (F3's distance): fingers closing together touch a centred object
+/// together, m.
+pub const KNUCKLE_Y: f64 = 0.043_301_270_189_221_93; // √(0.05² − 0.025²)
+
 /// The BH8-280's geometry (bh280.urdf.xacro; distal length and stiffness **assumed**).
 pub fn barrett_geometry() -> BarrettGeometry {
     BarrettGeometry {
-        knuckles: [Vector2::new(0.025, 0.05), Vector2::new(-0.025, 0.05), Vector2::new(0.0, -0.05)],
+        knuckles: [Vector2::new(0.025, KNUCKLE_Y), Vector2::new(-0.025, KNUCKLE_Y), Vector2::new(0.0, -0.05)],
         palm_height: PALM_TO_TCP,
         proximal: 0.0699,
         distal: 0.058,
@@ -51,13 +61,14 @@ pub fn barrett_geometry() -> BarrettGeometry {
             eima_sensing::WEISS_6X13.cols as f64 * eima_sensing::WEISS_6X13.pitch,
             eima_sensing::WEISS_6X13.rows as f64 * eima_sensing::WEISS_6X13.pitch,
         ],
+        hold_force: FINGER_HOLD_FORCE,
     }
 }
 
 /// The spread at which F1 and F2 close towards the palm's centre, opposing
 /// F3 across it (the three-finger grasp of an upright object), rad.
 pub fn centre_spread() -> f64 {
-    (0.025f64 / 0.05).atan()
+    (0.025f64 / KNUCKLE_Y).atan()
 }
 
 /// Fingertip arrays' frame period, s (**assumed**: 230 Hz, as the PG70's pads).

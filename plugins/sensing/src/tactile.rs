@@ -36,6 +36,8 @@ pub struct PadReading {
     pub active: usize,
     /// Centre of pressure on the pad (across, along), m from its centre; zero without contact.
     pub cop: [f64; 2],
+    /// The loaded cells' counts, summed.
+    pub counts: f64,
 }
 
 impl PadReading {
@@ -43,6 +45,15 @@ impl PadReading {
     /// and `min_force` in total.
     pub fn touches(&self, min_force: f64, min_cells: usize) -> bool {
         self.active >= min_cells && self.force >= min_force
+    }
+
+    /// The [`pattern_change`] that cell noise of standard deviation `sigma`
+    /// counts alone gives between two images of this one's load: half the
+    /// mean absolute difference of two noisy cells (2σ/√π) over the loaded
+    /// cells, relative to their total. A light touch has few counts per
+    /// cell, and its pattern wavers by this much without anything moving.
+    pub fn pattern_noise(&self, sigma: f64) -> f64 {
+        if self.counts <= 0.0 { 0.0 } else { sigma / std::f64::consts::PI.sqrt() * self.active as f64 / self.counts }
     }
 
     /// How far the centre of pressure lies from `other`'s, m.
@@ -90,6 +101,7 @@ impl TactileArray {
                 let [x, z] = self.cell_center(i);
                 r.force += f;
                 r.active += 1;
+                r.counts += c;
                 moment[0] += f * x;
                 moment[1] += f * z;
             }
@@ -151,6 +163,7 @@ mod tests {
         let r2 = a.read(&up, 20.0);
         assert!((r2.cop_distance(&r) - a.pitch).abs() < 1e-12);
         assert!(pattern_change(&up, &cells, 20.0) > 0.4);
+        assert!((r.pattern_noise(3.0) - 3.0 / std::f64::consts::PI.sqrt() / 1000.0).abs() < 1e-12);
         let doubled: Vec<f64> = cells.iter().map(|c| c * 2.0).collect();
         assert!(pattern_change(&doubled, &cells, 20.0) < 1e-12);
     }

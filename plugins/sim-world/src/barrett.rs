@@ -59,6 +59,9 @@ pub struct BarrettGeometry {
     pub stiffness: f64,
     /// Fingertip pad width (across the finger) and length (along it), m.
     pub pad: [f64; 2],
+    /// The largest force a finger holding still resists (its drive is not
+    /// back-drivable), N.
+    pub hold_force: f64,
 }
 
 /// One finger's state.
@@ -185,15 +188,20 @@ impl BarrettHand {
     }
 
     /// The object the fingertips can reach (its vertical extent overlapping
-    /// the pads), if any.
+    /// the pads) nearest the palm's axis, if any.
     fn candidate(&self, world: &World, grasp: &Isometry3<f64>) -> Option<usize> {
-        (0..world.objects.len()).find(|&i| {
-            let o = &world.objects[i];
-            let c = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector));
-            let reach = self.geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1;
-            let z = grasp.rotation * Vector3::z();
-            c.coords.xy().norm() < reach && c.z.abs() < 0.5 * self.geometry.pad[1] + o.support(&z) + 0.05
-        })
+        let reach = self.geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1;
+        let z = grasp.rotation * Vector3::z();
+        // The nearest to the palm's axis of those within the fingers' reach.
+        (0..world.objects.len())
+            .filter_map(|i| {
+                let o = &world.objects[i];
+                let c = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector));
+                let near = c.coords.xy().norm();
+                (near < reach && c.z.abs() < 0.5 * self.geometry.pad[1] + o.support(&z) + 0.05).then_some((i, near))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
     }
 
     /// Advances the hand by `dt` with G at `grasp` (world).
@@ -222,6 +230,7 @@ impl BarrettHand {
             (z_axis.dot(&(ob.pose.translation.vector - grasp.translation.vector)), ob.support(&z_axis))
         });
         let mut squeeze = [0.0; 3];
+        let mut caps = [0.0; 3];
         for (i, f) in self.fingers.iter_mut().enumerate() {
             let d = g.direction(i, self.spread);
             let tip_z = g.palm_height - f.tip.1;
@@ -248,6 +257,9 @@ impl BarrettHand {
                 q = (q - step).max(p * g.coupling).min(g.max_angles[1]);
             }
             let limit = cmd.force_limits[i].max(0.0);
+            // A finger holding still is rigid: its worm drive is not back-drivable.
+            let held = (target - p).abs() < 1e-9 && !closing;
+            caps[i] = if held { g.hold_force } else { limit };
             let mut tip = g.tip(p, q);
             let u = tip.0;
             let mut force = 0.0;
@@ -255,7 +267,7 @@ impl BarrettHand {
                 let depth = u - side;
                 if depth > 0.0 {
                     force = g.stiffness * depth;
-                    if force > limit {
+                    if force > limit && !held {
                         // The motor stalls: back off to where the force is the limit.
                         let excess = (force - limit) / g.stiffness;
                         let (du_p, du_q) = (g.proximal * p.cos() + g.distal * (p + q).cos(), g.distal * (p + q).cos());
@@ -265,8 +277,15 @@ impl BarrettHand {
                             p -= excess / (du_p + g.coupling * du_q).max(1e-6);
                             q = (p * g.coupling).min(g.max_angles[1]);
                         }
+                        (p, q) = (p.max(0.0), q.max(0.0));
                         tip = g.tip(p, q); // backed off: where the fingertip really is
-                        force = limit;
+                        force = if tip.0 - side > excess_tolerance(limit, g.stiffness) {
+                            // Still inside it at the stop: the object is wider than
+                            // the open hand; the fingers are on it, not around it.
+                            0.0
+                        } else {
+                            limit
+                        };
                     }
                     // The proximal link's torque past the threshold: breakaway.
                     if !f.broken_away && force * (g.proximal + g.distal) >= g.breakaway_torque {
@@ -282,9 +301,12 @@ impl BarrettHand {
             f.contact_along = g.palm_height - tip.1;
         }
 
-        // The largest balanced set of normal forces within each finger's squeeze.
+        // The largest balanced set of normal forces within what each
+        // touching finger can give (its motor's limit; a held finger, rigid,
+        // whatever its hold allows: the object is pushed into it).
         let dirs = [0, 1, 2].map(|i| g.direction(i, self.spread));
-        let balanced = balance(&dirs, &squeeze);
+        let caps = [0, 1, 2].map(|k| if squeeze[k] > 0.0 { caps[k].max(squeeze[k]) } else { 0.0 });
+        let balanced = balance(&dirs, &caps);
         for (f, b) in self.fingers.iter_mut().zip(balanced) {
             f.force = b;
         }
@@ -294,6 +316,19 @@ impl BarrettHand {
         if touching < 2 {
             if matches!(world.objects[i].phase, Phase::Gripped { .. }) {
                 world.objects[i].phase = Phase::Falling;
+            } else {
+                // Fingers that touch a resting object without balancing each
+                // other push it along its support, against its friction there.
+                let o = &mut world.objects[i];
+                let resist = SUPPORT_FRICTION * o.mass * GRAVITY;
+                let mut push = Vector2::zeros();
+                for (k, f) in self.fingers.iter_mut().enumerate() {
+                    if squeeze[k] > 0.0 {
+                        f.force = squeeze[k].min(resist);
+                        push += dirs[k] * (squeeze[k] / g.stiffness);
+                    }
+                }
+                o.pose.translation.vector += grasp.rotation * Vector3::new(push.x, push.y, 0.0);
             }
             self.capacity = None;
             return none;
@@ -429,6 +464,13 @@ fn balance(dirs: &[Vector2<f64>; 3], squeeze: &[f64; 3]) -> [f64; 3] {
         }
         return out;
     }
+    if count == 3 && dirs[0].dot(&dirs[1]) > 0.99 && dirs[0].dot(&dirs[2]) < -0.99 {
+        // F1 and F2 side by side against F3: f₁ + f₂ = f₃, shared in
+        // proportion to what each can give.
+        let pair = squeeze[0] + squeeze[1];
+        let f3 = squeeze[2].min(pair);
+        return [squeeze[0] * f3 / pair, squeeze[1] * f3 / pair, f3];
+    }
     if count == 3 {
         // v spans the null space of [d₁ d₂ d₃] (2×3): the cross product of its rows.
         let rows = [Vector3::new(dirs[0].x, dirs[1].x, dirs[2].x), Vector3::new(dirs[0].y, dirs[1].y, dirs[2].y)];
@@ -448,16 +490,29 @@ fn balance(dirs: &[Vector2<f64>; 3], squeeze: &[f64; 3]) -> [f64; 3] {
 
 type Vec3Mask = [bool; 3];
 
+/// How far (m) a fingertip may still press into the object after backing
+/// off to its force limit: the squeeze that limit gives, and a hair more.
+fn excess_tolerance(limit: f64, stiffness: f64) -> f64 {
+    limit / stiffness + 1e-6
+}
+
+/// Friction between a resting object and its support (the table), for what
+/// a finger that pushes it alone feels (**assumed**: 0.3).
+const SUPPORT_FRICTION: f64 = 0.3;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::world::{ObjectSpec, ObstacleSpec, WorldSpec};
     use nalgebra::Translation3;
 
+    /// F1 and F2's joints: 50 mm from the centre, as F3's.
+    const KNUCKLE_Y: f64 = 0.043_301_270_189_221_93;
+
     /// The BH8-280 as the PA-10 platform uses it (the figures live in its bundle).
     pub(crate) fn geometry() -> BarrettGeometry {
         BarrettGeometry {
-            knuckles: [Vector2::new(0.025, 0.05), Vector2::new(-0.025, 0.05), Vector2::new(0.0, -0.05)],
+            knuckles: [Vector2::new(0.025, KNUCKLE_Y), Vector2::new(-0.025, KNUCKLE_Y), Vector2::new(0.0, -0.05)],
             palm_height: 0.125,
             proximal: 0.0699,
             distal: 0.058,
@@ -467,6 +522,7 @@ mod tests {
             breakaway_torque: 1.0,
             stiffness: 2.0e4,
             pad: [0.0204, 0.0442],
+            hold_force: 40.0,
         }
     }
 
@@ -496,7 +552,7 @@ mod tests {
     /// Closes with per-finger force limits `limits` at the Y spread, then
     /// lifts 0.15 m; returns how far the object rose.
     fn grasp_and_lift(w: &mut World, limits: [f64; 3]) -> f64 {
-        let spread = (0.025f64 / 0.05).atan();
+        let spread = (0.025f64 / KNUCKLE_Y).atan();
         let mut hand = BarrettHand::new(geometry());
         let mut g = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.08), Default::default());
         let cmd = HandCommand { spread, targets: [1.0; 3], speed: 1.0, force_limits: limits };
@@ -516,7 +572,7 @@ mod tests {
     #[test]
     fn three_fingers_balance_and_hold_within_their_friction() {
         // Balanced Y: f, f, 2 f cos α; the vertical capacity is μ (2 f + 2 f cos α).
-        let alpha = (0.025f64 / 0.05).atan();
+        let alpha = (0.025f64 / KNUCKLE_Y).atan();
         let (m, mu) = (0.5, 0.6);
         let needed = m * (GRAVITY + 0.5);
         let f = needed / (mu * (2.0 + 2.0 * alpha.cos()));
@@ -529,7 +585,7 @@ mod tests {
 
     #[test]
     fn forces_balance_across_the_object() {
-        let alpha = (0.025f64 / 0.05).atan();
+        let alpha = (0.025f64 / KNUCKLE_Y).atan();
         let g = geometry();
         let dirs = [0, 1, 2].map(|i| g.direction(i, alpha));
         let b = balance(&dirs, &[10.0, 10.0, 10.0]);
@@ -537,6 +593,10 @@ mod tests {
         assert!(sum.norm() < 1e-9, "{sum}");
         assert!((b[2] - 10.0).abs() < 1e-9 && (b[0] - 10.0 / (2.0 * alpha.cos())).abs() < 1e-9, "{b:?}");
         assert_eq!(balance(&dirs, &[10.0, 0.0, 0.0]), [0.0; 3], "one finger holds nothing");
+        // Spread 0: F1 and F2 side by side against F3 (regression: nothing balanced there).
+        let parallel = [0, 1, 2].map(|i| g.direction(i, 0.0));
+        assert_eq!(balance(&parallel, &[10.0, 10.0, 30.0]), [10.0, 10.0, 20.0]);
+        assert_eq!(balance(&parallel, &[10.0, 10.0, 8.0]), [4.0, 4.0, 8.0]);
     }
 
     #[test]
@@ -544,7 +604,7 @@ mod tests {
         let mut w = world(0.5, 0.6);
         let mut hand = BarrettHand::new(geometry());
         let g = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.08), Default::default());
-        let spread = (0.025f64 / 0.05).atan();
+        let spread = (0.025f64 / KNUCKLE_Y).atan();
         let close = HandCommand { spread, targets: [1.5; 3], speed: 1.0, force_limits: [15.0; 3] };
         for _ in 0..2000 {
             hand.step(&mut w, &g, 0.001, &close);

@@ -406,3 +406,45 @@ fn both_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing
     assert!(!g0.is_empty() && g0.len() == g1.len());
     assert!(g0.iter().zip(&g1).all(|(a, b)| a != b), "{g0:?} vs {g1:?}");
 }
+
+/// Regression (review of platform 2): a bottle 5 mm off the believed
+/// position is still grasped on both platforms — on the Barrett the finger
+/// that touches first holds still (its drive is not back-drivable) while the
+/// others close on the object, instead of the grasp waiting for ever.
+#[test]
+fn an_object_a_few_millimetres_off_centre_is_still_grasped() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("off.toml");
+    let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
+    fs::write(&s, bottle.replace("position = [0.45, 0.0, 0.08]", "position = [0.455, 0.0, 0.08]")).unwrap();
+    for p in &PLATFORMS {
+        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
+    }
+}
+
+/// Regression (review of platform 2): an action that believes its object
+/// light (0.3 kg) squeezes lightly; the fingertips' pattern then wavers with
+/// the arrays' noise, which must not keep `grasp_stable` from holding.
+#[test]
+fn a_light_object_believed_light_is_grasped_stably() {
+    let dir = tempfile::tempdir().unwrap();
+    let action = dir.path().join("light.xml");
+    let text = fs::read_to_string(repo().join("actions/pick_and_place.xml")).unwrap();
+    let light = text.replace("<mass>0.5</mass>", "<mass>0.3</mass>");
+    assert_ne!(light, text);
+    fs::write(&action, light).unwrap();
+    for p in &PLATFORMS {
+        let r: Run = eima()
+            .arg("run")
+            .arg("--manifest")
+            .arg(p.manifest())
+            .arg(&action)
+            .arg("--scenario")
+            .arg(repo().join("scenarios/salt.toml"))
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(r.code, 0, "{}: {}\n{}", p.manifest, r.stdout, r.stderr);
+    }
+}
