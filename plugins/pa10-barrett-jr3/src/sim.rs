@@ -14,8 +14,9 @@
 //! - **JR3**: the wrench the hand and what it holds exert on the sensor
 //!   (the held object's load, contacts of the hand with the world, the
 //!   hand's own inertia; its weight biased out at start, as the driver's
-//!   bias call does), sampled at 8 kHz with noise, low-pass filtered at the
-//!   selected cut-off (`jr3_filter_hz`), quantised to ±16384 counts of full
+//!   bias call does), sampled at 8 kHz with noise, low-pass filtered by one
+//!   pole at the selected cut-off (`jr3_filter_hz`; the real card cascades
+//!   its filters, modelled by the last of the cascade), quantised to ±16384 counts of full
 //!   scale and published at the control rate in the sensor's frame (the
 //!   tool's axes) as `jr3.wrench`; its accelerometer as `jr3.acceleration`.
 //! - **BH8-280**: spread and three fingers with coupled joints and the
