@@ -1,8 +1,8 @@
 //! `eima demo [--out DIR]`: the paper's demonstrations on both seed
 //! platforms — the seven-primitive pick-and-place with the bottle and with
 //! the salt container, and the heavy bottle whose slip the platform's own
-//! sensors detect — with a table of the outcomes and, per run, a report and
-//! a recording in `DIR`.
+//! sensors detect — with a table of the outcomes and, per run, a report, a
+//! recording and a plot of the tactile load (Fig. 7) in `DIR`.
 //!
 //! Manifests, actions and scenarios are read from the checkout the `eima`
 //! binary was built in (found at build time, or by walking up from the
@@ -135,6 +135,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         let mut text = serde_json::to_string_pretty(&report).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
         text.push('\n');
         write_whole(&out.join(format!("{stem}.json")), text.as_bytes())?;
+        super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), None)?;
         let expected = report.result == case.expected && report.recording_error.is_none();
         all_expected &= expected;
         let via = report.states.last().and_then(|s| s.via.as_ref()).map(|v| v.join("+")).unwrap_or_default();
@@ -160,7 +161,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         text += &format!("{}\n", line(r));
     }
     text += &format!(
-        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json) and a recording (.mcap) of each in {}\n{}\n",
+        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json), a recording (.mcap) and a plot of the tactile load (.svg) of each in {}\n{}\n",
         rows.len(),
         out.display(),
         if all_expected {

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod demo;
+mod plot;
 mod plugins;
 mod run;
 mod translate;
@@ -38,6 +39,8 @@ enum Command {
     Run(run::Args),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
+    /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG).
+    Plot(plot::Args),
 }
 
 /// A command's failure: one or more errors for stderr, and the exit code.
@@ -73,6 +76,7 @@ pub fn main() -> ExitCode {
         Command::Translate(args) => translate::run(&args),
         Command::Run(args) => run::run(&args),
         Command::Plugins(args) => plugins::run(&args),
+        Command::Plot(args) => plot::run(&args),
     };
     match result {
         Ok(code) => ExitCode::from(code),

@@ -23,6 +23,8 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
             let report: Value =
                 serde_json::from_str(&fs::read_to_string(out.join(format!("{stem}.json"))).unwrap()).unwrap();
             assert!(fs::metadata(out.join(format!("{stem}.mcap"))).unwrap().len() > 1000);
+            let svg = fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
+            assert!(roxmltree::Document::parse(&svg).is_ok(), "{stem}.svg is not valid SVG");
             let last = report["states"].as_array().unwrap().last().unwrap().clone();
             if scenario == "heavy_bottle" {
                 assert_eq!(report["result"], "failure", "{stem}");

@@ -61,3 +61,6 @@ mod compat;
 
 /// `eima demo`: both platforms, the paper's demonstrations, from any folder.
 mod demo_cli;
+
+/// `eima plot`: the paper's Fig. 7 from a recording, and its refusals.
+mod plot_cli;
