@@ -16,8 +16,8 @@ use eima_runtime::{
     translate::translate,
 };
 
-/// A chain of `n` working states (move, grasp and transport in turn, each
-/// with a trajectory and two transitions), an object, a table, and the two
+/// A chain of `n` working states (move, grasp and transport in turn, the
+/// moves and transports with a trajectory, each with two transitions), an object, a table, and the two
 /// end states: every rule of the validator has work to do.
 fn machine(n: usize) -> String {
     let mut s = String::from(
@@ -25,11 +25,19 @@ fn machine(n: usize) -> String {
     );
     let ty = |i: usize| ["move", "grasp", "transport"][i % 3];
     for i in 0..n {
+        // Grasp states hold the arm still (the mapping runs no trajectory follower there).
+        let trajectory = if ty(i) == "grasp" {
+            String::new()
+        } else {
+            format!(
+                "\n    <trajectory frame=\"object\"><position>0 0 {:.3}</position><orientation>0 0 0 1</orientation></trajectory>",
+                (i % 100) as f64 / 1000.0
+            )
+        };
         let _ = writeln!(
             s,
-            "  <state name=\"s{i}\" type=\"{}\">\n    <movement>guarded</movement>\n    <hand_shape>pinch_grasp</hand_shape>\n    <trajectory frame=\"object\"><position>0 0 {:.3}</position><orientation>0 0 0 1</orientation></trajectory>\n  </state>",
+            "  <state name=\"s{i}\" type=\"{}\">\n    <movement>guarded</movement>\n    <hand_shape>pinch_grasp</hand_shape>{trajectory}\n  </state>",
             ty(i),
-            (i % 100) as f64 / 1000.0
         );
     }
     s.push_str("  <state name=\"done\" type=\"success\"/>\n  <state name=\"failed\" type=\"failure\"/>\n");

@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Runs every benchmark and writes BENCHMARKS.md: each figure, how it was
+# measured, and the target it is judged by. Usage: scripts/benchmarks.sh
+# (about five minutes on a 2-core machine: the realtime lateness runs 60 s).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=BENCHMARKS.md
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+cargo build --release --workspace --quiet
+bench() { cargo bench -p eima-runtime --bench "$1" -- "${@:2}" 2>/dev/null | tee "$tmp/$1.txt" >/dev/null; }
+bench plugin_call
+bench action_parse
+bench exec_tick
+bench platform_speed
+bench realtime_lateness
+
+eima=./target/release/eima
+median() { sort -n | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+load_ms() {
+    for _ in 1 2 3 4 5 6 7; do
+        s=$(date +%s%N); "$eima" plugins --manifest "$1" >/dev/null; e=$(date +%s%N)
+        echo $(( (e - s) / 1000 ))
+    done | median
+}
+peak_kb() {
+    /usr/bin/time -f %M "$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml 2>&1 >/dev/null | tail -1
+}
+
+{
+    echo "# Benchmarks"
+    echo
+    echo "Produced by \`scripts/benchmarks.sh\` on $(date -u +%Y-%m-%d), $(nproc) cores, $(uname -sr); rustc $(rustc --version | cut -d' ' -f2)."
+    echo "Every figure is a median of repeated runs in one session; ratios are against a baseline measured in the same run."
+    echo
+    echo "## Plugin call vs static call"
+    echo "One controller step called statically, through its ABI shim in-process, and through the dlopen'ed bundle (\`cargo bench -p eima-runtime --bench plugin_call\`, criterion)."
+    echo '```'; grep -A3 "plugin_call summary" "$tmp/plugin_call.txt" || true; echo '```'
+    echo
+    echo "## Runtime overhead per tick, sensor channel latency"
+    echo "A lockstep tick of pick-and-place on the test platform (light physics), and the lock-free channel's publish → read (\`--bench exec_tick\`)."
+    echo '```'; grep -E "lockstep tick|channel" "$tmp/exec_tick.txt" || true; echo '```'
+    echo
+    echo "## Parse + validate + translate"
+    echo "Generated actions of 1,000 and 10,000 states (\`--bench action_parse\`, criterion)."
+    echo '```'; sed -n '/action_parse summary/,$p' "$tmp/action_parse.txt" || true; echo '```'
+    echo
+    echo "## Lockstep simulation speed"
+    echo "The ~14 s pick-and-place with the bottle: simulated time over the run loop's wall time, and over the whole \`eima run\` process (\`--bench platform_speed\`). Target: the run loop ≥ 500× real time."
+    echo '```'; grep -E "real time" "$tmp/platform_speed.txt" || true; echo '```'
+    echo
+    echo "## Realtime lateness at 1 kHz over 60 s"
+    echo "Pick-and-place looped on the test platform at 1 kHz wall-clock (\`--bench realtime_lateness\`). Target: p99 ≤ 50 µs."
+    echo '```'; grep -vE "^\s*$|Running|Finished|Compiling" "$tmp/realtime_lateness.txt" | tail -8 || true; echo '```'
+    echo
+    echo "## Bundle load time"
+    echo "\`eima plugins --manifest M\` from exec to exit (process start, manifest, dlopen, probe, layout check, listing), median of 7:"
+    echo
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+        echo "- \`$m\`: $(load_ms "$m") µs"
+    done
+    echo
+    echo "## Peak memory of \`eima run\`"
+    echo "Maximum resident set (GNU time \`%M\`) of a pick-and-place run with the bottle:"
+    echo
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+        echo "- \`$m\`: $(peak_kb "$m") KiB"
+    done
+} > "$out"
+echo "wrote $out"
