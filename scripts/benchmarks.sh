@@ -33,6 +33,7 @@ peak_kb() {
     echo
     echo "Produced by \`scripts/benchmarks.sh\` on $(date -u +%Y-%m-%d), $(nproc) cores, $(uname -sr); rustc $(rustc --version | cut -d' ' -f2)."
     echo "Every figure is a median of repeated runs in one session; ratios are against a baseline measured in the same run."
+    echo "On a shared VM the figures move between sessions (the plugin-call ratio has measured 1.07 and 2.1 minutes apart): compare runs of this script, not single numbers."
     echo
     echo "## Plugin call vs static call"
     echo "One controller step called statically, through its ABI shim in-process, and through the dlopen'ed bundle (\`cargo bench -p eima-runtime --bench plugin_call\`, criterion)."
