@@ -334,7 +334,6 @@ impl TransitionCondition for GraspLost {
 pub struct Collision {
     slot: ChannelSlot,
     watch: WrenchWatch,
-    last: f64,
 }
 
 impl Component for Collision {
@@ -369,7 +368,6 @@ impl TransitionCondition for Collision {
                 a.number("samples")? as u32,
                 a.number("payload_allowance")?,
             ),
-            last: f64::NAN,
         })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
@@ -377,14 +375,7 @@ impl TransitionCondition for Collision {
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        let stamp = frame.stamp(self.slot);
-        if !stamp.is_finite() || stamp == self.last {
-            return Ok(self.watch.holds());
-        }
-        self.last = stamp;
-        let mut w = [0.0; 6];
-        w.copy_from_slice(&frame.read(self.slot)[..6]);
-        Ok(self.watch.update(&w))
+        Ok(self.watch.observe(frame.stamp(self.slot), frame.read(self.slot)))
     }
 }
 

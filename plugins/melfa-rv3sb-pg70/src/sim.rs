@@ -38,10 +38,10 @@ use eima_plugin_api::{
     HardwareDriver, PluginError,
 };
 use eima_sim_world::{
-    Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, WorldSpec, due, pose_array, rv3sb,
-    tool_along_flange,
+    Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, due, place_arm, pose_array, rv3sb,
+    tool_along_flange, world_from_json,
 };
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::spec::*;
 
@@ -179,31 +179,11 @@ impl HardwareDriver for MelfaSim {
     }
 
     fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
-        if setup.home_joints.len() != 6 {
-            return Err(PluginError::new(format!(
-                "the RV-3SB has 6 joints; the manifest's robot.home_joints has {}",
-                setup.home_joints.len()
-            )));
-        }
-        self.q.copy_from_slice(&setup.home_joints);
         let b = setup.base_pose;
-        let [x, y, z, w] = b.orientation;
-        let base = Isometry3::from_parts(
-            Translation3::new(b.position[0], b.position[1], b.position[2]),
-            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        );
-        let mut arm = rv3sb(base, tool());
-        for i in 0..6 {
-            arm.set_limits(i, self.limits[0][i], self.limits[1][i], self.limits[2][i]);
-        }
-        if !arm.within_limits(&self.q) {
-            return Err(PluginError::new(format!("robot.home_joints {:?} is outside the joint limits", self.q)));
-        }
-        if setup.world_json.is_empty() {
-            return Err(PluginError::new("the sim backend needs a world (objects, obstacles); none was given"));
-        }
-        let spec = WorldSpec::from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
-        let mut world = World::new(&spec);
+        let (arm, q) = place_arm(rv3sb, "RV-3SB", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
+            .map_err(PluginError::new)?;
+        self.q = q;
+        let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
         let pad = PadGeometry {
             width: WEISS_COLS as f64 * WEISS_PITCH,
             height: WEISS_ROWS as f64 * WEISS_PITCH,

@@ -37,10 +37,10 @@ use eima_plugin_api::{
 };
 use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
-    Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, WorldSpec, due, pa10, pose_array,
-    tool_along_flange,
+    Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, due, pa10, place_arm, pose_array,
+    tool_along_flange, world_from_json,
 };
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::spec::*;
 
@@ -184,31 +184,11 @@ impl HardwareDriver for Pa10Sim {
     }
 
     fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
-        if setup.home_joints.len() != 7 {
-            return Err(PluginError::new(format!(
-                "the PA-10 has 7 joints; the manifest's robot.home_joints has {}",
-                setup.home_joints.len()
-            )));
-        }
-        self.q.copy_from_slice(&setup.home_joints);
         let b = setup.base_pose;
-        let [x, y, z, w] = b.orientation;
-        let base = Isometry3::from_parts(
-            Translation3::new(b.position[0], b.position[1], b.position[2]),
-            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        );
-        let mut arm = pa10(base, tool());
-        for i in 0..7 {
-            arm.set_limits(i, self.limits[0][i], self.limits[1][i], self.limits[2][i]);
-        }
-        if !arm.within_limits(&self.q) {
-            return Err(PluginError::new(format!("robot.home_joints {:?} is outside the joint limits", self.q)));
-        }
-        if setup.world_json.is_empty() {
-            return Err(PluginError::new("the sim backend needs a world (objects, obstacles); none was given"));
-        }
-        let spec = WorldSpec::from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
-        let mut world = World::new(&spec);
+        let (arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
+            .map_err(PluginError::new)?;
+        self.q = q;
+        let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
         self.running = Some(Running {
             tool: arm.tool_in_world(&self.q),
             arm,

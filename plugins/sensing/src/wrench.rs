@@ -21,12 +21,22 @@ pub struct WrenchWatch {
     tare: Option<[f64; 6]>,
     debounce: Debounce,
     holds: bool,
+    last_stamp: f64,
 }
 
 impl WrenchWatch {
     /// A watch with these thresholds.
     pub fn new(force: f64, torque: f64, samples: u32, payload_allowance: f64) -> Self {
-        Self { force, torque, samples, payload_allowance, tare: None, debounce: Debounce::default(), holds: false }
+        Self {
+            force,
+            torque,
+            samples,
+            payload_allowance,
+            tare: None,
+            debounce: Debounce::default(),
+            holds: false,
+            last_stamp: f64::NAN,
+        }
     }
 
     /// Forgets the tare (a state was entered).
@@ -48,6 +58,24 @@ impl WrenchWatch {
         let torque = (d[3] * d[3] + d[4] * d[4] + d[5] * d[5]).sqrt();
         self.holds = self.debounce.update(force > self.force || torque > self.torque, self.samples);
         self.holds
+    }
+
+    /// Looks at a wrench channel's latest sample (its stamp and six values):
+    /// a new one is recorded ([`update`](Self::update)), a repeated or
+    /// missing one changes nothing. Whether there is a collision.
+    pub fn observe(&mut self, stamp: f64, values: &[f64]) -> bool {
+        if !stamp.is_finite() || stamp == self.last_stamp {
+            return self.holds;
+        }
+        self.last_stamp = stamp;
+        match values.get(..6) {
+            Some(v) => {
+                let mut w = [0.0; 6];
+                w.copy_from_slice(v);
+                self.update(&w)
+            }
+            None => self.holds,
+        }
     }
 
     /// Whether the last sample was (the end of) a collision.

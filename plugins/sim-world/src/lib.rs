@@ -33,7 +33,7 @@ mod robots;
 mod world;
 
 pub use barrett::{BarrettGeometry, BarrettHand, Finger, HandCommand, HandStep};
-pub use driver::{due, pose_array, tool_along_flange};
+pub use driver::{due, place_arm, pose_array, tool_along_flange, world_from_json};
 pub use friction::{MAX_CONTACTS, PointContact, friction_capacity};
 pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
