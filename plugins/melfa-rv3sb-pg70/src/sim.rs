@@ -38,8 +38,9 @@ use eima_plugin_api::{
     HardwareDriver, PluginError,
 };
 use eima_sim_world::{
-    Arm, GripContact, NoiseTable, Obb, PadGeometry, ParallelGrip, Rng, World, due, place_arm, pose_array, rv3sb,
-    tool_along_flange, world_from_json,
+    Arm, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, NoiseTable, OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb,
+    PadGeometry, ParallelGrip, Rng, World, due, link_pose_values, link_poses, object_poses, place_arm, pose_array,
+    rv3sb, tool_along_flange, world_from_json,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
@@ -67,7 +68,7 @@ struct Running {
     tactile_noise: NoiseTable,
     wrench_noise: Rng,
     force_noise: Rng,
-    next: [f64; 3],
+    next: [f64; 4],
 }
 
 /// Channel indices, in the order of `provides`.
@@ -80,6 +81,8 @@ mod ch {
     pub const FORCE: usize = 5;
     pub const LEFT: usize = 6;
     pub const RIGHT: usize = 7;
+    pub const LINKS: usize = 8;
+    pub const OBJECTS: usize = 9;
 }
 
 fn default_limits() -> [[f64; 6]; 3] {
@@ -120,6 +123,10 @@ impl Component for MelfaSim {
                 WEISS_FRAME_PERIOD,
                 "counts (6 × 14, row-major, row 0 at the tip)",
             )
+            // For display only (recordings draw the scene from them); no
+            // condition reads them.
+            .provides("arm.link_poses", link_pose_values(6) as u32, DISPLAY_PERIOD, LINK_POSES_UNIT)
+            .provides("sim.object_poses", OBJECT_POSE_VALUES as u32, DISPLAY_PERIOD, OBJECT_POSES_UNIT)
             .attribute(
                 AttrSpec::text("backend")
                     .doc("`sim`: this simulation (the only backend of this build).")
@@ -199,7 +206,7 @@ impl HardwareDriver for MelfaSim {
             tactile_noise: NoiseTable::new(&mut world.noise_source()),
             wrench_noise: world.noise_source(),
             force_noise: world.noise_source(),
-            next: [0.0; 3],
+            next: [0.0; 4],
             world,
         });
         Ok(())
@@ -310,6 +317,14 @@ impl HardwareDriver for MelfaSim {
         if due(&mut r.next[2], WEISS_FRAME_PERIOD) {
             out.write(ch::LEFT, &r.tactile[0], time_s);
             out.write(ch::RIGHT, &r.tactile[1], time_s);
+        }
+        if due(&mut r.next[3], DISPLAY_PERIOD) {
+            let mut links = [0.0; link_pose_values(6)];
+            link_poses(&r.arm, &self.q, &mut links);
+            out.write(ch::LINKS, &links, time_s);
+            let mut objects = [0.0; OBJECT_POSE_VALUES];
+            object_poses(&r.world, &mut objects);
+            out.write(ch::OBJECTS, &objects, time_s);
         }
         Ok(())
     }

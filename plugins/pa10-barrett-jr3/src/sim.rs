@@ -6,8 +6,9 @@
 //!
 //! - **PA-10**: 7-DOF DH kinematics of PLATFORMS.md, joint and speed
 //!   limits (the `joint_*` attributes), the common Cartesian velocity
-//!   interface with null-space motion away from the joint limits. Its servo
-//!   link has a watchdog like the real one: when no arm command has arrived
+//!   interface with null-space motion away from the joint limits, resolved
+//!   into joint velocities once per 2 ms servo cycle and held over it (the
+//!   real servo takes a command per cycle). Its servo link has a watchdog like the real one: when no arm command has arrived
 //!   for three 2 ms cycles the servo brakes and stops answering, and its
 //!   channels go stale (`hardware_failure`). Publishes `arm.pose`,
 //!   `arm.joints`, `arm.flange_pose` at the 2 ms cycle.
@@ -37,7 +38,8 @@ use eima_plugin_api::{
 };
 use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
-    Arm, BarrettHand, HandCommand, HandStep, NoiseTable, Obb, Rng, World, due, pa10, place_arm, pose_array,
+    Arm, BarrettHand, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT, NoiseTable, OBJECT_POSE_VALUES,
+    OBJECT_POSES_UNIT, Obb, Rng, World, due, link_pose_values, link_poses, object_poses, pa10, place_arm, pose_array,
     tool_along_flange, world_from_json,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
@@ -53,6 +55,8 @@ pub struct Pa10Sim {
     filter_hz: f64,
     q: [f64; 7],
     twist: Vector6<f64>,
+    /// The joint velocity the servo holds until its next cycle, and when that is.
+    servo: ([f64; 7], f64),
     hand_command: HandCommand,
     time: f64,
     since_command: f64,
@@ -72,10 +76,16 @@ struct Running {
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
     tactile: [[f64; CELLS]; 3],
+    /// Per fingertip: where on the object its rows' texture was last
+    /// computed, and the texture under each row there.
+    tip_textures: [(f64, [f64; WEISS_6X13.rows]); 3],
     tactile_noise: NoiseTable,
     jr3_noise: Rng,
     strain_noise: Rng,
-    next: [f64; 3],
+    next: [f64; 4],
+    /// The JR3 filter over one tick: the tick length it was computed for,
+    /// the fraction of the old output kept and the noise gain.
+    jr3_tick: (f64, f64, f64),
 }
 
 mod ch {
@@ -87,6 +97,8 @@ mod ch {
     pub const POSITION: usize = 5;
     pub const STRAIN: usize = 6;
     pub const TIPS: usize = 7;
+    pub const LINKS: usize = 10;
+    pub const OBJECTS: usize = 11;
 }
 
 fn default_limits() -> [[f64; 7]; 3] {
@@ -115,6 +127,10 @@ impl Component for Pa10Sim {
             .provides("weiss.f1", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
             .provides("weiss.f2", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
             .provides("weiss.f3", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
+            // For display only (recordings draw the scene from them); no
+            // condition reads them.
+            .provides("arm.link_poses", link_pose_values(7) as u32, DISPLAY_PERIOD, LINK_POSES_UNIT)
+            .provides("sim.object_poses", OBJECT_POSE_VALUES as u32, DISPLAY_PERIOD, OBJECT_POSES_UNIT)
             .attribute(
                 AttrSpec::text("backend")
                     .doc("`sim`: this simulation (the only backend of this build).")
@@ -177,6 +193,7 @@ impl HardwareDriver for Pa10Sim {
                 force_limits: [FINGER_MAX_FORCE; 3],
             },
             time: 0.0,
+            servo: ([0.0; 7], 0.0),
             since_command: 0.0,
             braked: false,
             running: None,
@@ -189,6 +206,7 @@ impl HardwareDriver for Pa10Sim {
             .map_err(PluginError::new)?;
         self.q = q;
         let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
+        self.servo = ([0.0; 7], self.time);
         self.running = Some(Running {
             tool: arm.tool_in_world(&self.q),
             arm,
@@ -200,10 +218,12 @@ impl HardwareDriver for Pa10Sim {
             last_velocity: None,
             last_position: None,
             tactile: [[0.0; CELLS]; 3],
+            tip_textures: [(f64::NAN, [1.0; WEISS_6X13.rows]); 3],
             tactile_noise: NoiseTable::new(&mut world.noise_source()),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
-            next: [0.0; 3],
+            next: [0.0; 4],
+            jr3_tick: (f64::NAN, 0.0, 0.0),
             world,
         });
         Ok(())
@@ -251,7 +271,13 @@ impl HardwareDriver for Pa10Sim {
             self.braked = true;
         }
         if !self.braked {
-            r.arm.velocity_step(&mut self.q, &self.twist, dt);
+            // The servo takes a command every 2 ms cycle: the twist is
+            // resolved into joint velocities then and held over the cycle.
+            if self.time + 1e-9 >= self.servo.1 {
+                self.servo.0 = r.arm.joint_velocity(&self.q, &self.twist, SERVO_PERIOD).0;
+                self.servo.1 += SERVO_PERIOD;
+            }
+            r.arm.apply_joint_velocity(&mut self.q, &self.servo.0, dt);
         }
         let (grasp, origins) = r.arm.tool_and_origins(&self.q);
         r.tool = grasp;
@@ -270,9 +296,10 @@ impl HardwareDriver for Pa10Sim {
         let g = r.hand.geometry;
         let palm = grasp * Isometry3::translation(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
         let mut boxes = [Obb { pose: palm, half: Vector3::new(0.045, 0.045, 0.5 * BARRETT_BASE_TO_PALM) }; 4];
+        let dirs = g.directions(r.hand.spread);
         for (k, f) in r.hand.fingers.iter().enumerate() {
             let (u, w) = f.tip;
-            let d = g.direction(k, r.hand.spread);
+            let d = dirs[k];
             let mid = g.knuckles[k] + d * (0.5 * u);
             boxes[k + 1] = Obb {
                 pose: grasp * Isometry3::translation(mid.x, mid.y, g.palm_height - 0.5 * w),
@@ -293,17 +320,22 @@ impl HardwareDriver for Pa10Sim {
         // filter moves by (1 − β) of the way, β = (1 − α)ⁿ, and the raw
         // samples' independent noise reaches its output with the standard
         // deviation σ·α·√(Σ β_k²) — one draw per axis instead of n.
-        let samples = (JR3_RAW_RATE * dt).round().max(1.0);
-        let alpha = 1.0 - (-std::f64::consts::TAU * self.filter_hz / JR3_RAW_RATE).exp();
-        let keep = (1.0 - alpha).powf(samples);
-        let gain = alpha * ((1.0 - keep * keep) / (1.0 - (1.0 - alpha) * (1.0 - alpha))).sqrt();
+        // (Computed once for the tick length: a lockstep run keeps it.)
+        if r.jr3_tick.0 != dt {
+            let samples = (JR3_RAW_RATE * dt).round().max(1.0);
+            let alpha = 1.0 - (-std::f64::consts::TAU * self.filter_hz / JR3_RAW_RATE).exp();
+            let keep = (1.0 - alpha).powf(samples);
+            let gain = alpha * ((1.0 - keep * keep) / (1.0 - (1.0 - alpha) * (1.0 - alpha))).sqrt();
+            r.jr3_tick = (dt, keep, gain);
+        }
+        let (_, keep, gain) = r.jr3_tick;
         let noisy = r.world.noise;
         for (k, y) in r.filtered.iter_mut().enumerate() {
             let noise = if noisy { r.jr3_noise.noise() * JR3_NOISE[usize::from(k >= 3)] * gain } else { 0.0 };
             *y = r.true_wrench[k] + keep * (*y - r.true_wrench[k]) + noise;
         }
         if self.time + 1e-9 >= r.next[2] {
-            render_tips(&mut r.tactile, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
+            render_tips(&mut r.tactile, &mut r.tip_textures, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
         }
         Ok(())
     }
@@ -347,6 +379,17 @@ impl HardwareDriver for Pa10Sim {
                 out.write(ch::TIPS + k, &r.tactile[k], time_s);
             }
         }
+        if due(&mut r.next[3], DISPLAY_PERIOD) {
+            // The arm's frames come from the servo's joints: braked, it is silent.
+            if !self.braked {
+                let mut links = [0.0; link_pose_values(7)];
+                link_poses(&r.arm, &self.q, &mut links);
+                out.write(ch::LINKS, &links, time_s);
+            }
+            let mut objects = [0.0; OBJECT_POSE_VALUES];
+            object_poses(&r.world, &mut objects);
+            out.write(ch::OBJECTS, &objects, time_s);
+        }
         Ok(())
     }
 
@@ -366,6 +409,7 @@ const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
 /// overlaps it), modulated by the surface texture under each row.
 fn render_tips(
     out: &mut [[f64; CELLS]; 3],
+    textures: &mut [(f64, [f64; WEISS_6X13.rows]); 3],
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,
@@ -389,36 +433,48 @@ fn render_tips(
             let hi = (step.object_z + half_height).min(f.contact_along + 0.5 * g.pad[1]);
             (hi > lo).then_some((half_across, lo, hi, o))
         });
-        // The texture under each row (it varies along the object's height only).
-        let mut texture = [1.0; WEISS_6X13.rows];
-        if let Some((_, lo, hi, o)) = patch {
-            for (row, t) in texture.iter_mut().enumerate() {
-                let z = f.contact_along + a.cell_center(row * a.cols)[1];
-                if (lo - a.pitch..=hi + a.pitch).contains(&z) {
-                    *t = o.texture_at(z - step.object_z + TIP_SURFACE_OFFSET[k]);
+        // The load is separable: a row factor (the texture under the row and
+        // how much of the row the patch covers along the pad) times a column
+        // factor (how much of the column it covers across), so each is
+        // computed once per row or column, not per cell.
+        let cover =
+            |c: f64, l: f64, h: f64| (((c + 0.5 * a.pitch).min(h) - (c - 0.5 * a.pitch).max(l)) / a.pitch).max(0.0);
+        let mut rows = [0.0; WEISS_6X13.rows];
+        let mut cols = [0.0; WEISS_6X13.cols];
+        if let Some((half_across, lo, hi, o)) = patch {
+            let area = 2.0 * half_across * (hi - lo);
+            // The texture under each row depends only on where the pad sits
+            // on the object: while it holds still, the rows' texture is kept.
+            let offset = f.contact_along - step.object_z + TIP_SURFACE_OFFSET[k];
+            let (at, texture) = &mut textures[k];
+            if *at != offset {
+                for (row, t) in texture.iter_mut().enumerate() {
+                    *t = o.texture_at(offset + a.cell_center(row * a.cols)[1]);
                 }
+                *at = offset;
             }
-        }
-        for (i, cell) in cells.iter_mut().enumerate() {
-            let mut counts = 0.0;
-            if let Some((half_across, lo, hi, _)) = patch {
-                let [x, along] = a.cell_center(i);
+            for (row, r) in rows.iter_mut().enumerate() {
                 // Row 0 at the fingertip: the lowest point of the pad.
-                let z = f.contact_along + along;
-                let cover = |c: f64, l: f64, h: f64| {
-                    (((c + 0.5 * a.pitch).min(h) - (c - 0.5 * a.pitch).max(l)) / a.pitch).max(0.0)
-                };
-                let fx = cover(x, -half_across, half_across);
+                let z = f.contact_along + a.cell_center(row * a.cols)[1];
                 let fz = cover(z, lo, hi);
-                if fx > 0.0 && fz > 0.0 {
-                    let area = 2.0 * half_across * (hi - lo);
-                    counts = a.counts(f.force / area * texture[i / a.cols]) * fx * fz;
+                if fz > 0.0 {
+                    *r = a.counts(f.force / area * texture[row]) * fz;
                 }
             }
-            if noisy {
-                counts += noise.sample() * TACTILE_NOISE;
+            for (col, c) in cols.iter_mut().enumerate() {
+                *c = cover(a.cell_center(col)[0], -half_across, half_across);
             }
-            *cell = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
+        } else {
+            textures[k].0 = f64::NAN; // untouched: the next contact may be on another object
+        }
+        for (row_cells, r) in cells.chunks_exact_mut(WEISS_6X13.cols).zip(rows) {
+            for (cell, c) in row_cells.iter_mut().zip(cols) {
+                let mut counts = r * c;
+                if noisy {
+                    counts += noise.sample() * TACTILE_NOISE;
+                }
+                *cell = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
+            }
         }
     }
 }

@@ -129,12 +129,13 @@ pub struct BarrettHand {
 impl BarrettGeometry {
     /// The closing direction (horizontal, unit, in G) of finger `i` at `spread`.
     pub fn direction(&self, i: usize, spread: f64) -> Vector2<f64> {
+        self.directions(spread)[i.min(2)]
+    }
+
+    /// The closing directions of the three fingers at `spread` (one sine and cosine).
+    pub fn directions(&self, spread: f64) -> [Vector2<f64>; 3] {
         let (s, c) = spread.sin_cos();
-        match i {
-            0 => Vector2::new(-s, -c),
-            1 => Vector2::new(s, -c),
-            _ => Vector2::new(0.0, 1.0),
-        }
+        [Vector2::new(-s, -c), Vector2::new(s, -c), Vector2::new(0.0, 1.0)]
     }
 
     /// The fingertip's inward travel and depth below the palm at (θ_p, θ_d).
@@ -231,8 +232,9 @@ impl BarrettHand {
         });
         let mut squeeze = [0.0; 3];
         let mut caps = [0.0; 3];
+        let dirs = g.directions(self.spread);
         for (i, f) in self.fingers.iter_mut().enumerate() {
-            let d = g.direction(i, self.spread);
+            let d = dirs[i];
             let tip_z = g.palm_height - f.tip.1;
             let overlaps = extent.is_some_and(|(oz, half)| (oz - tip_z).abs() < half + 0.5 * g.pad[1]);
             let side = object
@@ -260,7 +262,8 @@ impl BarrettHand {
             // A finger holding still is rigid: its worm drive is not back-drivable.
             let held = (target - p).abs() < 1e-9 && !closing;
             caps[i] = if held { g.hold_force } else { limit };
-            let mut tip = g.tip(p, q);
+            // (A finger that did not move keeps its tip: no trigonometry.)
+            let mut tip = if (p, q) == (f.proximal, f.distal) { f.tip } else { g.tip(p, q) };
             let u = tip.0;
             let mut force = 0.0;
             if let Some(side) = side {
@@ -304,7 +307,6 @@ impl BarrettHand {
         // The largest balanced set of normal forces within what each
         // touching finger can give (its motor's limit; a held finger, rigid,
         // whatever its hold allows: the object is pushed into it).
-        let dirs = [0, 1, 2].map(|i| g.direction(i, self.spread));
         let caps = [0, 1, 2].map(|k| if squeeze[k] > 0.0 { caps[k].max(squeeze[k]) } else { 0.0 });
         let balanced = balance(&dirs, &caps);
         for (f, b) in self.fingers.iter_mut().zip(balanced) {

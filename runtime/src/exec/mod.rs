@@ -509,6 +509,14 @@ impl Prepared {
             vias: self.states.iter().map(|s| s.transitions.iter().map(|t| t.properties.clone()).collect()).collect(),
             channels: self.channels.iter().map(|c| (c.name.clone(), c.unit.clone())).collect(),
             actuators: self.actuators.iter().map(|a| a.name.clone()).collect(),
+            scene: serde_json::from_str::<crate::scenario::SimWorld>(self.world_json()).ok().map(|world| {
+                let find = |name: &str| self.channels.iter().position(|c| c.name == name);
+                crate::record::Scene {
+                    links: find(crate::record::LINK_POSES),
+                    objects: find(crate::record::OBJECT_POSES),
+                    world,
+                }
+            }),
         };
         self.recorder = Some(crate::record::Recorder::start(path, names, attachments)?);
         Ok(())

@@ -6,8 +6,12 @@
 //! Topics: `/state` (each state entered, with the properties of the
 //! transition that entered it), `/sensor/<channel>` (every sample the
 //! control thread read), `/command/<actuator>` (the arbitrated, safety-
-//! filtered command). Log times are simulated time, so a lockstep recording
-//! is the same every run. The action (XML) and the manifest are attached.
+//! filtered command), and, when the platform's driver provides the display
+//! channels `arm.link_poses` / `sim.object_poses`, the 3D scene for
+//! Foxglove's 3D panel: `/tf` (`foxglove.FrameTransform`) and `/scene`
+//! (`foxglove.SceneUpdate`; see [`scene`]). Log times are simulated time, so
+//! a lockstep recording is the same every run. The action (XML) and the
+//! manifest are attached.
 //! The file is written beside its target and renamed when complete: a run
 //! that ends never leaves a half-written recording behind.
 
@@ -22,6 +26,9 @@ use std::{
 
 use crossbeam_queue::ArrayQueue;
 use serde_json::json;
+
+mod scene;
+pub(crate) use scene::{LINK_POSES, OBJECT_POSES, Scene};
 
 /// Most values one recorded sample holds (longer channels are cut, and the
 /// cut is said in the recording's metadata).
@@ -48,6 +55,8 @@ pub(crate) struct Names {
     pub vias: Vec<Vec<Vec<String>>>,
     pub channels: Vec<(String, String)>,
     pub actuators: Vec<String>,
+    /// The 3D scene, when the run has a world to show.
+    pub scene: Option<Scene>,
 }
 
 /// A recording being written.
@@ -152,6 +161,20 @@ fn write(
     for a in &names.actuators {
         command_channels.push(w.add_channel(values_schema, &format!("/command/{a}"), "json", &none).map_err(err)?);
     }
+    let scene_channels = match &names.scene {
+        Some(scene) => {
+            let tf = w
+                .add_schema("foxglove.FrameTransform", "jsonschema", scene::frame_transform_schema().as_bytes())
+                .map_err(err)?;
+            let update = w
+                .add_schema("foxglove.SceneUpdate", "jsonschema", scene::scene_update_schema().as_bytes())
+                .map_err(err)?;
+            let tf = w.add_channel(tf, "/tf", "json", &none).map_err(err)?;
+            let update = w.add_channel(update, "/scene", "json", &none).map_err(err)?;
+            Some((scene, tf, update))
+        }
+        None => None,
+    };
     for (name, media_type, data) in attachments {
         w.attach(&mcap::Attachment {
             log_time: 0,
@@ -164,6 +187,21 @@ fn write(
     }
     let mut sequence = 0u32;
     let ns = |t: f64| (t * 1e9).round() as u64;
+    let mut message = |w: &mut mcap::Writer<BufWriter<File>>, channel: u16, time_s: f64, body: &serde_json::Value| {
+        sequence = sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence,
+            log_time: ns(time_s),
+            publish_time: ns(time_s),
+        };
+        w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)
+    };
+    if let Some((scene, _, update)) = scene_channels
+        && let Some(obstacles) = scene::obstacles(scene)
+    {
+        message(&mut w, update, 0.0, &obstacles)?;
+    }
     loop {
         let Some(record) = queue.pop() else {
             if done.load(std::sync::atomic::Ordering::Acquire) && queue.is_empty() {
@@ -172,7 +210,19 @@ fn write(
             std::thread::sleep(std::time::Duration::from_micros(200));
             continue;
         };
-        sequence = sequence.wrapping_add(1);
+        if let (Record::Sample { channel, time_s, len, values }, Some((scene, tf, update))) = (&record, scene_channels)
+        {
+            let values = &values[..*len as usize];
+            if scene.links == Some(*channel as usize) {
+                let (transforms, arm) = scene::links(*time_s, values);
+                for t in &transforms {
+                    message(&mut w, tf, *time_s, t)?;
+                }
+                message(&mut w, update, *time_s, &arm)?;
+            } else if scene.objects == Some(*channel as usize) {
+                message(&mut w, update, *time_s, &scene::objects(scene, *time_s, values))?;
+            }
+        }
         let (channel, time_s, body) = match record {
             Record::State { state, via, time_s } => {
                 let mut m = json!({"state": names.states[state as usize], "time_s": time_s});
@@ -192,13 +242,7 @@ fn write(
                 json!({"time_s": time_s, "values": &values[..len as usize]}),
             ),
         };
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence,
-            log_time: ns(time_s),
-            publish_time: ns(time_s),
-        };
-        w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)?;
+        message(&mut w, channel, time_s, &body)?;
     }
     w.finish().map_err(err)?;
     Ok(())

@@ -64,3 +64,7 @@ mod demo_cli;
 
 /// `eima plot`: the paper's Fig. 7 from a recording, and its refusals.
 mod plot_cli;
+
+/// Recordings in Foxglove's 3D panel: the arm's frames on `/tf`, the table,
+/// the objects and the arm on `/scene`, checked against the run.
+mod scene_cli;
