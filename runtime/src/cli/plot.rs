@@ -1,5 +1,5 @@
-//! `eima plot RECORDING.mcap -o FIG.svg [--signal NAME[+NAME…][:INDEX]]`: a
-//! signal of a recorded run against time, with a labelled vertical line at
+//! `eima plot RECORDING.mcap -o FIG.svg|FIG.png [--signal NAME[+NAME…][:INDEX]]`:
+//! a signal of a recorded run against time, with a labelled vertical line at
 //! every state change — the paper's Fig. 7.
 //!
 //! The default signal is the total tactile load: the sum of every value of
@@ -9,10 +9,18 @@
 //! (`:INDEX`), e.g. `--signal jr3.wrench:2` for the JR3's force along the
 //! tool's z, or `--signal pg70.force`.
 //!
-//! The figure is SVG written here, its text as SVG text (no font files);
-//! the plotting crate the issue names is not available to this build.
+//! The figure's extension picks its format. An SVG is written here by hand,
+//! its text as SVG text (no font files). A PNG is drawn with `plotters` on its
+//! bitmap backend, its text in DejaVu Sans compiled into the binary
+//! (`runtime/assets/`), so no system font is needed. Both are drawn from the
+//! same [`Series`], read once by [`load`], and both are written whole: to a
+//! temporary file beside the figure, then renamed.
 
-use std::{collections::BTreeMap, fmt::Write as _, path::PathBuf};
+use std::{
+    collections::BTreeMap,
+    fmt::Write as _,
+    path::{Path, PathBuf},
+};
 
 use eima_runtime::exit;
 use serde_json::Value;
@@ -23,8 +31,8 @@ use super::{Failure, validate::write_whole};
 pub struct Args {
     /// The recording (`eima run --record`).
     recording: PathBuf,
-    /// The figure to write (.svg).
-    #[arg(short, long, value_name = "FIG.svg")]
+    /// The figure to write: .svg or .png.
+    #[arg(short, long, value_name = "FIG.svg|FIG.png")]
     out: PathBuf,
     /// What to plot: CHANNEL, CHANNEL:INDEX, or a sum A+B…; default: every `weiss.*` array summed.
     #[arg(long, value_name = "NAME")]
@@ -214,23 +222,164 @@ fn svg(series: &Series, title: &str) -> String {
     s
 }
 
-pub fn run(args: &Args) -> Result<u8, Failure> {
-    if args.out.extension().is_none_or(|e| e != "svg") {
-        return Err(Failure::new(
-            exit::USAGE,
-            format!("{}: eima plot writes SVG; name the figure *.svg", args.out.display()),
-        ));
+/// The formats `eima plot` writes, named by the figure's extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Format {
+    Svg,
+    Png,
+}
+
+impl Format {
+    fn of(out: &Path) -> Result<Format, Failure> {
+        match out.extension().and_then(|e| e.to_str()) {
+            Some("svg") => Ok(Format::Svg),
+            Some("png") => Ok(Format::Png),
+            _ => Err(Failure::new(
+                exit::USAGE,
+                format!("{}: eima plot writes SVG or PNG; name the figure *.svg or *.png", out.display()),
+            )),
+        }
     }
+}
+
+pub fn run(args: &Args) -> Result<u8, Failure> {
     plot_file(&args.recording, &args.out, args.signal.as_deref())?;
     Ok(exit::SUCCESS)
 }
 
-/// Plots `signal` (default: the total tactile load) of `recording` into `out`.
-pub fn plot_file(recording: &std::path::Path, out: &std::path::Path, signal: Option<&str>) -> Result<(), Failure> {
+/// Reads what `recording` holds for a plot of `signal` (default: the total
+/// tactile load), and the figure's title (the recording's file stem): the one
+/// reading both formats draw from.
+fn load(recording: &Path, signal: Option<&str>) -> Result<(Series, String), Failure> {
     let bytes = std::fs::read(recording)
         .map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: cannot read: {e}", recording.display())))?;
     let series =
         read(&bytes, signal).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", recording.display())))?;
     let title = recording.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    write_whole(out, svg(&series, &title).as_bytes())
+    Ok((series, title))
+}
+
+/// Plots `signal` (default: the total tactile load) of `recording` into `out`,
+/// an SVG or a PNG by its extension (anything else: exit 2, nothing read).
+pub fn plot_file(recording: &Path, out: &Path, signal: Option<&str>) -> Result<(), Failure> {
+    let format = Format::of(out)?;
+    let (series, title) = load(recording, signal)?;
+    let bytes = match format {
+        Format::Svg => svg(&series, &title).into_bytes(),
+        Format::Png => bitmap::figure(&series, &title)
+            .map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: cannot draw the figure: {e}", out.display())))?,
+    };
+    write_whole(out, &bytes)
+}
+
+/// The PNG figure: the SVG's layout, drawn with `plotters`.
+mod bitmap {
+    use plotters::{
+        coord::Shift,
+        element::DashedPathElement,
+        prelude::*,
+        style::{
+            FontStyle, FontTransform,
+            text_anchor::{HPos, Pos, VPos},
+        },
+    };
+
+    use super::Series;
+
+    /// The figure's size in pixels, the SVG's.
+    const SIZE: (u32, u32) = (960, 420);
+    /// The plot's margins (left, right, top, bottom), the SVG's.
+    const MARGIN: (u32, u32, u32, u32) = (70, 20, 40, 50);
+    /// The colours of the signal, of a state-change line and of its label, the SVG's.
+    const SIGNAL: RGBColor = RGBColor(0x1f, 0x5f, 0xbf);
+    const STATE_CHANGE: RGBColor = RGBColor(0x88, 0x88, 0x88);
+    const STATE_LABEL: RGBColor = RGBColor(0x44, 0x44, 0x44);
+    /// DejaVu Sans, the PNG's only font (its licence: `runtime/assets/`).
+    static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+    /// The family every text of the figure is set in.
+    const FAMILY: &str = "sans-serif";
+
+    /// Registers [`FONT`] as [`FAMILY`] with plotters, once per process.
+    fn register_font() -> Result<(), String> {
+        static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+        if ok { Ok(()) } else { Err("the bundled font cannot be read".to_owned()) }
+    }
+
+    /// `series` drawn as a PNG file's bytes.
+    pub fn figure(series: &Series, title: &str) -> Result<Vec<u8>, String> {
+        register_font()?;
+        let (w, h) = SIZE;
+        let mut rgb = vec![0u8; w as usize * h as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+            draw(&root, series, title).map_err(|e| e.to_string())?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        let mut bytes = Vec::new();
+        let mut encoder = png::Encoder::new(&mut bytes, w, h);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(&rgb).map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())?;
+        Ok(bytes)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        root: &DrawingArea<DB, Shift>,
+        series: &Series,
+        title: &str,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let (left, right, top, bottom) = MARGIN;
+        // The axes' ranges, as the SVG's.
+        let t_end =
+            series.points.iter().map(|p| p.0).chain(series.states.iter().map(|s| s.0)).fold(0.0, f64::max).max(1e-3);
+        let v_max = series.points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
+        let v_min = series.points.iter().map(|p| p.1).fold(0.0, f64::min).min(0.0);
+
+        root.fill(&WHITE)?;
+        root.draw(&Text::new(title, (left as i32, 10), (FAMILY, 14).into_font().color(&BLACK)))?;
+        // The y axis's description is drawn a little left of its box (where
+        // ab_glyph puts a glyph's top): keep it clear of the image's edge.
+        let edge = 4;
+        let mut chart = ChartBuilder::on(root)
+            .margin_top(top)
+            .margin_right(right)
+            .margin_left(edge)
+            .y_label_area_size(left - edge)
+            .x_label_area_size(bottom)
+            .build_cartesian_2d(0.0..t_end, v_min..v_max)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(8)
+            .y_labels(6)
+            .x_label_formatter(&|t| format!("{t:.1}"))
+            .y_label_formatter(&|v| format!("{}", (v * 1e6).round() / 1e6))
+            .label_style((FAMILY, 12))
+            .axis_desc_style((FAMILY, 12))
+            .x_desc("time (s)")
+            .y_desc(series.label.as_str())
+            .draw()?;
+        chart.draw_series(LineSeries::new(series.points.iter().copied(), SIGNAL.stroke_width(2)))?;
+        // State changes (every entry after the initial state's): the labels,
+        // then the dashed lines over them, so each line stays whole where a
+        // neighbour's label runs close.
+        let changes = || series.states.iter().skip(1);
+        let label = (FAMILY, 11)
+            .into_font()
+            .transform(FontTransform::Rotate270)
+            .color(&STATE_LABEL)
+            .pos(Pos::new(HPos::Right, VPos::Top));
+        for (t, name) in changes() {
+            let (x, _) = chart.backend_coord(&(*t, v_max));
+            root.draw_text(name, &label, (x + 3, top as i32 + 4))?;
+        }
+        chart
+            .draw_series(changes().map(|(t, _)| {
+                DashedPathElement::new([(*t, v_max), (*t, v_min)], 4, 3, STATE_CHANGE.stroke_width(1))
+            }))?;
+        Ok(())
+    }
 }

@@ -69,7 +69,8 @@ fn a_recording_is_plotted_with_a_line_per_state_change_and_the_grasp_force_risin
 }
 
 /// Bad input: not a recording, an unknown signal (the recorded ones are
-/// listed), a figure that is not SVG — each with its exit code, no figure left.
+/// listed), a figure that is neither SVG nor PNG — each with its exit code, no
+/// figure left.
 #[test]
 fn plot_refuses_what_it_cannot_plot() {
     let dir = tempfile::tempdir().unwrap();
@@ -80,8 +81,8 @@ fn plot_refuses_what_it_cannot_plot() {
     assert_eq!(r.code, 65, "{}", r.stderr);
     assert!(r.stderr.contains("not an MCAP recording"), "{}", r.stderr);
     assert!(!out.exists());
-    let png: Run = eima().arg("plot").arg(&junk).arg("-o").arg(dir.path().join("fig.png")).output().unwrap().into();
-    assert_eq!(png.code, 2, "{}", png.stderr);
+    let pdf: Run = eima().arg("plot").arg(&junk).arg("-o").arg(dir.path().join("fig.pdf")).output().unwrap().into();
+    assert_eq!(pdf.code, 2, "{}", pdf.stderr);
 
     let mcap = dir.path().join("run.mcap");
     let run: Run = eima()
@@ -103,4 +104,150 @@ fn plot_refuses_what_it_cannot_plot() {
         eima().arg("plot").arg(&mcap).arg("-o").arg(&out).args(["--signal", "jr3.wrench:2"]).output().unwrap().into();
     assert_eq!(ok.code, 0, "{}", ok.stderr);
     assert!(fs::read_to_string(&out).unwrap().contains("jr3.wrench:2"));
+}
+
+/// The heavy bottle's recording on the Melfa, run for `dir`: the recording
+/// and the run's JSON report.
+fn heavy_bottle_recording(dir: &std::path::Path) -> (std::path::PathBuf, Value) {
+    let mcap = dir.join("heavy.mcap");
+    let r: Run = eima()
+        .arg("run")
+        .arg("--manifest")
+        .arg(repo().join("manifests/melfa_rv3sb_pg70.toml"))
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg("--scenario")
+        .arg(repo().join("scenarios/heavy_bottle.toml"))
+        .arg("--record")
+        .arg(&mcap)
+        .arg("--json")
+        .output()
+        .unwrap()
+        .into();
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    (mcap, serde_json::from_str(&r.stdout).unwrap())
+}
+
+/// A decoded RGB image: width, height, 3 bytes a pixel, row by row.
+struct Rgb {
+    width: usize,
+    height: usize,
+    pixels: Vec<u8>,
+}
+
+impl Rgb {
+    fn decode(bytes: &[u8]) -> Rgb {
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "a PNG file's signature");
+        let mut reader = png::Decoder::new(bytes).read_info().expect("a valid PNG header");
+        let mut pixels = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut pixels).expect("valid PNG image data");
+        assert_eq!((frame.color_type, frame.bit_depth), (png::ColorType::Rgb, png::BitDepth::Eight));
+        pixels.truncate(frame.buffer_size());
+        Rgb { width: frame.width as usize, height: frame.height as usize, pixels }
+    }
+
+    fn at(&self, x: usize, y: usize) -> [u8; 3] {
+        let i = (y * self.width + x) * 3;
+        [self.pixels[i], self.pixels[i + 1], self.pixels[i + 2]]
+    }
+
+    /// The longest run of `colour` down column `x`: (first row, last row).
+    fn longest_run(&self, x: usize, colour: [u8; 3]) -> (usize, usize) {
+        let (mut best, mut start) = ((0, 0), None);
+        for y in 0..=self.height {
+            match (y < self.height && self.at(x, y) == colour, start) {
+                (true, None) => start = Some(y),
+                (false, Some(s)) => {
+                    if y - s > best.1 + 1 - best.0 {
+                        best = (s, y - 1);
+                    }
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        best
+    }
+}
+
+/// The same recording plotted as a PNG (drawn with plotters, its text in the
+/// bundled font): a valid 8-bit RGB PNG of the SVG's size; the y axis a black
+/// line; one column in the state-change grey (the SVG's `#888`) over most of
+/// the plot's height for each state change of the run's report (its states
+/// less the initial one, as many as the SVG's dashed lines); the signal in the
+/// SVG's blue; text (tick labels, axis descriptions) left of the axis.
+#[test]
+fn a_recording_is_plotted_as_a_png_with_a_line_per_state_change() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, report) = heavy_bottle_recording(dir.path());
+    let (png_path, svg_path) = (dir.path().join("heavy.png"), dir.path().join("heavy.svg"));
+    for out in [&png_path, &svg_path] {
+        let plotted: Run = eima().arg("plot").arg(&mcap).arg("-o").arg(out).output().unwrap().into();
+        assert_eq!(plotted.code, 0, "{}", plotted.stderr);
+    }
+    let image = Rgb::decode(&fs::read(&png_path).unwrap());
+    let svg_text = fs::read_to_string(&svg_path).unwrap();
+    let svg = roxmltree::Document::parse(&svg_text).unwrap();
+    let size = |a: &str| svg.root_element().attribute(a).unwrap().parse::<usize>().unwrap();
+    assert_eq!((image.width, image.height), (size("width"), size("height")));
+
+    // The plot's extent: the y axis, the column with the longest black run.
+    let (axis_x, (top, bottom)) =
+        (0..image.width).map(|x| (x, image.longest_run(x, [0, 0, 0]))).max_by_key(|(_, (a, b))| b - a).unwrap();
+    let plot_height = bottom - top + 1;
+    assert!(plot_height > image.height / 2, "the y axis spans rows {top}..={bottom}");
+
+    let transitions = report["states"].as_array().unwrap().len() - 1;
+    assert!(transitions >= 3, "the heavy bottle goes through several states: {report}");
+    let grey = [0x88, 0x88, 0x88];
+    let state_lines: Vec<usize> = (axis_x + 1..image.width)
+        .filter(|&x| (top..=bottom).filter(|&y| image.at(x, y) == grey).count() * 2 > plot_height)
+        .collect();
+    assert_eq!(state_lines.len(), transitions, "state-change columns: {state_lines:?}");
+    let svg_lines = svg.descendants().filter(|n| n.attribute("class") == Some("state-change")).count();
+    assert_eq!(state_lines.len(), svg_lines);
+
+    let blue = image.pixels.chunks(3).filter(|p| *p == [0x1f, 0x5f, 0xbf]).count();
+    assert!(blue > 1000, "the signal is drawn ({blue} pixels of its blue)");
+    let dark_left_of_axis = (0..axis_x)
+        .flat_map(|x| (0..image.height).map(move |y| (x, y)))
+        .filter(|&(x, y)| image.at(x, y)[0] < 128)
+        .count();
+    assert!(dark_left_of_axis > 200, "the y axis's labels are drawn ({dark_left_of_axis} dark pixels)");
+}
+
+/// A PNG is never left half-written: a figure that cannot be read from or
+/// written to leaves nothing behind (no figure, no temporary file beside it);
+/// any other extension is refused, exit 2, naming both formats.
+#[test]
+fn a_png_that_cannot_be_made_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let names = || {
+        let mut n: Vec<String> =
+            fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        n.sort();
+        n
+    };
+    let junk = dir.path().join("junk.mcap");
+    fs::write(&junk, "not an mcap").unwrap();
+    let r: Run = eima().arg("plot").arg(&junk).arg("-o").arg(dir.path().join("fig.png")).output().unwrap().into();
+    assert_eq!(r.code, 65, "{}", r.stderr);
+    assert!(r.stderr.contains("not an MCAP recording"), "{}", r.stderr);
+    assert_eq!(names(), ["junk.mcap"]);
+
+    let (mcap, _) = heavy_bottle_recording(dir.path());
+    let jpg: Run = eima().arg("plot").arg(&mcap).arg("-o").arg(dir.path().join("fig.jpg")).output().unwrap().into();
+    assert_eq!(jpg.code, 2, "{}", jpg.stderr);
+    assert!(jpg.stderr.contains("SVG or PNG") && jpg.stderr.contains("*.png"), "{}", jpg.stderr);
+    assert_eq!(names(), ["heavy.mcap", "junk.mcap"]);
+
+    // The figure's name is taken by a directory: the PNG is drawn, its
+    // temporary file written, the rename refused — and the temporary removed.
+    let taken = dir.path().join("taken.png");
+    fs::create_dir(&taken).unwrap();
+    fs::write(taken.join("keep"), "").unwrap();
+    let r: Run = eima().arg("plot").arg(&mcap).arg("-o").arg(&taken).output().unwrap().into();
+    assert_eq!(r.code, 74, "{}", r.stderr);
+    assert!(r.stderr.contains("cannot write"), "{}", r.stderr);
+    assert_eq!(names(), ["heavy.mcap", "junk.mcap", "taken.png"]);
+    assert!(taken.join("keep").exists());
 }
