@@ -4,6 +4,14 @@
 //! sensors detect — with a table of the outcomes and, per run, a report, a
 //! recording and a plot of the tactile load (Fig. 7) in `DIR`.
 //!
+//! The heavy bottle runs twice on each platform: with the manifest as it is
+//! (`grasp_lost` feels the slip itself, as the tactile pattern and centre of
+//! pressure move, a few millimetres into the lift), and with the paper's
+//! detection, contact loss alone (`grasp_lost`'s pattern and drift limits
+//! opened to their maximum), which fires only once the bottle has slid out
+//! of the fingers: the tactile load collapses first, as in the paper's
+//! Fig. 7.
+//!
 //! Manifests, actions and scenarios are read from the checkout the `eima`
 //! binary was built in (found at build time, or by walking up from the
 //! executable), so it works from any working directory. Exit 0 when every
@@ -14,9 +22,10 @@ use std::{
     time::Instant,
 };
 
+use eima_plugin_api::AttrValue;
 use eima_runtime::{
     Manifest, Registry, SearchPath,
-    action::ActionOptions,
+    action::{ActionOptions, Property},
     exec::{Outcome, RunOptions, prepare},
     exit,
     scenario::Scenario,
@@ -37,30 +46,62 @@ pub struct Args {
     out: Option<PathBuf>,
 }
 
+/// How `grasp_lost` detects a failing grasp in a demonstration run.
+#[derive(Clone, Copy, PartialEq)]
+enum Detection {
+    /// As the manifest maps it: the slip itself.
+    Manifest,
+    /// The paper's: contact loss only (pattern and drift limits at their maximum).
+    ContactLoss,
+}
+
 /// One demonstration run.
 struct Case {
     manifest: &'static str,
     scenario: &'static str,
+    detection: Detection,
     expected: Outcome,
+}
+
+impl Case {
+    const fn new(manifest: &'static str, scenario: &'static str, expected: Outcome) -> Self {
+        Case { manifest, scenario, detection: Detection::Manifest, expected }
+    }
+    const fn contact_loss(manifest: &'static str, scenario: &'static str, expected: Outcome) -> Self {
+        Case { manifest, scenario, detection: Detection::ContactLoss, expected }
+    }
+}
+
+/// The `grasp_lost` limits that leave contact loss as the only sign of a
+/// lost grasp: a pattern change of 1 (the images disjoint) and a drift of
+/// 50 mm (longer than the pads) are their schemas' maxima on both platforms.
+const CONTACT_LOSS_ONLY: [(&str, f64); 2] = [("max_pattern_change", 1.0), ("max_drift", 0.05)];
+
+/// Opens every `grasp_lost` condition's slip limits to [`CONTACT_LOSS_ONLY`].
+fn detect_contact_loss_only(manifest: &mut Manifest) {
+    if let Some(rule) = manifest.properties.get_mut(&Property::GraspLost) {
+        for c in rule.conditions.iter_mut().filter(|c| c.id.ends_with(".grasp_lost")) {
+            for (name, value) in CONTACT_LOSS_ONLY {
+                c.attributes.set(name, AttrValue::Number(value));
+            }
+        }
+    }
 }
 
 const ACTION: &str = "actions/pick_and_place.xml";
 
-const CASES: [Case; 6] = [
-    Case { manifest: "manifests/melfa_rv3sb_pg70.toml", scenario: "scenarios/bottle.toml", expected: Outcome::Success },
-    Case { manifest: "manifests/melfa_rv3sb_pg70.toml", scenario: "scenarios/salt.toml", expected: Outcome::Success },
-    Case {
-        manifest: "manifests/melfa_rv3sb_pg70.toml",
-        scenario: "scenarios/heavy_bottle.toml",
-        expected: Outcome::Failure,
-    },
-    Case { manifest: "manifests/pa10_barrett_jr3.toml", scenario: "scenarios/bottle.toml", expected: Outcome::Success },
-    Case { manifest: "manifests/pa10_barrett_jr3.toml", scenario: "scenarios/salt.toml", expected: Outcome::Success },
-    Case {
-        manifest: "manifests/pa10_barrett_jr3.toml",
-        scenario: "scenarios/heavy_bottle.toml",
-        expected: Outcome::Failure,
-    },
+const MELFA: &str = "manifests/melfa_rv3sb_pg70.toml";
+const PA10: &str = "manifests/pa10_barrett_jr3.toml";
+
+const CASES: [Case; 8] = [
+    Case::new(MELFA, "scenarios/bottle.toml", Outcome::Success),
+    Case::new(MELFA, "scenarios/salt.toml", Outcome::Success),
+    Case::new(MELFA, "scenarios/heavy_bottle.toml", Outcome::Failure),
+    Case::contact_loss(MELFA, "scenarios/heavy_bottle.toml", Outcome::Failure),
+    Case::new(PA10, "scenarios/bottle.toml", Outcome::Success),
+    Case::new(PA10, "scenarios/salt.toml", Outcome::Success),
+    Case::new(PA10, "scenarios/heavy_bottle.toml", Outcome::Failure),
+    Case::contact_loss(PA10, "scenarios/heavy_bottle.toml", Outcome::Failure),
 ];
 
 /// The checkout: where this binary was built, else the first ancestor of
@@ -97,7 +138,10 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     let mut rows = Vec::new();
     let mut all_expected = true;
     for case in &CASES {
-        let manifest = Manifest::from_path(&root.join(case.manifest)).map_err(manifest_failure)?;
+        let mut manifest = Manifest::from_path(&root.join(case.manifest)).map_err(manifest_failure)?;
+        if case.detection == Detection::ContactLoss {
+            detect_contact_loss_only(&mut manifest);
+        }
         let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
             .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
         let action = root.join(ACTION);
@@ -111,11 +155,12 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
             .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.messages()))?;
         let mut prepared = prepare(&machine, &manifest, &registry).map_err(|e| Failure::new(exit::CONFIG_ERROR, e))?;
         prepared.use_scenario(&scenario);
-        let stem = format!(
-            "{}_{}",
-            manifest.platform,
-            Path::new(case.scenario).file_stem().map(|s| s.to_string_lossy()).unwrap_or_default()
+        let scenario_name = format!(
+            "{}{}",
+            Path::new(case.scenario).file_stem().map(|s| s.to_string_lossy()).unwrap_or_default(),
+            if case.detection == Detection::ContactLoss { "_contact_loss" } else { "" }
         );
+        let stem = format!("{}_{scenario_name}", manifest.platform);
         let recording = out.join(format!("{stem}.mcap"));
         let mut attachments = Vec::new();
         for (file, media) in [
@@ -141,7 +186,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         let via = report.states.last().and_then(|s| s.via.as_ref()).map(|v| v.join("+")).unwrap_or_default();
         rows.push([
             manifest.platform.clone(),
-            Path::new(case.scenario).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            scenario_name,
             format!("{}{}", outcome_name(report.result), if expected { "" } else { " (UNEXPECTED)" }),
             if via.is_empty() { report.final_state.clone() } else { format!("{} via {via}", report.final_state) },
             report.states.len().to_string(),
@@ -165,7 +210,8 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         rows.len(),
         out.display(),
         if all_expected {
-            "every outcome as expected: both household objects picked and placed, the heavy bottle felt to slip"
+            "every outcome as expected: both household objects picked and placed, the heavy bottle felt to slip \
+             (`_contact_loss`: detected as the paper did, once it has slid out of the fingers)"
         } else {
             "NOT every outcome as expected"
         }

@@ -4,11 +4,77 @@ use serde_json::Value;
 
 use crate::support::*;
 
-/// `eima demo` from an unrelated working directory: the six runs (two
-/// platforms × bottle, salt, heavy bottle), exit 0 because every outcome is
-/// the expected one, one report and one recording per run in `--out`, and
+/// The total tactile load (every `weiss.*` array, summed over the arrays'
+/// samples of one stamp) against time, and the states entered, read from a
+/// recording with the independent Python reader.
+fn tactile_load(path: &std::path::Path) -> (Vec<(f64, f64)>, Vec<(String, f64)>) {
+    const SCRIPT: &str = r#"
+import json, sys
+from collections import defaultdict
+from mcap.reader import make_reader
+load, states = defaultdict(float), []
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        m = json.loads(message.data)
+        if channel.topic.startswith("/sensor/weiss."):
+            load[m["time_s"]] += sum(m["values"])
+        elif channel.topic == "/state":
+            states.append([m["state"], m["time_s"]])
+print(json.dumps({"load": sorted(load.items()), "states": states}))
+"#;
+    let out =
+        std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(path).output().expect("python3 is needed");
+    assert!(out.status.success(), "the Python mcap reader failed: {}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let load = v["load"].as_array().unwrap().iter().map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())).collect();
+    let states = v["states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s[0].as_str().unwrap().to_owned(), s[1].as_f64().unwrap()))
+        .collect();
+    (load, states)
+}
+
+/// The paper's Fig. 7 from the demo's recordings of the heavy bottle, on
+/// both platforms. In both runs the tactile load rises at the grasp and the
+/// failure state is entered from the lift through `grasp_lost`. With the
+/// manifests' detection (the slip itself) the failure comes while the
+/// fingers still hold the bottle, the load above half its peak; with the
+/// paper's (contact loss only) the load first collapses below a tenth of
+/// its peak during the lift, the bottle having slid out, and the failure
+/// comes after it — later than the slip's detection.
+fn assert_fig7(out: &std::path::Path, platform: &str) {
+    let mut failed_at = Vec::new();
+    for variant in ["heavy_bottle", "heavy_bottle_contact_loss"] {
+        let stem = format!("{platform}_{variant}");
+        let (load, states) = tactile_load(&out.join(format!("{stem}.mcap")));
+        let entered = |name: &str| states.iter().find(|(s, _)| s == name).unwrap_or_else(|| panic!("{stem}: {name}")).1;
+        let (grasp, lift, fail) = (entered("grasp"), entered("lift_and_move"), entered("fail_end"));
+        assert_eq!(states.last().unwrap().0, "fail_end", "{stem}");
+        let at = |t: f64| load.iter().take_while(|(s, _)| *s <= t + 1e-9).last().map_or(0.0, |(_, v)| *v);
+        let peak = load.iter().filter(|(t, _)| *t <= fail).map(|(_, v)| *v).fold(0.0, f64::max);
+        let before = at(grasp);
+        assert!(at(lift) > 10.0 * before.max(1.0) && at(lift) > 0.5 * peak, "{stem}: no rise at the grasp");
+        if variant == "heavy_bottle" {
+            assert!(at(fail) > 0.5 * peak, "{stem}: load {} of peak {peak} at the failure", at(fail));
+        } else {
+            let collapse = load.iter().find(|(t, v)| *t > lift && *v < 0.1 * peak).map(|(t, _)| *t);
+            let collapse = collapse.unwrap_or_else(|| panic!("{stem}: the load never collapses"));
+            assert!(collapse <= fail, "{stem}: collapse at {collapse} s, failure at {fail} s");
+        }
+        failed_at.push(fail - lift);
+    }
+    assert!(failed_at[0] < failed_at[1], "{platform}: the slip is felt before the contact is lost: {failed_at:?}");
+}
+
+/// `eima demo` from an unrelated working directory: the eight runs (two
+/// platforms × bottle, salt, heavy bottle, and the heavy bottle with the
+/// paper's contact-loss detection), exit 0 because every outcome is the
+/// expected one, one report, recording and plot per run in `--out`, and
 /// the reports agree with the table: the heavy bottle fails through
-/// `grasp_lost` in a transport state, the others succeed.
+/// `grasp_lost` in a transport state, the others succeed; the recordings
+/// show the paper's Fig. 7 ([`assert_fig7`]).
 #[test]
 fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
     let cwd = tempfile::tempdir().unwrap();
@@ -17,7 +83,7 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
     assert_eq!(r.code, 0, "{}\n{}", r.stdout, r.stderr);
     let mut reports = 0;
     for platform in ["melfa_rv3sb_pg70", "pa10_barrett_jr3"] {
-        for scenario in ["bottle", "salt", "heavy_bottle"] {
+        for scenario in ["bottle", "salt", "heavy_bottle", "heavy_bottle_contact_loss"] {
             let stem = format!("{platform}_{scenario}");
             assert!(r.stdout.lines().any(|l| l.starts_with(platform) && l.contains(&format!(" {scenario} "))));
             let report: Value =
@@ -26,7 +92,7 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
             let svg = fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
             assert!(roxmltree::Document::parse(&svg).is_ok(), "{stem}.svg is not valid SVG");
             let last = report["states"].as_array().unwrap().last().unwrap().clone();
-            if scenario == "heavy_bottle" {
+            if scenario.starts_with("heavy_bottle") {
                 assert_eq!(report["result"], "failure", "{stem}");
                 assert_eq!(last["via"], serde_json::json!(["grasp_lost"]), "{stem}");
             } else {
@@ -34,6 +100,7 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
             }
             reports += 1;
         }
+        assert_fig7(&out, platform);
     }
-    assert_eq!(reports, 6);
+    assert_eq!(reports, 8);
 }
