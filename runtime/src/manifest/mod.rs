@@ -573,17 +573,24 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             let t = Table { table: inner, path: &path, span: &pspan };
             w.allow(t, &["condition"]);
             let mut conditions = Vec::new();
+            let (issues_before, mut listed) = (w.issues.len(), 0);
             for (cpath, ctable, cspan) in w.tables(t, "condition") {
+                listed += 1;
                 let c = Table { table: ctable, path: &cpath, span: &cspan };
                 if let Some(u) = read_component(w, c, false) {
                     conditions.push(u);
                 }
             }
-            if t.table.get("condition").is_none() {
+            // No condition at all (the key missing, or `condition = []`)
+            // would make the property hold at once: a transition on it would
+            // fire on its state's first tick.
+            if listed == 0 && w.issues.len() == issues_before {
                 w.issue(
                     &path,
                     &k.span(),
-                    format!("property `{name}` maps to no condition: add [[property.{name}.condition]]"),
+                    format!(
+                        "property `{name}` maps to no condition (a transition on it would fire at once): add [[property.{name}.condition]]"
+                    ),
                 );
             }
             properties.insert(property, PropertyRule { conditions, at: w.locate(&path, &k.span()) });
@@ -796,6 +803,19 @@ mod tests {
         assert_eq!(issues.len(), 1, "{issues:?}");
         assert_eq!(issues[0].toml_path, "state[0].hand_shape");
         assert!(issues[0].message.contains("did you mean `pinch_grasp`?"), "{issues:?}");
+    }
+
+    /// Regression: `condition = []` passed, and a transition on the property
+    /// fired on its state's first tick.
+    #[test]
+    fn a_property_mapped_to_an_empty_condition_list_is_refused() {
+        let base = "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n";
+        for property in ["[property.success]\ncondition = []\n", "[property.success]\n"] {
+            let issues = parse(&format!("{base}{property}")).unwrap_err();
+            let got: Vec<(&str, usize)> = issues.iter().map(|i| (i.toml_path.as_str(), i.line)).collect();
+            assert_eq!(got, vec![("property.success", 6)], "{property}: {issues:#?}");
+            assert!(issues[0].message.contains("maps to no condition"), "{issues:?}");
+        }
     }
 
     #[test]
