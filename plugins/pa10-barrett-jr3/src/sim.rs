@@ -6,9 +6,8 @@
 //!
 //! - **PA-10**: 7-DOF DH kinematics of PLATFORMS.md, joint and speed
 //!   limits (the `joint_*` attributes), the common Cartesian velocity
-//!   interface with null-space motion away from the joint limits, resolved
-//!   into joint velocities once per 2 ms servo cycle and held over it (the
-//!   real servo takes a command per cycle). Its servo link has a watchdog like the real one: when no arm command has arrived
+//!   interface with null-space motion away from the joint limits. Its servo
+//!   link has a watchdog like the real one: when no arm command has arrived
 //!   for three 2 ms cycles the servo brakes and stops answering, and its
 //!   channels go stale (`hardware_failure`). Publishes `arm.pose`,
 //!   `arm.joints`, `arm.flange_pose` at the 2 ms cycle.
@@ -55,8 +54,6 @@ pub struct Pa10Sim {
     filter_hz: f64,
     q: [f64; 7],
     twist: Vector6<f64>,
-    /// The joint velocity the servo holds until its next cycle, and when that is.
-    servo: ([f64; 7], f64),
     hand_command: HandCommand,
     time: f64,
     since_command: f64,
@@ -193,7 +190,6 @@ impl HardwareDriver for Pa10Sim {
                 force_limits: [FINGER_MAX_FORCE; 3],
             },
             time: 0.0,
-            servo: ([0.0; 7], 0.0),
             since_command: 0.0,
             braked: false,
             running: None,
@@ -206,7 +202,6 @@ impl HardwareDriver for Pa10Sim {
             .map_err(PluginError::new)?;
         self.q = q;
         let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
-        self.servo = ([0.0; 7], self.time);
         self.running = Some(Running {
             tool: arm.tool_in_world(&self.q),
             arm,
@@ -271,13 +266,11 @@ impl HardwareDriver for Pa10Sim {
             self.braked = true;
         }
         if !self.braked {
-            // The servo takes a command every 2 ms cycle: the twist is
-            // resolved into joint velocities then and held over the cycle.
-            if self.time + 1e-9 >= self.servo.1 {
-                self.servo.0 = r.arm.joint_velocity(&self.q, &self.twist, SERVO_PERIOD).0;
-                self.servo.1 += SERVO_PERIOD;
-            }
-            r.arm.apply_joint_velocity(&mut self.q, &self.servo.0, dt);
+            // Resolved every tick, not once per 2 ms servo cycle: joint
+            // velocities held over a cycle step the tool's velocity every
+            // 2 ms, and the acceleration spikes that makes (the real arm's
+            // motors smooth them) made a grasp 1.5× the believed mass slip.
+            r.arm.velocity_step(&mut self.q, &self.twist, dt);
         }
         let (grasp, origins) = r.arm.tool_and_origins(&self.q);
         r.tool = grasp;
