@@ -302,6 +302,15 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             manifest.file.display()
         )));
     }
+    // Translation refuses a manifest without limits; an embodied machine
+    // run directly (`--embodied`) has not been through it, and the safety
+    // filter must never run without them.
+    if manifest.limits.is_none() {
+        return Err(StartError::Manifest(format!(
+            "{}: the manifest has no [limits] (speeds and workspace box): nothing runs without its safety limits; add [limits]",
+            manifest.file.display()
+        )));
+    }
 
     // Drivers, their channels and actuators.
     let mut channels: Vec<Channel> = Vec::new();
@@ -334,6 +343,19 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             // The values the driver was built with, defaults filled in.
             let resolved = AttributeSet::resolve(&d.attributes, &attributes).unwrap_or_default();
             joint_limits = Some(joints::JointLimits::from_attributes(&resolved, c.len as usize, &entry.id));
+            // The arm starts at the manifest's home joints: one per joint.
+            if let Some(robot) = &manifest.robot
+                && robot.home_joints.len() != c.len as usize
+            {
+                return Err(StartError::Manifest(format!(
+                    "{}:{}: `robot.home_joints` has {} values, and the arm of driver `{}` has {} joints: give one value per joint",
+                    manifest.file.display(),
+                    robot.at.line,
+                    robot.home_joints.len(),
+                    entry.id,
+                    c.len
+                )));
+            }
         }
         let mut slots = Vec::new();
         for c in d.provides.iter() {

@@ -254,6 +254,35 @@ fn a_dead_device_link_ends_in_hardware_failure() {
     }
 }
 
+/// Regression: home joints of the wrong count were found only by the
+/// driver's start, a fault (exit 70); they are a manifest error (78), found
+/// before anything runs, with the manifest's line.
+#[test]
+fn home_joints_of_the_wrong_count_are_a_manifest_error() {
+    let dir = tempfile::tempdir().unwrap();
+    for p in &PLATFORMS {
+        let text = fs::read_to_string(p.manifest()).unwrap();
+        let line = text.lines().find(|l| l.starts_with("home_joints = [")).expect("home_joints");
+        let broken = text.replace(line, &line.replace("[", "[0.0, "));
+        let m = dir.path().join(format!("{}_home.toml", p.driver));
+        fs::write(&m, broken).unwrap();
+        let r: Run = eima()
+            .arg("run")
+            .arg("--manifest")
+            .arg(&m)
+            .arg(repo().join("actions/grasp_lift.xml"))
+            .arg("--scenario")
+            .arg(repo().join("scenarios/bottle.toml"))
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(r.code, 78, "{}: {}", p.manifest, r.stderr);
+        let expected =
+            format!("has {} values, and the arm of driver `{}` has {} joints", p.joints + 1, p.driver, p.joints);
+        assert!(r.stderr.contains(&expected), "{}: {}", p.manifest, r.stderr);
+    }
+}
+
 // --- the mapping ---
 
 /// Each manifest covers every state type × movement × seed hand shape and all

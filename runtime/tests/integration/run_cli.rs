@@ -139,6 +139,33 @@ fn an_embodied_machine_translated_and_edited_runs() {
     assert!((z - 0.33).abs() < 2e-3, "the edited lift height was not used: {z}");
 }
 
+/// Regression: an embodied machine run directly skipped translation's
+/// check for `[limits]`, and ran with no speed or workspace clamping.
+#[test]
+fn an_embodied_machine_never_runs_without_the_manifests_safety_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let t: Run = eima()
+        .arg("translate")
+        .arg("--manifest")
+        .arg(&m)
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg("--json")
+        .output()
+        .unwrap()
+        .into();
+    assert_eq!(t.code, 0, "{}", t.stderr);
+    let f = dir.path().join("machine.json");
+    fs::write(&f, &t.stdout).unwrap();
+    let text = fs::read_to_string(&m).unwrap();
+    let start = text.find("[limits]").unwrap();
+    let end = start + text[start..].find("\n\n").unwrap();
+    fs::write(&m, format!("{}{}", &text[..start], &text[end..])).unwrap();
+    let r: Run = eima().arg("run").arg("--manifest").arg(&m).arg("--embodied").arg(&f).output().unwrap().into();
+    assert_eq!(r.code, 78, "{}", r.stderr);
+    assert!(r.stderr.contains("no [limits]") && r.stderr.contains("add [limits]"), "{}", r.stderr);
+}
+
 #[test]
 fn a_file_that_is_not_an_embodied_machine_is_refused() {
     let dir = tempfile::tempdir().unwrap();
