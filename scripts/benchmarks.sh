@@ -31,7 +31,7 @@ peak_kb() {
 {
     echo "# Benchmarks"
     echo
-    echo "Produced by \`scripts/benchmarks.sh\` on $(date -u +%Y-%m-%d), $(nproc) cores, $(uname -sr); rustc $(rustc --version | cut -d' ' -f2)."
+    echo "Produced by \`scripts/benchmarks.sh\` on $(date -u +%Y-%m-%d), $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ *//')), $(uname -sr); rustc $(rustc --version | cut -d' ' -f2)."
     echo "Every figure is a median of repeated runs in one session; ratios are against a baseline measured in the same run."
     echo "On a shared VM the figures move between sessions (the plugin-call ratio has measured 1.07 and 2.1 minutes apart): compare runs of this script, not single numbers."
     echo
@@ -50,6 +50,7 @@ peak_kb() {
     echo "## Lockstep simulation speed"
     echo "The ~14 s pick-and-place with the bottle: simulated time over the run loop's wall time, and over the whole \`eima run\` process (\`--bench platform_speed\`). Target: the run loop ≥ 500× real time."
     echo '```'; grep -E "real time" "$tmp/platform_speed.txt" || true; echo '```'
+    echo "The speed in × real time is the machine's as much as the code's: on this VM it has moved by more than 2× between sessions for the same code. The two platforms' ratio in one run is the figure to compare across runs."
     echo
     echo "## Realtime lateness at 1 kHz over 60 s"
     echo "Pick-and-place looped on the test platform at 1 kHz wall-clock (\`--bench realtime_lateness\`). Target: p99 ≤ 50 µs."

@@ -7,7 +7,8 @@
 //! - **whole process**: the built `eima run` from exec to exit (loading,
 //!   parsing, translating, running, the report), median of 9 runs.
 //!
-//! The target (platform issues): the run loop ≥ 500× real time.
+//! The target (platform issues): the run loop ≥ 500× real time. The last
+//! line gives the two platforms' ratio in the same run.
 //! Run with `cargo bench -p eima-runtime --bench platform_speed`.
 
 use std::{path::Path, process::Command, time::Instant};
@@ -25,7 +26,8 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-fn platform(repo: &Path, manifest_file: &str, scenario_file: &str) {
+/// Measures one platform, prints its line and returns its run-loop speed (× real time).
+fn platform(repo: &Path, manifest_file: &str, scenario_file: &str) -> f64 {
     let manifest = Manifest::from_path(&repo.join(manifest_file)).expect("manifest");
     let exe = std::env::current_exe().expect("exe");
     let search = SearchPath::with(None, &manifest.dir, Some(exe));
@@ -73,6 +75,7 @@ fn platform(repo: &Path, manifest_file: &str, scenario_file: &str) {
         sim_time / process_s,
         process_s * 1e3
     );
+    loop_ratio
 }
 
 fn main() {
@@ -80,6 +83,9 @@ fn main() {
         return;
     }
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo").to_path_buf();
-    platform(&repo, "manifests/melfa_rv3sb_pg70.toml", "scenarios/bottle.toml");
-    platform(&repo, "manifests/pa10_barrett_jr3.toml", "scenarios/bottle.toml");
+    let melfa = platform(&repo, "manifests/melfa_rv3sb_pg70.toml", "scenarios/bottle.toml");
+    let pa10 = platform(&repo, "manifests/pa10_barrett_jr3.toml", "scenarios/bottle.toml");
+    // The same run's ratio: the machine's speed (which varies between VMs
+    // and sessions by 2× and more) cancels.
+    println!("run loop real time, PA-10 over Melfa in this run: {:.2}", pa10 / melfa);
 }
