@@ -9,7 +9,7 @@
 //! filtered command), and, when the platform's driver provides the display
 //! channels `arm.link_poses` / `sim.object_poses`, the 3D scene for
 //! Foxglove's 3D panel: `/tf` (`foxglove.FrameTransform`) and `/scene`
-//! (`foxglove.SceneUpdate`; see [`scene`]). Log times are simulated time, so
+//! (`foxglove.SceneUpdate`; see `scene.rs`). Log times are simulated time, so
 //! a lockstep recording is the same every run. The action (XML) and the
 //! manifest are attached.
 //! The file is written beside its target and renamed when complete: a run

@@ -4,10 +4,15 @@ use serde_json::Value;
 
 use crate::support::*;
 
+/// A time series: (time s, value).
+type Series = Vec<(f64, f64)>;
+/// The states entered: (name, time s).
+type Entries = Vec<(String, f64)>;
+
 /// The total tactile load (every `weiss.*` array, summed over the arrays'
 /// samples of one stamp) against time, and the states entered, read from a
 /// recording with the independent Python reader.
-fn tactile_load(path: &std::path::Path) -> (Vec<(f64, f64)>, Vec<(String, f64)>) {
+fn tactile_load(path: &std::path::Path) -> (Series, Entries) {
     const SCRIPT: &str = r#"
 import json, sys
 from collections import defaultdict
