@@ -11,22 +11,8 @@ use crate::support::*;
 #[test]
 fn a_recording_is_plotted_with_a_line_per_state_change_and_the_grasp_force_rising() {
     let dir = tempfile::tempdir().unwrap();
-    let (mcap, svg) = (dir.path().join("heavy.mcap"), dir.path().join("heavy.svg"));
-    let r: Run = eima()
-        .arg("run")
-        .arg("--manifest")
-        .arg(repo().join("manifests/melfa_rv3sb_pg70.toml"))
-        .arg(repo().join("actions/grasp_lift.xml"))
-        .arg("--scenario")
-        .arg(repo().join("scenarios/heavy_bottle.toml"))
-        .arg("--record")
-        .arg(&mcap)
-        .arg("--json")
-        .output()
-        .unwrap()
-        .into();
-    assert_eq!(r.code, 1, "{}", r.stderr);
-    let report: Value = serde_json::from_str(&r.stdout).unwrap();
+    let svg = dir.path().join("heavy.svg");
+    let (mcap, report) = heavy_bottle_recording(dir.path());
     let plotted: Run = eima().arg("plot").arg(&mcap).arg("-o").arg(&svg).output().unwrap().into();
     assert_eq!(plotted.code, 0, "{}", plotted.stderr);
     let text = fs::read_to_string(&svg).unwrap();

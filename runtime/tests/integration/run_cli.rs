@@ -109,21 +109,27 @@ fn lockstep_runs_are_deterministic() {
     assert_eq!(ta, tb);
 }
 
-/// A hand-edited embodied machine runs (paper §III-B): translate, edit, run.
-#[test]
-fn an_embodied_machine_translated_and_edited_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+/// `eima translate --manifest M ACTION --json`, which must succeed.
+fn translate_json(manifest: &std::path::Path, action: &str) -> Run {
     let t: Run = eima()
         .arg("translate")
         .arg("--manifest")
-        .arg(&m)
-        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg(manifest)
+        .arg(repo().join(action))
         .arg("--json")
         .output()
         .unwrap()
         .into();
     assert_eq!(t.code, 0, "{}", t.stderr);
+    t
+}
+
+/// A hand-edited embodied machine runs (paper §III-B): translate, edit, run.
+#[test]
+fn an_embodied_machine_translated_and_edited_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest_with(dir.path(), &[]);
+    let t = translate_json(&m, "actions/grasp_lift.xml");
     let mut machine: Value = serde_json::from_str(&t.stdout).unwrap();
     // Edit: lift higher, by hand.
     let lift = machine["states"].as_array_mut().unwrap().iter_mut().find(|s| s["name"] == "lift_object").unwrap();
@@ -145,16 +151,7 @@ fn an_embodied_machine_translated_and_edited_runs() {
 fn an_embodied_machine_never_runs_without_the_manifests_safety_limits() {
     let dir = tempfile::tempdir().unwrap();
     let m = manifest_with(dir.path(), &[]);
-    let t: Run = eima()
-        .arg("translate")
-        .arg("--manifest")
-        .arg(&m)
-        .arg(repo().join("actions/grasp_lift.xml"))
-        .arg("--json")
-        .output()
-        .unwrap()
-        .into();
-    assert_eq!(t.code, 0, "{}", t.stderr);
+    let t = translate_json(&m, "actions/grasp_lift.xml");
     let f = dir.path().join("machine.json");
     fs::write(&f, &t.stdout).unwrap();
     let text = fs::read_to_string(&m).unwrap();
@@ -473,14 +470,7 @@ with open(sys.argv[1], "rb") as f:
     attachments = [a.name for a in make_reader(f).iter_attachments()]
 print(json.dumps({"counts": counts, "schemas": schemas, "digest": digest.hexdigest(), "first": first, "attachments": attachments}))
 "#;
-    let out =
-        std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(path).output().expect("python3 is needed");
-    assert!(
-        out.status.success(),
-        "the Python mcap reader failed (is it installed? `python3 -m pip install mcap`):\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    python_mcap(SCRIPT, path)
 }
 
 #[test]

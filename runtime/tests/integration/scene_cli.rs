@@ -44,14 +44,7 @@ print(json.dumps({"schemas": schemas, "frames_per_stamp": sorted({len(v) for v i
                   "frame_names": sorted(set().union(*frames.values())) if frames else [],
                   "tool": tool, "entities": entities, "first_scene": first_scene, "states": states}))
 "#;
-    let out =
-        std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(path).output().expect("python3 is needed");
-    assert!(
-        out.status.success(),
-        "the Python mcap reader failed (is it installed? `python3 -m pip install mcap`):\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    python_mcap(SCRIPT, path)
 }
 
 /// The value of a time series `[[t, x, y, z, …], …]` at the last sample at

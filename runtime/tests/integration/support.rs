@@ -76,3 +76,17 @@ pub fn assert_refused(run: &Run, needles: &[&str]) {
         assert!(run.stderr.contains(n), "stderr lacks {n:?}:\n{}", run.stderr);
     }
 }
+
+/// Runs the Python `script` (it reads the MCAP file given as its argument
+/// with the independent `mcap` reader, which `.ci/run` installs) on `path`
+/// and parses the JSON it prints.
+pub fn python_mcap(script: &str, path: &Path) -> serde_json::Value {
+    let out =
+        std::process::Command::new("python3").arg("-c").arg(script).arg(path).output().expect("python3 is needed");
+    assert!(
+        out.status.success(),
+        "the Python mcap reader failed (is it installed? `python3 -m pip install mcap`):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
