@@ -73,9 +73,7 @@ struct Running {
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
     tactile: [[f64; CELLS]; 3],
-    /// Per fingertip: where on the object its rows' texture was last
-    /// computed, and the texture under each row there.
-    tip_textures: [(f64, [f64; WEISS_6X13.rows]); 3],
+    tip_textures: [TipTexture; 3],
     tactile_noise: NoiseTable,
     jr3_noise: Rng,
     strain_noise: Rng,
@@ -213,7 +211,7 @@ impl HardwareDriver for Pa10Sim {
             last_velocity: None,
             last_position: None,
             tactile: [[0.0; CELLS]; 3],
-            tip_textures: [(f64::NAN, [1.0; WEISS_6X13.rows]); 3],
+            tip_textures: [((None, f64::NAN), [1.0; WEISS_6X13.rows]); 3],
             tactile_noise: NoiseTable::new(&mut world.noise_source()),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
@@ -392,6 +390,10 @@ impl HardwareDriver for Pa10Sim {
     }
 }
 
+/// Per fingertip: the object and the place on it where the texture under
+/// its rows was last computed, and that texture, row by row.
+type TipTexture = ((Option<usize>, f64), [f64; WEISS_6X13.rows]);
+
 /// Where on the object's surface each fingertip's texture starts (the three
 /// fingertips touch different sides), m.
 const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
@@ -402,7 +404,7 @@ const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
 /// overlaps it), modulated by the surface texture under each row.
 fn render_tips(
     out: &mut [[f64; CELLS]; 3],
-    textures: &mut [(f64, [f64; WEISS_6X13.rows]); 3],
+    textures: &mut [TipTexture; 3],
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,
@@ -440,11 +442,11 @@ fn render_tips(
             // on the object: while it holds still, the rows' texture is kept.
             let offset = f.contact_along - step.object_z + TIP_SURFACE_OFFSET[k];
             let (at, texture) = &mut textures[k];
-            if *at != offset {
+            if *at != (step.held, offset) {
                 for (row, t) in texture.iter_mut().enumerate() {
                     *t = o.texture_at(offset + a.cell_center(row * a.cols)[1]);
                 }
-                *at = offset;
+                *at = (step.held, offset);
             }
             for (row, r) in rows.iter_mut().enumerate() {
                 // Row 0 at the fingertip: the lowest point of the pad.
@@ -457,8 +459,6 @@ fn render_tips(
             for (col, c) in cols.iter_mut().enumerate() {
                 *c = cover(a.cell_center(col)[0], -half_across, half_across);
             }
-        } else {
-            textures[k].0 = f64::NAN; // untouched: the next contact may be on another object
         }
         for (row_cells, r) in cells.chunks_exact_mut(WEISS_6X13.cols).zip(rows) {
             for (cell, c) in row_cells.iter_mut().zip(cols) {

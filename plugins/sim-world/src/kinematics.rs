@@ -249,33 +249,10 @@ impl<const N: usize> Arm<N> {
     /// joint can still brake before its position limit; `q` never leaves
     /// the limits.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
-        let (dq, step) = self.joint_velocity(q, twist, dt);
-        self.apply_joint_velocity(q, &dq, dt);
-        step
-    }
-
-    /// Advances `q` by the joint velocity `dq` over `dt`, within the limits:
-    /// what a servo does between two commands.
-    pub fn apply_joint_velocity(&self, q: &mut [f64; N], dq: &[f64; N], dt: f64) {
-        for ((qi, v), j) in q.iter_mut().zip(dq).zip(&self.joints) {
-            *qi = (*qi + v * dt).clamp(j.min, j.max);
-        }
-    }
-
-    /// The joint velocity of [`Arm::velocity_step`] without applying it:
-    /// the motion that best realises `twist` at `q`, scaled so that held
-    /// for `horizon` seconds no joint exceeds its speed or passes its limit
-    /// (zero where it cannot be computed).
-    pub fn joint_velocity(&self, q: &[f64; N], twist: &Vector6<f64>, horizon: f64) -> ([f64; N], VelocityStep) {
-        let dt = horizon;
-        let still = [0.0; N];
         let jac = self.jacobian(q);
         let jjt = jac * jac.transpose();
         let Some(plain) = (jjt + SMatrix::<f64, 6, 6>::identity() * 1e-12).cholesky() else {
-            return (
-                still,
-                VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false },
-            );
+            return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         };
         // Far from a singularity the estimate is refreshed every few steps
         // only (σ_min changes slowly as the arm moves); near one, every step.
@@ -301,7 +278,7 @@ impl<const N: usize> Arm<N> {
             Some(plain)
         };
         let Some(chol) = damped else {
-            return (still, VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false });
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         };
         let mut dq: SVector<f64, N> = jac.transpose() * chol.solve(twist);
         if N > 6 {
@@ -318,7 +295,7 @@ impl<const N: usize> Arm<N> {
         }
         if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
             // A non-finite twist (or step) moves nothing.
-            return (still, VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false });
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         }
         let mut scale: f64 = 1.0;
         let mut at_limit = false;
@@ -337,10 +314,10 @@ impl<const N: usize> Arm<N> {
             }
             scale = scale.min(allowed / v.abs());
         }
-        (
-            std::array::from_fn(|i| dq[i] * scale),
-            VelocityStep { scale, min_singular_value: sigma_min, damping, at_limit },
-        )
+        for (i, j) in self.joints.iter().enumerate() {
+            q[i] = (q[i] + dq[i] * scale * dt).clamp(j.min, j.max);
+        }
+        VelocityStep { scale, min_singular_value: sigma_min, damping, at_limit }
     }
 
     /// A joint configuration that puts the tool centre point at `target`

@@ -8,9 +8,11 @@
 //! (`grasp_lost` feels the slip itself, as the tactile pattern and centre of
 //! pressure move, a few millimetres into the lift), and with the paper's
 //! detection, contact loss alone (`grasp_lost`'s pattern and drift limits
-//! opened to their maximum), which fires only once the bottle has slid out
-//! of the fingers: the tactile load collapses first, as in the paper's
-//! Fig. 7.
+//! opened to their maximum), which fires only once the fingers have slid up
+//! the bottle (too heavy to lift, it stays on the table) and off its top:
+//! the tactile load collapses first, as in the paper's
+//! Fig. 7. That variant of the manifest is written beside its recording
+//! (`<platform>_heavy_bottle_contact_loss.toml`) and attached to it.
 //!
 //! Manifests, actions and scenarios are read from the checkout the `eima`
 //! binary was built in (found at build time, or by walking up from the
@@ -22,10 +24,9 @@ use std::{
     time::Instant,
 };
 
-use eima_plugin_api::AttrValue;
 use eima_runtime::{
     Manifest, Registry, SearchPath,
-    action::{ActionOptions, Property},
+    action::ActionOptions,
     exec::{Outcome, RunOptions, prepare},
     exit,
     scenario::Scenario,
@@ -72,20 +73,39 @@ impl Case {
     }
 }
 
-/// The `grasp_lost` limits that leave contact loss as the only sign of a
-/// lost grasp: a pattern change of 1 (the images disjoint) and a drift of
-/// 50 mm (longer than the pads) are their schemas' maxima on both platforms.
-const CONTACT_LOSS_ONLY: [(&str, f64); 2] = [("max_pattern_change", 1.0), ("max_drift", 0.05)];
+/// The `grasp_lost` attributes that leave contact loss as the only sign of
+/// a lost grasp, as a TOML inline table: a pattern change of 1 (the images
+/// disjoint) and a drift of 50 mm (more than any two cell centres of either
+/// platform's pads are apart: 44.2 and 40.8 mm) are their schemas' maxima on
+/// both platforms.
+const CONTACT_LOSS_ONLY: &str = "attributes = { max_pattern_change = 1.0, max_drift = 0.05 }";
 
-/// Opens every `grasp_lost` condition's slip limits to [`CONTACT_LOSS_ONLY`].
-fn detect_contact_loss_only(manifest: &mut Manifest) {
-    if let Some(rule) = manifest.properties.get_mut(&Property::GraspLost) {
-        for c in rule.conditions.iter_mut().filter(|c| c.id.ends_with(".grasp_lost")) {
-            for (name, value) in CONTACT_LOSS_ONLY {
-                c.attributes.set(name, AttrValue::Number(value));
-            }
+/// The manifest `text` with the paper's detection: the condition of each
+/// `[[property.grasp_lost.condition]]` entry (which must be a platform's
+/// `*.grasp_lost`, with no attributes of its own) given
+/// [`CONTACT_LOSS_ONLY`]. Written as text, so that the variant is validated
+/// like any manifest, attached to the recording and written beside it,
+/// and `eima run --manifest` reproduces the run. `None` if `text` has no
+/// such entry.
+fn contact_loss_variant(text: &str) -> Option<String> {
+    let mut out = String::with_capacity(text.len() + 200);
+    let mut changed = 0;
+    let mut lines = text.lines().peekable();
+    while let Some(line) = lines.next() {
+        out.push_str(line);
+        out.push('\n');
+        if line.trim() == "[[property.grasp_lost.condition]]"
+            && let Some(id) =
+                lines.next_if(|l| l.trim_start().starts_with("id =") && l.trim_end().ends_with(".grasp_lost\""))
+        {
+            out.push_str(id);
+            out.push('\n');
+            out.push_str(CONTACT_LOSS_ONLY);
+            out.push('\n');
+            changed += 1;
         }
     }
+    (changed > 0).then_some(out)
 }
 
 const ACTION: &str = "actions/pick_and_place.xml";
@@ -138,10 +158,22 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     let mut rows = Vec::new();
     let mut all_expected = true;
     for case in &CASES {
-        let mut manifest = Manifest::from_path(&root.join(case.manifest)).map_err(manifest_failure)?;
+        let manifest_file = root.join(case.manifest);
+        let mut manifest_text = std::fs::read_to_string(&manifest_file)
+            .map_err(|e| Failure::new(exit::CONFIG_ERROR, format!("{}: {e}", manifest_file.display())))?;
         if case.detection == Detection::ContactLoss {
-            detect_contact_loss_only(&mut manifest);
+            manifest_text = contact_loss_variant(&manifest_text).ok_or_else(|| {
+                Failure::new(
+                    exit::CONFIG_ERROR,
+                    format!(
+                        "{}: no [[property.grasp_lost.condition]] of a `*.grasp_lost` condition to give the paper's contact-loss detection",
+                        manifest_file.display()
+                    ),
+                )
+            })?;
         }
+        // (Read from the manifest's own path: its bundles are found as for it.)
+        let manifest = Manifest::from_str(&manifest_text, &manifest_file).map_err(manifest_failure)?;
         let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
             .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
         let action = root.join(ACTION);
@@ -162,17 +194,21 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         );
         let stem = format!("{}_{scenario_name}", manifest.platform);
         let recording = out.join(format!("{stem}.mcap"));
+        let file_name = |f: &Path| f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let mut attachments = Vec::new();
-        for (file, media) in [
-            (&action, "application/xml"),
-            (&root.join(case.manifest), "application/toml"),
-            (&scenario_file, "application/toml"),
-        ] {
+        for (file, media) in [(&action, "application/xml"), (&scenario_file, "application/toml")] {
             let bytes =
                 std::fs::read(file).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", file.display())))?;
-            let name = file.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            attachments.push((name, media.to_owned(), bytes));
+            attachments.push((file_name(file), media.to_owned(), bytes));
         }
+        // The manifest the run used (the variant, for the paper's detection),
+        // also written beside the recording when it is not the checkout's.
+        let mut manifest_name = file_name(&manifest_file);
+        if case.detection == Detection::ContactLoss {
+            manifest_name = format!("{stem}.toml");
+            write_whole(&out.join(&manifest_name), manifest_text.as_bytes())?;
+        }
+        attachments.insert(1, (manifest_name, "application/toml".to_owned(), manifest_text.into_bytes()));
         prepared.record_to(&recording, attachments).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
         let started = Instant::now();
         let report = prepared.run(&RunOptions::default());
@@ -211,7 +247,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         out.display(),
         if all_expected {
             "every outcome as expected: both household objects picked and placed, the heavy bottle felt to slip \
-             (`_contact_loss`: detected as the paper did, once it has slid out of the fingers)"
+             (`_contact_loss`: detected as the paper did, once the fingers have slid off it)"
         } else {
             "NOT every outcome as expected"
         }

@@ -231,7 +231,7 @@ enum Format {
 
 impl Format {
     fn of(out: &Path) -> Result<Format, Failure> {
-        match out.extension().and_then(|e| e.to_str()) {
+        match out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
             Some("svg") => Ok(Format::Svg),
             Some("png") => Ok(Format::Png),
             _ => Err(Failure::new(

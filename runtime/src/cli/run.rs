@@ -178,7 +178,7 @@ fn scenario_failure(e: ScenarioError) -> Failure {
     let mut errors = e.messages();
     if matches!(e, ScenarioError::Invalid { .. }) {
         errors.push(
-            "nothing was run: fix the scenario (its format is in DESIGN.md, \"Scenarios (TOML)\"), or run without `--scenario` to simulate the action's own beliefs".to_owned(),
+            "nothing was run: fix the scenario (its format: docs/scenarios.md in the eima checkout), or run without `--scenario` to simulate the action's own beliefs".to_owned(),
         );
     }
     Failure::many(exit::CONFIG_ERROR, errors)

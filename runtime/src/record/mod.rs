@@ -8,7 +8,8 @@
 //! control thread read), `/command/<actuator>` (the arbitrated, safety-
 //! filtered command), and, when the platform's driver provides the display
 //! channels `arm.link_poses` / `sim.object_poses`, the 3D scene for
-//! Foxglove's 3D panel: `/tf` (`foxglove.FrameTransform`) and `/scene`
+//! Foxglove's 3D panel: `/tf` (`foxglove.FrameTransform`) and
+//! `/scene/obstacles`, `/scene/objects`, `/scene/arm`
 //! (`foxglove.SceneUpdate`; see `scene.rs`). Log times are simulated time, so
 //! a lockstep recording is the same every run. The action (XML) and the
 //! manifest are attached.
@@ -170,8 +171,10 @@ fn write(
                 .add_schema("foxglove.SceneUpdate", "jsonschema", scene::scene_update_schema().as_bytes())
                 .map_err(err)?;
             let tf = w.add_channel(tf, "/tf", "json", &none).map_err(err)?;
-            let update = w.add_channel(update, "/scene", "json", &none).map_err(err)?;
-            Some((scene, tf, update))
+            let obstacles = w.add_channel(update, "/scene/obstacles", "json", &none).map_err(err)?;
+            let objects = w.add_channel(update, "/scene/objects", "json", &none).map_err(err)?;
+            let arm = w.add_channel(update, "/scene/arm", "json", &none).map_err(err)?;
+            Some((scene, tf, [obstacles, objects, arm]))
         }
         None => None,
     };
@@ -197,7 +200,7 @@ fn write(
         };
         w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)
     };
-    if let Some((scene, _, update)) = scene_channels
+    if let Some((scene, _, [update, ..])) = scene_channels
         && let Some(obstacles) = scene::obstacles(scene)
     {
         message(&mut w, update, 0.0, &obstacles)?;
@@ -210,17 +213,18 @@ fn write(
             std::thread::sleep(std::time::Duration::from_micros(200));
             continue;
         };
-        if let (Record::Sample { channel, time_s, len, values }, Some((scene, tf, update))) = (&record, scene_channels)
+        if let (Record::Sample { channel, time_s, len, values }, Some((scene, tf, [_, objects, arm]))) =
+            (&record, scene_channels)
         {
             let values = &values[..*len as usize];
             if scene.links == Some(*channel as usize) {
-                let (transforms, arm) = scene::links(*time_s, values);
+                let (transforms, links) = scene::links(*time_s, values);
                 for t in &transforms {
                     message(&mut w, tf, *time_s, t)?;
                 }
-                message(&mut w, update, *time_s, &arm)?;
+                message(&mut w, arm, *time_s, &links)?;
             } else if scene.objects == Some(*channel as usize) {
-                message(&mut w, update, *time_s, &scene::objects(scene, *time_s, values))?;
+                message(&mut w, objects, *time_s, &scene::objects(scene, *time_s, values))?;
             }
         }
         let (channel, time_s, body) = match record {

@@ -1,8 +1,10 @@
 //! The 3D scene of a recording, as Foxglove's 3D panel reads it:
 //! `foxglove.FrameTransform` messages on `/tf` for the arm's frames, and
-//! `foxglove.SceneUpdate` messages on `/scene` for the obstacles (once, at
-//! the start), the objects and the arm's links (whenever their poses are
-//! recorded). Both JSON-encoded.
+//! `foxglove.SceneUpdate` messages for the obstacles (`/scene/obstacles`,
+//! once, at the start), the objects (`/scene/objects`) and the arm's links
+//! (`/scene/arm`), whenever their poses are recorded. Both JSON-encoded.
+//! Each scene topic's every message holds all of its entities, so a player
+//! that seeks shows the whole scene from the last message of each topic.
 //!
 //! The poses come from two display channels a platform's driver may
 //! provide: `arm.link_poses` (the base, each joint frame and the tool
@@ -99,20 +101,23 @@ pub(crate) fn obstacles(scene: &Scene) -> Option<Value> {
 
 /// The `/tf` messages and the arm's scene update of one `arm.link_poses` sample.
 pub(crate) fn links(t: f64, values: &[f64]) -> (Vec<Value>, Value) {
-    let frames: Vec<&[f64]> = values.chunks_exact(7).filter(|p| p.iter().all(|v| v.is_finite())).collect();
+    // Named by their place in the sample, so a frame left out (not finite)
+    // does not rename the others.
+    let count = values.len() / 7;
+    let frames: Vec<(usize, &[f64])> =
+        values.chunks_exact(7).enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())).collect();
     let transforms = frames
         .iter()
-        .enumerate()
         .map(|(k, p)| {
             json!({
-                "timestamp": time(t), "parent_frame_id": "world", "child_frame_id": frame_name(k, frames.len()),
+                "timestamp": time(t), "parent_frame_id": "world", "child_frame_id": frame_name(*k, count),
                 "translation": vector3(&p[..3]), "rotation": quaternion(&p[3..7]),
             })
         })
         .collect();
     let line = json!({
         "type": 0, "pose": pose(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), "thickness": 0.04, "scale_invariant": false,
-        "points": frames.iter().map(|p| vector3(&p[..3])).collect::<Vec<_>>(),
+        "points": frames.iter().map(|(_, p)| vector3(&p[..3])).collect::<Vec<_>>(),
         "color": color(0.95, 0.55, 0.1, 1.0), "colors": [], "indices": [],
     });
     (transforms, json!({"deletions": [], "entities": [entity(t, "arm", &[("lines", line)])]}))

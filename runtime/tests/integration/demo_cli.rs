@@ -47,7 +47,7 @@ print(json.dumps({"load": sorted(load.items()), "states": states}))
 /// manifests' detection (the slip itself) the failure comes while the
 /// fingers still hold the bottle, the load above half its peak; with the
 /// paper's (contact loss only) the load first collapses below a tenth of
-/// its peak during the lift, the bottle having slid out, and the failure
+/// its peak during the lift, the fingers having slid off the bottle, and the failure
 /// comes after it — later than the slip's detection.
 fn assert_fig7(out: &std::path::Path, platform: &str) {
     let mut failed_at = Vec::new();
@@ -106,6 +106,27 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
             reports += 1;
         }
         assert_fig7(&out, platform);
+        // The paper's-detection variant of the manifest is written beside
+        // its recording, and `eima run` on it repeats the run exactly.
+        let stem = format!("{platform}_heavy_bottle_contact_loss");
+        let variant = out.join(format!("{stem}.toml"));
+        assert!(fs::read_to_string(&variant).unwrap().contains("max_pattern_change = 1.0"), "{stem}");
+        let again: Run = eima()
+            .arg("run")
+            .arg("--manifest")
+            .arg(&variant)
+            .arg(repo().join("actions/pick_and_place.xml"))
+            .arg("--scenario")
+            .arg(repo().join("scenarios/heavy_bottle.toml"))
+            .arg("--json")
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(again.code, 1, "{}", again.stderr);
+        let rerun: Value = serde_json::from_str(&again.stdout).unwrap();
+        let demo: Value = serde_json::from_str(&fs::read_to_string(out.join(format!("{stem}.json"))).unwrap()).unwrap();
+        assert_eq!(rerun["sim_time_s"], demo["sim_time_s"], "{stem}");
+        assert_eq!(rerun["states"], demo["states"], "{stem}");
     }
     assert_eq!(reports, 8);
 }

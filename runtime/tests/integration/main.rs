@@ -66,5 +66,5 @@ mod demo_cli;
 mod plot_cli;
 
 /// Recordings in Foxglove's 3D panel: the arm's frames on `/tf`, the table,
-/// the objects and the arm on `/scene`, checked against the run.
+/// the objects and the arm on `/scene/…`, checked against the run.
 mod scene_cli;

@@ -5,7 +5,7 @@ use serde_json::Value;
 use crate::support::*;
 
 /// The 3D scene of an MCAP recording, read with the independent Python
-/// reader: the schemas of `/tf` and `/scene`, the number of frames per `/tf`
+/// reader: the schemas of `/tf` and the `/scene/…` topics, the number of frames per `/tf`
 /// stamp, the tool frame's and every scene entity's positions over time,
 /// the first `/scene` message and the states entered.
 fn read_scene(path: &Path) -> Value {
@@ -17,9 +17,9 @@ with open(sys.argv[1], "rb") as f:
     r = make_reader(f)
     s = r.get_summary()
     schemas = {c.topic: [s.schemas[c.schema_id].name, s.schemas[c.schema_id].encoding, json.loads(s.schemas[c.schema_id].data)]
-               for c in s.channels.values() if c.topic in ("/tf", "/scene")}
+               for c in s.channels.values() if c.topic == "/tf" or c.topic.startswith("/scene")}
     frames = defaultdict(set)
-    tool, entities, states, first_scene = [], defaultdict(list), [], None
+    tool, entities, states, first_scene, sizes = [], defaultdict(list), [], None, defaultdict(set)
     for schema, channel, message in r.iter_messages(log_time_order=True):
         m = json.loads(message.data)
         t = message.log_time / 1e9
@@ -28,9 +28,10 @@ with open(sys.argv[1], "rb") as f:
             assert m["parent_frame_id"] == "world"
             if m["child_frame_id"] == "tool":
                 p = m["translation"]; tool.append([t, p["x"], p["y"], p["z"]])
-        elif channel.topic == "/scene":
-            if first_scene is None:
+        elif channel.topic.startswith("/scene"):
+            if channel.topic == "/scene/obstacles" and first_scene is None:
                 first_scene = m
+            sizes[channel.topic].add(len(m["entities"]))
             for e in m["entities"]:
                 for kind in ("cubes", "cylinders"):
                     for prim in e[kind]:
@@ -42,7 +43,8 @@ with open(sys.argv[1], "rb") as f:
             states.append([m["state"], m["time_s"]])
 print(json.dumps({"schemas": schemas, "frames_per_stamp": sorted({len(v) for v in frames.values()}),
                   "frame_names": sorted(set().union(*frames.values())) if frames else [],
-                  "tool": tool, "entities": entities, "first_scene": first_scene, "states": states}))
+                  "tool": tool, "entities": entities, "first_scene": first_scene, "states": states,
+                  "entities_per_message": {k: sorted(v) for k, v in sizes.items()}}))
 "#;
     python_mcap(SCRIPT, path)
 }
@@ -86,7 +88,13 @@ fn recordings_show_the_arm_the_table_and_the_carried_object_in_3d() {
         let report: Value = serde_json::from_str(&out.stdout).unwrap();
         let scene = read_scene(&rec);
 
-        for (topic, name) in [("/tf", "foxglove.FrameTransform"), ("/scene", "foxglove.SceneUpdate")] {
+        let topics = [
+            ("/tf", "foxglove.FrameTransform"),
+            ("/scene/obstacles", "foxglove.SceneUpdate"),
+            ("/scene/objects", "foxglove.SceneUpdate"),
+            ("/scene/arm", "foxglove.SceneUpdate"),
+        ];
+        for (topic, name) in topics {
             let schema = &scene["schemas"][topic];
             assert_eq!(schema[0], name, "{manifest} {topic}");
             assert_eq!(schema[1], "jsonschema");
@@ -104,6 +112,15 @@ fn recordings_show_the_arm_the_table_and_the_carried_object_in_3d() {
         let tool = scene["tool"].as_array().unwrap();
         let bottle = scene["entities"]["object/bottle"].as_array().expect("the bottle in the scene");
         assert_eq!(bottle[0][4], "cylinders", "the scenario's bottle is a cylinder");
+        // Foxglove's cylinder size is its bounding box: diameter, diameter, height.
+        assert_eq!(bottle[0][5], serde_json::json!({"x": 0.05, "y": 0.05, "z": 0.16}), "{manifest}");
+        // Every message of a scene topic holds all of its entities (a player
+        // that seeks shows the last one of each topic): one table, one
+        // object, one arm.
+        let per_message = &scene["entities_per_message"];
+        for topic in ["/scene/obstacles", "/scene/objects", "/scene/arm"] {
+            assert_eq!(per_message[topic], serde_json::json!([1]), "{manifest} {topic}");
+        }
         let arm = scene["entities"]["arm"].as_array().expect("the arm's links");
         assert_eq!(arm[0][1], joints + 2, "the arm's line runs through every frame");
 
