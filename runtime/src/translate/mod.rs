@@ -80,6 +80,10 @@ impl fmt::Display for TranslateError {
 /// The name of the failure end state translation adds when the action has none.
 pub const IMPLICIT_FAILURE: &str = "implicit_failure_end";
 
+/// The properties of the implicit transitions every working state gets: a
+/// manifest must map both.
+const IMPLICIT_PROPERTIES: [Property; 2] = [Property::HardwareFailure, Property::Timeout];
+
 struct Ctx<'a> {
     machine: &'a AbstractMachine,
     source: &'a Source,
@@ -169,7 +173,12 @@ impl Ctx<'_> {
     ) {
         let action_at = action.map(|s| self.at_action(s));
         let manifest_at = manifest.map(|m| self.at_manifest(m));
-        self.errors.push(TranslateError { blame, message, action_at, manifest_at, help });
+        let error = TranslateError { blame, message, action_at, manifest_at, help };
+        // One manifest entry used by many states would otherwise say the same
+        // thing once per use.
+        if !self.errors.contains(&error) {
+            self.errors.push(error);
+        }
     }
 
     /// A waypoint in world coordinates.
@@ -465,6 +474,9 @@ impl Ctx<'_> {
     fn conditions(&mut self, property: Property, seconds: Option<f64>, span: Span) -> Option<Vec<ConditionInstance>> {
         let manifest = self.manifest;
         let Some(rule) = manifest.properties.get(&property) else {
+            if IMPLICIT_PROPERTIES.contains(&property) {
+                return None; // said once, for the whole manifest, by `translate`
+            }
             self.error(
                 Blame::Action,
                 format!("platform `{}` maps no condition to the property `{}`", manifest.platform, property.name()),
@@ -529,6 +541,21 @@ pub fn translate(
             Some(&manifest.at),
             None,
         );
+    }
+    for p in IMPLICIT_PROPERTIES {
+        if !manifest.properties.contains_key(&p) {
+            cx.error(
+                Blame::Configuration,
+                format!(
+                    "platform `{}` maps no condition to the property `{}`, which the implicit transition of every working state needs",
+                    manifest.platform,
+                    p.name()
+                ),
+                None,
+                Some(&manifest.at),
+                Some(format!("add [[property.{}.condition]] to {}", p.name(), manifest.file.display())),
+            );
+        }
     }
 
     let failure = machine.states.iter().find(|s| s.ty == StateType::Failure).map(|s| s.name.clone());

@@ -221,6 +221,38 @@ fn a_property_the_mapping_does_not_cover() {
     );
 }
 
+/// Regression: a manifest without `timeout` was reported once per working
+/// state, blamed on the action (exit 65). Every working state's implicit
+/// transition needs it: one manifest error (exit 78).
+#[test]
+fn a_manifest_without_the_implicit_transitions_property_is_one_manifest_error() {
+    let c = case(&[("[[property.timeout.condition]]\nid = \"common.timeout\"\n", "")], "actions/pick_and_place.xml");
+    let stderr = assert_fails(
+        &c,
+        78,
+        &["maps no condition to the property `timeout`, which the implicit transition of every working state needs"],
+    );
+    assert_eq!(stderr.matches("maps no condition").count(), 1, "{stderr}");
+}
+
+/// Regression: an unknown condition id used by several transitions was
+/// reported once per use.
+#[test]
+fn an_unknown_condition_used_by_many_transitions_is_reported_once() {
+    let c = case(
+        &[(
+            "id = \"testhand.force_above\"\nattributes = { threshold = 5.0 }",
+            "id = \"testhand.forse_above\"\nattributes = { threshold = 5.0 }",
+        )],
+        "actions/pick_and_place.xml",
+    );
+    let stderr = assert_fails(&c, 78, &["testhand.forse_above"]);
+    let uses =
+        fs::read_to_string(repo().join("actions/pick_and_place.xml")).unwrap().matches("<grasp_stable/>").count();
+    assert!(uses > 1, "the action uses grasp_stable {uses} times");
+    assert_eq!(stderr.matches("error").count(), 1, "{stderr}");
+}
+
 #[test]
 fn a_hand_shape_the_platform_does_not_know() {
     let action = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap().replacen(
