@@ -353,10 +353,8 @@ fn render_pads(
         // The texture under each row (it varies along the object's height only).
         let mut texture = [1.0; WEISS_ROWS];
         if let Some(c) = contact {
-            for (row, t) in texture.iter_mut().enumerate() {
-                let z = cell_center(row * WEISS_COLS)[1];
-                *t = world.objects[c.object].texture_at(z - c.object_z + side as f64 * RIGHT_PAD_SURFACE_OFFSET);
-            }
+            let first = cell_center(0)[1] - c.object_z + side as f64 * RIGHT_PAD_SURFACE_OFFSET;
+            world.objects[c.object].texture_rows(first, WEISS_PITCH, &mut texture);
         }
         for (i, cell) in cells.iter_mut().enumerate() {
             let mut counts = 0.0;

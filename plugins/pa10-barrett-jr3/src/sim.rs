@@ -73,7 +73,6 @@ struct Running {
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
     tactile: [[f64; CELLS]; 3],
-    tip_textures: [TipTexture; 3],
     tactile_noise: NoiseTable,
     jr3_noise: Rng,
     strain_noise: Rng,
@@ -211,7 +210,6 @@ impl HardwareDriver for Pa10Sim {
             last_velocity: None,
             last_position: None,
             tactile: [[0.0; CELLS]; 3],
-            tip_textures: [((None, f64::NAN), [1.0; WEISS_6X13.rows]); 3],
             tactile_noise: NoiseTable::new(&mut world.noise_source()),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
@@ -326,7 +324,7 @@ impl HardwareDriver for Pa10Sim {
             *y = r.true_wrench[k] + keep * (*y - r.true_wrench[k]) + noise;
         }
         if self.time + 1e-9 >= r.next[2] {
-            render_tips(&mut r.tactile, &mut r.tip_textures, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
+            render_tips(&mut r.tactile, &r.hand, &r.step, &r.world, &mut r.tactile_noise, noisy);
         }
         Ok(())
     }
@@ -390,10 +388,6 @@ impl HardwareDriver for Pa10Sim {
     }
 }
 
-/// Per fingertip: the object and the place on it where the texture under
-/// its rows was last computed, and that texture, row by row.
-type TipTexture = ((Option<usize>, f64), [f64; WEISS_6X13.rows]);
-
 /// Where on the object's surface each fingertip's texture starts (the three
 /// fingertips touch different sides), m.
 const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
@@ -404,7 +398,6 @@ const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
 /// overlaps it), modulated by the surface texture under each row.
 fn render_tips(
     out: &mut [[f64; CELLS]; 3],
-    textures: &mut [TipTexture; 3],
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,
@@ -438,16 +431,10 @@ fn render_tips(
         let mut cols = [0.0; WEISS_6X13.cols];
         if let Some((half_across, lo, hi, o)) = patch {
             let area = 2.0 * half_across * (hi - lo);
-            // The texture under each row depends only on where the pad sits
-            // on the object: while it holds still, the rows' texture is kept.
+            // The texture under each row (it varies along the object's height only).
+            let mut texture = [1.0; WEISS_6X13.rows];
             let offset = f.contact_along - step.object_z + TIP_SURFACE_OFFSET[k];
-            let (at, texture) = &mut textures[k];
-            if *at != (step.held, offset) {
-                for (row, t) in texture.iter_mut().enumerate() {
-                    *t = o.texture_at(offset + a.cell_center(row * a.cols)[1]);
-                }
-                *at = (step.held, offset);
-            }
+            o.texture_rows(offset + a.cell_center(0)[1], a.pitch, &mut texture);
             for (row, r) in rows.iter_mut().enumerate() {
                 // Row 0 at the fingertip: the lowest point of the pad.
                 let z = f.contact_along + a.cell_center(row * a.cols)[1];

@@ -95,15 +95,21 @@ impl TactileArray {
     pub fn read(&self, cells: &[f64], threshold: f64) -> PadReading {
         let mut r = PadReading::default();
         let mut moment = [0.0; 2];
-        for (i, &c) in cells.iter().take(self.cells()).enumerate() {
-            if c > threshold {
-                let f = self.cell_force(c);
-                let [x, z] = self.cell_center(i);
-                r.force += f;
-                r.active += 1;
-                r.counts += c;
-                moment[0] += f * x;
-                moment[1] += f * z;
+        // Row by row (the cells' centres as `cell_center` gives them, without
+        // a division per cell).
+        let (row_0, col_0) = (0.5 * (self.rows as f64 - 1.0), 0.5 * (self.cols as f64 - 1.0));
+        for (row, row_cells) in cells[..self.cells().min(cells.len())].chunks(self.cols).enumerate() {
+            let z = (row as f64 - row_0) * self.pitch;
+            for (col, &c) in row_cells.iter().enumerate() {
+                if c > threshold {
+                    let f = self.cell_force(c);
+                    let x = (col as f64 - col_0) * self.pitch;
+                    r.force += f;
+                    r.active += 1;
+                    r.counts += c;
+                    moment[0] += f * x;
+                    moment[1] += f * z;
+                }
             }
         }
         if r.force > 0.0 {
@@ -166,6 +172,23 @@ mod tests {
         assert!((r.pattern_noise(3.0) - 3.0 / std::f64::consts::PI.sqrt() / 1000.0).abs() < 1e-12);
         let doubled: Vec<f64> = cells.iter().map(|c| c * 2.0).collect();
         assert!(pattern_change(&doubled, &cells, 20.0) < 1e-12);
+    }
+
+    /// The row-by-row reading is the cell-by-cell definition, on an
+    /// irregular image (bit for bit: the same centres, the same order).
+    #[test]
+    fn a_reading_is_the_sum_over_the_cells_at_their_centres() {
+        for a in [WEISS_6X14, WEISS_6X13] {
+            let cells: Vec<f64> = (0..a.cells()).map(|i| ((i * 37 + 11) % 97) as f64 * 13.0).collect();
+            let (mut force, mut mx, mut mz, mut active) = (0.0, 0.0, 0.0, 0);
+            for (i, &c) in cells.iter().enumerate().filter(|(_, c)| **c > 200.0) {
+                let f = a.cell_force(c);
+                let [x, z] = a.cell_center(i);
+                (force, mx, mz, active) = (force + f, mx + f * x, mz + f * z, active + 1);
+            }
+            let r = a.read(&cells, 200.0);
+            assert_eq!((r.force, r.active, r.cop), (force, active, [mx / force, mz / force]));
+        }
     }
 
     #[test]

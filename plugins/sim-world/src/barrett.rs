@@ -29,6 +29,7 @@
 //! loads are caged by the fingers (only the vertical load is friction's),
 //! and the object does not turn in the grasp.
 
+use crate::kinematics::SinCos;
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use crate::{
@@ -82,6 +83,24 @@ pub struct Finger {
     /// Its fingertip's inward travel and depth below the palm, m (as
     /// [`BarrettGeometry::tip`] gives them for its angles).
     pub tip: (f64, f64),
+    /// The sines and cosines of θ_p and θ_p + θ_d near their last exact values.
+    trig: TipTrig,
+}
+
+/// A finger's [`SinCos`] of θ_p and θ_p + θ_d: a cache, so any two are equal.
+#[derive(Debug, Clone, Copy)]
+struct TipTrig([SinCos; 2]);
+
+impl Default for TipTrig {
+    fn default() -> Self {
+        TipTrig([SinCos::new(); 2])
+    }
+}
+
+impl PartialEq for TipTrig {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// The hand's command: spread, three proximal targets, speed and three force limits.
@@ -143,6 +162,16 @@ impl BarrettGeometry {
         let (s1, c1) = proximal.sin_cos();
         let (s2, c2) = (proximal + distal).sin_cos();
         (self.proximal * s1 + self.distal * s2, self.proximal * c1 + self.distal * c2)
+    }
+
+    /// [`BarrettGeometry::tip`] from a finger's cached sines and cosines, and
+    /// the derivatives of the inward travel by θ_p and by θ_d (the coupled
+    /// and the distal link's levers).
+    fn tip_near(&self, trig: &mut TipTrig, proximal: f64, distal: f64) -> ((f64, f64), (f64, f64)) {
+        let (s1, c1) = trig.0[0].at(proximal);
+        let (s2, c2) = trig.0[1].at(proximal + distal);
+        let tip = (self.proximal * s1 + self.distal * s2, self.proximal * c1 + self.distal * c2);
+        (tip, (self.proximal * c1 + self.distal * c2, self.distal * c2))
     }
 }
 
@@ -263,7 +292,7 @@ impl BarrettHand {
             let held = (target - p).abs() < 1e-9 && !closing;
             caps[i] = if held { g.hold_force } else { limit };
             // (A finger that did not move keeps its tip: no trigonometry.)
-            let mut tip = if (p, q) == (f.proximal, f.distal) { f.tip } else { g.tip(p, q) };
+            let (mut tip, (du_p, du_q)) = g.tip_near(&mut f.trig, p, q);
             let u = tip.0;
             let mut force = 0.0;
             if let Some(side) = side {
@@ -273,7 +302,6 @@ impl BarrettHand {
                     if force > limit && !held {
                         // The motor stalls: back off to where the force is the limit.
                         let excess = (force - limit) / g.stiffness;
-                        let (du_p, du_q) = (g.proximal * p.cos() + g.distal * (p + q).cos(), g.distal * (p + q).cos());
                         if f.broken_away {
                             q -= excess / du_q.max(1e-6);
                         } else {
@@ -281,7 +309,7 @@ impl BarrettHand {
                             q = (p * g.coupling).min(g.max_angles[1]);
                         }
                         (p, q) = (p.max(0.0), q.max(0.0));
-                        tip = g.tip(p, q); // backed off: where the fingertip really is
+                        tip = g.tip_near(&mut f.trig, p, q).0; // backed off: where the fingertip really is
                         force = if tip.0 - side > excess_tolerance(limit, g.stiffness) {
                             // Still inside it at the stop: the object is wider than
                             // the open hand; the fingers are on it, not around it.

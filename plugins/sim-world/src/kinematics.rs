@@ -70,9 +70,8 @@ impl Frame {
         Frame { r: *t.rotation.to_rotation_matrix().matrix(), p: t.translation.vector }
     }
 
-    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α).
-    fn dh(j: &DhJoint, (sa, ca): (f64, f64), q: f64) -> Self {
-        let (st, ct) = (q + j.theta_offset).sin_cos();
+    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α), with (sin θ, cos θ) given.
+    fn dh(j: &DhJoint, (sa, ca): (f64, f64), (st, ct): (f64, f64)) -> Self {
         Frame {
             r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
             p: Vector3::new(j.a * ct, j.a * st, j.d),
@@ -86,6 +85,42 @@ impl Frame {
     fn to_isometry(self) -> Isometry3<f64> {
         let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.r));
         Isometry3::from_parts(Translation3::from(self.p), rotation)
+    }
+}
+
+/// sin and cos of an angle that changes a little at a time: exact `sin_cos`
+/// at a base angle, and within [`SinCos::REACH`] of it the angle-addition
+/// formulas with the small difference's sine and cosine by their series
+/// (exact to rounding there: the first term left out is below 1e-18), so
+/// an arm moving a millirad a tick costs a few multiplications a joint, not
+/// a library call. Never more than one step from an exact value: no drift.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SinCos {
+    base: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl SinCos {
+    /// How far from the base the series is used, rad.
+    const REACH: f64 = 0.01;
+
+    pub(crate) const fn new() -> Self {
+        SinCos { base: f64::NAN, sin: f64::NAN, cos: f64::NAN }
+    }
+
+    /// (sin x, cos x).
+    pub(crate) fn at(&mut self, x: f64) -> (f64, f64) {
+        let d = x - self.base;
+        if d.abs() > Self::REACH || d.is_nan() {
+            (self.sin, self.cos) = x.sin_cos();
+            self.base = x;
+            return (self.sin, self.cos);
+        }
+        let d2 = d * d;
+        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
+        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+        (self.sin * cd + self.cos * sd, self.cos * cd - self.sin * sd)
     }
 }
 
@@ -121,6 +156,8 @@ pub struct Arm<const N: usize> {
     /// pose, the Jacobian and the frame origins at one configuration several
     /// times a tick.
     last_chain: RefCell<Option<([f64; N], [Frame; N])>>,
+    /// Each joint's θ's sine and cosine, near the last exact ones.
+    joint_trig: RefCell<[SinCos; N]>,
     /// The base's inverse, for the flange in the base frame.
     base_inverse: Frame,
 }
@@ -137,6 +174,7 @@ impl<const N: usize> Arm<N> {
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
             last_sigma: Cell::new((0.0, 0)),
             last_chain: RefCell::new(None),
+            joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
         }
     }
@@ -177,8 +215,9 @@ impl<const N: usize> Arm<N> {
         }
         let mut out = [self.base_frame; N];
         let mut t = self.base_frame;
+        let mut trig = self.joint_trig.borrow_mut();
         for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-            t = t.then(&Frame::dh(j, self.twist[i], *qi));
+            t = t.then(&Frame::dh(j, self.twist[i], trig[i].at(qi + j.theta_offset)));
             out[i] = t;
         }
         let result = f(&out);
@@ -472,6 +511,17 @@ mod tests {
             // Where damping is decided (near a singularity) the estimate is tight.
             let slack = if exact < 2.0 * SINGULAR_REGION { 1.03 } else { 1.15 };
             assert!(estimate <= exact * slack + 1e-6, "{estimate} vs {exact}");
+        }
+    }
+
+    #[test]
+    fn small_steps_give_sine_and_cosine_to_rounding() {
+        let mut t = SinCos::new();
+        let mut x = 0.3;
+        for k in 0..20_000 {
+            x += if k % 1000 == 999 { 0.5 } else { 1e-3 * ((k % 7) as f64 - 3.0) };
+            let (s, c) = t.at(x);
+            assert!((s - x.sin()).abs() < 4e-16 && (c - x.cos()).abs() < 4e-16, "{x}: {s} {c}");
         }
     }
 

@@ -298,6 +298,21 @@ impl Object {
     pub fn texture_at(&self, s: f64) -> f64 {
         1.0 + self.texture.iter().map(|(a, l, p)| a * (std::f64::consts::TAU * s / l + p).sin()).sum::<f64>()
     }
+
+    /// [`Object::texture_at`] at `s0`, `s0 + step`, `s0 + 2·step`, … into
+    /// `out`: a pad's rows, one sine and cosine per ripple and call (each
+    /// next value by the angle-addition rotation) instead of one per row.
+    pub fn texture_rows(&self, s0: f64, step: f64, out: &mut [f64]) {
+        out.fill(1.0);
+        for (a, l, p) in &self.texture {
+            let (mut sin, mut cos) = (std::f64::consts::TAU * s0 / l + p).sin_cos();
+            let (sd, cd) = (std::f64::consts::TAU * step / l).sin_cos();
+            for t in out.iter_mut() {
+                *t += a * sin;
+                (sin, cos) = (sin * cd + cos * sd, cos * cd - sin * sd);
+            }
+        }
+    }
 }
 
 /// The simulated world.
@@ -468,6 +483,19 @@ mod tests {
                "obstacles":[{"name":"table","position":[0.45,0,-0.01],"size":[0.8,1.2,0.02]}]}"#,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn texture_rows_are_the_texture_at_each_row() {
+        let w = World::new(&spec());
+        let o = &w.objects[0];
+        let mut rows = [0.0; 14];
+        o.texture_rows(-0.0221, 0.0034, &mut rows);
+        for (k, t) in rows.iter().enumerate() {
+            let exact = o.texture_at(-0.0221 + k as f64 * 0.0034);
+            assert!((t - exact).abs() < 1e-13, "row {k}: {t} vs {exact}");
+        }
+        assert!(rows.iter().any(|t| (t - 1.0).abs() > 0.01), "a textured surface");
     }
 
     #[test]
