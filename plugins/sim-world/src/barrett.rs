@@ -29,11 +29,11 @@
 //! loads are caged by the fingers (only the vertical load is friction's),
 //! and the object does not turn in the grasp.
 
-use crate::kinematics::SinCos;
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use crate::{
     friction::{PointContact, friction_capacity},
+    kinematics::SinCos,
     world::{GRAVITY, Phase, Shape, World},
 };
 
@@ -159,8 +159,11 @@ impl BarrettGeometry {
 
     /// The fingertip's inward travel and depth below the palm at (θ_p, θ_d).
     pub fn tip(&self, proximal: f64, distal: f64) -> (f64, f64) {
-        let (s1, c1) = proximal.sin_cos();
-        let (s2, c2) = (proximal + distal).sin_cos();
+        self.tip_of(proximal.sin_cos(), (proximal + distal).sin_cos())
+    }
+
+    /// The tip from the sines and cosines of θ_p and θ_p + θ_d.
+    fn tip_of(&self, (s1, c1): (f64, f64), (s2, c2): (f64, f64)) -> (f64, f64) {
         (self.proximal * s1 + self.distal * s2, self.proximal * c1 + self.distal * c2)
     }
 
@@ -168,10 +171,9 @@ impl BarrettGeometry {
     /// the derivatives of the inward travel by θ_p and by θ_d (the coupled
     /// and the distal link's levers).
     fn tip_near(&self, trig: &mut TipTrig, proximal: f64, distal: f64) -> ((f64, f64), (f64, f64)) {
-        let (s1, c1) = trig.0[0].at(proximal);
-        let (s2, c2) = trig.0[1].at(proximal + distal);
-        let tip = (self.proximal * s1 + self.distal * s2, self.proximal * c1 + self.distal * c2);
-        (tip, (self.proximal * c1 + self.distal * c2, self.distal * c2))
+        let (first, second) = (trig.0[0].at(proximal), trig.0[1].at(proximal + distal));
+        let tip = self.tip_of(first, second);
+        (tip, (tip.1, self.distal * second.1))
     }
 }
 
@@ -291,7 +293,7 @@ impl BarrettHand {
             // A finger holding still is rigid: its worm drive is not back-drivable.
             let held = (target - p).abs() < 1e-9 && !closing;
             caps[i] = if held { g.hold_force } else { limit };
-            // (A finger that did not move keeps its tip: no trigonometry.)
+            // (Its angles move by millirads a tick: no library trigonometry.)
             let (mut tip, (du_p, du_q)) = g.tip_near(&mut f.trig, p, q);
             let u = tip.0;
             let mut force = 0.0;

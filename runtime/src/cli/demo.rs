@@ -25,7 +25,7 @@ use std::{
 };
 
 use eima_runtime::{
-    Manifest, Registry, SearchPath,
+    Manifest, ManifestError, Registry, SearchPath,
     action::ActionOptions,
     exec::{Outcome, RunOptions, prepare},
     exit,
@@ -76,8 +76,8 @@ impl Case {
 /// The `grasp_lost` attributes that leave contact loss as the only sign of
 /// a lost grasp, as a TOML inline table: a pattern change of 1 (the images
 /// disjoint) and a drift of 50 mm (more than any two cell centres of either
-/// platform's pads are apart: 44.2 and 40.8 mm) are their schemas' maxima on
-/// both platforms.
+/// platform's pads are apart: 47.4 mm on the PG70's 6 × 14, 44.2 mm on the
+/// Barrett's 6 × 13) are their schemas' maxima on both platforms.
 const CONTACT_LOSS_ONLY: &str = "attributes = { max_pattern_change = 1.0, max_drift = 0.05 }";
 
 /// The manifest `text` with the paper's detection: the condition of each
@@ -160,7 +160,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     for case in &CASES {
         let manifest_file = root.join(case.manifest);
         let mut manifest_text = std::fs::read_to_string(&manifest_file)
-            .map_err(|e| Failure::new(exit::CONFIG_ERROR, format!("{}: {e}", manifest_file.display())))?;
+            .map_err(|source| manifest_failure(ManifestError::Read { path: manifest_file.clone(), source }))?;
         if case.detection == Detection::ContactLoss {
             manifest_text = contact_loss_variant(&manifest_text).ok_or_else(|| {
                 Failure::new(
