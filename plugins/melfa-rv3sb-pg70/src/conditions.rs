@@ -8,7 +8,7 @@ use eima_plugin_api::{
     TransitionCondition,
 };
 
-use eima_sensing::{Debounce, PadReading, WrenchWatch, pattern_change};
+use eima_sensing::{Debounce, PadReading, PatternReference, WrenchWatch};
 
 use crate::spec::{WEISS_CELLS, WEISS_PAD};
 
@@ -164,7 +164,7 @@ pub struct GraspStable {
     max_pattern_change: f64,
     /// When the window started, and the pads then.
     since: Option<(f64, [PadReading; 2])>,
-    images: [[f64; WEISS_CELLS]; 2],
+    images: [PatternReference; 2],
     holds: bool,
 }
 
@@ -212,7 +212,7 @@ impl TransitionCondition for GraspStable {
             max_force_change: a.number("max_force_change")?,
             max_pattern_change: a.number("max_pattern_change")?,
             since: None,
-            images: [[0.0; WEISS_CELLS]; 2],
+            images: [PatternReference::default(); 2],
             holds: false,
         })
     }
@@ -235,7 +235,7 @@ impl TransitionCondition for GraspStable {
             then.iter().zip(&now).zip(&self.images).zip(self.pads.slots).all(|(((p, n), image), slot)| {
                 let motion = ((p.cop[0] - n.cop[0]).powi(2) + (p.cop[1] - n.cop[1]).powi(2)).sqrt();
                 let change = (p.force - n.force).abs() / n.force.max(1e-9);
-                let pattern = pattern_change(frame.read(slot), image, self.s.threshold);
+                let pattern = image.change(frame.read(slot));
                 motion <= self.max_cop_motion && change <= self.max_force_change && pattern <= self.max_pattern_change
             })
         });
@@ -243,7 +243,7 @@ impl TransitionCondition for GraspStable {
             // (Re)start the window here.
             self.since = Some((stamp, now));
             for (img, slot) in self.images.iter_mut().zip(self.pads.slots) {
-                img.copy_from_slice(&frame.read(slot)[..WEISS_CELLS]);
+                *img = PatternReference::new(&frame.read(slot)[..WEISS_CELLS], self.s.threshold);
             }
         }
         self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
@@ -262,7 +262,7 @@ pub struct GraspLost {
     max_drift: f64,
     max_pattern_change: f64,
     reference: Option<[PadReading; 2]>,
-    images: [[f64; WEISS_CELLS]; 2],
+    images: [PatternReference; 2],
     debounce: Debounce,
     holds: bool,
 }
@@ -289,7 +289,7 @@ impl TransitionCondition for GraspLost {
             max_drift: a.number("max_drift")?,
             max_pattern_change: a.number("max_pattern_change")?,
             reference: None,
-            images: [[0.0; WEISS_CELLS]; 2],
+            images: [PatternReference::default(); 2],
             debounce: Debounce::default(),
             holds: false,
         })
@@ -309,7 +309,7 @@ impl TransitionCondition for GraspLost {
             if touching {
                 self.reference = Some(now);
                 for (img, slot) in self.images.iter_mut().zip(self.pads.slots) {
-                    img.copy_from_slice(&frame.read(slot)[..WEISS_CELLS]);
+                    *img = PatternReference::new(&frame.read(slot)[..WEISS_CELLS], self.s.threshold);
                 }
             }
             return Ok(false);
@@ -317,7 +317,7 @@ impl TransitionCondition for GraspLost {
         let mut lost = !touching;
         for (i, (r, n)) in reference.iter().zip(&now).enumerate() {
             let drift = ((r.cop[0] - n.cop[0]).powi(2) + (r.cop[1] - n.cop[1]).powi(2)).sqrt();
-            let change = pattern_change(frame.read(self.pads.slots[i]), &self.images[i], self.s.threshold);
+            let change = self.images[i].change(frame.read(self.pads.slots[i]));
             lost |= drift > self.max_drift || change > self.max_pattern_change;
         }
         self.holds = self.debounce.update(lost, self.s.frames);

@@ -38,7 +38,7 @@ use eima_plugin_api::{
     HardwareDriver, PluginError,
 };
 use eima_sim_world::{
-    Arm, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, NoiseTable, OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb,
+    Arm, CellNoise, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb,
     PadGeometry, ParallelGrip, Rng, World, due, link_pose_values, link_poses, object_poses, place_arm, pose_array,
     rv3sb, tool_along_flange, world_from_json,
 };
@@ -65,7 +65,7 @@ struct Running {
     held: Option<usize>,
     wrench: [f64; 6],
     tactile: [[f64; WEISS_CELLS]; 2],
-    tactile_noise: NoiseTable,
+    tactile_noise: CellNoise,
     wrench_noise: Rng,
     force_noise: Rng,
     next: [f64; 4],
@@ -203,7 +203,7 @@ impl HardwareDriver for MelfaSim {
             held: None,
             wrench: [0.0; 6],
             tactile: [[0.0; WEISS_CELLS]; 2],
-            tactile_noise: NoiseTable::new(&mut world.noise_source()),
+            tactile_noise: CellNoise::new(&mut world.noise_source(), WEISS_NOISE_COUNTS, WEISS_MAX_COUNT),
             wrench_noise: world.noise_source(),
             force_noise: world.noise_source(),
             next: [0.0; 4],
@@ -346,7 +346,7 @@ fn render_pads(
     out: &mut [[f64; WEISS_CELLS]; 2],
     contact: Option<&GripContact>,
     world: &World,
-    noise: &mut NoiseTable,
+    noise: &mut CellNoise,
     noisy: bool,
 ) {
     for (side, cells) in out.iter_mut().enumerate() {
@@ -373,12 +373,7 @@ fn render_pads(
                     counts = pressure / WEISS_FULL_SCALE_PA * WEISS_COUNTS_AT_FULL_SCALE * fx * fz;
                 }
             }
-            if noisy {
-                counts += noise.sample() * WEISS_NOISE_COUNTS;
-            }
-            // Rounded to a count by a cast (in range after the clamp; far
-            // cheaper than `round`, which is a library call).
-            *cell = ((counts.clamp(0.0, WEISS_MAX_COUNT) + 0.5) as u32) as f64;
+            *cell = noise.cell(counts, noisy);
         }
     }
 }

@@ -6,7 +6,7 @@ use eima_plugin_api::{
     AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
     TransitionCondition,
 };
-use eima_sensing::{Debounce, PadReading, WEISS_6X13, WrenchWatch, pattern_change};
+use eima_sensing::{Debounce, PadReading, PatternReference, WEISS_6X13, WrenchWatch};
 
 use crate::{
     hand::finger_forces,
@@ -188,7 +188,7 @@ pub struct GraspStable {
     max_force_change: f64,
     max_pattern_change: f64,
     since: Option<(f64, [f64; 3])>,
-    images: [[f64; CELLS]; 3],
+    images: [PatternReference; 3],
     touch: [bool; 3],
     holds: bool,
 }
@@ -219,7 +219,7 @@ impl TransitionCondition for GraspStable {
             max_force_change: a.number("max_force_change")?,
             max_pattern_change: a.number("max_pattern_change")?,
             since: None,
-            images: [[0.0; CELLS]; 3],
+            images: [PatternReference::default(); 3],
             touch: [false; 3],
             holds: false,
         })
@@ -247,7 +247,7 @@ impl TransitionCondition for GraspStable {
         let steady = self.since.is_some_and(|(_, then)| {
             (0..3).filter(|k| self.touch[*k]).all(|k| {
                 let change = (then[k] - forces[k]).abs() / forces[k].abs().max(1e-9);
-                let pattern = pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD);
+                let pattern = self.images[k].change(frame.read(self.tips.slots[k]));
                 let allowed = self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE);
                 change <= self.max_force_change && pattern <= allowed
             })
@@ -255,7 +255,7 @@ impl TransitionCondition for GraspStable {
         if !steady {
             self.since = Some((stamp, forces));
             for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
-                img.copy_from_slice(&frame.read(slot)[..CELLS]);
+                *img = PatternReference::new(&frame.read(slot)[..CELLS], THRESHOLD);
             }
         }
         self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
@@ -277,7 +277,7 @@ pub struct GraspLost {
     max_pattern_change: f64,
     frames: u32,
     reference: Option<([bool; 3], [PadReading; 3])>,
-    images: [[f64; CELLS]; 3],
+    images: [PatternReference; 3],
     touch: [bool; 3],
     debounce: Debounce,
     holds: bool,
@@ -309,7 +309,7 @@ impl TransitionCondition for GraspLost {
             max_pattern_change: a.number("max_pattern_change")?,
             frames: a.number("frames")? as u32,
             reference: None,
-            images: [[0.0; CELLS]; 3],
+            images: [PatternReference::default(); 3],
             touch: [false; 3],
             debounce: Debounce::default(),
             holds: false,
@@ -331,7 +331,7 @@ impl TransitionCondition for GraspLost {
             if opposing(&self.touch) && (0..3).all(|k| !self.touch[k] || now[k].active > 0) {
                 self.reference = Some((self.touch, now));
                 for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
-                    img.copy_from_slice(&frame.read(slot)[..CELLS]);
+                    *img = PatternReference::new(&frame.read(slot)[..CELLS], THRESHOLD);
                 }
             }
             return Ok(false);
@@ -339,7 +339,7 @@ impl TransitionCondition for GraspLost {
         let lost = (0..3).filter(|k| touched[*k]).any(|k| {
             !self.touch[k]
                 || now[k].cop_distance(&then[k]) > self.max_drift
-                || pattern_change(frame.read(self.tips.slots[k]), &self.images[k], THRESHOLD)
+                || self.images[k].change(frame.read(self.tips.slots[k]))
                     > self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE)
         });
         self.holds = self.debounce.update(lost, self.frames);

@@ -37,7 +37,7 @@ use eima_plugin_api::{
 };
 use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
-    Arm, BarrettHand, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT, NoiseTable, OBJECT_POSE_VALUES,
+    Arm, BarrettHand, CellNoise, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT, OBJECT_POSE_VALUES,
     OBJECT_POSES_UNIT, Obb, Rng, World, due, link_pose_values, link_poses, object_poses, pa10, place_arm, pose_array,
     tool_along_flange, world_from_json,
 };
@@ -73,7 +73,7 @@ struct Running {
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
     tactile: [[f64; CELLS]; 3],
-    tactile_noise: NoiseTable,
+    tactile_noise: CellNoise,
     jr3_noise: Rng,
     strain_noise: Rng,
     next: [f64; 4],
@@ -210,7 +210,7 @@ impl HardwareDriver for Pa10Sim {
             last_velocity: None,
             last_position: None,
             tactile: [[0.0; CELLS]; 3],
-            tactile_noise: NoiseTable::new(&mut world.noise_source()),
+            tactile_noise: CellNoise::new(&mut world.noise_source(), TACTILE_NOISE, TACTILE_MAX_COUNT),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
             next: [0.0; 4],
@@ -401,7 +401,7 @@ fn render_tips(
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,
-    noise: &mut NoiseTable,
+    noise: &mut CellNoise,
     noisy: bool,
 ) {
     let a = WEISS_6X13;
@@ -449,11 +449,7 @@ fn render_tips(
         }
         for (row_cells, r) in cells.chunks_exact_mut(WEISS_6X13.cols).zip(rows) {
             for (cell, c) in row_cells.iter_mut().zip(cols) {
-                let mut counts = r * c;
-                if noisy {
-                    counts += noise.sample() * TACTILE_NOISE;
-                }
-                *cell = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
+                *cell = noise.cell(r * c, noisy);
             }
         }
     }

@@ -75,6 +75,8 @@ pub fn centre_spread() -> f64 {
 pub const TACTILE_PERIOD: f64 = 1.0 / 230.0;
 /// Fingertip arrays' noise, counts standard deviation (**assumed**).
 pub const TACTILE_NOISE: f64 = 3.0;
+/// Fingertip arrays' largest reading, counts (12 bits, as the PG70's pads).
+pub const TACTILE_MAX_COUNT: f64 = 4095.0;
 
 /// JR3 full scale: force N, torque N·m (**assumed** from the part number 85M35A3).
 pub const JR3_FULL_SCALE: [f64; 2] = [200.0, 12.0];

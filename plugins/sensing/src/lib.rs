@@ -24,5 +24,7 @@
 mod tactile;
 mod wrench;
 
-pub use tactile::{Debounce, MAX_CELLS, PadReading, TactileArray, WEISS_6X13, WEISS_6X14, pattern_change};
+pub use tactile::{
+    Debounce, MAX_CELLS, PadReading, PatternReference, TactileArray, WEISS_6X13, WEISS_6X14, pattern_change,
+};
 pub use wrench::WrenchWatch;

@@ -123,15 +123,63 @@ impl TactileArray {
 /// the sum of absolute differences of the normalised images (0: the same
 /// pattern, 1: disjoint). A textured object sliding over the pad changes the
 /// pattern while the force stays; a grip that only squeezes harder does not.
+/// Cells at or below `threshold` count as unloaded. A condition that compares
+/// every frame with one reference keeps a [`PatternReference`] instead.
 pub fn pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
     let keep = |c: f64| if c > threshold { c } else { 0.0 };
-    let a: f64 = now.iter().map(|c| keep(*c)).sum();
     let b: f64 = reference.iter().map(|c| keep(*c)).sum();
+    let ib = 1.0 / b;
+    difference(now, threshold, b, reference.iter().map(|y| keep(*y) * ib))
+}
+
+/// [`pattern_change`]'s sum against a reference of total `b`, normalised.
+fn difference(now: &[f64], threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
+    let keep = |c: f64| if c > threshold { c } else { 0.0 };
+    let a: f64 = now.iter().map(|c| keep(*c)).sum();
     if a <= 0.0 || b <= 0.0 {
         return if a == b { 0.0 } else { 1.0 };
     }
-    let (ia, ib) = (1.0 / a, 1.0 / b);
-    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) * ia - keep(*y) * ib).abs()).sum::<f64>()
+    let ia = 1.0 / a;
+    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) * ia - y).abs()).sum::<f64>()
+}
+
+/// An image kept as the reference of [`pattern_change`]s (up to
+/// [`MAX_CELLS`] cells): its total and its normalised cells computed once,
+/// so that a frame's comparison is two passes over its cells, not three
+/// over both images. Gives what `pattern_change` gives, bit for bit.
+#[derive(Debug, Clone, Copy)]
+pub struct PatternReference {
+    normalised: [f64; MAX_CELLS],
+    len: usize,
+    total: f64,
+    threshold: f64,
+}
+
+impl Default for PatternReference {
+    /// An empty image.
+    fn default() -> Self {
+        Self { normalised: [0.0; MAX_CELLS], len: 0, total: 0.0, threshold: 0.0 }
+    }
+}
+
+impl PatternReference {
+    /// `image` as the reference; cells at or below `threshold` unloaded.
+    pub fn new(image: &[f64], threshold: f64) -> Self {
+        let keep = |c: f64| if c > threshold { c } else { 0.0 };
+        let image = &image[..image.len().min(MAX_CELLS)];
+        let total: f64 = image.iter().map(|c| keep(*c)).sum();
+        let inverse = 1.0 / total;
+        let mut normalised = [0.0; MAX_CELLS];
+        for (n, c) in normalised.iter_mut().zip(image) {
+            *n = keep(*c) * inverse;
+        }
+        Self { normalised, len: image.len(), total, threshold }
+    }
+
+    /// [`pattern_change`] from the reference to `now`.
+    pub fn change(&self, now: &[f64]) -> f64 {
+        difference(now, self.threshold, self.total, self.normalised[..self.len].iter().copied())
+    }
 }
 
 /// A count of consecutive agreeing samples (debouncing against noise).
@@ -172,6 +220,14 @@ mod tests {
         assert!((r.pattern_noise(3.0) - 3.0 / std::f64::consts::PI.sqrt() / 1000.0).abs() < 1e-12);
         let doubled: Vec<f64> = cells.iter().map(|c| c * 2.0).collect();
         assert!(pattern_change(&doubled, &cells, 20.0) < 1e-12);
+        // A kept reference gives the very same numbers.
+        let empty = [0.0; 84];
+        let pairs: [(&[f64], &[f64]); 4] = [(&up, &cells), (&doubled, &cells), (&cells, &up), (&empty, &cells)];
+        for (now, reference) in pairs {
+            let kept = PatternReference::new(reference, 20.0).change(now);
+            assert_eq!(kept.to_bits(), pattern_change(now, reference, 20.0).to_bits());
+        }
+        assert_eq!(PatternReference::new(&[0.0; 84], 20.0).change(&[0.0; 84]), 0.0);
     }
 
     /// The row-by-row reading is the cell-by-cell definition, on an

@@ -40,7 +40,7 @@ pub use driver::{
 pub use friction::{MAX_CONTACTS, PointContact, friction_capacity};
 pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
-pub use rng::{NoiseTable, Rng};
+pub use rng::{CellNoise, NoiseTable, Rng};
 pub use robots::{pa10, rv3sb};
 pub use world::{
     FLOOR_Z, GRAVITY, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, Obb, Object, ObjectSpec, Obstacle,

@@ -84,6 +84,13 @@ impl NoiseTable {
     /// The next standard-normal value.
     #[inline]
     pub fn sample(&mut self) -> f64 {
+        let i = self.pick();
+        self.values[i]
+    }
+
+    /// The index of the next value.
+    #[inline]
+    fn pick(&mut self) -> usize {
         if self.left == 0 {
             self.bits = self.rng.next_u64();
             self.left = 6;
@@ -91,13 +98,72 @@ impl NoiseTable {
         let i = (self.bits & 1023) as usize;
         self.bits >>= 10;
         self.left -= 1;
-        self.values[i]
+        i
+    }
+}
+
+/// A tactile array's cells as its electronics report them: the load (in
+/// counts) plus the noise of a [`NoiseTable`] times `sigma`, clamped to
+/// `0..=max` and rounded to a whole count. Most cells of a pad carry no
+/// load, and an unloaded cell's reading is its noise alone: those readings
+/// are computed once per table value, so such a cell costs one look-up,
+/// bit for bit what the full computation gives.
+#[derive(Debug, Clone)]
+pub struct CellNoise {
+    table: NoiseTable,
+    sigma: f64,
+    max: f64,
+    unloaded: Box<[f64; 1024]>,
+}
+
+impl CellNoise {
+    /// The cells' noise (standard deviation `sigma` counts, from `rng`,
+    /// which it forks) and full scale `max` counts.
+    pub fn new(rng: &mut Rng, sigma: f64, max: f64) -> Self {
+        let table = NoiseTable::new(rng);
+        let mut unloaded = Box::new([0.0; 1024]);
+        for (u, v) in unloaded.iter_mut().zip(table.values.iter()) {
+            *u = Self::quantise(0.0 + v * sigma, max);
+        }
+        Self { table, sigma, max, unloaded }
+    }
+
+    /// One cell's reading for a load of `counts`, with noise if `noisy`.
+    #[inline]
+    pub fn cell(&mut self, counts: f64, noisy: bool) -> f64 {
+        if !noisy {
+            return Self::quantise(counts, self.max);
+        }
+        let i = self.table.pick();
+        if counts == 0.0 {
+            return self.unloaded[i];
+        }
+        Self::quantise(counts + self.table.values[i] * self.sigma, self.max)
+    }
+
+    /// Clamped and rounded to a whole count, by a cast (in range after the
+    /// clamp; far cheaper than `round`, which is a library call).
+    #[inline]
+    fn quantise(counts: f64, max: f64) -> f64 {
+        ((counts.clamp(0.0, max) + 0.5) as u32) as f64
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{NoiseTable, Rng};
+    use super::{CellNoise, NoiseTable, Rng};
+
+    #[test]
+    fn cell_noise_is_the_table_noise_rounded_whether_loaded_or_not() {
+        let (mut cells, mut table) = (CellNoise::new(&mut Rng::new(3), 3.0, 4095.0), NoiseTable::new(&mut Rng::new(3)));
+        for k in 0..5000 {
+            let load = [0.0, 0.4, 17.3, 4094.0, 9000.0][k % 5];
+            let expected = ((load + table.sample() * 3.0).clamp(0.0, 4095.0) + 0.5).floor();
+            assert_eq!(cells.cell(load, true), expected, "load {load}");
+        }
+        assert_eq!(cells.cell(12.5, false), 13.0);
+        assert_eq!(cells.cell(-2.0, false), 0.0);
+    }
 
     #[test]
     fn the_noise_table_is_standard_normal_and_seeded() {

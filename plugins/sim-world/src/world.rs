@@ -7,7 +7,7 @@
 //! under gravity when nothing holds them, and follow a hand while the
 //! contacts' Coulomb friction capacity covers the load.
 
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
 use crate::rng::Rng;
@@ -20,6 +20,9 @@ pub const GRAVITY: f64 = 9.81;
 pub const NOMINAL_STATIC_FRICTION: f64 = 0.6;
 /// Nominal kinetic friction (see [`NOMINAL_STATIC_FRICTION`]).
 pub const NOMINAL_KINETIC_FRICTION: f64 = 0.45;
+/// The boxes of a body [`World::contact_wrench`] converts once per call
+/// (a hand's palm and fingers); any more are converted per test.
+const MAX_CONTACT_BOXES: usize = 8;
 /// Where objects stop falling when no obstacle is below them, world z, m.
 pub const FLOOR_Z: f64 = -1.0;
 
@@ -154,49 +157,14 @@ impl Obb {
     /// How deep a world point lies inside the box and the outward normal of
     /// the nearest face (world frame); `None` if it is outside.
     pub fn penetration(&self, point: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
-        let local = self.pose.inverse_transform_point(point);
-        let mut best = (f64::INFINITY, Vector3::zeros());
-        for i in 0..3 {
-            let depth = self.half[i] - local[i].abs();
-            if depth <= 0.0 {
-                return None;
-            }
-            if depth < best.0 {
-                let mut n = Vector3::zeros();
-                n[i] = local[i].signum();
-                best = (depth, self.pose.rotation * n);
-            }
-        }
-        Some(best)
+        Solid::of(self).penetration(point)
     }
 
     /// How far `other` overlaps this box and the direction (world, unit)
     /// that pushes it out along the least overlap, over the six face axes of
     /// both boxes; `None` if they are apart.
     pub fn overlap(&self, other: &Obb) -> Option<(f64, Vector3<f64>)> {
-        let d = other.pose.translation.vector - self.pose.translation.vector;
-        // Broad phase: the bounding spheres, then the other's sphere against
-        // this box's slabs.
-        let reach = other.half.norm();
-        if d.norm_squared() > (self.half.norm() + reach).powi(2) {
-            return None;
-        }
-        let local = self.pose.rotation.inverse() * d;
-        if (0..3).any(|i| local[i].abs() > self.half[i] + reach) {
-            return None;
-        }
-        let mut best = (f64::INFINITY, Vector3::zeros());
-        for (owner, k) in [(self, 0), (self, 1), (self, 2), (other, 0), (other, 1), (other, 2)] {
-            let axis = owner.pose.rotation * Vector3::ith(k, 1.0);
-            let depth = self.support(&axis) + other.support(&axis) - d.dot(&axis).abs();
-            if depth <= 0.0 {
-                return None;
-            }
-            if depth < best.0 {
-                best = (depth, if d.dot(&axis) >= 0.0 { axis } else { -axis });
-            }
-        }
-        Some(best)
+        Solid::of(self).overlap(&Solid::of(other))
     }
 
     /// The eight corners, world frame.
@@ -212,8 +180,78 @@ impl Obb {
 
     /// The half extent of the box along a world direction `d` (unit).
     pub fn support(&self, d: &Vector3<f64>) -> f64 {
-        let local = self.pose.rotation.inverse() * d;
-        (0..3).map(|i| local[i].abs() * self.half[i]).sum()
+        Solid::of(self).support(d)
+    }
+}
+
+/// An [`Obb`] in the form the contact tests want: its axes as the columns
+/// of a rotation matrix (a quaternion rotation per test costs several times
+/// a matrix product) and its bounding sphere's radius, both computed once
+/// per box, not once per pair or point tested.
+#[derive(Debug, Clone, Copy)]
+struct Solid {
+    center: Vector3<f64>,
+    axes: Matrix3<f64>,
+    half: Vector3<f64>,
+    radius: f64,
+}
+
+impl Solid {
+    fn of(b: &Obb) -> Self {
+        Solid {
+            center: b.pose.translation.vector,
+            axes: *b.pose.rotation.to_rotation_matrix().matrix(),
+            half: b.half,
+            radius: b.half.norm(),
+        }
+    }
+
+    fn support(&self, d: &Vector3<f64>) -> f64 {
+        self.axes.tr_mul(d).abs().dot(&self.half)
+    }
+
+    fn penetration(&self, point: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
+        let local = self.axes.tr_mul(&(point.coords - self.center));
+        let mut best = (f64::INFINITY, 0);
+        for i in 0..3 {
+            let depth = self.half[i] - local[i].abs();
+            if depth <= 0.0 {
+                return None;
+            }
+            if depth < best.0 {
+                best = (depth, i);
+            }
+        }
+        let (depth, i) = best;
+        Some((depth, self.axes.column(i) * local[i].signum()))
+    }
+
+    fn overlap(&self, other: &Solid) -> Option<(f64, Vector3<f64>)> {
+        let d = other.center - self.center;
+        // Broad phase: the bounding spheres, then the other's sphere against
+        // this box's slabs.
+        if d.norm_squared() > (self.radius + other.radius).powi(2) {
+            return None;
+        }
+        let local = self.axes.tr_mul(&d);
+        if (0..3).any(|i| local[i].abs() > self.half[i] + other.radius) {
+            return None;
+        }
+        let mut best = (f64::INFINITY, Vector3::zeros());
+        for owner in [self, other] {
+            for k in 0..3 {
+                let axis: Vector3<f64> = owner.axes.column(k).into();
+                let along = d.dot(&axis);
+                let depth = self.support(&axis) + other.support(&axis) - along.abs();
+                if depth <= 0.0 {
+                    return None;
+                }
+                if depth < best.0 {
+                    best = (depth, if along >= 0.0 { axis } else { -axis });
+                }
+            }
+        }
+        Some(best)
     }
 }
 
@@ -451,15 +489,25 @@ impl World {
             .iter()
             .map(|o| o.bounds)
             .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
+        // Each body's matrix form once, not once per pair.
+        let mut solids = [None; MAX_CONTACT_BOXES];
+        for (s, b) in solids.iter_mut().zip(boxes) {
+            *s = Some(Solid::of(b));
+        }
+        let extra = boxes.len().saturating_sub(MAX_CONTACT_BOXES);
         for w in world {
-            for b in boxes {
+            let w = Solid::of(&w);
+            let mut push = |b: &Solid| {
                 if let Some((depth, normal)) = w.overlap(b) {
                     let f = normal * (stiffness * depth);
-                    let deepest = b.pose.translation.vector - normal * b.support(&normal);
+                    let deepest = b.center - normal * b.support(&normal);
                     force += f;
                     torque += (deepest - about.coords).cross(&f);
                 }
-            }
+            };
+            solids.iter().flatten().for_each(&mut push);
+            // (More boxes than the array holds: converted as they come.)
+            boxes[boxes.len() - extra..].iter().for_each(|b| push(&Solid::of(b)));
             for p in points {
                 if let Some((depth, normal)) = w.penetration(p) {
                     let f = normal * (stiffness * depth);
