@@ -285,7 +285,7 @@ impl HardwareDriver for Pa10Sim {
         let g = r.hand.geometry;
         let palm = grasp * Isometry3::translation(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
         let mut boxes = [Obb { pose: palm, half: Vector3::new(0.045, 0.045, 0.5 * BARRETT_BASE_TO_PALM) }; 4];
-        let dirs = g.directions(r.hand.spread);
+        let dirs = r.hand.directions();
         for (k, f) in r.hand.fingers.iter().enumerate() {
             let (u, w) = f.tip;
             let d = dirs[k];

@@ -29,6 +29,8 @@
 //! loads are caged by the fingers (only the vertical load is friction's),
 //! and the object does not turn in the grasp.
 
+use std::cell::Cell;
+
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use crate::{
@@ -143,6 +145,9 @@ pub struct BarrettHand {
     /// The friction capacities (static, kinetic) for a unit vertical load,
     /// and the contact forces they were solved for.
     capacity: Option<([f64; 3], [f64; 2])>,
+    /// The closing directions and the spread they are for (the spread
+    /// moves only while the hand reshapes: no sine and cosine a tick).
+    directions: Cell<(f64, [Vector2<f64>; 3])>,
 }
 
 impl BarrettGeometry {
@@ -216,7 +221,20 @@ impl BarrettHand {
             last_position: None,
             last_velocity: Vector3::zeros(),
             capacity: None,
+            directions: Cell::new((0.0, geometry.directions(0.0))),
         }
+    }
+
+    /// The fingers' closing directions at the present spread
+    /// ([`BarrettGeometry::directions`]).
+    pub fn directions(&self) -> [Vector2<f64>; 3] {
+        let (at, dirs) = self.directions.get();
+        if at == self.spread {
+            return dirs;
+        }
+        let dirs = self.geometry.directions(self.spread);
+        self.directions.set((self.spread, dirs));
+        dirs
     }
 
     /// The object the fingertips can reach (its vertical extent overlapping
@@ -263,7 +281,7 @@ impl BarrettHand {
         });
         let mut squeeze = [0.0; 3];
         let mut caps = [0.0; 3];
-        let dirs = g.directions(self.spread);
+        let dirs = self.directions();
         for (i, f) in self.fingers.iter_mut().enumerate() {
             let d = dirs[i];
             let tip_z = g.palm_height - f.tip.1;

@@ -8,7 +8,7 @@
 use std::cell::{Cell, RefCell};
 
 use nalgebra::{
-    Isometry3, Matrix3, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
+    Isometry3, Matrix3, Matrix6, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
 /// One joint: its standard DH row (`θ = q + theta_offset`), its position
@@ -70,7 +70,9 @@ impl Frame {
         Frame { r: *t.rotation.to_rotation_matrix().matrix(), p: t.translation.vector }
     }
 
-    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α), with (sin θ, cos θ) given.
+    /// Rz(θ) · Tz(d) · Tx(a) · Rx(α), with (sin θ, cos θ) given (the
+    /// definition [`then_dh`](Self::then_dh) is tested against).
+    #[cfg(test)]
     fn dh(j: &DhJoint, (sa, ca): (f64, f64), (st, ct): (f64, f64)) -> Self {
         Frame {
             r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
@@ -80,6 +82,20 @@ impl Frame {
 
     fn then(&self, next: &Frame) -> Frame {
         Frame { r: self.r * next.r, p: self.p + self.r * next.p }
+    }
+
+    /// `self.then(&Frame::dh(j, twist, theta))` by the DH frame's structure
+    /// (a rotation about z, then one about x): with c₀, c₁, c₂ this frame's
+    /// axes, u = cos θ c₀ + sin θ c₁ and v = cos θ c₁ − sin θ c₀, the axes
+    /// become u, cos α v + sin α c₂, cos α c₂ − sin α v and the origin moves
+    /// by a u + d c₂: half the multiplications of a general product.
+    fn then_dh(&self, j: &DhJoint, (sa, ca): (f64, f64), (st, ct): (f64, f64)) -> Frame {
+        let (c0, c1, c2) = (self.r.column(0), self.r.column(1), self.r.column(2));
+        let u = c0 * ct + c1 * st;
+        let v = c1 * ct - c0 * st;
+        let y = v * ca + c2 * sa;
+        let z = c2 * ca - v * sa;
+        Frame { r: Matrix3::from_columns(&[u, y, z]), p: self.p + u * j.a + c2 * j.d }
     }
 
     fn to_isometry(self) -> Isometry3<f64> {
@@ -118,8 +134,9 @@ impl SinCos {
             return (self.sin, self.cos);
         }
         let d2 = d * d;
-        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+        // (Horner's form, by reciprocals: a division costs a dozen multiplications.)
+        let sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+        let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
         (self.sin * cd + self.cos * sd, self.cos * cd - self.sin * sd)
     }
 }
@@ -147,6 +164,7 @@ pub struct Arm<const N: usize> {
     base: Isometry3<f64>,
     base_frame: Frame,
     tool: Isometry3<f64>,
+    tool_frame: Frame,
     /// The last estimate of J Jᵀ's least eigenvector: inverse iteration
     /// started from it converges in a few solves, the arm having moved little.
     least_direction: Cell<Vector6<f64>>,
@@ -155,7 +173,8 @@ pub struct Arm<const N: usize> {
     /// The last chain computed and its joint values: a driver asks for the
     /// pose, the Jacobian and the frame origins at one configuration several
     /// times a tick.
-    last_chain: RefCell<Option<([f64; N], [Frame; N])>>,
+    /// (NaN joint values before the first: never equal to any.)
+    last_chain: RefCell<([f64; N], [Frame; N])>,
     /// Each joint's θ's sine and cosine, near the last exact ones.
     joint_trig: RefCell<[SinCos; N]>,
     /// The base's inverse, for the flange in the base frame.
@@ -170,10 +189,11 @@ impl<const N: usize> Arm<N> {
             joints,
             base_frame: Frame::from_isometry(&base),
             base,
+            tool_frame: Frame::from_isometry(&tool),
             tool,
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
             last_sigma: Cell::new((0.0, 0)),
-            last_chain: RefCell::new(None),
+            last_chain: RefCell::new(([f64::NAN; N], [Frame::from_isometry(&base); N])),
             joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
         }
@@ -208,21 +228,17 @@ impl<const N: usize> Arm<N> {
     /// `RefCell` is never borrowed twice.)
     fn with_chain<R>(&self, q: &[f64; N], f: impl FnOnce(&[Frame; N]) -> R) -> R {
         let mut cache = self.last_chain.borrow_mut();
-        if let Some((at, frames)) = &*cache
-            && at == q
-        {
-            return f(frames);
+        let (at, frames) = &mut *cache;
+        if at != q {
+            let mut t = self.base_frame;
+            let mut trig = self.joint_trig.borrow_mut();
+            for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+                t = t.then_dh(j, self.twist[i], trig[i].at(qi + j.theta_offset));
+                frames[i] = t;
+            }
+            *at = *q;
         }
-        let mut out = [self.base_frame; N];
-        let mut t = self.base_frame;
-        let mut trig = self.joint_trig.borrow_mut();
-        for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-            t = t.then(&Frame::dh(j, self.twist[i], trig[i].at(qi + j.theta_offset)));
-            out[i] = t;
-        }
-        let result = f(&out);
-        *cache = Some((*q, out));
-        result
+        f(frames)
     }
 
     /// The flange in the robot's base frame.
@@ -232,13 +248,15 @@ impl<const N: usize> Arm<N> {
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.with_chain(q, |frames| frames[N - 1].to_isometry() * self.tool)
+        self.with_chain(q, |frames| frames[N - 1].then(&self.tool_frame).to_isometry())
     }
 
     /// The tool centre point in the world and the origins of the joint
     /// frames 1…N (the last is the flange), from one pass over the chain.
     pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
-        self.with_chain(q, |frames| (frames[N - 1].to_isometry() * self.tool, frames.map(|f| Point3::from(f.p))))
+        self.with_chain(q, |frames| {
+            (frames[N - 1].then(&self.tool_frame).to_isometry(), frames.map(|f| Point3::from(f.p)))
+        })
     }
 
     /// The joint frames 1…N (the last is the flange), world frame.
@@ -290,7 +308,7 @@ impl<const N: usize> Arm<N> {
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         let jac = self.jacobian(q);
         let jjt = jac * jac.transpose();
-        let Some(plain) = (jjt + SMatrix::<f64, 6, 6>::identity() * 1e-12).cholesky() else {
+        let Some(plain) = (jjt + Matrix6::identity() * 1e-12).cholesky() else {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         };
         // Far from a singularity the estimate is refreshed every few steps
@@ -312,14 +330,14 @@ impl<const N: usize> Arm<N> {
             MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
         };
         let damped = if damping > 0.0 {
-            (jjt + SMatrix::<f64, 6, 6>::identity() * (damping * damping + 1e-12)).cholesky()
+            (jjt + Matrix6::identity() * (damping * damping + 1e-12)).cholesky()
         } else {
             Some(plain)
         };
         let Some(chol) = damped else {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         };
-        let mut dq: SVector<f64, N> = jac.transpose() * chol.solve(twist);
+        let mut dq: SVector<f64, N> = jac.tr_mul(&chol.solve(twist));
         if N > 6 {
             // Null-space motion towards the middle of each joint's range,
             // projected so it does not disturb the tool: (I − J⁺J) q̇₀.
@@ -329,7 +347,7 @@ impl<const N: usize> Arm<N> {
                 let half = 0.5 * (j.max - j.min);
                 q0[i] = -NULL_SPACE_GAIN * (q[i] - mid) / (half * half) * half.min(1.0);
             }
-            let projected = q0 - jac.transpose() * chol.solve(&(jac * q0));
+            let projected = q0 - jac.tr_mul(&chol.solve(&(jac * q0)));
             dq += projected;
         }
         if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
@@ -407,7 +425,7 @@ impl<const N: usize> Arm<N> {
 /// eigendecomposition, and an upper bound that is tight near a singularity
 /// (where it matters). Zero if J Jᵀ is singular.
 fn smallest_singular_value(
-    jjt: &SMatrix<f64, 6, 6>,
+    jjt: &Matrix6<f64>,
     chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
     direction: &mut Vector6<f64>,
     iterations: usize,
@@ -511,6 +529,23 @@ mod tests {
             // Where damping is decided (near a singularity) the estimate is tight.
             let slack = if exact < 2.0 * SINGULAR_REGION { 1.03 } else { 1.15 };
             assert!(estimate <= exact * slack + 1e-6, "{estimate} vs {exact}");
+        }
+    }
+
+    #[test]
+    fn the_structured_dh_product_is_the_general_one() {
+        let mut rng = Rng::new(9);
+        let arm = pa10(Isometry3::identity(), Isometry3::identity());
+        for _ in 0..200 {
+            let q = random_q(&arm, &mut rng, 0.0);
+            let mut t = Frame::from_isometry(&Isometry3::rotation(Vector3::new(0.3, -1.1, 0.7)));
+            for (j, qi) in arm.joints().iter().zip(q) {
+                let (twist, theta) = (j.alpha.sin_cos(), (qi + j.theta_offset).sin_cos());
+                let general = t.then(&Frame::dh(j, twist, theta));
+                let structured = t.then_dh(j, twist, theta);
+                assert!((general.r - structured.r).norm() < 1e-14 && (general.p - structured.p).norm() < 1e-14);
+                t = structured;
+            }
         }
     }
 

@@ -454,7 +454,10 @@ fn an_object_a_few_millimetres_off_centre_is_still_grasped() {
 
 /// Regression (review of platform 2): an action that believes its object
 /// light (0.3 kg) squeezes lightly; the fingertips' pattern then wavers with
-/// the arrays' noise, which must not keep `grasp_stable` from holding.
+/// the arrays' noise, which must not keep `grasp_stable` from holding. The
+/// object is light in truth too: the salt scenario's 0.5 kg would be 1.67×
+/// the belief, between the envelope's "holds" (1.5×) and "lost" (3×), where
+/// the outcome is the grip's margin and not what this test guards.
 #[test]
 fn a_light_object_believed_light_is_grasped_stably() {
     let dir = tempfile::tempdir().unwrap();
@@ -463,6 +466,11 @@ fn a_light_object_believed_light_is_grasped_stably() {
     let light = text.replace("<mass>0.5</mass>", "<mass>0.3</mass>");
     assert_ne!(light, text);
     fs::write(&action, light).unwrap();
+    let scenario = dir.path().join("light_salt.toml");
+    let salt = fs::read_to_string(repo().join("scenarios/salt.toml")).unwrap();
+    let light_salt = salt.replace("mass = 0.5", "mass = 0.3");
+    assert_ne!(light_salt, salt);
+    fs::write(&scenario, light_salt).unwrap();
     for p in &PLATFORMS {
         let r: Run = eima()
             .arg("run")
@@ -470,7 +478,7 @@ fn a_light_object_believed_light_is_grasped_stably() {
             .arg(p.manifest())
             .arg(&action)
             .arg("--scenario")
-            .arg(repo().join("scenarios/salt.toml"))
+            .arg(&scenario)
             .output()
             .unwrap()
             .into();
