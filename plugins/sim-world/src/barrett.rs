@@ -183,17 +183,17 @@ impl BarrettGeometry {
 }
 
 /// Where along a finger's closing line (from its joint) the object's side is,
-/// or `None` if the line misses it.
+/// or `None` if the line misses it; `c` is the object's centre in G.
 fn side_along(
     world: &World,
     i: usize,
+    c: &Point3<f64>,
     grasp: &Isometry3<f64>,
     knuckle: &Vector2<f64>,
     d: &Vector2<f64>,
     half_pad: f64,
 ) -> Option<f64> {
     let o = &world.objects[i];
-    let c = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector));
     let rel = Vector2::new(c.x, c.y) - knuckle;
     let t0 = rel.dot(d);
     let lateral = (rel - d * t0).norm();
@@ -238,8 +238,8 @@ impl BarrettHand {
     }
 
     /// The object the fingertips can reach (its vertical extent overlapping
-    /// the pads) nearest the palm's axis, if any.
-    fn candidate(&self, world: &World, grasp: &Isometry3<f64>) -> Option<usize> {
+    /// the pads) nearest the palm's axis, if any, and its centre in G.
+    fn candidate(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Point3<f64>)> {
         let reach = self.geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1;
         let z = grasp.rotation * Vector3::z();
         // The nearest to the palm's axis of those within the fingers' reach.
@@ -248,10 +248,10 @@ impl BarrettHand {
                 let o = &world.objects[i];
                 let c = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector));
                 let near = c.coords.xy().norm();
-                (near < reach && c.z.abs() < 0.5 * self.geometry.pad[1] + o.support(&z) + 0.05).then_some((i, near))
+                (near < reach && c.z.abs() < 0.5 * self.geometry.pad[1] + o.support(&z) + 0.05).then_some((i, c, near))
             })
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(i, _)| i)
+            .min_by(|a, b| a.2.total_cmp(&b.2))
+            .map(|(i, c, _)| (i, c))
     }
 
     /// Advances the hand by `dt` with G at `grasp` (world).
@@ -272,7 +272,9 @@ impl BarrettHand {
             (self.spread - ds).max(spread_target)
         };
 
-        let object = self.candidate(world, grasp);
+        let candidate = self.candidate(world, grasp);
+        let object = candidate.map(|(i, _)| i);
+        let centre = candidate.map_or(Point3::origin(), |(_, c)| c);
         // The object's height range in G, for whether a fingertip pad overlaps it.
         let z_axis = grasp.rotation * Vector3::z();
         let extent = object.map(|o| {
@@ -288,7 +290,7 @@ impl BarrettHand {
             let overlaps = extent.is_some_and(|(oz, half)| (oz - tip_z).abs() < half + 0.5 * g.pad[1]);
             let side = object
                 .filter(|_| overlaps)
-                .and_then(|o| side_along(world, o, grasp, &g.knuckles[i], &d, 0.5 * g.pad[0]));
+                .and_then(|o| side_along(world, o, &centre, grasp, &g.knuckles[i], &d, 0.5 * g.pad[0]));
             let target = cmd.targets[i].clamp(0.0, g.max_angles[0]);
             let step = cmd.speed.max(0.0) * dt;
             // Reopened to the stop: the breakaway is re-armed.
@@ -404,7 +406,7 @@ impl BarrettHand {
                     continue;
                 }
                 let d = dirs[k];
-                let side = side_along(world, i, grasp, &g.knuckles[k], &d, 0.5 * g.pad[0]).unwrap_or(0.0);
+                let side = side_along(world, i, &centre, grasp, &g.knuckles[k], &d, 0.5 * g.pad[0]).unwrap_or(0.0);
                 let at = g.knuckles[k] + d * side;
                 let point = grasp * Point3::new(at.x, at.y, self.fingers[k].contact_along);
                 contacts[n] = PointContact {

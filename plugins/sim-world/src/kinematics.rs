@@ -154,6 +154,14 @@ const LIMIT_BRAKING: f64 = 4.0;
 /// Gain of the null-space motion away from the joint limits (redundant arms), 1/s.
 const NULL_SPACE_GAIN: f64 = 0.5;
 
+/// A joint's range middle and the null-space gain towards it: the motion
+/// q̇₀ = −k (q − mid), k growing as the range narrows.
+fn centring(j: &DhJoint) -> (f64, f64) {
+    let mid = 0.5 * (j.min + j.max);
+    let half = 0.5 * (j.max - j.min);
+    (mid, -NULL_SPACE_GAIN / (half * half) * half.min(1.0))
+}
+
 /// A serial arm of `N` revolute joints, its base in the world and its tool
 /// (the tool centre point) on the flange.
 #[derive(Debug, Clone)]
@@ -179,6 +187,8 @@ pub struct Arm<const N: usize> {
     joint_trig: RefCell<[SinCos; N]>,
     /// The base's inverse, for the flange in the base frame.
     base_inverse: Frame,
+    /// Each joint's range middle and null-space gain towards it (redundant arms).
+    centring: [(f64, f64); N],
 }
 
 impl<const N: usize> Arm<N> {
@@ -196,6 +206,7 @@ impl<const N: usize> Arm<N> {
             last_chain: RefCell::new(([f64::NAN; N], [Frame::from_isometry(&base); N])),
             joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
+            centring: joints.map(|j| centring(&j)),
         }
     }
 
@@ -219,6 +230,7 @@ impl<const N: usize> Arm<N> {
     pub fn set_limits(&mut self, i: usize, min: f64, max: f64, max_speed: f64) {
         let j = &mut self.joints[i];
         (j.min, j.max, j.max_speed) = (min, max, max_speed);
+        self.centring[i] = centring(j);
     }
 
     /// The frames after each joint (1…N; the last is the flange), world
@@ -337,19 +349,15 @@ impl<const N: usize> Arm<N> {
         let Some(chol) = damped else {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         };
-        let mut dq: SVector<f64, N> = jac.tr_mul(&chol.solve(twist));
-        if N > 6 {
+        let dq: SVector<f64, N> = if N > 6 {
             // Null-space motion towards the middle of each joint's range,
-            // projected so it does not disturb the tool: (I − J⁺J) q̇₀.
-            let mut q0 = SVector::<f64, N>::zeros();
-            for (i, j) in self.joints.iter().enumerate() {
-                let mid = 0.5 * (j.min + j.max);
-                let half = 0.5 * (j.max - j.min);
-                q0[i] = -NULL_SPACE_GAIN * (q[i] - mid) / (half * half) * half.min(1.0);
-            }
-            let projected = q0 - jac.tr_mul(&chol.solve(&(jac * q0)));
-            dq += projected;
-        }
+            // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
+            // in one solve as q̇₀ + J⁺ (v − J q̇₀).
+            let q0 = SVector::<f64, N>::from_fn(|i, _| self.centring[i].1 * (q[i] - self.centring[i].0));
+            q0 + jac.tr_mul(&chol.solve(&(twist - jac * q0)))
+        } else {
+            jac.tr_mul(&chol.solve(twist))
+        };
         if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
             // A non-finite twist (or step) moves nothing.
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
