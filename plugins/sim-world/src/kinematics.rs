@@ -115,6 +115,9 @@ pub(crate) struct SinCos {
     base: f64,
     sin: f64,
     cos: f64,
+    /// The last angle asked for and its answer (a joint or finger at rest
+    /// asks for the same angle tick after tick).
+    last: (f64, f64, f64),
 }
 
 impl SinCos {
@@ -122,22 +125,28 @@ impl SinCos {
     const REACH: f64 = 0.01;
 
     pub(crate) const fn new() -> Self {
-        SinCos { base: f64::NAN, sin: f64::NAN, cos: f64::NAN }
+        SinCos { base: f64::NAN, sin: f64::NAN, cos: f64::NAN, last: (f64::NAN, f64::NAN, f64::NAN) }
     }
 
     /// (sin x, cos x).
     pub(crate) fn at(&mut self, x: f64) -> (f64, f64) {
+        if x == self.last.0 {
+            return (self.last.1, self.last.2);
+        }
         let d = x - self.base;
-        if d.abs() > Self::REACH || d.is_nan() {
+        let (s, c) = if d.abs() > Self::REACH || d.is_nan() {
             (self.sin, self.cos) = x.sin_cos();
             self.base = x;
-            return (self.sin, self.cos);
-        }
-        let d2 = d * d;
-        // (Horner's form, by reciprocals: a division costs a dozen multiplications.)
-        let sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
-        let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
-        (self.sin * cd + self.cos * sd, self.cos * cd - self.sin * sd)
+            (self.sin, self.cos)
+        } else {
+            let d2 = d * d;
+            // (Horner's form, by reciprocals: a division costs a dozen multiplications.)
+            let sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+            let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
+            (self.sin * cd + self.cos * sd, self.cos * cd - self.sin * sd)
+        };
+        self.last = (x, s, c);
+        (s, c)
     }
 }
 
