@@ -379,14 +379,20 @@ impl<const N: usize> Arm<N> {
                 continue;
             }
             // Room left in the direction of motion, and the speed from which
-            // the joint can still stop in it.
+            // the joint can still stop in it (far from the limit, the speed
+            // limit: no square root or division needed to know).
             let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
-            let brake = (2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt);
-            let allowed = j.max_speed.min(brake);
+            let allowed = if room >= j.max_speed * j.max_speed / (2.0 * LIMIT_BRAKING) && room >= j.max_speed * dt {
+                j.max_speed
+            } else {
+                j.max_speed.min((2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt))
+            };
             if allowed < j.max_speed {
                 at_limit |= allowed < v.abs();
             }
-            scale = scale.min(allowed / v.abs());
+            if allowed < v.abs() {
+                scale = scale.min(allowed / v.abs());
+            }
         }
         for (i, j) in self.joints.iter().enumerate() {
             q[i] = (q[i] + dq[i] * scale * dt).clamp(j.min, j.max);
