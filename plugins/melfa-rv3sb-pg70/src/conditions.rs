@@ -235,7 +235,7 @@ impl TransitionCondition for GraspStable {
             then.iter().zip(&now).zip(&self.images).zip(self.pads.slots).all(|(((p, n), image), slot)| {
                 let motion = ((p.cop[0] - n.cop[0]).powi(2) + (p.cop[1] - n.cop[1]).powi(2)).sqrt();
                 let change = (p.force - n.force).abs() / n.force.max(1e-9);
-                let pattern = image.change(frame.read(slot));
+                let pattern = image.change_read(frame.read(slot), n);
                 motion <= self.max_cop_motion && change <= self.max_force_change && pattern <= self.max_pattern_change
             })
         });
@@ -317,7 +317,7 @@ impl TransitionCondition for GraspLost {
         let mut lost = !touching;
         for (i, (r, n)) in reference.iter().zip(&now).enumerate() {
             let drift = ((r.cop[0] - n.cop[0]).powi(2) + (r.cop[1] - n.cop[1]).powi(2)).sqrt();
-            let change = self.images[i].change(frame.read(self.pads.slots[i]));
+            let change = self.images[i].change_read(frame.read(self.pads.slots[i]), n);
             lost |= drift > self.max_drift || change > self.max_pattern_change;
         }
         self.holds = self.debounce.update(lost, self.s.frames);

@@ -247,7 +247,7 @@ impl TransitionCondition for GraspStable {
         let steady = self.since.is_some_and(|(_, then)| {
             (0..3).filter(|k| self.touch[*k]).all(|k| {
                 let change = (then[k] - forces[k]).abs() / forces[k].abs().max(1e-9);
-                let pattern = self.images[k].change(frame.read(self.tips.slots[k]));
+                let pattern = self.images[k].change_read(frame.read(self.tips.slots[k]), &now[k]);
                 let allowed = self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE);
                 change <= self.max_force_change && pattern <= allowed
             })
@@ -339,7 +339,7 @@ impl TransitionCondition for GraspLost {
         let lost = (0..3).filter(|k| touched[*k]).any(|k| {
             !self.touch[k]
                 || now[k].cop_distance(&then[k]) > self.max_drift
-                || self.images[k].change(frame.read(self.tips.slots[k]))
+                || self.images[k].change_read(frame.read(self.tips.slots[k]), &now[k])
                     > self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE)
         });
         self.holds = self.debounce.update(lost, self.frames);

@@ -98,22 +98,22 @@ impl TactileArray {
         // Row by row (the cells' centres as `cell_center` gives them, without
         // a division per cell).
         let (row_0, col_0) = (0.5 * (self.rows as f64 - 1.0), 0.5 * (self.cols as f64 - 1.0));
+        // (Force is linear in counts: the sums are of counts, converted once.)
         for (row, row_cells) in cells[..self.cells().min(cells.len())].chunks(self.cols).enumerate() {
             let z = (row as f64 - row_0) * self.pitch;
             for (col, &c) in row_cells.iter().enumerate() {
                 if c > threshold {
-                    let f = self.cell_force(c);
                     let x = (col as f64 - col_0) * self.pitch;
-                    r.force += f;
                     r.active += 1;
                     r.counts += c;
-                    moment[0] += f * x;
-                    moment[1] += f * z;
+                    moment[0] += c * x;
+                    moment[1] += c * z;
                 }
             }
         }
+        r.force = self.cell_force(r.counts);
         if r.force > 0.0 {
-            r.cop = [moment[0] / r.force, moment[1] / r.force];
+            r.cop = [moment[0] / r.counts, moment[1] / r.counts];
         }
         r
     }
@@ -136,6 +136,12 @@ pub fn pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
 fn difference(now: &[f64], threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
     let keep = |c: f64| if c > threshold { c } else { 0.0 };
     let a: f64 = now.iter().map(|c| keep(*c)).sum();
+    difference_with_total(now, a, threshold, b, reference)
+}
+
+/// [`difference`] with `now`'s total `a` (its loaded cells' sum) known.
+fn difference_with_total(now: &[f64], a: f64, threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
+    let keep = |c: f64| if c > threshold { c } else { 0.0 };
     if a <= 0.0 || b <= 0.0 {
         return if a == b { 0.0 } else { 1.0 };
     }
@@ -179,6 +185,19 @@ impl PatternReference {
     /// [`pattern_change`] from the reference to `now`.
     pub fn change(&self, now: &[f64]) -> f64 {
         difference(now, self.threshold, self.total, self.normalised[..self.len].iter().copied())
+    }
+
+    /// [`change`](Self::change), given `now`'s [`PadReading`] read with the
+    /// reference's threshold (whose `counts` is the total the change
+    /// normalises by): one pass over the cells fewer, the same result.
+    pub fn change_read(&self, now: &[f64], reading: &PadReading) -> f64 {
+        difference_with_total(
+            now,
+            reading.counts,
+            self.threshold,
+            self.total,
+            self.normalised[..self.len].iter().copied(),
+        )
     }
 }
 
@@ -224,14 +243,16 @@ mod tests {
         let empty = [0.0; 84];
         let pairs: [(&[f64], &[f64]); 4] = [(&up, &cells), (&doubled, &cells), (&cells, &up), (&empty, &cells)];
         for (now, reference) in pairs {
-            let kept = PatternReference::new(reference, 20.0).change(now);
-            assert_eq!(kept.to_bits(), pattern_change(now, reference, 20.0).to_bits());
+            let kept = PatternReference::new(reference, 20.0);
+            assert_eq!(kept.change(now).to_bits(), pattern_change(now, reference, 20.0).to_bits());
+            let read = a.read(now, 20.0);
+            assert_eq!(kept.change_read(now, &read).to_bits(), kept.change(now).to_bits());
         }
         assert_eq!(PatternReference::new(&[0.0; 84], 20.0).change(&[0.0; 84]), 0.0);
     }
 
-    /// The row-by-row reading is the cell-by-cell definition, on an
-    /// irregular image (bit for bit: the same centres, the same order).
+    /// The row-by-row reading of counts is the cell-by-cell definition (each
+    /// cell's force at its centre), on an irregular image, to rounding.
     #[test]
     fn a_reading_is_the_sum_over_the_cells_at_their_centres() {
         for a in [WEISS_6X14, WEISS_6X13] {
@@ -243,7 +264,9 @@ mod tests {
                 (force, mx, mz, active) = (force + f, mx + f * x, mz + f * z, active + 1);
             }
             let r = a.read(&cells, 200.0);
-            assert_eq!((r.force, r.active, r.cop), (force, active, [mx / force, mz / force]));
+            assert_eq!(r.active, active);
+            assert!((r.force - force).abs() <= 1e-12 * force, "{} vs {force}", r.force);
+            assert!((r.cop[0] - mx / force).abs() < 1e-15 && (r.cop[1] - mz / force).abs() < 1e-15, "{:?}", r.cop);
         }
     }
 
