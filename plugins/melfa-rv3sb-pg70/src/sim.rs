@@ -356,24 +356,31 @@ fn render_pads(
             let first = cell_center(0)[1] - c.object_z + side as f64 * RIGHT_PAD_SURFACE_OFFSET;
             world.objects[c.object].texture_rows(first, WEISS_PITCH, &mut texture);
         }
-        for (i, cell) in cells.iter_mut().enumerate() {
-            let mut counts = 0.0;
-            if let Some(c) = contact {
-                let [x, z] = cell_center(i);
-                let cover = |centre: f64, lo: f64, hi: f64| {
-                    let a = (centre - 0.5 * WEISS_PITCH).max(lo);
-                    let b = (centre + 0.5 * WEISS_PITCH).min(hi);
-                    ((b - a) / WEISS_PITCH).max(0.0)
-                };
+        let cover = |centre: f64, lo: f64, hi: f64| {
+            let a = (centre - 0.5 * WEISS_PITCH).max(lo);
+            let b = (centre + 0.5 * WEISS_PITCH).min(hi);
+            ((b - a) / WEISS_PITCH).max(0.0)
+        };
+        for (row, row_cells) in cells.chunks_exact_mut(WEISS_COLS).enumerate() {
+            // How much of the row the contact covers along the pad.
+            let z = cell_center(row * WEISS_COLS)[1];
+            let along =
+                contact.map_or(0.0, |c| cover(z, c.center[1] - c.half_extent[1], c.center[1] + c.half_extent[1]));
+            let Some(c) = contact.filter(|_| along > 0.0) else {
+                noise.unloaded(row_cells, noisy); // (most rows: off the contact)
+                continue;
+            };
+            for (col, cell) in row_cells.iter_mut().enumerate() {
+                let x = cell_center(col)[0];
                 let fx = cover(x, c.center[0] - c.half_extent[0], c.center[0] + c.half_extent[0]);
-                let fz = cover(z, c.center[1] - c.half_extent[1], c.center[1] + c.half_extent[1]);
-                if fx > 0.0 && fz > 0.0 {
+                let mut counts = 0.0;
+                if fx > 0.0 {
                     let area = 4.0 * c.half_extent[0] * c.half_extent[1];
-                    let pressure = c.normal_force / area * texture[i / WEISS_COLS];
-                    counts = pressure / WEISS_FULL_SCALE_PA * WEISS_COUNTS_AT_FULL_SCALE * fx * fz;
+                    let pressure = c.normal_force / area * texture[row];
+                    counts = pressure / WEISS_FULL_SCALE_PA * WEISS_COUNTS_AT_FULL_SCALE * fx * along;
                 }
+                *cell = noise.cell(counts, noisy);
             }
-            *cell = noise.cell(counts, noisy);
         }
     }
 }

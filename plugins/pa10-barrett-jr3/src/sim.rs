@@ -448,6 +448,10 @@ fn render_tips(
             }
         }
         for (row_cells, r) in cells.chunks_exact_mut(WEISS_6X13.cols).zip(rows) {
+            if r == 0.0 {
+                noise.unloaded(row_cells, noisy); // (most rows: off the contact)
+                continue;
+            }
             for (cell, c) in row_cells.iter_mut().zip(cols) {
                 *cell = noise.cell(r * c, noisy);
             }

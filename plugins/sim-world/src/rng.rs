@@ -107,14 +107,20 @@ impl NoiseTable {
 /// `0..=max` and rounded to a whole count. Most cells of a pad carry no
 /// load, and an unloaded cell's reading is its noise alone: those readings
 /// are computed once per table value, so such a cell costs one look-up,
-/// bit for bit what the full computation gives.
+/// bit for bit what the full computation gives. A whole unloaded row is
+/// cheaper still: a run of a tape of such readings (independent draws) from
+/// a random place, one pick per row instead of one per cell.
 #[derive(Debug, Clone)]
 pub struct CellNoise {
     table: NoiseTable,
     sigma: f64,
     max: f64,
     unloaded: Box<[f64; 1024]>,
+    tape: Box<[f64; 1024 + MAX_RUN]>,
 }
+
+/// The longest row [`CellNoise::unloaded`] takes from the tape at once.
+const MAX_RUN: usize = 64;
 
 impl CellNoise {
     /// The cells' noise (standard deviation `sigma` counts, from `rng`,
@@ -125,7 +131,12 @@ impl CellNoise {
         for (u, v) in unloaded.iter_mut().zip(table.values.iter()) {
             *u = Self::quantise(0.0 + v * sigma, max);
         }
-        Self { table, sigma, max, unloaded }
+        let mut draws = NoiseTable::new(rng);
+        let mut tape = Box::new([0.0; 1024 + MAX_RUN]);
+        for t in tape.iter_mut() {
+            *t = unloaded[draws.pick()];
+        }
+        Self { table, sigma, max, unloaded, tape }
     }
 
     /// One cell's reading for a load of `counts`, with noise if `noisy`.
@@ -139,6 +150,21 @@ impl CellNoise {
             return self.unloaded[i];
         }
         Self::quantise(counts + self.table.values[i] * self.sigma, self.max)
+    }
+
+    /// Readings of cells that all carry no load (a row off the contact).
+    #[inline]
+    pub fn unloaded(&mut self, out: &mut [f64], noisy: bool) {
+        if !noisy {
+            out.fill(0.0);
+        } else if out.len() <= MAX_RUN {
+            let at = self.table.pick();
+            out.copy_from_slice(&self.tape[at..at + out.len()]);
+        } else {
+            for cell in out {
+                *cell = self.unloaded[self.table.pick()];
+            }
+        }
     }
 
     /// Clamped and rounded to a whole count, by a cast (in range after the
@@ -162,6 +188,26 @@ mod tests {
             assert_eq!(cells.cell(load, true), expected, "load {load}");
         }
         assert_eq!(cells.cell(12.5, false), 13.0);
+        // Unloaded rows: readings of the same distribution (the tape's
+        // draws are the table's values, rounded as an unloaded cell's).
+        let mut rows = CellNoise::new(&mut Rng::new(4), 3.0, 4095.0);
+        let mut out = [f64::NAN; 13];
+        let (mut n, mut sum, mut square, mut zeros) = (0.0, 0.0, 0.0, 0.0);
+        for _ in 0..4000 {
+            rows.unloaded(&mut out, true);
+            for v in out {
+                assert!(v == v.round() && (0.0..=4095.0).contains(&v));
+                (n, sum, square) = (n + 1.0, sum + v, square + v * v);
+                zeros += f64::from(u8::from(v == 0.0));
+            }
+        }
+        // round(max(0, 3 N(0,1))): 0 with probability 0.566, mean Σₖ Q((k − ½)/3)
+        // ≈ 1.19 — here of a tape of 1088 draws, so to a few of its
+        // standard errors (0.05 each).
+        assert!((zeros / n - 0.566).abs() < 0.05 && (sum / n - 1.19).abs() < 0.25, "{} {}", zeros / n, sum / n);
+        assert!(square / n > 3.0, "the cells vary: {}", square / n);
+        rows.unloaded(&mut out, false);
+        assert_eq!(out, [0.0; 13]);
         assert_eq!(cells.cell(-2.0, false), 0.0);
     }
 
