@@ -170,6 +170,8 @@ impl Default for PatternReference {
 
 impl PatternReference {
     /// `image` as the reference; cells at or below `threshold` unloaded.
+    /// Only its first [`MAX_CELLS`] cells are kept (every array here has at
+    /// most that many; a longer image would be compared by its start).
     pub fn new(image: &[f64], threshold: f64) -> Self {
         let keep = |c: f64| if c > threshold { c } else { 0.0 };
         let image = &image[..image.len().min(MAX_CELLS)];
@@ -188,8 +190,9 @@ impl PatternReference {
     }
 
     /// [`change`](Self::change), given `now`'s [`PadReading`] read with the
-    /// reference's threshold (whose `counts` is the total the change
-    /// normalises by): one pass over the cells fewer, the same result.
+    /// reference's threshold over all of `now` (its `counts` is the total
+    /// the change normalises by): one pass over the cells fewer, the same
+    /// result.
     pub fn change_read(&self, now: &[f64], reading: &PadReading) -> f64 {
         difference_with_total(
             now,

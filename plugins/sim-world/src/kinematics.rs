@@ -168,7 +168,9 @@ const NULL_SPACE_GAIN: f64 = 0.5;
 fn centring(j: &DhJoint) -> (f64, f64) {
     let mid = 0.5 * (j.min + j.max);
     let half = 0.5 * (j.max - j.min);
-    (mid, -NULL_SPACE_GAIN / (half * half) * half.min(1.0))
+    // (A joint with no range has nowhere to be centred: no motion.)
+    let gain = if half > 0.0 { -NULL_SPACE_GAIN / (half * half) * half.min(1.0) } else { 0.0 };
+    (mid, gain)
 }
 
 /// A serial arm of `N` revolute joints, its base in the world and its tool
@@ -382,7 +384,9 @@ impl<const N: usize> Arm<N> {
             // the joint can still stop in it (far from the limit, the speed
             // limit: no square root or division needed to know).
             let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
-            let allowed = if room >= j.max_speed * j.max_speed / (2.0 * LIMIT_BRAKING) && room >= j.max_speed * dt {
+            // (The margin keeps the shortcut on the safe side of rounding.)
+            let far = (1.0 + 1e-12) * j.max_speed * (j.max_speed / (2.0 * LIMIT_BRAKING)).max(dt);
+            let allowed = if room >= far {
                 j.max_speed
             } else {
                 j.max_speed.min((2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt))
@@ -633,6 +637,22 @@ mod tests {
         }
         let reach = arm.tool_in_world(&q).translation.vector.norm();
         assert!(reach > 0.6, "the arm did stretch ({reach} m)");
+    }
+
+    /// Regression (review of the speed work): a joint whose limits meet
+    /// (min = max) made the redundant arm's null-space gain NaN. Such a
+    /// joint stops the arm as a limit does (the step keeps its direction or
+    /// moves nothing), reported as a limit, with every value finite.
+    #[test]
+    fn a_joint_fixed_by_its_limits_stops_the_arm_as_a_limit() {
+        let mut arm = pa10(Isometry3::identity(), Isometry3::identity());
+        let mut q = [0.0, 0.4, 0.3, 1.2, 0.0, 0.8, 0.0];
+        let j = arm.joints()[2];
+        arm.set_limits(2, q[2], q[2], j.max_speed);
+        let before = q;
+        let step = arm.velocity_step(&mut q, &Vector6::new(0.05, 0.0, 0.0, 0.0, 0.0, 0.0), 0.001);
+        assert!(step.at_limit && step.scale == 0.0, "{step:?}");
+        assert_eq!(q, before);
     }
 
     #[test]

@@ -108,8 +108,12 @@ impl NoiseTable {
 /// load, and an unloaded cell's reading is its noise alone: those readings
 /// are computed once per table value, so such a cell costs one look-up,
 /// bit for bit what the full computation gives. A whole unloaded row is
-/// cheaper still: a run of a tape of such readings (independent draws) from
-/// a random place, one pick per row instead of one per cell.
+/// cheaper still: a run of a tape of 1088 such readings (independent draws)
+/// from a random place, one pick per row instead of one per cell. So a run
+/// sees at most 1024 different unloaded rows, and two rows of one frame
+/// share shifted values now and then ((2n − 1)/1024 of the pairs for rows
+/// of n cells: 1 % for 6, 2.4 % for 13). Below the conditions' thresholds (ten times the noise) none
+/// of this reaches a condition; a recording's raw cells show it.
 #[derive(Debug, Clone)]
 pub struct CellNoise {
     table: NoiseTable,
@@ -206,6 +210,19 @@ mod tests {
         // standard errors (0.05 each).
         assert!((zeros / n - 0.566).abs() < 0.05 && (sum / n - 1.19).abs() < 0.25, "{} {}", zeros / n, sum / n);
         assert!(square / n > 3.0, "the cells vary: {}", square / n);
+        // Successive rows are different runs of the tape.
+        let mut last = [f64::NAN; 13];
+        let mut same = 0;
+        for _ in 0..200 {
+            rows.unloaded(&mut out, true);
+            same += usize::from(out == last);
+            last = out;
+        }
+        assert!(same < 5, "{same} of 200 rows repeated the one before");
+        // Longer than a run: cell by cell.
+        let mut long = [f64::NAN; 100];
+        rows.unloaded(&mut long, true);
+        assert!(long.iter().all(|v| v.is_finite() && *v >= 0.0) && long.iter().any(|v| *v > 0.0));
         rows.unloaded(&mut out, false);
         assert_eq!(out, [0.0; 13]);
         assert_eq!(cells.cell(-2.0, false), 0.0);

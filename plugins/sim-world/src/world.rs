@@ -157,7 +157,7 @@ impl Obb {
     /// How deep a world point lies inside the box and the outward normal of
     /// the nearest face (world frame); `None` if it is outside.
     pub fn penetration(&self, point: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
-        Solid::of(self).penetration(point)
+        Solid::oriented(self).penetration(point)
     }
 
     /// How far `other` overlaps this box and the direction (world, unit)
@@ -180,7 +180,7 @@ impl Obb {
 
     /// The half extent of the box along a world direction `d` (unit).
     pub fn support(&self, d: &Vector3<f64>) -> f64 {
-        Solid::of(self).support(d)
+        Solid::oriented(self).support(d)
     }
 }
 
@@ -197,12 +197,20 @@ struct Solid {
 }
 
 impl Solid {
+    /// The box with its bounding sphere (for [`overlap`](Self::overlap)).
     fn of(b: &Obb) -> Self {
+        Solid { radius: b.half.norm(), ..Self::oriented(b) }
+    }
+
+    /// The box without its bounding sphere's square root (an infinite
+    /// radius: the broad phase then never rejects, so any test stays right),
+    /// for a single support or penetration.
+    fn oriented(b: &Obb) -> Self {
         Solid {
             center: b.pose.translation.vector,
             axes: *b.pose.rotation.to_rotation_matrix().matrix(),
             half: b.half,
-            radius: b.half.norm(),
+            radius: f64::INFINITY,
         }
     }
 
@@ -566,6 +574,29 @@ mod tests {
         let e = WorldSpec::from_json(bad).unwrap_err();
         assert!(e.contains("jar"), "{e}");
         assert!(WorldSpec::from_json(r#"{"objects":[],"gravity":1}"#).is_err());
+    }
+
+    /// A body of more boxes than are converted once per call feels the sum
+    /// of what each box alone feels.
+    #[test]
+    fn a_wrench_on_many_boxes_is_the_sum_over_the_boxes() {
+        let w = World::new(&spec());
+        let boxes: Vec<Obb> = (0..MAX_CONTACT_BOXES + 3)
+            .map(|k| Obb {
+                pose: Isometry3::translation(0.3 + 0.02 * k as f64, 0.01 * k as f64, -0.004 * k as f64),
+                half: Vector3::new(0.01, 0.01, 0.01),
+            })
+            .collect();
+        let about = Point3::new(0.3, 0.0, 0.1);
+        let (force, torque) = w.contact_wrench(&boxes, &[], None, 5000.0, &about);
+        let (mut f, mut t) = (Vector3::zeros(), Vector3::zeros());
+        for b in &boxes {
+            let (bf, bt) = w.contact_wrench(std::slice::from_ref(b), &[], None, 5000.0, &about);
+            (f, t) = (f + bf, t + bt);
+        }
+        assert!(f.norm() > 1.0, "the boxes are in the table: {f}");
+        assert!((force - f).norm() < 1e-9 && (torque - t).norm() < 1e-9, "{force} {torque} vs {f} {t}");
+        assert_eq!(w.contact_wrench(&[], &[], None, 5000.0, &about), (Vector3::zeros(), Vector3::zeros()));
     }
 
     #[test]
