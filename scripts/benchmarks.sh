@@ -24,6 +24,14 @@ load_ms() {
         echo $(( (e - s) / 1000 ))
     done | median
 }
+# Instructions of one whole `eima run` (callgrind): unlike seconds, the same
+# for the same binary and inputs whatever else the machine is doing.
+instructions() {
+    command -v valgrind >/dev/null || { echo "valgrind not installed"; return; }
+    valgrind --tool=callgrind --callgrind-out-file=/dev/null "$eima" run --manifest "$1" actions/pick_and_place.xml \
+        --scenario scenarios/bottle.toml 2>&1 >/dev/null | sed -n 's/.*Collected : \([0-9]*\).*/\1/p' \
+        | awk '{printf "%.1f M instructions", $1 / 1e6}'
+}
 peak_kb() {
     /usr/bin/time -f %M "$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml 2>&1 >/dev/null | tail -1
 }
@@ -51,6 +59,12 @@ peak_kb() {
     echo "The ~14 s pick-and-place with the bottle: simulated time over the run loop's wall time, and over the whole \`eima run\` process (\`--bench platform_speed\`). Target: the run loop ≥ 500× real time."
     echo '```'; grep -E "real time" "$tmp/platform_speed.txt" || true; echo '```'
     echo "The speed in × real time is the machine's as much as the code's: on this VM it has moved by more than 2× between sessions for the same code. The two platforms' ratio in one run is the figure to compare across runs."
+    echo
+    echo "The same runs counted in instructions (\`valgrind --tool=callgrind\`, the whole \`eima run\` process including bundle loading), which repeat exactly on any x86-64 machine for the same build:"
+    echo
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+        echo "- \`$m\`: $(instructions "$m")"
+    done
     echo
     echo "## Realtime lateness at 1 kHz over 60 s"
     echo "Pick-and-place looped on the test platform at 1 kHz wall-clock (\`--bench realtime_lateness\`). Target: p99 ≤ 50 µs."
