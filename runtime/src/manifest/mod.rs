@@ -501,6 +501,14 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             if s == "*" {
                 return Some(None);
             }
+            if key == "type" && StateType::from_name(s).is_some_and(StateType::is_end) {
+                let msg = format!(
+                    "an end state (`{s}`) runs no controllers, so no rule applies to it: remove this rule \
+                     (rules map move, transport, grasp and release states)"
+                );
+                w.issue(&p, &v.span(), msg);
+                return None;
+            }
             if !names.is_empty() && !names.contains(&s) {
                 let hint = crate::suggest::did_you_mean(s, names)
                     .map_or_else(|| format!(" (one of: {}, or *)", names.join(", ")), |h| format!(" ({h})"));
@@ -803,6 +811,23 @@ mod tests {
         assert_eq!(issues.len(), 1, "{issues:?}");
         assert_eq!(issues[0].toml_path, "state[0].hand_shape");
         assert!(issues[0].message.contains("did you mean `pinch_grasp`?"), "{issues:?}");
+    }
+
+    /// Regression (stop 12's review): a `[[state]]` rule for an end state was
+    /// accepted, though end states run no controllers and it never applied.
+    #[test]
+    fn a_state_rule_for_an_end_state_is_refused() {
+        let base = "manifest_version = 1\n[platform]\nname = \"x\"\n[[bundle]]\nname = \"a\"\n";
+        for end in ["success", "failure"] {
+            let rule = format!("[[state]]\ntype = \"{end}\"\n[[state.controller]]\nid = \"a.b\"\nactuator = \"arm\"\n");
+            let issues = parse(&format!("{base}{rule}")).unwrap_err();
+            let found = issues.iter().find(|i| i.toml_path == "state[0].type").unwrap_or_else(|| panic!("{issues:#?}"));
+            assert_eq!(found.line, 7, "{issues:#?}");
+            assert!(found.message.contains("end state") && found.message.contains("remove this rule"), "{found:?}");
+        }
+        let fine = "[[state]]\ntype = \"grasp\"\n[[state.controller]]\nid = \"a.b\"\nactuator = \"arm\"\n";
+        let issues = parse(&format!("{base}{fine}")).err().unwrap_or_default();
+        assert!(!issues.iter().any(|i| i.toml_path.starts_with("state[0].type")), "{issues:#?}");
     }
 
     /// Regression: `condition = []` passed, and a transition on the property
