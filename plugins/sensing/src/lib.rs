@@ -4,7 +4,8 @@
 //! - [`TactileArray`] (Weiss DSA-style pressure grids, [`WEISS_6X14`] on the
 //!   PG70, [`WEISS_6X13`] on the Barrett's fingertips): total force, contact
 //!   area, centre of pressure ([`PadReading`]), and how much the pattern
-//!   changed ([`pattern_change`]) — the slip signal.
+//!   changed ([`pattern_change`]) — the slip signal; a condition comparing
+//!   each frame with one reference keeps a [`PatternReference`].
 //! - [`WrenchWatch`]: an external wrench against the one at a state's entry,
 //!   a carried load allowed — the collision signal of a wrist sensor or a
 //!   current-residual estimate.

@@ -9,7 +9,9 @@
 //! - [`World`]: objects, obstacles, gravity, built from the [`WorldSpec`] a
 //!   driver receives as JSON.
 //! - [`ParallelGrip`]: two opposing finger pads on an object, with Coulomb
-//!   stick and slip.
+//!   stick and slip; [`BarrettHand`]: three coupled fingers with breakaway.
+//! - [`Rng`], [`NoiseTable`], [`CellNoise`]: seeded sensor noise, the last
+//!   for tactile arrays' cells (noise, clamping and rounding to counts).
 //!
 //! ```
 //! use eima_sim_world::{rv3sb, Arm};
