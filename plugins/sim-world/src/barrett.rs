@@ -151,12 +151,8 @@ pub struct BarrettHand {
 }
 
 impl BarrettGeometry {
-    /// The closing direction (horizontal, unit, in G) of finger `i` at `spread`.
-    pub fn direction(&self, i: usize, spread: f64) -> Vector2<f64> {
-        self.directions(spread)[i.min(2)]
-    }
-
-    /// The closing directions of the three fingers at `spread` (one sine and cosine).
+    /// The closing directions (horizontal, unit, in G) of the three fingers
+    /// at `spread` (one sine and cosine).
     pub fn directions(&self, spread: f64) -> [Vector2<f64>; 3] {
         let (s, c) = spread.sin_cos();
         [Vector2::new(-s, -c), Vector2::new(s, -c), Vector2::new(0.0, 1.0)]
@@ -639,14 +635,14 @@ mod tests {
     fn forces_balance_across_the_object() {
         let alpha = (0.025f64 / KNUCKLE_Y).atan();
         let g = geometry();
-        let dirs = [0, 1, 2].map(|i| g.direction(i, alpha));
+        let dirs = g.directions(alpha);
         let b = balance(&dirs, &[10.0, 10.0, 10.0]);
         let sum = dirs[0] * b[0] + dirs[1] * b[1] + dirs[2] * b[2];
         assert!(sum.norm() < 1e-9, "{sum}");
         assert!((b[2] - 10.0).abs() < 1e-9 && (b[0] - 10.0 / (2.0 * alpha.cos())).abs() < 1e-9, "{b:?}");
         assert_eq!(balance(&dirs, &[10.0, 0.0, 0.0]), [0.0; 3], "one finger holds nothing");
         // Spread 0: F1 and F2 side by side against F3 (regression: nothing balanced there).
-        let parallel = [0, 1, 2].map(|i| g.direction(i, 0.0));
+        let parallel = g.directions(0.0);
         assert_eq!(balance(&parallel, &[10.0, 10.0, 30.0]), [10.0, 10.0, 20.0]);
         assert_eq!(balance(&parallel, &[10.0, 10.0, 8.0]), [4.0, 4.0, 8.0]);
     }
