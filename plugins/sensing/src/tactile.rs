@@ -126,27 +126,30 @@ impl TactileArray {
 /// Cells at or below `threshold` count as unloaded. A condition that compares
 /// every frame with one reference keeps a [`PatternReference`] instead.
 pub fn pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
-    let keep = |c: f64| if c > threshold { c } else { 0.0 };
-    let b: f64 = reference.iter().map(|c| keep(*c)).sum();
+    let b = loaded_total(reference, threshold);
     let ib = 1.0 / b;
-    difference(now, threshold, b, reference.iter().map(|y| keep(*y) * ib))
+    difference(now, loaded_total(now, threshold), threshold, b, reference.iter().map(|y| loaded(*y, threshold) * ib))
 }
 
-/// [`pattern_change`]'s sum against a reference of total `b`, normalised.
-fn difference(now: &[f64], threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
-    let keep = |c: f64| if c > threshold { c } else { 0.0 };
-    let a: f64 = now.iter().map(|c| keep(*c)).sum();
-    difference_with_total(now, a, threshold, b, reference)
+/// A cell's load for [`pattern_change`]: its counts above `threshold`, else none.
+#[inline]
+fn loaded(c: f64, threshold: f64) -> f64 {
+    if c > threshold { c } else { 0.0 }
 }
 
-/// [`difference`] with `now`'s total `a` (its loaded cells' sum) known.
-fn difference_with_total(now: &[f64], a: f64, threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
-    let keep = |c: f64| if c > threshold { c } else { 0.0 };
+/// The loaded cells' total.
+fn loaded_total(cells: &[f64], threshold: f64) -> f64 {
+    cells.iter().map(|c| loaded(*c, threshold)).sum()
+}
+
+/// [`pattern_change`]'s sum: `now` (its loaded total `a`) against a
+/// reference of total `b`, given normalised.
+fn difference(now: &[f64], a: f64, threshold: f64, b: f64, reference: impl Iterator<Item = f64>) -> f64 {
     if a <= 0.0 || b <= 0.0 {
         return if a == b { 0.0 } else { 1.0 };
     }
     let ia = 1.0 / a;
-    0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) * ia - y).abs()).sum::<f64>()
+    0.5 * now.iter().zip(reference).map(|(x, y)| (loaded(*x, threshold) * ia - y).abs()).sum::<f64>()
 }
 
 /// An image kept as the reference of [`pattern_change`]s (up to
@@ -173,20 +176,20 @@ impl PatternReference {
     /// Only its first [`MAX_CELLS`] cells are kept (every array here has at
     /// most that many; a longer image would be compared by its start).
     pub fn new(image: &[f64], threshold: f64) -> Self {
-        let keep = |c: f64| if c > threshold { c } else { 0.0 };
         let image = &image[..image.len().min(MAX_CELLS)];
-        let total: f64 = image.iter().map(|c| keep(*c)).sum();
+        let total = loaded_total(image, threshold);
         let inverse = 1.0 / total;
         let mut normalised = [0.0; MAX_CELLS];
         for (n, c) in normalised.iter_mut().zip(image) {
-            *n = keep(*c) * inverse;
+            *n = loaded(*c, threshold) * inverse;
         }
         Self { normalised, len: image.len(), total, threshold }
     }
 
     /// [`pattern_change`] from the reference to `now`.
     pub fn change(&self, now: &[f64]) -> f64 {
-        difference(now, self.threshold, self.total, self.normalised[..self.len].iter().copied())
+        let a = loaded_total(now, self.threshold);
+        difference(now, a, self.threshold, self.total, self.normalised[..self.len].iter().copied())
     }
 
     /// [`change`](Self::change), given `now`'s [`PadReading`] read with the
@@ -194,13 +197,7 @@ impl PatternReference {
     /// the change normalises by): one pass over the cells fewer, the same
     /// result.
     pub fn change_read(&self, now: &[f64], reading: &PadReading) -> f64 {
-        difference_with_total(
-            now,
-            reading.counts,
-            self.threshold,
-            self.total,
-            self.normalised[..self.len].iter().copied(),
-        )
+        difference(now, reading.counts, self.threshold, self.total, self.normalised[..self.len].iter().copied())
     }
 }
 
