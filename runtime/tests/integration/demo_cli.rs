@@ -111,19 +111,9 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
         let stem = format!("{platform}_heavy_bottle_contact_loss");
         let variant = out.join(format!("{stem}.toml"));
         assert!(fs::read_to_string(&variant).unwrap().contains("max_pattern_change = 1.0"), "{stem}");
-        let again: Run = eima()
-            .arg("run")
-            .arg("--manifest")
-            .arg(&variant)
-            .arg(repo().join("actions/pick_and_place.xml"))
-            .arg("--scenario")
-            .arg(repo().join("scenarios/heavy_bottle.toml"))
-            .arg("--json")
-            .output()
-            .unwrap()
-            .into();
+        let heavy = repo().join("scenarios/heavy_bottle.toml");
+        let (again, rerun) = run_json(&variant, "actions/pick_and_place.xml", Some(&heavy));
         assert_eq!(again.code, 1, "{}", again.stderr);
-        let rerun: Value = serde_json::from_str(&again.stdout).unwrap();
         let demo: Value = serde_json::from_str(&fs::read_to_string(out.join(format!("{stem}.json"))).unwrap()).unwrap();
         assert_eq!(rerun["sim_time_s"], demo["sim_time_s"], "{stem}");
         assert_eq!(rerun["states"], demo["states"], "{stem}");

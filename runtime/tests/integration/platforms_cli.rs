@@ -25,19 +25,6 @@ impl Platform {
     }
 }
 
-/// `eima run --manifest M ACTION [--scenario S] --json`, and its report.
-fn run(manifest: &Path, action: &str, scenario: Option<&Path>) -> (Run, Value) {
-    let mut cmd = eima();
-    cmd.arg("run").arg("--manifest").arg(manifest).arg(repo().join(action)).arg("--json");
-    if let Some(s) = scenario {
-        cmd.arg("--scenario").arg(s);
-    }
-    let r: Run = cmd.output().unwrap().into();
-    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
-    let report = serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("{e}: {}\n{}", r.stdout, r.stderr));
-    (r, report)
-}
-
 fn visited(report: &Value) -> Vec<String> {
     report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap().to_owned()).collect()
 }
@@ -109,7 +96,7 @@ fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
             .flat_map(move |a| ["scenarios/bottle.toml", "scenarios/salt.toml"].map(|s| (p, a, s)))
     }) {
         {
-            let (r, rep) = run(&p.manifest(), action, Some(&repo().join(scenario)));
+            let (r, rep) = run_json(&p.manifest(), action, Some(&repo().join(scenario)));
             assert_eq!(r.code, 0, "{}: {action} with {scenario}: {rep:#}\n{}", p.manifest, r.stderr);
             assert_eq!(visited(&rep), success_path(action), "{}: {action} with {scenario}", p.manifest);
             assert_joints_within_limits(&rep, p.joints);
@@ -127,7 +114,7 @@ fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
 #[test]
 fn without_a_scenario_the_beliefs_are_grasped() {
     for p in &PLATFORMS {
-        let (r, rep) = run(&p.manifest(), "actions/grasp_lift.xml", None);
+        let (r, rep) = run_json(&p.manifest(), "actions/grasp_lift.xml", None);
         assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
         assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"));
     }
@@ -142,7 +129,7 @@ fn the_grasp_holds_up_to_one_and_a_half_times_the_believed_mass() {
     let dir = tempfile::tempdir().unwrap();
     for (p, (mass, friction)) in PLATFORMS.iter().flat_map(|p| [(1.5, 1.0), (1.5, 2.0)].map(|c| (p, c))) {
         let s = scaled_bottle(dir.path(), mass, friction);
-        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 0, "{}: {mass}× mass, {friction}× friction: {rep:#}", p.manifest);
         assert_eq!(visited(&rep), success_path("actions/pick_and_place.xml"));
     }
@@ -161,7 +148,7 @@ fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
         (scaled_bottle(dir.path(), 1.0, 0.25), "actions/grasp_lift.xml"),
     ];
     for (p, (scenario, action)) in PLATFORMS.iter().flat_map(|p| cases.clone().map(|c| (p, c))) {
-        let (r, rep) = run(&p.manifest(), action, Some(&scenario));
+        let (r, rep) = run_json(&p.manifest(), action, Some(&scenario));
         assert_eq!(r.code, 1, "{}: {}: {rep:#}", p.manifest, scenario.display());
         assert_eq!(rep["result"], "failure");
         let states = rep["states"].as_array().unwrap();
@@ -185,7 +172,7 @@ fn noise_raises_no_false_collision_on_any_seed() {
         let s = dir.path().join(format!("seed{seed}.toml"));
         fs::write(&s, bottle.replace("seed = 1", &format!("seed = {seed}"))).unwrap();
         for p in &PLATFORMS {
-            let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+            let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
             assert_eq!(r.code, 0, "{}: seed {seed}: {rep:#}", p.manifest);
         }
     }
@@ -196,8 +183,8 @@ fn noise_raises_no_false_collision_on_any_seed() {
 fn the_same_run_gives_the_same_report_byte_for_byte() {
     let s = repo().join("scenarios/salt.toml");
     for p in &PLATFORMS {
-        let (a, _) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
-        let (b, _) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (a, _) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (b, _) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(a.stdout, b.stdout, "{}", p.manifest);
     }
 }
@@ -222,7 +209,7 @@ fn an_unexpected_obstacle_in_the_way_is_a_collision() {
     )
     .unwrap();
     for p in &PLATFORMS {
-        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
         assert_eq!(visited(&rep), ["approach", "fail_end"], "{}: {rep:#}", p.manifest);
         assert_eq!(rep["states"][1]["via"], serde_json::json!(["collision"]));
@@ -244,7 +231,7 @@ fn a_dead_device_link_ends_in_hardware_failure() {
         assert_ne!(broken, text, "{}: the manifest's driver entry changed shape", p.manifest);
         let m = dir.path().join(format!("{}_dead_link.toml", p.driver));
         fs::write(&m, broken).unwrap();
-        let (r, rep) = run(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
+        let (r, rep) = run_json(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
         assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
         let states = rep["states"].as_array().unwrap();
         let last = &states[states.len() - 1];
@@ -373,7 +360,7 @@ fn a_heavy_object_held_by_high_friction_is_carried_not_a_collision() {
     let dir = tempfile::tempdir().unwrap();
     let s = scaled_bottle(dir.path(), 5.0, 3.3);
     for p in &PLATFORMS {
-        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
     }
 }
@@ -447,7 +434,7 @@ fn an_object_a_few_millimetres_off_centre_is_still_grasped() {
     let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
     fs::write(&s, bottle.replace("position = [0.45, 0.0, 0.08]", "position = [0.455, 0.0, 0.08]")).unwrap();
     for p in &PLATFORMS {
-        let (r, rep) = run(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
+        let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);
     }
 }
@@ -472,16 +459,7 @@ fn a_light_object_believed_light_is_grasped_stably() {
     assert_ne!(light_salt, salt);
     fs::write(&scenario, light_salt).unwrap();
     for p in &PLATFORMS {
-        let r: Run = eima()
-            .arg("run")
-            .arg("--manifest")
-            .arg(p.manifest())
-            .arg(&action)
-            .arg("--scenario")
-            .arg(&scenario)
-            .output()
-            .unwrap()
-            .into();
-        assert_eq!(r.code, 0, "{}: {}\n{}", p.manifest, r.stdout, r.stderr);
+        let (r, rep) = run_json(&p.manifest(), &action, Some(&scenario));
+        assert_eq!(r.code, 0, "{}: {rep:#}\n{}", p.manifest, r.stderr);
     }
 }

@@ -62,6 +62,20 @@ impl From<Output> for Run {
     }
 }
 
+/// `eima run --manifest M ACTION [--scenario S] --json` (ACTION relative to
+/// the repository, or absolute), checked not to panic, and its report.
+pub fn run_json(manifest: &Path, action: impl AsRef<Path>, scenario: Option<&Path>) -> (Run, serde_json::Value) {
+    let mut cmd = eima();
+    cmd.arg("run").arg("--manifest").arg(manifest).arg(repo().join(action)).arg("--json");
+    if let Some(s) = scenario {
+        cmd.arg("--scenario").arg(s);
+    }
+    let r: Run = cmd.output().unwrap().into();
+    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+    let report = serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("{e}: {}\n{}", r.stdout, r.stderr));
+    (r, report)
+}
+
 /// Runs `eima plugins --manifest M [extra…]`.
 pub fn plugins(manifest: &Path, extra: &[&str]) -> Run {
     eima().arg("plugins").arg("--manifest").arg(manifest).args(extra).output().unwrap().into()
