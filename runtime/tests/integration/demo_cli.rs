@@ -27,10 +27,7 @@ with open(sys.argv[1], "rb") as f:
             states.append([m["state"], m["time_s"]])
 print(json.dumps({"load": sorted(load.items()), "states": states}))
 "#;
-    let out =
-        std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(path).output().expect("python3 is needed");
-    assert!(out.status.success(), "the Python mcap reader failed: {}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = python_mcap(SCRIPT, path);
     let load = v["load"].as_array().unwrap().iter().map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())).collect();
     let states = v["states"]
         .as_array()

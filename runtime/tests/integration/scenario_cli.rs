@@ -199,8 +199,7 @@ fn a_missing_scenario_file_is_a_configuration_error() {
 }
 
 /// A recording of a scenario run carries the scenario beside the action and
-/// the manifest (read back with the Python `mcap` reader, as `.ci/run`
-/// installs it).
+/// the manifest (read back with the Python `mcap` reader).
 #[test]
 fn a_recording_attaches_the_scenario() {
     let dir = tempfile::tempdir().unwrap();
@@ -210,8 +209,6 @@ fn a_recording_attaches_the_scenario() {
     assert_eq!(r.code, 1, "{}", r.stderr);
     const SCRIPT: &str = "import json, sys\nfrom mcap.reader import make_reader\n\
         with open(sys.argv[1], 'rb') as f:\n    print(json.dumps([a.name for a in make_reader(f).iter_attachments()]))\n";
-    let out = std::process::Command::new("python3").arg("-c").arg(SCRIPT).arg(&rec).output().expect("python3");
-    assert!(out.status.success(), "the Python mcap reader failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    let names: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names = python_mcap(SCRIPT, &rec);
     assert_eq!(names, serde_json::json!(["grasp_lift.xml", "test_platform.toml", "heavy.toml"]));
 }
