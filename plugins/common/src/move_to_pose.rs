@@ -24,15 +24,18 @@ mod attr {
 /// proportional law (`gain`) into the last one; the commanded velocity
 /// changes by at most `max_linear_acceleration` / `max_angular_acceleration`
 /// (from rest on entry), so it never jumps. Done when the last waypoint is
-/// reached within the tolerances. A waypoint without orientation keeps the
-/// orientation the arm had when the state was entered.
+/// reached within the tolerances. A waypoint without orientation (no
+/// `orientations` at all, or `[0, 0, 0, 0]` for it) keeps the orientation the
+/// tool has when it starts towards it: the last orientation given before it,
+/// or the one the tool had when the state was entered.
 ///
 /// Reads `arm.pose` (`x y z qx qy qz qw`, world frame); writes a world-frame twist.
 #[derive(Debug, Clone)]
 pub struct CartesianMoveToPose {
     pose_slot: ChannelSlot,
     positions: Vec<Vector3<f64>>,
-    orientations: Vec<UnitQuaternion<f64>>,
+    /// One per position (`None`: keep the orientation), or empty (keep it throughout).
+    orientations: Vec<Option<UnitQuaternion<f64>>>,
     max_linear_speed: f64,
     max_angular_speed: f64,
     gain: f64,
@@ -72,7 +75,7 @@ impl Component for CartesianMoveToPose {
             )
             .attribute(
                 AttrSpec::vector_of("orientations", "", 4)
-                    .doc("Waypoint orientations (x y z w each), one per position, or empty to keep the current one.")
+                    .doc("Waypoint orientations (x y z w each, world frame), one per position, or empty to keep the current one; [0, 0, 0, 0] for a waypoint keeps the orientation the tool has when it starts towards it (the last one given, or the state's entry orientation).")
                     .range(-1.0, 1.0)
                     .default_vector(&[]),
             )
@@ -131,8 +134,13 @@ impl CartesianMoveToPose {
             }
             attr::ORIENTATIONS => {
                 let v = value.as_vector().ok_or_else(|| PluginError::new("`orientations` must be a vector"))?;
-                self.orientations =
-                    v.chunks_exact(4).map(|q| quaternion([q[0], q[1], q[2], q[3]])).collect::<Result<_, _>>()?;
+                self.orientations = v
+                    .chunks_exact(4)
+                    .map(|q| match q {
+                        [0.0, 0.0, 0.0, 0.0] => Ok(None),
+                        _ => quaternion([q[0], q[1], q[2], q[3]]).map(Some),
+                    })
+                    .collect::<Result<_, _>>()?;
             }
             attr::MAX_LINEAR_SPEED => self.max_linear_speed = number()?,
             attr::MAX_ANGULAR_SPEED => self.max_angular_speed = number()?,
@@ -153,8 +161,10 @@ impl CartesianMoveToPose {
         Ok(())
     }
 
+    /// The orientation to reach at waypoint `i`: its own, else the last one
+    /// given before it, else the one the state was entered with.
     fn target_orientation(&self, i: usize) -> Option<UnitQuaternion<f64>> {
-        self.orientations.get(i).copied().or(self.held_orientation)
+        self.orientations.get(..=i).and_then(|given| given.iter().rev().find_map(|q| *q)).or(self.held_orientation)
     }
 }
 
@@ -418,5 +428,30 @@ mod tests {
         let attrs = AttributeSet::resolve(&schema, &given).unwrap();
         let e = CartesianMoveToPose::build(&attrs, &[ChannelSlot::default()]).unwrap_err();
         assert!(e.message.contains("1 orientations for 2 positions"), "{e}");
+    }
+
+    /// A waypoint without orientation (`[0, 0, 0, 0]`) between given ones
+    /// keeps the last one given; before any, the entry orientation.
+    #[test]
+    fn a_waypoint_without_orientation_keeps_the_last_one_given() {
+        let (s, c) = (20f64.to_radians() / 2.0).sin_cos();
+        let none = [0.0; 4];
+        let z20 = [0.0, 0.0, s, c];
+        let positions = [0.45, 0.0, 0.30, 0.45, 0.05, 0.30, 0.45, 0.10, 0.30];
+        let mut m = build(&positions, &[none, z20, none].concat());
+        let entry = [0.45, 0.0, 0.30, 0.0, 0.0, 0.0, 1.0];
+        m.enter(&TickContext::default()).unwrap();
+        let mut out = ActuatorCommand::default();
+        m.step(&SensorFrame::new(&entry, &[0.0]), &TickContext { dt_s: 0.001, ..Default::default() }, &mut out)
+            .unwrap();
+        let identity = UnitQuaternion::identity();
+        let turned = quaternion(z20).unwrap();
+        assert!(m.target_orientation(0).unwrap().angle_to(&identity) < 1e-12);
+        assert!(m.target_orientation(1).unwrap().angle_to(&turned) < 1e-12);
+        assert!(m.target_orientation(2).unwrap().angle_to(&turned) < 1e-12);
+        let (pose, ticks, _) = run(&mut m, entry, 20_000);
+        assert!(ticks < 20_000, "never done");
+        let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
+        assert!(q.angle_to(&turned) <= 0.01, "ends {}° from the 20° turn", q.angle_to(&turned).to_degrees());
     }
 }

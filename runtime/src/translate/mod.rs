@@ -361,19 +361,8 @@ impl Ctx<'_> {
                 let (p, q) = self.world_waypoint(t.frame, w);
                 self.check_waypoint(state, w, p);
                 positions.extend(p);
-                if let Some(q) = q {
-                    with_orientation += 1;
-                    orientations.extend(q);
-                }
-            }
-            if with_orientation != 0 && with_orientation != t.waypoints.len() {
-                self.error(
-                    Blame::Action,
-                    format!("state `{}`: some waypoints give an orientation and some do not", state.name),
-                    Some(t.span),
-                    None,
-                    Some("give every waypoint of the trajectory an orientation, or none".to_owned()),
-                );
+                with_orientation += usize::from(q.is_some());
+                orientations.extend(q.unwrap_or([0.0; 4]));
             }
         }
 
