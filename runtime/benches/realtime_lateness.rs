@@ -118,8 +118,7 @@ fn main() {
 
     // 1 kHz, and looped: end states are never reached.
     machine.control_rate_hz = RATE_HZ;
-    let ends: Vec<String> =
-        machine.states.iter().filter(|s| s.ty == "success" || s.ty == "failure").map(|s| s.name.clone()).collect();
+    let ends: Vec<String> = machine.states.iter().filter(|s| s.ty.is_end()).map(|s| s.name.clone()).collect();
     let initial = machine.initial.clone();
     for s in &mut machine.states {
         for t in &mut s.transitions {

@@ -42,7 +42,8 @@ pub struct Obstacle {
 }
 
 /// The state types of the paper (§III-A): what the manipulator does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum StateType {
     /// Move the manipulator without an object.
     Move,
@@ -179,7 +180,8 @@ pub struct State {
 }
 
 /// The eight transition properties of the paper's Table I.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Property {
     /// The state's controllers reached their targets.
     Success,

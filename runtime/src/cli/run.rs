@@ -13,7 +13,7 @@ use eima_runtime::{
     exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
     scenario::{Scenario, ScenarioError},
-    translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine},
+    translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, check_embodied},
 };
 
 use super::{
@@ -69,7 +69,7 @@ enum ClockArg {
     Realtime,
 }
 
-fn read_embodied(path: &std::path::Path) -> Result<EmbodiedMachine, Failure> {
+fn read_embodied(path: &std::path::Path, manifest: &Manifest, registry: &Registry) -> Result<EmbodiedMachine, Failure> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         Failure::new(exit::DATA_ERROR, format!("{}: cannot read the embodied machine: {e}", path.display()))
     })?;
@@ -96,7 +96,16 @@ fn read_embodied(path: &std::path::Path) -> Result<EmbodiedMachine, Failure> {
             ),
         ));
     }
-    serde_json::from_value(value).map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", path.display())))
+    check_embodied(&value, manifest, registry).map_err(|issues| {
+        let n = issues.len();
+        let mut errors: Vec<String> = issues.iter().map(|i| format!("{}: {i}", path.display())).collect();
+        errors.push(format!(
+            "{}: {n} problem{} in the embodied machine: nothing was run; fix it, or translate the action again (`eima translate --json`)",
+            path.display(),
+            if n == 1 { "" } else { "s" }
+        ));
+        Failure::many(exit::DATA_ERROR, errors)
+    })
 }
 
 pub fn run(args: &Args) -> Result<u8, Failure> {
@@ -107,7 +116,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         tracing::info!("bundle `{}` from {}", b.name, b.path.display());
     }
     let machine = match (&args.embodied, &args.action) {
-        (Some(path), _) => read_embodied(path)?,
+        (Some(path), _) => read_embodied(path, &manifest, &registry)?,
         (None, Some(action)) => {
             translate_action(&ActionArgs { action: action.clone(), max_bytes: args.max_bytes }, &manifest, &registry)?
         }

@@ -86,7 +86,7 @@ fn text(m: &EmbodiedMachine) -> String {
         m.control_rate_hz
     );
     for st in &m.states {
-        let _ = writeln!(s, "\nstate {} ({}){}", st.name, st.ty, if st.implicit { " [implicit]" } else { "" });
+        let _ = writeln!(s, "\nstate {} ({}){}", st.name, st.ty.name(), if st.implicit { " [implicit]" } else { "" });
         for c in &st.controllers {
             let _ = writeln!(s, "  controller {} → {}, priority {}", c.id, c.actuator, c.priority);
             for (k, v) in &c.attributes {
@@ -95,7 +95,7 @@ fn text(m: &EmbodiedMachine) -> String {
         }
         for t in &st.transitions {
             let props: Vec<&str> = {
-                let mut p: Vec<&str> = t.conditions.iter().map(|c| c.property.as_str()).collect();
+                let mut p: Vec<&str> = t.conditions.iter().map(|c| c.property.name()).collect();
                 p.dedup();
                 p
             };
@@ -112,7 +112,7 @@ fn text(m: &EmbodiedMachine) -> String {
                     s,
                     "    condition {} ({}){}",
                     c.id,
-                    c.property,
+                    c.property.name(),
                     if attrs.is_empty() { String::new() } else { format!(": {}", attrs.join(", ")) }
                 );
             }

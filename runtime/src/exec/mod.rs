@@ -64,6 +64,7 @@ pub use report::{
 pub use status::status_line;
 
 use crate::{
+    action::{Property, StateType},
     manifest::Manifest,
     plugin::{BuildError, ComponentFault, Condition, Controller, Driver, Registry},
     scenario::{Scenario, SimWorld},
@@ -217,7 +218,7 @@ struct ExecController {
 struct ExecTransition {
     destination: usize,
     conditions: Vec<Condition>,
-    properties: Vec<String>,
+    properties: Vec<Property>,
     /// Whether one of its properties is `hardware_failure`.
     hardware_failure: bool,
 }
@@ -395,9 +396,9 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
     let mut catalog = control::Catalog { states: Vec::new() };
     let mut states = Vec::new();
     for s in &machine.states {
-        let end = match s.ty.as_str() {
-            "success" => Some(Outcome::Success),
-            "failure" => Some(Outcome::Failure),
+        let end = match s.ty {
+            StateType::Success => Some(Outcome::Success),
+            StateType::Failure => Some(Outcome::Failure),
             _ => None,
         };
         let mut controllers = Vec::new();
@@ -425,7 +426,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
                 ))
             })?;
             let mut conditions = Vec::new();
-            let mut properties: Vec<String> = Vec::new();
+            let mut properties: Vec<Property> = Vec::new();
             for c in &t.conditions {
                 let attrs = attributes_from_json(&c.attributes)
                     .map_err(|e| StartError::Inconsistent(format!("state `{}`, `{}`: {e}", s.name, c.id)))?;
@@ -436,10 +437,10 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
                         .map_err(|error| StartError::Build { state: s.name.clone(), error })?,
                 );
                 if !properties.contains(&c.property) {
-                    properties.push(c.property.clone());
+                    properties.push(c.property);
                 }
             }
-            let hardware_failure = properties.iter().any(|p| p == "hardware_failure");
+            let hardware_failure = properties.contains(&Property::HardwareFailure);
             transitions.push(ExecTransition { destination, conditions, properties, hardware_failure });
         }
         let mut components: Vec<control::CatalogComponent> = s
@@ -457,7 +458,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             for (ci, c) in t.conditions.iter().enumerate() {
                 components.push(control::CatalogComponent {
                     id: c.id.clone(),
-                    property: Some(c.property.clone()),
+                    property: Some(c.property.name().to_owned()),
                     target: control::Target::Condition(ti, ci),
                     schema: schema(&c.id),
                 });
@@ -528,7 +529,13 @@ impl Prepared {
     ) -> Result<(), String> {
         let names = crate::record::Names {
             states: self.states.iter().map(|s| s.name.clone()).collect(),
-            vias: self.states.iter().map(|s| s.transitions.iter().map(|t| t.properties.clone()).collect()).collect(),
+            vias: self
+                .states
+                .iter()
+                .map(|s| {
+                    s.transitions.iter().map(|t| t.properties.iter().map(|p| p.name().to_owned()).collect()).collect()
+                })
+                .collect(),
             channels: self.channels.iter().map(|c| (c.name.clone(), c.unit.clone())).collect(),
             actuators: self.actuators.iter().map(|a| a.name.clone()).collect(),
             scene: serde_json::from_str::<crate::scenario::SimWorld>(self.world_json()).ok().map(|world| {
@@ -972,20 +979,32 @@ impl Prepared {
             if k > 0 {
                 report.exit(at);
             }
-            let via = via.map(|(from, t)| self.states[from].transitions[t].properties.clone());
+            let via = via.map(|(from, t)| {
+                self.states[from].transitions[t].properties.iter().map(|p| p.name().to_owned()).collect()
+            });
             report.enter(&self.states[state].name, at, via);
         }
         for d in &mut self.drivers {
             let _ = d.driver.stop();
         }
         if let Some(slot) = self.pose_slot {
-            report.final_tool_pose =
-                Pose::from_slice(SensorFrame::new(&self.data, &self.stamps).read(slot)).map(Into::into);
+            report.final_tool_pose = Pose::from_slice(SensorFrame::new(&self.data, &self.stamps).read(slot))
+                .map(|p| ReportPose::new(PoseFrame::World, p));
         }
         if let Some(j) = &self.joints {
             let (joints, arm) = j.summary(&SensorFrame::new(&self.data, &self.stamps));
             report.joints = Some(joints);
             report.arm = arm;
+        }
+        report.non_finite_samples = self
+            .channels
+            .iter()
+            .zip(&self.non_finite)
+            .filter(|(_, n)| **n > 0)
+            .map(|(c, n)| (c.name.clone(), *n))
+            .collect();
+        for (channel, n) in &report.non_finite_samples {
+            tracing::warn!("{n} samples of `{channel}` held a non-finite value and were refused");
         }
         report.finish(outcome, tick, time);
         for v in &report.states {

@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::action::{Property, StateType};
+
 /// The `format` field of every embodied-machine file.
 pub const EMBODIED_FORMAT: &str = "eima.embodied_machine";
 /// The version of the embodied-machine format this runtime writes and reads.
@@ -83,7 +85,7 @@ pub struct EmbodiedState {
     pub name: String,
     /// The abstract state type (`move`, …, `success`, `failure`).
     #[serde(rename = "type")]
-    pub ty: String,
+    pub ty: StateType,
     /// Whether translation added it (a failure end state for implicit transitions).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub implicit: bool,
@@ -127,7 +129,7 @@ pub struct ConditionInstance {
     /// The component id.
     pub id: String,
     /// The abstract property it stands for.
-    pub property: String,
+    pub property: Property,
     /// Every attribute of its schema, typed and checked.
     pub attributes: Attributes,
 }

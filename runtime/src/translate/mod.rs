@@ -19,6 +19,7 @@
 //! Every failure is reported at once, before any run, pointing at the
 //! action's element and the manifest entry involved.
 
+mod check;
 mod embodied;
 
 use std::fmt;
@@ -26,6 +27,7 @@ use std::fmt;
 use eima_plugin_api::{AttrValue, AttributeSet, ComponentKind};
 use serde_json::{Value, json};
 
+pub use check::{EmbodiedIssue, check_embodied};
 pub use embodied::{
     Attributes, ConditionInstance, ControllerInstance, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine,
     EmbodiedState, EmbodiedTransition, World, WorldObject, WorldObstacle,
@@ -153,6 +155,85 @@ fn conjugate(q: [f64; 4]) -> [f64; 4] {
     [-q[0], -q[1], -q[2], q[3]]
 }
 
+/// An obstacle box a waypoint is checked against.
+pub(crate) struct ObstacleBox {
+    pub name: String,
+    pub position: [f64; 3],
+    pub orientation: [f64; 4],
+    pub size: [f64; 3],
+}
+
+/// What is wrong with a waypoint.
+pub(crate) struct WaypointProblem {
+    pub message: String,
+    pub help: Option<String>,
+    /// The manifest entry it goes against (`[limits]`, `[robot]`).
+    pub manifest_at: Option<Located>,
+    /// The obstacle it lies inside, by index.
+    pub obstacle: Option<usize>,
+}
+
+/// Every problem of the world-frame waypoint `p` of state `state`: outside
+/// the manifest's workspace box, beyond the arm's reach, inside an obstacle.
+/// Translation and the embodied-machine check share it.
+pub(crate) fn waypoint_problems(
+    manifest: &Manifest,
+    obstacles: &[ObstacleBox],
+    state: &str,
+    p: [f64; 3],
+) -> Vec<WaypointProblem> {
+    let fmt = |p: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", p[0], p[1], p[2]);
+    let mut out = Vec::new();
+    if let Some(l) = &manifest.limits
+        && (0..3).any(|i| p[i] < l.workspace_min[i] || p[i] > l.workspace_max[i])
+    {
+        out.push(WaypointProblem {
+            message: format!(
+                "state `{state}`: waypoint {} m lies outside the workspace box {}–{} m",
+                fmt(p),
+                fmt(l.workspace_min),
+                fmt(l.workspace_max)
+            ),
+            help: Some(
+                "move the waypoint, or widen the platform's workspace if the robot really reaches there".to_owned(),
+            ),
+            manifest_at: Some(l.at.clone()),
+            obstacle: None,
+        });
+    }
+    if let Some(r) = &manifest.robot {
+        let c = rotate(r.base_orientation, r.reach_center);
+        let c = [c[0] + r.base_position[0], c[1] + r.base_position[1], c[2] + r.base_position[2]];
+        let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
+        if d > r.reach_radius {
+            out.push(WaypointProblem {
+                message: format!(
+                    "state `{state}`: waypoint {} m is {d:.3} m from the arm's shoulder at {} m, beyond its reach of {} m",
+                    fmt(p),
+                    fmt(c),
+                    r.reach_radius
+                ),
+                help: None,
+                manifest_at: Some(r.at.clone()),
+                obstacle: None,
+            });
+        }
+    }
+    for (i, o) in obstacles.iter().enumerate() {
+        let rel = [p[0] - o.position[0], p[1] - o.position[1], p[2] - o.position[2]];
+        let local = rotate(conjugate(o.orientation), rel);
+        if (0..3).all(|k| local[k].abs() < o.size[k] / 2.0) {
+            out.push(WaypointProblem {
+                message: format!("state `{state}`: waypoint {} m lies inside the obstacle `{}`", fmt(p), o.name),
+                help: None,
+                manifest_at: None,
+                obstacle: Some(i),
+            });
+        }
+    }
+    out
+}
+
 impl Ctx<'_> {
     fn at_action(&self, span: Span) -> String {
         let (l, c) = self.source.line_col(span.start);
@@ -195,61 +276,25 @@ impl Ctx<'_> {
 
     /// Checks a world-frame waypoint against the workspace, the reach and the obstacles.
     fn check_waypoint(&mut self, state: &State, w: &Waypoint, p: [f64; 3]) {
-        let fmt = |p: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", p[0], p[1], p[2]);
-        if let Some(l) = &self.manifest.limits
-            && (0..3).any(|i| p[i] < l.workspace_min[i] || p[i] > l.workspace_max[i])
-        {
-            let (lo, hi, at) = (l.workspace_min, l.workspace_max, l.at.clone());
-            self.error(
-                Blame::Action,
-                format!(
-                    "state `{}`: waypoint {} m lies outside the workspace box {}–{} m",
-                    state.name,
-                    fmt(p),
-                    fmt(lo),
-                    fmt(hi)
-                ),
-                Some(w.span),
-                Some(&at),
-                Some(
-                    "move the waypoint, or widen the platform's workspace if the robot really reaches there".to_owned(),
-                ),
-            );
-        }
-        if let Some(r) = &self.manifest.robot {
-            let c = rotate(r.base_orientation, r.reach_center);
-            let c = [c[0] + r.base_position[0], c[1] + r.base_position[1], c[2] + r.base_position[2]];
-            let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
-            if d > r.reach_radius {
-                let at = r.at.clone();
-                self.error(
-                    Blame::Action,
-                    format!(
-                        "state `{}`: waypoint {} m is {d:.3} m from the arm's shoulder at {} m, beyond its reach of {} m",
-                        state.name,
-                        fmt(p),
-                        fmt(c),
-                        r.reach_radius
-                    ),
-                    Some(w.span),
-                    Some(&at),
-                    None,
-                );
-            }
-        }
-        for o in &self.machine.obstacles {
-            let rel = [p[0] - o.pose.position[0], p[1] - o.pose.position[1], p[2] - o.pose.position[2]];
-            let local = rotate(conjugate(o.pose.orientation), rel);
-            if (0..3).all(|i| local[i].abs() < o.size[i] / 2.0) {
-                let name = o.name.clone();
-                self.error(
-                    Blame::Action,
-                    format!("state `{}`: waypoint {} m lies inside the obstacle `{name}`", state.name, fmt(p)),
-                    Some(w.span),
-                    None,
-                    Some(format!("the obstacle is declared at {}", self.at_action(o.span))),
-                );
-            }
+        let obstacles: Vec<ObstacleBox> = self
+            .machine
+            .obstacles
+            .iter()
+            .map(|o| ObstacleBox {
+                name: o.name.clone(),
+                position: o.pose.position,
+                orientation: o.pose.orientation,
+                size: o.size,
+            })
+            .collect();
+        for problem in waypoint_problems(self.manifest, &obstacles, &state.name, p) {
+            let help = match problem.obstacle {
+                Some(i) => {
+                    Some(format!("the obstacle is declared at {}", self.at_action(self.machine.obstacles[i].span)))
+                }
+                None => problem.help,
+            };
+            self.error(Blame::Action, problem.message, Some(w.span), problem.manifest_at.as_ref(), help);
         }
     }
 
@@ -353,6 +398,9 @@ impl Ctx<'_> {
         };
 
         // The state's own properties, in world coordinates.
+        // A waypoint without orientation among some with one is `[0, 0, 0,
+        // 0]`: the arm controller keeps the orientation the tool has when it
+        // starts towards that waypoint (actions/README.md).
         let mut positions = Vec::new();
         let mut orientations = Vec::new();
         let mut with_orientation = 0;
@@ -492,11 +540,9 @@ impl Ctx<'_> {
                 }
             }
             match self.resolve(u, &d, &given, &from_action, span) {
-                Some(attributes) => out.push(ConditionInstance {
-                    id: u.id.clone(),
-                    property: property.name().to_owned(),
-                    attributes: attrs_json(&attributes),
-                }),
+                Some(attributes) => {
+                    out.push(ConditionInstance { id: u.id.clone(), property, attributes: attrs_json(&attributes) })
+                }
                 None => ok = false,
             }
         }
@@ -565,7 +611,7 @@ pub fn translate(
         if state.ty.is_end() {
             states.push(EmbodiedState {
                 name: state.name.clone(),
-                ty: state.ty.name().to_owned(),
+                ty: state.ty,
                 implicit: false,
                 controllers: Vec::new(),
                 transitions: Vec::new(),
@@ -607,7 +653,7 @@ pub fn translate(
         }
         states.push(EmbodiedState {
             name: state.name.clone(),
-            ty: state.ty.name().to_owned(),
+            ty: state.ty,
             implicit: false,
             controllers,
             transitions,
@@ -616,7 +662,7 @@ pub fn translate(
     if failure.is_none() {
         states.push(EmbodiedState {
             name: failure_name,
-            ty: StateType::Failure.name().to_owned(),
+            ty: StateType::Failure,
             implicit: true,
             controllers: Vec::new(),
             transitions: Vec::new(),

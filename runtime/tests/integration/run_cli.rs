@@ -42,7 +42,7 @@ fn visited(report: &Value) -> Vec<String> {
 #[test]
 fn seed_actions_succeed_visiting_every_state_in_order() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     for action in ["actions/grasp_lift.xml", "actions/pick_and_place.xml"] {
         let (code, report, stderr) = run(&m, action, &[]);
         assert_eq!(code, 0, "{action}: {report:#}\n{stderr}");
@@ -70,7 +70,7 @@ fn seed_actions_succeed_visiting_every_state_in_order() {
 #[test]
 fn a_heavier_object_than_believed_ends_in_failure() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { true_mass = 3.0 }")],
     );
@@ -88,7 +88,7 @@ fn a_heavier_object_than_believed_ends_in_failure() {
 #[test]
 fn lockstep_runs_are_deterministic() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let a = dir.path().join("a.json");
     let b = dir.path().join("b.json");
     for out in [&a, &b] {
@@ -128,7 +128,7 @@ fn translate_json(manifest: &std::path::Path, action: &str) -> Run {
 #[test]
 fn an_embodied_machine_translated_and_edited_runs() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let t = translate_json(&m, "actions/grasp_lift.xml");
     let mut machine: Value = serde_json::from_str(&t.stdout).unwrap();
     // Edit: lift higher, by hand.
@@ -150,7 +150,7 @@ fn an_embodied_machine_translated_and_edited_runs() {
 #[test]
 fn an_embodied_machine_never_runs_without_the_manifests_safety_limits() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let t = translate_json(&m, "actions/grasp_lift.xml");
     let f = dir.path().join("machine.json");
     fs::write(&f, &t.stdout).unwrap();
@@ -166,7 +166,7 @@ fn an_embodied_machine_never_runs_without_the_manifests_safety_limits() {
 #[test]
 fn a_file_that_is_not_an_embodied_machine_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let f = dir.path().join("x.json");
     fs::write(&f, r#"{"format": "something else"}"#).unwrap();
     let r: Run = eima().arg("run").arg("--manifest").arg(&m).arg("--embodied").arg(&f).output().unwrap().into();
@@ -174,10 +174,107 @@ fn a_file_that_is_not_an_embodied_machine_is_refused() {
     assert!(r.stderr.contains("not an embodied machine"), "{}", r.stderr);
 }
 
+/// The index of state `name` in an embodied machine.
+fn state_index(machine: &Value, name: &str) -> usize {
+    machine["states"].as_array().unwrap().iter().position(|s| s["name"] == name).unwrap()
+}
+
+/// Runs the embodied machine `machine`, written to a file, on `manifest`.
+fn run_embodied(dir: &std::path::Path, manifest: &std::path::Path, machine: &Value) -> Run {
+    let f = dir.join("edited.json");
+    fs::write(&f, serde_json::to_string_pretty(machine).unwrap()).unwrap();
+    eima().arg("run").arg("--manifest").arg(manifest).arg("--embodied").arg(&f).arg("--json").output().unwrap().into()
+}
+
+/// Regression: a state type misspelt in a hand-edited embodied machine
+/// (`"sucess"`) was taken for a working state; the run idled for an hour of
+/// simulated time and exited 1. Now it is refused before anything runs, at
+/// the field's JSON Pointer, with the suggestion.
+#[test]
+fn a_misspelt_state_type_in_an_embodied_machine_is_refused_at_its_pointer() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = test_manifest(dir.path(), &[]);
+    let mut machine: Value = serde_json::from_str(&translate_json(&m, "actions/grasp_lift.xml").stdout).unwrap();
+    let i = state_index(&machine, "success_end");
+    machine["states"][i]["type"] = "sucess".into();
+    let r = run_embodied(dir.path(), &m, &machine);
+    assert_eq!(r.code, 65, "{}", r.stderr);
+    assert!(r.stdout.is_empty(), "a report was printed: {}", r.stdout);
+    let pointer = format!("/states/{i}/type: unknown state type `sucess`");
+    assert!(r.stderr.contains(&pointer), "{}", r.stderr);
+    assert!(r.stderr.contains("did you mean `success`?"), "{}", r.stderr);
+    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+}
+
+/// Every check `validate` and `translate` make, applied to a hand-edited
+/// machine, and every problem reported at once, each at its JSON Pointer.
+#[test]
+fn every_problem_of_an_embodied_machine_is_reported_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = test_manifest(dir.path(), &[]);
+    let mut machine: Value = serde_json::from_str(&translate_json(&m, "actions/grasp_lift.xml").stdout).unwrap();
+    let grasp = state_index(&machine, "grasp_object");
+    let lift = state_index(&machine, "lift_object");
+    let approach = state_index(&machine, "approach");
+    let states = machine["states"].as_array_mut().unwrap();
+    // An unknown property, a transition to nowhere.
+    let t = &mut states[grasp]["transitions"][1];
+    let cond = t["conditions"].as_array().unwrap().len() - 1;
+    t["conditions"][cond]["property"] = "grasp_stabel".into();
+    states[lift]["transitions"][1]["destination"] = "sucess_end".into();
+    // An attribute beyond its range, a waypoint outside the workspace, an unknown controller.
+    let arm = states[approach]["controllers"].as_array().unwrap().iter().position(|c| c["actuator"] == "arm").unwrap();
+    states[approach]["controllers"][arm]["attributes"]["max_linear_speed"] = 100.0.into();
+    states[approach]["controllers"][arm]["attributes"]["positions"] = serde_json::json!([5.0, 0.0, 0.3]);
+    let hand = states[lift]["controllers"].as_array().unwrap().iter().position(|c| c["actuator"] == "hand").unwrap();
+    states[lift]["controllers"][hand]["id"] = "testhand.gripp".into();
+    machine["extra"] = true.into();
+
+    let r = run_embodied(dir.path(), &m, &machine);
+    assert_eq!(r.code, 65, "{}", r.stderr);
+    assert!(r.stdout.is_empty(), "{}", r.stdout);
+    let expected = [
+        format!("/states/{grasp}/transitions/1/conditions/{cond}/property: unknown transition property `grasp_stabel`"),
+        "did you mean `grasp_stable`?".to_owned(),
+        format!("/states/{lift}/transitions/1/destination: a transition to `sucess_end`, which is no state"),
+        format!("/states/{approach}/controllers/{arm}/attributes/max_linear_speed:"),
+        format!(
+            "/states/{approach}/controllers/{arm}/attributes/positions: waypoint 0: state `approach`: waypoint (5.000, 0.000, 0.300) m lies outside the workspace box"
+        ),
+        format!("/states/{lift}/controllers/{hand}/id: no loaded bundle provides a controller `testhand.gripp`"),
+        "did you mean `testhand.grip`?".to_owned(),
+        "/extra: unknown key `extra` in an embodied machine".to_owned(),
+    ];
+    for e in &expected {
+        assert!(r.stderr.contains(e.as_str()), "stderr lacks {e:?}:\n{}", r.stderr);
+    }
+    assert!(r.stderr.contains("problems in the embodied machine: nothing was run"), "{}", r.stderr);
+}
+
+/// An end state nothing leads to, and a machine whose success end state
+/// became a failure: both refused, as `validate` refuses them in an action.
+#[test]
+fn unreachable_and_missing_end_states_in_an_embodied_machine_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = test_manifest(dir.path(), &[]);
+    let mut machine: Value = serde_json::from_str(&translate_json(&m, "actions/grasp_lift.xml").stdout).unwrap();
+    let success = state_index(&machine, "success_end");
+    machine["states"][success]["type"] = "failure".into();
+    let states = machine["states"].as_array_mut().unwrap();
+    states.push(serde_json::json!({"name": "orphan_end", "type": "failure", "controllers": [], "transitions": []}));
+    let orphan = states.len() - 1;
+    let r = run_embodied(dir.path(), &m, &machine);
+    assert_eq!(r.code, 65, "{}", r.stderr);
+    let unreachable =
+        format!("/states/{orphan}: state `orphan_end` cannot be reached from the initial state `approach`");
+    assert!(r.stderr.contains(&unreachable), "{}", r.stderr);
+    assert!(r.stderr.contains("/states: the machine has no success end state"), "{}", r.stderr);
+}
+
 // --- fault containment through `eima run`: exit 70, the component named, no crash ---
 
 fn misbehaving(dir: &std::path::Path, controller: &str) -> std::path::PathBuf {
-    manifest_with(
+    test_manifest(
         dir,
         &[
             (
@@ -222,7 +319,7 @@ fn a_controller_commanding_nan_is_a_fault() {
 #[test]
 fn a_condition_panicking_in_check_is_a_fault() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[
             (
@@ -246,7 +343,7 @@ fn a_condition_panicking_in_check_is_a_fault() {
 #[test]
 fn a_stale_channel_is_a_hardware_failure() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { fail_after_ticks = 500 }")],
     );
@@ -280,7 +377,7 @@ fn a_stale_channel_is_a_hardware_failure() {
 fn the_implicit_timeout_ends_a_stuck_state() {
     let dir = tempfile::tempdir().unwrap();
     // Fingers too slow to open in time: approach cannot finish within 0.5 s.
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[
             ("default_timeout_s = 12", "default_timeout_s = 0.5"),
@@ -302,7 +399,7 @@ fn the_implicit_timeout_ends_a_stuck_state() {
 #[test]
 fn ticks_allocate_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[("control_rate_hz = 500", "control_rate_hz = 1000")]);
+    let m = test_manifest(dir.path(), &[("control_rate_hz = 500", "control_rate_hz = 1000")]);
     // Recording too: the recorder's thread allocates, the control thread must not.
     let rec = dir.path().join("run.mcap");
     let (code, report, _) = run(&m, "actions/pick_and_place.xml", &["--record", rec.to_str().unwrap()]);
@@ -338,7 +435,7 @@ fn an_allocating_controller_is_counted() {
 fn a_realtime_run_keeps_pace_and_reports_its_lateness() {
     let dir = tempfile::tempdir().unwrap();
     // Ends after about one second: the driver goes silent at tick 500 (500 Hz).
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nattributes = { fail_after_ticks = 500 }")],
     );
@@ -372,7 +469,7 @@ fn the_control_socket_answers_status_set_attribute_and_abort() {
         time::{Duration, Instant},
     };
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let sock = dir.path().join("control.sock");
     let child = eima()
         .arg("run")
@@ -476,7 +573,7 @@ print(json.dumps({"counts": counts, "schemas": schemas, "digest": digest.hexdige
 #[test]
 fn a_recording_reads_back_with_an_independent_reader() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let rec = dir.path().join("run.mcap");
     let (code, report, _) = run(&m, "actions/grasp_lift.xml", &["--record", rec.to_str().unwrap()]);
     assert_eq!(code, 0, "{report:#}");
@@ -503,7 +600,7 @@ fn a_recording_reads_back_with_an_independent_reader() {
 #[test]
 fn lockstep_recordings_are_deterministic() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let digests: Vec<Value> = ["a.mcap", "b.mcap"]
         .iter()
         .map(|name| {
@@ -522,7 +619,7 @@ fn lockstep_recordings_are_deterministic() {
 fn a_backend_the_driver_does_not_offer_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let m =
-        manifest_with(dir.path(), &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nbackend = \"real_hardware\"")]);
+        test_manifest(dir.path(), &[("id = \"testhand.sim\"", "id = \"testhand.sim\"\nbackend = \"real_hardware\"")]);
     let out: Run =
         eima().arg("run").arg("--manifest").arg(&m).arg(repo().join("actions/grasp_lift.xml")).output().unwrap().into();
     assert_eq!(out.code, 78, "{}", out.stderr);

@@ -1,6 +1,9 @@
 use std::{fs, path::PathBuf};
 
-use eima_runtime::translate::EmbodiedMachine;
+use eima_runtime::{
+    action::{Property, StateType},
+    translate::EmbodiedMachine,
+};
 use serde_json::Value;
 
 use crate::support::*;
@@ -112,8 +115,8 @@ fn seed_actions_translate_to_the_embodied_format() {
             // Implicit hardware_failure first, implicit timeout last, both to the failure end.
             let first = st.transitions.first().unwrap();
             let last = st.transitions.last().unwrap();
-            assert!(first.implicit && first.conditions[0].property == "hardware_failure", "{}", st.name);
-            assert!(last.implicit && last.conditions[0].property == "timeout", "{}", st.name);
+            assert!(first.implicit && first.conditions[0].property == Property::HardwareFailure, "{}", st.name);
+            assert!(last.implicit && last.conditions[0].property == Property::Timeout, "{}", st.name);
             assert_eq!(last.conditions[0].attributes["seconds"], 12.0);
             assert_eq!(
                 (first.destination.as_str(), last.destination.as_str()),
@@ -126,7 +129,7 @@ fn seed_actions_translate_to_the_embodied_format() {
             assert_eq!(explicit.len(), abstract_out.len());
             for (e, t) in explicit.iter().zip(abstract_out) {
                 assert_eq!(e.destination, abs.states[t.destination].name);
-                let props: Vec<&str> = e.conditions.iter().map(|c| c.property.as_str()).collect();
+                let props: Vec<&str> = e.conditions.iter().map(|c| c.property.name()).collect();
                 let expect: Vec<&str> = t.properties.iter().map(|p| p.property.name()).collect();
                 assert_eq!(props, expect);
             }
@@ -166,7 +169,7 @@ fn an_explicit_timeout_keeps_its_seconds() {
     let m: EmbodiedMachine = serde_json::from_str(&run.stdout).unwrap();
     let approach = &m.states[0];
     let timeouts: Vec<_> =
-        approach.transitions.iter().filter(|t| t.conditions.iter().any(|c| c.property == "timeout")).collect();
+        approach.transitions.iter().filter(|t| t.conditions.iter().any(|c| c.property == Property::Timeout)).collect();
     assert_eq!(timeouts.len(), 1);
     assert!(!timeouts[0].implicit);
     assert_eq!(timeouts[0].conditions[0].attributes["seconds"], 4.5);
@@ -184,7 +187,7 @@ fn an_action_without_failure_end_gets_an_implicit_one() {
     assert_eq!(run.code, 0, "{}", run.stderr);
     let m: EmbodiedMachine = serde_json::from_str(&run.stdout).unwrap();
     let last = m.states.last().unwrap();
-    assert!(last.implicit && last.ty == "failure", "{last:?}");
+    assert!(last.implicit && last.ty == StateType::Failure, "{last:?}");
     assert!(m.states[0].transitions.iter().filter(|t| t.implicit).all(|t| t.destination == last.name));
 }
 
