@@ -162,6 +162,22 @@ pub enum LoadError {
         /// The bundle that provided it again.
         second: PathBuf,
     },
+    /// A controller or condition reads a display-only channel: the
+    /// simulation's truth, which no real device publishes.
+    #[error(
+        "{}: {kind} `{component}` reads `{channel}`, a display-only channel (for recordings and live views; no real device publishes it), so it could only work in simulation\n  help: read what the real device publishes instead (docs/writing-plugins.md, \"Display channels\"), and rebuild the bundle",
+        path.display()
+    )]
+    ReadsDisplayChannel {
+        /// The full path of the bundle.
+        path: PathBuf,
+        /// The component id.
+        component: String,
+        /// `controller` or `condition`.
+        kind: &'static str,
+        /// The channel.
+        channel: String,
+    },
 }
 
 /// The details of [`LoadError::ApiMismatch`].

@@ -52,6 +52,14 @@ impl Registry {
     fn add(&mut self, bundle: LoadedBundle) -> Result<(), LoadError> {
         // Check every id before indexing any: a refused bundle leaves no trace.
         for d in &bundle.components {
+            if let Some(channel) = d.requires.iter().find(|c| super::DISPLAY_ONLY_CHANNELS.contains(&c.as_str())) {
+                return Err(LoadError::ReadsDisplayChannel {
+                    path: bundle.path.clone(),
+                    component: d.id.to_string(),
+                    kind: d.kind.name(),
+                    channel: channel.to_string(),
+                });
+            }
             if let Some(&(ob, _)) = self.by_id.get(d.id.as_str()) {
                 return Err(LoadError::DuplicateComponent {
                     id: d.id.to_string(),

@@ -33,9 +33,9 @@ pub(crate) struct Scene {
 }
 
 /// The channel whose samples are the arm's frames.
-pub(crate) const LINK_POSES: &str = "arm.link_poses";
+pub(crate) const LINK_POSES: &str = crate::plugin::DISPLAY_ONLY_CHANNELS[0];
 /// The channel whose samples are the simulated objects' poses.
-pub(crate) const OBJECT_POSES: &str = "sim.object_poses";
+pub(crate) const OBJECT_POSES: &str = crate::plugin::DISPLAY_ONLY_CHANNELS[1];
 
 fn time(t: f64) -> Value {
     let ns = (t.max(0.0) * 1e9).round() as u64;

@@ -317,3 +317,19 @@ fn a_usage_error_exits_2() {
     assert_eq!(run.code, 2, "{}", run.stderr);
     assert!(run.stderr.contains("--manifest"), "{}", run.stderr);
 }
+
+/// Regression: nothing stopped a condition from reading the simulator's
+/// ground truth (`sim.object_poses`) and so "working" only in simulation.
+/// A bundle whose controller or condition reads a display-only channel is
+/// refused at load, the component and the channel named.
+#[test]
+fn a_bundle_whose_condition_reads_the_simulators_truth_is_refused_at_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = manifest(dir.path(), &by_path(&bundle_file("eima_fixture_ground_truth")));
+    let run = plugins(&m, &[]);
+    assert_refused(&run, &["condition `cheat.object_lifted` reads `sim.object_poses`", "display-only channel"]);
+    // The same refusal before a run.
+    let r: Run =
+        eima().arg("run").arg("--manifest").arg(&m).arg(repo().join("actions/grasp_lift.xml")).output().unwrap().into();
+    assert_refused(&r, &["cheat.object_lifted", "sim.object_poses"]);
+}
