@@ -83,7 +83,19 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
     let out = cwd.path().join("out");
     let r: Run = eima().args(["demo", "--out"]).arg(&out).current_dir(cwd.path()).output().unwrap().into();
     assert_eq!(r.code, 0, "{}\n{}", r.stdout, r.stderr);
-    let mut reports = 0;
+    // One table row, one report, one recording and one plot per run: the
+    // demo writes no more and no fewer than its table says.
+    let rows: Vec<&str> = r.stdout.lines().filter(|l| l.contains(" success ") || l.contains(" failure ")).collect();
+    let written = |ext: &str| {
+        let mut stems: Vec<String> = fs::read_dir(&out)
+            .unwrap()
+            .filter_map(|e| e.unwrap().file_name().into_string().ok())
+            .filter_map(|n| n.strip_suffix(ext).map(str::to_owned))
+            .collect();
+        stems.sort();
+        stems
+    };
+    let mut expected = Vec::new();
     for platform in ["melfa_rv3sb_pg70", "pa10_barrett_jr3"] {
         for scenario in ["bottle", "salt", "heavy_bottle", "heavy_bottle_contact_loss"] {
             let stem = format!("{platform}_{scenario}");
@@ -100,7 +112,7 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
             } else {
                 assert_eq!(report["result"], "success", "{stem}");
             }
-            reports += 1;
+            expected.push(stem);
         }
         assert_fig7(&out, platform);
         // The paper's-detection variant of the manifest is written beside
@@ -115,5 +127,9 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
         assert_eq!(rerun["sim_time_s"], demo["sim_time_s"], "{stem}");
         assert_eq!(rerun["states"], demo["states"], "{stem}");
     }
-    assert_eq!(reports, 8);
+    expected.sort();
+    assert_eq!(rows.len(), expected.len(), "{}", r.stdout);
+    for ext in [".json", ".mcap", ".svg"] {
+        assert_eq!(written(ext), expected, "the {ext} files written");
+    }
 }

@@ -4,17 +4,11 @@ use serde_json::Value;
 
 use crate::support::*;
 
-/// The test platform manifest with edits, in a temporary folder.
+/// The test platform manifest with edits and `append`ed text, in a temporary folder.
 fn manifest_with(dir: &std::path::Path, edits: &[(&str, &str)], append: &str) -> std::path::PathBuf {
-    let mut text = fs::read_to_string(repo().join("tests/fixtures/manifests/test_platform.toml")).unwrap();
-    for (from, to) in edits {
-        assert!(text.contains(from), "{from:?} not in the test manifest");
-        text = text.replacen(from, to, 1);
-    }
-    text.push('\n');
-    text.push_str(append);
-    let p = dir.join("platform.toml");
-    fs::write(&p, text).unwrap();
+    let p = test_manifest(dir, edits);
+    let text = fs::read_to_string(&p).unwrap();
+    fs::write(&p, format!("{text}\n{append}")).unwrap();
     p
 }
 
@@ -238,32 +232,27 @@ fn a_realtime_run_off_a_terminal_draws_no_status_line() {
     }
 }
 
-/// On a terminal (a pseudo-terminal from util-linux `script`, where there is
-/// one) the status line is redrawn in place and cleared before the result.
+/// On a terminal (a pseudo-terminal from Python's `pty`, which every
+/// machine the tests run on has) the status line is redrawn in place and
+/// cleared before the result.
 #[test]
 fn a_realtime_run_on_a_terminal_draws_its_status_line() {
-    let has_pty = std::process::Command::new("script")
-        .args(["-qefc", "true", "/dev/null"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_pty {
-        eprintln!("skipped: no `script` (util-linux) and pseudo-terminal to give the run a terminal");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let m = manifest_with(dir.path(), &[SHORT], "");
-    let quote = |p: &std::path::Path| format!("'{}'", p.display().to_string().replace('\'', r"'\''"));
     let report = dir.path().join("report.json");
-    let cmd = format!(
-        "{} run --clock realtime --manifest {} {} --report {}",
-        quote(std::path::Path::new(env!("CARGO_BIN_EXE_eima"))),
-        quote(&m),
-        quote(&repo().join("actions/grasp_lift.xml")),
-        quote(&report)
-    );
-    let out = std::process::Command::new("script").args(["-qefc", &cmd, "/dev/null"]).output().unwrap();
+    // The child's stdout and stderr are the pseudo-terminal; pty.spawn
+    // copies what it writes to our stdout and gives its wait status.
+    const SCRIPT: &str = "import os, pty, sys\nsys.exit(os.waitstatus_to_exitcode(pty.spawn(sys.argv[1:])))";
+    let out = python()
+        .args(["-c", SCRIPT, env!("CARGO_BIN_EXE_eima"), "run", "--clock", "realtime", "--manifest"])
+        .arg(&m)
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(1), "{text:?}");
+    assert_eq!(out.status.code(), Some(1), "{text:?}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.contains("\rtest_platform  state approach  t="), "{text:?}");
     assert!(text.contains("overruns "), "{text:?}");
     // Cleared, then the result.

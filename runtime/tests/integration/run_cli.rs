@@ -445,13 +445,14 @@ fn a_realtime_run_keeps_pace_and_reports_its_lateness() {
     assert_eq!(rt["rate_hz"], 500.0);
     let sim = report["sim_time_s"].as_f64().unwrap();
     let wall = rt["wall_time_s"].as_f64().unwrap();
-    // Paced, not as fast as possible: the loop took (nearly) the simulated time.
+    // Paced, not as fast as possible: the loop took (nearly) the simulated
+    // time, and it kept up: most ticks started within a period of their
+    // deadline (a 2 ms period; the loop sleeps, then spins the last 200 µs).
     assert!(wall >= sim * 0.98, "wall {wall} s for {sim} s simulated");
-    let q: Vec<f64> = ["lateness_p50_us", "lateness_p99_us", "lateness_p999_us", "lateness_max_us"]
-        .iter()
-        .map(|k| rt[*k].as_f64().unwrap())
-        .collect();
-    assert!(q.windows(2).all(|w| w[0] <= w[1] + 1.0), "{rt}");
+    assert!(wall <= sim * 1.5 + 0.5, "wall {wall} s for {sim} s simulated: it fell behind");
+    let ticks = report["ticks"].as_u64().unwrap();
+    assert!(rt["lateness_p50_us"].as_f64().unwrap() < 2000.0, "{rt}");
+    assert!(rt["overruns"].as_u64().unwrap() < ticks / 2, "{rt}");
     // The same run on the lockstep clock carries no wall-clock figures.
     let (_, lockstep, _) = run(&m, "actions/grasp_lift.xml", &[]);
     assert!(lockstep.get("realtime").is_none());
