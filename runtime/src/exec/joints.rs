@@ -4,7 +4,7 @@
 
 use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, Pose, SensorFrame};
 
-use super::report::{ArmSummary, JointSummary};
+use super::report::{ArmSummary, JointSummary, PoseFrame, ReportPose};
 
 /// The channel of the arm's joint positions (N values, rad).
 pub const JOINTS_CHANNEL: &str = "arm.joints";
@@ -117,7 +117,7 @@ impl JointStats {
                 .flange
                 .filter(|s| !frame.stamp(*s).is_nan())
                 .and_then(|s| Pose::from_slice(frame.read(s)))
-                .map(Into::into),
+                .map(|p| ReportPose::new(PoseFrame::Base, p)),
         });
         (joints, arm)
     }

@@ -58,8 +58,8 @@ use eima_plugin_api::{
 pub use control::ControlSocket;
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
 pub use report::{
-    ArmSummary, Fault, JointSummary, Outcome, RealtimeFigures, ReportPose, RunReport, ScenarioInfo, StateVisit,
-    TickAllocations,
+    ArmSummary, Fault, JointSummary, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport, ScenarioInfo,
+    StateVisit, TickAllocations,
 };
 pub use status::status_line;
 
@@ -207,6 +207,9 @@ struct Channel {
     unit: String,
     slot: ChannelSlot,
     period_s: f64,
+    /// For recordings and live views only ([`crate::plugin::DISPLAY_ONLY_CHANNELS`]):
+    /// no component reads it, and its values past the content may be NaN.
+    display_only: bool,
 }
 
 struct ExecController {
@@ -261,6 +264,14 @@ pub struct Prepared {
     channels: Vec<Channel>,
     data: Vec<f64>,
     stamps: Vec<f64>,
+    /// The last sample of each channel whose values were all finite, and its
+    /// stamp: a sample with a non-finite value is replaced by it.
+    good_data: Vec<f64>,
+    good_stamps: Vec<f64>,
+    /// The stamp of each channel's last refused sample.
+    refused_stamps: Vec<f64>,
+    /// Per channel, the samples refused for a non-finite value.
+    non_finite: Vec<u64>,
     arm: Option<usize>,
     pose_slot: Option<ChannelSlot>,
     limits: Option<crate::manifest::Limits>,
@@ -363,7 +374,14 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
             let slot = ChannelSlot { index: channels.len() as u32, offset, len: c.len };
             offset += c.len;
             slots.push(slot);
-            channels.push(Channel { name: c.name.to_string(), unit: c.unit.to_string(), slot, period_s: c.period_s });
+            let display_only = crate::plugin::DISPLAY_ONLY_CHANNELS.contains(&c.name.as_str());
+            channels.push(Channel {
+                name: c.name.to_string(),
+                unit: c.unit.to_string(),
+                slot,
+                period_s: c.period_s,
+                display_only,
+            });
         }
         for (i, a) in d.actuators.iter().enumerate() {
             actuators.push(Actuator { name: a.to_string(), driver: drivers.len(), index: i as u32 });
@@ -496,8 +514,12 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         pose_slot: by_name.get("arm.pose").copied(),
         actuators,
         stamps: vec![f64::NAN; channels.len()],
+        good_stamps: vec![f64::NAN; channels.len()],
+        refused_stamps: vec![f64::NAN; channels.len()],
+        non_finite: vec![0; channels.len()],
         channels,
         data: vec![0.0; total],
+        good_data: vec![0.0; total],
         limits: manifest.limits.clone(),
         setup,
         joints,
@@ -734,6 +756,7 @@ impl Prepared {
             if report.fault.is_some() {
                 break Outcome::Fault;
             }
+            self.refuse_non_finite_samples();
             if let Some(j) = &mut self.joints {
                 j.record(&SensorFrame::new(&self.data, &self.stamps));
             }
@@ -1023,6 +1046,38 @@ impl Prepared {
         };
         tracing::info!("{result} in `{}` after {tick} ticks ({time:.3} s)", report.final_state);
         report
+    }
+
+    /// A sample holding a non-finite value (NaN, ±∞) is no measurement: it is
+    /// refused as if it had never arrived. The channel keeps its last good
+    /// sample and that sample's stamp, so a driver that keeps publishing
+    /// non-finite values lets its channel go stale, which raises
+    /// `hardware_failure` as a dead link does; one bad sample among good ones
+    /// costs nothing. Display-only channels are exempt (NaN pads them past
+    /// their content; nothing reads them). Counted per channel in the report.
+    /// Allocation-free: a copy of the channel's values per fresh sample.
+    fn refuse_non_finite_samples(&mut self) {
+        for (i, c) in self.channels.iter().enumerate() {
+            let k = c.slot.index as usize;
+            let stamp = self.stamps[k];
+            if c.display_only || stamp.to_bits() == self.good_stamps[k].to_bits() {
+                continue; // no new sample
+            }
+            let range = c.slot.offset as usize..(c.slot.offset + c.slot.len) as usize;
+            if stamp.is_finite() && self.data[range.clone()].iter().all(|v| v.is_finite()) {
+                self.good_data[range.clone()].copy_from_slice(&self.data[range]);
+                self.good_stamps[k] = stamp;
+            } else {
+                self.data[range.clone()].copy_from_slice(&self.good_data[range]);
+                self.stamps[k] = self.good_stamps[k];
+                // A driver thread's latest sample is read again every tick
+                // until it publishes another: count each sample once.
+                if stamp.to_bits() != self.refused_stamps[k].to_bits() {
+                    self.refused_stamps[k] = stamp;
+                    self.non_finite[i] += 1;
+                }
+            }
+        }
     }
 
     /// Clamps the arm's twist to the manifest's speed limits, and stops any

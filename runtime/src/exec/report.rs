@@ -96,7 +96,8 @@ pub struct RunReport {
     /// Why the run was stopped without an end state, if it was.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
-    /// The tool pose of the last `arm.pose` sample (world frame).
+    /// The tool centre point's pose of the last `arm.pose` sample, in the
+    /// world frame (`frame: "world"`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub final_tool_pose: Option<ReportPose>,
     /// Heap allocations made during the ticks (start-up excluded): by the
@@ -104,6 +105,10 @@ pub struct RunReport {
     /// message is the one expected exception.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick_allocations: Option<TickAllocations>,
+    /// Per channel, the samples refused because a value was not finite
+    /// (the channel kept its last good sample; absent when there were none).
+    #[serde(skip_serializing_if = "Vec::is_empty", serialize_with = "as_map")]
+    pub non_finite_samples: Vec<(String, u64)>,
     /// Why the recording is incomplete or missing, if it is.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording_error: Option<String>,
@@ -138,8 +143,8 @@ pub struct JointSummary {
 pub struct ArmSummary {
     /// The last `arm.joints` sample, rad.
     pub final_joints: Vec<f64>,
-    /// The last `arm.flange_pose` sample, in the robot's base frame (absent
-    /// when no driver provides the channel).
+    /// The last `arm.flange_pose` sample: the flange, in the robot's base
+    /// frame (`frame: "base"`; absent when no driver provides the channel).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub final_flange_pose: Option<ReportPose>,
 }
@@ -191,18 +196,33 @@ fn as_map<S: serde::Serializer>(v: &[(String, u64)], s: S) -> Result<S::Ok, S::E
     m.end()
 }
 
-/// A pose in a report.
+/// The frame a reported pose is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PoseFrame {
+    /// The world frame: the one actions, scenarios and `arm.pose` use (z up,
+    /// the table's frame).
+    World,
+    /// The robot's base frame (the manifest's `robot.base_position` and
+    /// `base_orientation` place it in the world).
+    Base,
+}
+
+/// A pose in a report, with the frame it is expressed in.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReportPose {
+    /// The frame of `position` and `orientation`.
+    pub frame: PoseFrame,
     /// Position, m.
     pub position: [f64; 3],
     /// Orientation `x y z w`.
     pub orientation: [f64; 4],
 }
 
-impl From<Pose> for ReportPose {
-    fn from(p: Pose) -> Self {
-        Self { position: p.position, orientation: p.orientation }
+impl ReportPose {
+    /// `p`, expressed in `frame`.
+    pub fn new(frame: PoseFrame, p: Pose) -> Self {
+        Self { frame, position: p.position, orientation: p.orientation }
     }
 }
 
@@ -223,6 +243,7 @@ impl RunReport {
             stopped: None,
             final_tool_pose: None,
             tick_allocations: None,
+            non_finite_samples: Vec::new(),
             recording_error: None,
             realtime: None,
         }

@@ -147,7 +147,14 @@ fn write(
     attachments: &[(String, String, Vec<u8>)],
 ) -> Result<(), String> {
     let err = |e: mcap::McapError| format!("writing the recording: {e}");
-    let mut w = mcap::WriteOptions::new().compression(None).profile("").create(BufWriter::new(file)).map_err(err)?;
+    // zstd chunks, compressed on this thread alone: the same bytes every
+    // run, whatever the machine's core count.
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .profile("")
+        .create(BufWriter::new(file))
+        .map_err(err)?;
     let none = BTreeMap::new();
     let state_schema = w.add_schema("eima.StateEntry", "jsonschema", STATE_SCHEMA.as_bytes()).map_err(err)?;
     let values_schema = w.add_schema("eima.Values", "jsonschema", VALUES_SCHEMA.as_bytes()).map_err(err)?;
@@ -235,11 +242,14 @@ fn write(
                 }
                 (state_channel, time_s, m)
             }
-            Record::Sample { channel, time_s, len, values } => (
-                sensor_channels[channel as usize],
-                time_s,
-                json!({"time_s": time_s, "values": &values[..len as usize]}),
-            ),
+            Record::Sample { channel, time_s, len, values } => {
+                // A display channel's values end at its NaN padding (the
+                // objects past the last); every other sample is finite (the
+                // executor refuses non-finite ones). JSON has no NaN.
+                let values = &values[..len as usize];
+                let end = values.iter().position(|v| !v.is_finite()).unwrap_or(values.len());
+                (sensor_channels[channel as usize], time_s, json!({"time_s": time_s, "values": &values[..end]}))
+            }
             Record::Command { actuator, time_s, len, values } => (
                 command_channels[actuator as usize],
                 time_s,

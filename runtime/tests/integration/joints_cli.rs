@@ -1,19 +1,6 @@
-use std::fs;
-
 use serde_json::Value;
 
 use crate::support::*;
-
-fn manifest_with(dir: &std::path::Path, edits: &[(&str, &str)]) -> std::path::PathBuf {
-    let mut text = fs::read_to_string(repo().join("tests/fixtures/manifests/test_platform.toml")).unwrap();
-    for (from, to) in edits {
-        assert!(text.contains(from), "{from:?} not in the test manifest");
-        text = text.replacen(from, to, 1);
-    }
-    let p = dir.join("platform.toml");
-    fs::write(&p, text).unwrap();
-    p
-}
 
 fn run(manifest: &std::path::Path, action: &str) -> (i32, Value) {
     let out: Run = eima()
@@ -58,7 +45,7 @@ fn declared_defaults(manifest: &std::path::Path, name: &str) -> Vec<f64> {
 #[test]
 fn the_report_summarises_the_arm_joints_within_their_limits() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(dir.path(), &[]);
+    let m = test_manifest(dir.path(), &[]);
     let (code, report) = run(&m, "actions/pick_and_place.xml");
     assert_eq!(code, 0, "{report:#}");
     let joints = report["joints"].as_array().expect("joints");
@@ -90,6 +77,8 @@ fn the_report_summarises_the_arm_joints_within_their_limits() {
     for (i, x) in q.iter().enumerate() {
         assert!(num(&joints[i]["min"]) <= *x && *x <= num(&joints[i]["max"]), "J{}: {x}", i + 1);
     }
+    assert_eq!(report["final_tool_pose"]["frame"], "world", "{report:#}");
+    assert_eq!(arm["final_flange_pose"]["frame"], "base", "{report:#}");
     // The last sample is the final tool pose's (the base is at the world origin).
     let tool: Vec<f64> = report["final_tool_pose"]["position"].as_array().unwrap().iter().map(num).collect();
     assert!((q[0] - tool[1].atan2(tool[0])).abs() < 1e-9, "{q:?} {tool:?}");
@@ -106,7 +95,7 @@ fn the_report_summarises_the_arm_joints_within_their_limits() {
 #[test]
 fn the_reported_limits_are_the_drivers_as_built() {
     let dir = tempfile::tempdir().unwrap();
-    let m = manifest_with(
+    let m = test_manifest(
         dir.path(),
         &[(
             "id = \"testhand.sim\"",
@@ -121,4 +110,36 @@ fn the_reported_limits_are_the_drivers_as_built() {
     // Going down to the bottle (z 0.08) takes J3 to 1.57 + 1.5 × 0.32 = 2.05.
     assert!(num(&j3["max"]) > 1.9, "{j3}");
     assert!(num(&j3["max_speed"]) > 0.1, "{j3}");
+}
+
+/// Each reported pose names its frame, and is in it: with the robot's base
+/// moved and turned in the world, the flange pose (base frame) put back in
+/// the world is 0.1 m from the tool point (world frame) along the tool's z.
+#[test]
+fn reported_poses_are_in_the_frames_they_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let (s, c) = (15f64.to_radians() / 2.0).sin_cos();
+    let m = test_manifest(
+        dir.path(),
+        &[(
+            "base_position = [0.0, 0.0, 0.0]\nbase_orientation = [0, 0, 0, 1]",
+            &format!("base_position = [0.05, -0.02, 0.01]\nbase_orientation = [0, 0, {s}, {c}]"),
+        )],
+    );
+    let (code, report) = run(&m, "actions/grasp_lift.xml");
+    assert_eq!(code, 0, "{report:#}");
+    let tool = &report["final_tool_pose"];
+    let flange = &report["arm"]["final_flange_pose"];
+    assert_eq!((tool["frame"].as_str(), flange["frame"].as_str()), (Some("world"), Some("base")));
+    let v = |p: &Value, k: &str| -> Vec<f64> { p[k].as_array().unwrap().iter().map(num).collect() };
+    // The flange in the world: base_position + R(base) · flange.
+    let f = v(flange, "position");
+    let (sin, cos) = 15f64.to_radians().sin_cos();
+    let world = [0.05 + cos * f[0] - sin * f[1], -0.02 + sin * f[0] + cos * f[1], 0.01 + f[2]];
+    let t = v(tool, "position");
+    let d = (0..3).map(|i| (world[i] - t[i]).powi(2)).sum::<f64>().sqrt();
+    assert!((d - 0.1).abs() < 1e-9, "the flange, put in the world, is {d} m from the tool point");
+    // Read as if it were in the world, it would not be.
+    let wrong = (0..3).map(|i| (f[i] - t[i]).powi(2)).sum::<f64>().sqrt();
+    assert!((wrong - 0.1).abs() > 1e-3, "{wrong}");
 }

@@ -65,6 +65,11 @@ mod demo_cli;
 /// `eima plot`: the paper's Fig. 7 from a recording, and its refusals.
 mod plot_cli;
 
+/// Recordings checked by other people's implementations: every message
+/// against its channel's JSON Schema (`jsonschema`), zstd chunks, the same
+/// bytes every lockstep run, no NaN recorded.
+mod recording_cli;
+
 /// Recordings in Foxglove's 3D panel: the arm's frames on `/tf`, the table,
 /// the objects and the arm on `/scene/…`, checked against the run.
 mod scene_cli;

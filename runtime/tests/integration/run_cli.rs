@@ -4,18 +4,6 @@ use serde_json::Value;
 
 use crate::support::*;
 
-/// The test platform manifest with edits, in a temporary folder.
-fn manifest_with(dir: &std::path::Path, edits: &[(&str, &str)]) -> std::path::PathBuf {
-    let mut text = fs::read_to_string(repo().join("tests/fixtures/manifests/test_platform.toml")).unwrap();
-    for (from, to) in edits {
-        assert!(text.contains(from), "{from:?} not in the test manifest");
-        text = text.replacen(from, to, 1);
-    }
-    let p = dir.join("platform.toml");
-    fs::write(&p, text).unwrap();
-    p
-}
-
 fn run(manifest: &std::path::Path, action: &str, extra: &[&str]) -> (i32, Value, String) {
     let out: Run = eima()
         .arg("run")
@@ -547,8 +535,8 @@ fn the_control_socket_answers_status_set_attribute_and_abort() {
 
 // --- recording ---
 
-/// Reads an MCAP file with the independent Python reader (`pip install mcap`,
-/// which `.ci/run` does): topics with their message counts, schemas,
+/// Reads an MCAP file with the independent Python reader (the pinned `mcap`
+/// package the test support installs): topics with their message counts, schemas,
 /// attachments, and a digest of every message (topic, log time, bytes).
 fn read_mcap(path: &std::path::Path) -> Value {
     const SCRIPT: &str = r#"
