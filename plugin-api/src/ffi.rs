@@ -3,8 +3,10 @@
 
 use std::{
     any::Any,
+    cell::Cell,
     mem::ManuallyDrop,
     panic::{AssertUnwindSafe, catch_unwind},
+    sync::Once,
 };
 
 use abi_stable::{
@@ -93,6 +95,39 @@ pub fn contain<R>(f: impl FnOnce() -> Result<R, PluginError>) -> RResult<R, Plug
     }
 }
 
+thread_local! {
+    /// The component whose call this thread is in, for the panic message.
+    static CURRENT: Cell<Option<&'static str>> = const { Cell::new(None) };
+}
+
+/// Runs `f` as a call of component `id`: a panic inside it is printed
+/// prefixed with the component (`eima plugin `x.y` panicked at …`), not as a
+/// bare `thread '<unnamed>' panicked`, the bundle's own threads having no
+/// names the runtime gave. The bundle's panic hook is installed on first use;
+/// panics outside component calls go to the hook that was there before.
+pub fn as_component<R>(id: &'static str, f: impl FnOnce() -> R) -> R {
+    install_panic_hook();
+    let before = CURRENT.with(|c| c.replace(Some(id)));
+    let value = f();
+    CURRENT.with(|c| c.set(before));
+    value
+}
+
+fn install_panic_hook() {
+    static HOOK: Once = Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| match CURRENT.with(Cell::get) {
+            Some(id) => {
+                let message = info.payload_as_str().unwrap_or("a panic with a non-text payload");
+                let at = info.location().map(|l| format!(" at {}:{}:{}", l.file(), l.line(), l.column()));
+                eprintln!("eima plugin `{id}` panicked{}: {message}", at.unwrap_or_default());
+            }
+            None => previous(info),
+        }));
+    });
+}
+
 /// A component wrapped for the ABI: every call is panic-contained, and after a
 /// panic every further call is refused (the component's state may be torn).
 /// Dropping it is contained too: a panicking `Drop` of the component is
@@ -101,6 +136,8 @@ pub fn contain<R>(f: impl FnOnce() -> Result<R, PluginError>) -> RResult<R, Plug
 pub struct Contained<T> {
     inner: ManuallyDrop<T>,
     poisoned: bool,
+    /// The component's id, which a panic message is prefixed with.
+    id: &'static str,
 }
 
 impl<T> Drop for Contained<T> {
@@ -112,9 +149,16 @@ impl<T> Drop for Contained<T> {
 }
 
 impl<T> Contained<T> {
-    /// Wraps `inner`.
+    /// Wraps `inner` (its panics are printed without a component's name:
+    /// prefer [`Contained::named`]).
     pub fn new(inner: T) -> Self {
-        Self { inner: ManuallyDrop::new(inner), poisoned: false }
+        Self::named("(unnamed component)", inner)
+    }
+
+    /// Wraps `inner`, component `id`.
+    pub fn named(id: &'static str, inner: T) -> Self {
+        install_panic_hook();
+        Self { inner: ManuallyDrop::new(inner), poisoned: false, id }
     }
 
     #[inline]
@@ -123,7 +167,7 @@ impl<T> Contained<T> {
             return RErr(PluginError::with_kind(ErrorKind::Poisoned, "the component panicked earlier"));
         }
         let inner: &mut T = &mut self.inner;
-        let result = contain(move || f(inner));
+        let result = as_component(self.id, || contain(move || f(inner)));
         if let RErr(PluginError { kind: ErrorKind::Panicked, .. }) = &result {
             self.poisoned = true;
         }
@@ -190,15 +234,15 @@ impl<T: HardwareDriver> DriverFfi for Contained<T> {
 
 /// Wraps a controller for the ABI.
 pub fn controller_box<T: PrimitiveController>(c: T) -> ControllerBox {
-    ControllerFfi_TO::from_value(Contained::new(c), TD_Opaque)
+    ControllerFfi_TO::from_value(Contained::named(T::ID, c), TD_Opaque)
 }
 
 /// Wraps a condition for the ABI.
 pub fn condition_box<T: TransitionCondition>(c: T) -> ConditionBox {
-    ConditionFfi_TO::from_value(Contained::new(c), TD_Opaque)
+    ConditionFfi_TO::from_value(Contained::named(T::ID, c), TD_Opaque)
 }
 
 /// Wraps a driver for the ABI.
 pub fn driver_box<T: HardwareDriver>(d: T) -> DriverBox {
-    DriverFfi_TO::from_value(Contained::new(d), TD_Opaque)
+    DriverFfi_TO::from_value(Contained::named(T::ID, d), TD_Opaque)
 }

@@ -138,7 +138,7 @@ pub use descriptor::{ChannelSpec, ComponentDescriptor, ComponentKind};
 pub use error::{ErrorKind, PluginError};
 pub use ffi::{
     ConditionBox, ConditionFfi, ConditionFfi_TO, Contained, ControllerBox, ControllerFfi, ControllerFfi_TO, DriverBox,
-    DriverFfi, DriverFfi_TO, condition_box, contain, controller_box, driver_box, panic_message,
+    DriverFfi, DriverFfi_TO, as_component, condition_box, contain, controller_box, driver_box, panic_message,
 };
 pub use info::{
     API_VERSION, API_VERSION_MAJOR, API_VERSION_MINOR, API_VERSION_PATCH, ApiVersion, BUNDLE_INFO_MAGIC,
@@ -181,7 +181,7 @@ pub mod __private {
         attributes: &AttributeSet,
         channels: &[ChannelSlot],
     ) -> Result<ControllerBox, PluginError> {
-        Ok(crate::controller_box(T::build(attributes, channels)?))
+        Ok(crate::controller_box(crate::as_component(T::ID, || T::build(attributes, channels))?))
     }
 
     /// Builds a condition of type `T`.
@@ -189,12 +189,12 @@ pub mod __private {
         attributes: &AttributeSet,
         channels: &[ChannelSlot],
     ) -> Result<ConditionBox, PluginError> {
-        Ok(crate::condition_box(T::build(attributes, channels)?))
+        Ok(crate::condition_box(crate::as_component(T::ID, || T::build(attributes, channels))?))
     }
 
     /// Builds a driver of type `T`.
     pub fn build_driver<T: HardwareDriver>(attributes: &AttributeSet) -> Result<DriverBox, PluginError> {
-        Ok(crate::driver_box(T::build(attributes)?))
+        Ok(crate::driver_box(crate::as_component(T::ID, || T::build(attributes))?))
     }
 
     /// The root module of a bundle from its functions. Built here, not in

@@ -197,6 +197,10 @@ fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
     if let Some(e) = &report.recording_error {
         eprintln!("error: the recording is incomplete: {e}");
     }
+    // The fault's one line goes to stderr whatever stdout carries (`--json`).
+    if let Some(f) = &report.fault {
+        eprintln!("{}", f.summary());
+    }
     let value = serde_json::to_value(report).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
     if let Some(path) = &args.report {
         let mut text = serde_json::to_string_pretty(&value).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
@@ -210,21 +214,14 @@ fn finish(args: &Args, report: &RunReport) -> Result<u8, Failure> {
         let mut text = format!(
             "{}: {} in `{}` after {:.3} s ({} ticks)\n  {}\n",
             report.platform,
-            match report.result {
-                Outcome::Success => "success",
-                Outcome::Failure => "failure",
-                Outcome::Fault => "fault",
-            },
+            report.result.name(),
             report.final_state,
             report.sim_time_s,
             report.ticks,
             path.join(" → ")
         );
         if let Some(f) = &report.fault {
-            text += &format!(
-                "  fault: `{}` in `{}`: {}; safe stop (zero twist, the hand holds its last command)\n",
-                f.component, f.during, f.reason
-            );
+            text += &format!("  {}; safe stop (zero twist, the hand holds its last command)\n", f.summary());
         }
         if let Some(r) = &report.realtime {
             text += &format!(

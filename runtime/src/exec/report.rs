@@ -18,6 +18,15 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Its name in reports and messages (`success`, `failure`, `fault`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::Failure => "failure",
+            Outcome::Fault => "fault",
+        }
+    }
+
     /// The command's exit code for this outcome.
     pub fn exit_code(self) -> u8 {
         match self {
@@ -28,20 +37,42 @@ impl Outcome {
     }
 }
 
-/// A fault: which component, in which call, why.
+/// A fault: which component of which bundle, in which call, why.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Fault {
     /// The component id.
     pub component: String,
+    /// The bundle that provides it (empty when the runtime cannot tell).
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub bundle: String,
     /// The call (`step`, `check`, `publish`, …).
     pub during: String,
     /// What went wrong.
     pub reason: String,
+    /// The call never returned: the runtime watchdog ended the run, and the
+    /// thread stuck in it cannot be stopped, so the process must exit once
+    /// the report is written.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub stuck: bool,
 }
 
 impl From<ComponentFault> for Fault {
     fn from(f: ComponentFault) -> Self {
-        Self { component: f.component, during: f.during.to_owned(), reason: f.error.to_string() }
+        Self {
+            component: f.component,
+            bundle: String::new(),
+            during: f.during.to_owned(),
+            reason: f.error.to_string(),
+            stuck: false,
+        }
+    }
+}
+
+impl Fault {
+    /// The one-line summary: ``fault: `x.y` (bundle b) in `step`: why``.
+    pub fn summary(&self) -> String {
+        let bundle = if self.bundle.is_empty() { String::new() } else { format!(" (bundle {})", self.bundle) };
+        format!("fault: `{}`{bundle} in `{}`: {}", self.component, self.during, self.reason)
     }
 }
 
@@ -247,6 +278,12 @@ impl RunReport {
             recording_error: None,
             realtime: None,
         }
+    }
+
+    /// Whether a plugin call of the run never returned (see [`Fault::stuck`]):
+    /// the caller must end the process once it has written the report.
+    pub fn stuck(&self) -> bool {
+        self.fault.as_ref().is_some_and(|f| f.stuck)
     }
 
     pub(super) fn enter(&mut self, name: &str, at: f64, via: Option<Vec<String>>) {

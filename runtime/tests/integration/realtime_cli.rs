@@ -97,7 +97,7 @@ fn a_budget_fault_is_named_in_the_text_report() {
         .into();
     assert_eq!(out.code, 70, "{}\n{}", out.stdout, out.stderr);
     assert!(
-        out.stdout.contains("fault: `fixture.burn_cpu` in `step`: exceeded its budget of 200 µs of CPU time (took "),
+        out.stdout.contains("fault: `fixture.burn_cpu` (bundle eima_fixture_misbehaving) in `step`: exceeded its budget of 200 µs of CPU time (took "),
         "{}",
         out.stdout
     );

@@ -285,13 +285,21 @@ fn misbehaving(dir: &std::path::Path, controller: &str) -> std::path::PathBuf {
 fn a_controller_panicking_in_step_is_a_fault() {
     let dir = tempfile::tempdir().unwrap();
     let m = misbehaving(dir.path(), "fixture.panic_in_step");
-    let (code, report, _) = run(&m, "actions/grasp_lift.xml", &[]);
+    let (code, report, stderr) = run(&m, "actions/grasp_lift.xml", &[]);
     assert_eq!(code, 70, "{report:#}");
     assert_eq!(report["result"], "fault");
     assert_eq!(report["fault"]["component"], "fixture.panic_in_step");
+    assert_eq!(report["fault"]["bundle"], "eima_fixture_misbehaving");
     assert_eq!(report["fault"]["during"], "step");
     assert!(report["fault"]["reason"].as_str().unwrap().contains("deliberate panic in step 0"), "{report:#}");
     assert_eq!(report["final_state"], "approach");
+    // Regression: the plugin's own panic text was a bare `thread '<unnamed>'
+    // panicked at src/lib.rs:…`; it names the component now. And the
+    // fault's one-line summary is on stderr with `--json` too.
+    assert!(stderr.contains("eima plugin `fixture.panic_in_step` panicked at "), "{stderr}");
+    assert!(!stderr.contains("'<unnamed>' panicked"), "{stderr}");
+    let summary = "fault: `fixture.panic_in_step` (bundle eima_fixture_misbehaving) in `step`: panicked: fixture: deliberate panic in step 0";
+    assert!(stderr.contains(summary), "{stderr}");
 }
 
 #[test]
