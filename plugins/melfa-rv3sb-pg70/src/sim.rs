@@ -32,15 +32,22 @@
 //! Attribute `fail_at_s` (> 0) makes the simulated devices stop answering at
 //! that time, as a dead link would: the channels go stale and the runtime
 //! raises `hardware_failure`.
+//!
+//! The arm has a command watchdog (`eima_sim_world::CommandWatchdog`; the
+//! driver contract): when no arm command has arrived for `watchdog_cycles`
+//! Mxt cycles (3, assumed), it brakes the tool to a stop at
+//! `brake_deceleration` (assumed) and stops answering: its channels
+//! (`arm.*`) go stale and the runtime raises `hardware_failure`. The
+//! gripper holds its last command. Later arm commands are ignored.
 
 use eima_plugin_api::{
     ActuatorCommand, AttrSpec, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
     HardwareDriver, PluginError,
 };
 use eima_sim_world::{
-    Arm, CellNoise, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb,
-    PadGeometry, ParallelGrip, Rng, World, due, link_pose_values, link_poses, object_poses, place_arm, pose_array,
-    rv3sb, tool_along_flange, world_from_json,
+    Arm, CellNoise, CommandWatchdog, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, OBJECT_POSE_VALUES,
+    OBJECT_POSES_UNIT, Obb, PadGeometry, ParallelGrip, Rng, WatchdogState, World, due, link_pose_values, link_poses,
+    object_poses, place_arm, pose_array, rv3sb, tool_along_flange, world_from_json,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
@@ -54,6 +61,7 @@ pub struct MelfaSim {
     twist: Vector6<f64>,
     hand: [f64; 3],
     time: f64,
+    watchdog: CommandWatchdog,
     running: Option<Running>,
 }
 
@@ -156,6 +164,18 @@ impl Component for MelfaSim {
                     .range(0.0, 1e6)
                     .default_number(0.0),
             )
+            .attribute(
+                AttrSpec::number("watchdog_cycles", "")
+                    .doc("Command watchdog: missed 7.1 ms Mxt cycles (the arm channels' period) after which the arm brakes and goes silent (assumed: 3).")
+                    .range(1.0, 1000.0)
+                    .default_number(WATCHDOG_CYCLES),
+            )
+            .attribute(
+                AttrSpec::number("brake_deceleration", "m/s²")
+                    .doc("How fast the tripped watchdog brakes the tool (assumed).")
+                    .range(0.1, 100.0)
+                    .default_number(BRAKE_DECELERATION),
+            )
     }
 }
 
@@ -181,6 +201,12 @@ impl HardwareDriver for MelfaSim {
             twist: Vector6::zeros(),
             hand: [PG70_MAX_OPENING, 0.0, PG70_MAX_SPEED],
             time: 0.0,
+            watchdog: CommandWatchdog::new(
+                MXT_PERIOD,
+                a.number("watchdog_cycles")?,
+                a.number("brake_deceleration")?,
+                BRAKE_ANGULAR_DECELERATION,
+            ),
             running: None,
         })
     }
@@ -218,9 +244,11 @@ impl HardwareDriver for MelfaSim {
         }
         match actuator {
             0 => {
-                let t = command.twist();
-                self.twist =
-                    Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
+                if self.watchdog.fed() {
+                    let t = command.twist();
+                    self.twist =
+                        Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
+                }
             }
             1 => {
                 let v = command.as_slice();
@@ -248,7 +276,9 @@ impl HardwareDriver for MelfaSim {
             return Err(PluginError::new("melfa.sim was advanced before it was started"));
         };
         self.time += dt;
-        r.arm.velocity_step(&mut self.q, &self.twist, dt);
+        if self.watchdog.advance(dt, &mut self.twist) != WatchdogState::Stopped {
+            r.arm.velocity_step(&mut self.q, &self.twist, dt);
+        }
         let (grasp, origins) = r.arm.tool_and_origins(&self.q);
         let (step, held) = r.grip.step(&mut r.world, &grasp, dt, self.hand[0], self.hand[2], self.hand[1]);
         r.world.step_free(dt, held);
@@ -295,7 +325,9 @@ impl HardwareDriver for MelfaSim {
         };
         let due = |next: &mut f64, period: f64| due(next, period, time_s);
         let noisy = r.world.noise;
-        if due(&mut r.next[0], MXT_PERIOD) {
+        // Braked and stopped after its commands stopped: the arm is silent.
+        let arm = !self.watchdog.silent();
+        if due(&mut r.next[0], MXT_PERIOD) && arm {
             let grasp = r.arm.tool_in_world(&self.q);
             out.write(ch::POSE, &pose_array(&grasp), time_s);
             out.write(ch::JOINTS, &self.q, time_s);
@@ -319,9 +351,11 @@ impl HardwareDriver for MelfaSim {
             out.write(ch::RIGHT, &r.tactile[1], time_s);
         }
         if due(&mut r.next[3], DISPLAY_PERIOD) {
-            let mut links = [0.0; link_pose_values(6)];
-            link_poses(&r.arm, &self.q, &mut links);
-            out.write(ch::LINKS, &links, time_s);
+            if arm {
+                let mut links = [0.0; link_pose_values(6)];
+                link_poses(&r.arm, &self.q, &mut links);
+                out.write(ch::LINKS, &links, time_s);
+            }
             let mut objects = [0.0; OBJECT_POSE_VALUES];
             object_poses(&r.world, &mut objects);
             out.write(ch::OBJECTS, &objects, time_s);

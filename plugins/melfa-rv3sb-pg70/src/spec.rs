@@ -70,3 +70,13 @@ pub const WEISS_PAD: eima_sensing::TactileArray = eima_sensing::WEISS_6X14;
 pub fn cell_center(index: usize) -> [f64; 2] {
     WEISS_PAD.cell_center(index)
 }
+
+/// Missed Mxt command cycles after which the arm brakes and stops answering
+/// (**assumed**: 3, as the PA-10's servo; Mitsubishi's real-time external
+/// control stops the robot when its packets stop, after a timeout the
+/// documentation available here does not give).
+pub const WATCHDOG_CYCLES: f64 = 3.0;
+/// How fast the braking arm slows the tool, m/s² (**assumed**).
+pub const BRAKE_DECELERATION: f64 = 5.0;
+/// How fast the braking arm slows the tool's rotation, rad/s² (**assumed**).
+pub const BRAKE_ANGULAR_DECELERATION: f64 = 10.0;

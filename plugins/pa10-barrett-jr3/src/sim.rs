@@ -7,10 +7,12 @@
 //! - **PA-10**: 7-DOF DH kinematics of PLATFORMS.md, joint and speed
 //!   limits (the `joint_*` attributes), the common Cartesian velocity
 //!   interface with null-space motion away from the joint limits. Its servo
-//!   link has a watchdog like the real one: when no arm command has arrived
-//!   for three 2 ms cycles the servo brakes and stops answering, and its
-//!   channels go stale (`hardware_failure`). Publishes `arm.pose`,
-//!   `arm.joints`, `arm.flange_pose` at the 2 ms cycle.
+//!   link has a watchdog like the real one (`eima_sim_world::CommandWatchdog`):
+//!   when no arm command has arrived for three 2 ms cycles
+//!   (`watchdog_cycles`) the servo brakes the tool to a stop (at
+//!   `brake_deceleration`, assumed) and stops answering, and its channels go
+//!   stale (`hardware_failure`); it ignores commands from then on.
+//!   Publishes `arm.pose`, `arm.joints`, `arm.flange_pose` at the 2 ms cycle.
 //! - **JR3**: the wrench the hand and what it holds exert on the sensor
 //!   (the held object's load, contacts of the hand with the world, the
 //!   hand's own inertia; its weight biased out at start, as the driver's
@@ -37,9 +39,9 @@ use eima_plugin_api::{
 };
 use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
-    Arm, BarrettHand, CellNoise, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT, OBJECT_POSE_VALUES,
-    OBJECT_POSES_UNIT, Obb, Rng, World, due, link_pose_values, link_poses, object_poses, pa10, place_arm, pose_array,
-    tool_along_flange, world_from_json,
+    Arm, BarrettHand, CellNoise, CommandWatchdog, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT,
+    OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb, Rng, WatchdogState, World, due, link_pose_values, link_poses,
+    object_poses, pa10, place_arm, pose_array, tool_along_flange, world_from_json,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
@@ -56,8 +58,7 @@ pub struct Pa10Sim {
     twist: Vector6<f64>,
     hand_command: HandCommand,
     time: f64,
-    since_command: f64,
-    braked: bool,
+    watchdog: CommandWatchdog,
     running: Option<Running>,
 }
 
@@ -150,6 +151,18 @@ impl Component for Pa10Sim {
                     .range(0.0, 1e6)
                     .default_number(0.0),
             )
+            .attribute(
+                AttrSpec::number("watchdog_cycles", "")
+                    .doc("Command watchdog: missed 2 ms servo cycles (the arm channels' period) after which the servo brakes the arm and goes silent (3, the real servo's).")
+                    .range(1.0, 1000.0)
+                    .default_number(WATCHDOG_CYCLES),
+            )
+            .attribute(
+                AttrSpec::number("brake_deceleration", "m/s²")
+                    .doc("How fast the tripped watchdog brakes the tool (assumed).")
+                    .range(0.1, 100.0)
+                    .default_number(BRAKE_DECELERATION),
+            )
     }
 }
 
@@ -187,8 +200,12 @@ impl HardwareDriver for Pa10Sim {
                 force_limits: [FINGER_MAX_FORCE; 3],
             },
             time: 0.0,
-            since_command: 0.0,
-            braked: false,
+            watchdog: CommandWatchdog::new(
+                SERVO_PERIOD,
+                a.number("watchdog_cycles")?,
+                a.number("brake_deceleration")?,
+                BRAKE_ANGULAR_DECELERATION,
+            ),
             running: None,
         })
     }
@@ -229,10 +246,11 @@ impl HardwareDriver for Pa10Sim {
                 if self.fail_at > 0.0 && self.time >= self.fail_at {
                     return Ok(()); // the link is cut: the servo never hears it
                 }
-                let t = command.twist();
-                self.twist =
-                    Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
-                self.since_command = 0.0;
+                if self.watchdog.fed() {
+                    let t = command.twist();
+                    self.twist =
+                        Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
+                }
             }
             1 => {
                 let v = command.as_slice();
@@ -257,11 +275,7 @@ impl HardwareDriver for Pa10Sim {
             return Err(PluginError::new("pa10.sim was advanced before it was started"));
         };
         self.time += dt;
-        self.since_command += dt;
-        if self.since_command > WATCHDOG_CYCLES * SERVO_PERIOD + 1e-9 {
-            self.braked = true;
-        }
-        if !self.braked {
+        if self.watchdog.advance(dt, &mut self.twist) != WatchdogState::Stopped {
             // Resolved every tick, not once per 2 ms servo cycle: joint
             // velocities held over a cycle step the tool's velocity every
             // 2 ms, and the acceleration spikes that makes (the real arm's
@@ -335,7 +349,7 @@ impl HardwareDriver for Pa10Sim {
         };
         let due = |next: &mut f64, period: f64| due(next, period, time_s);
         // A braked servo no longer answers: the arm's channels go stale.
-        if !self.braked && due(&mut r.next[0], SERVO_PERIOD) {
+        if !self.watchdog.silent() && due(&mut r.next[0], SERVO_PERIOD) {
             out.write(ch::POSE, &pose_array(&r.tool), time_s);
             out.write(ch::JOINTS, &self.q, time_s);
             out.write(ch::FLANGE, &pose_array(&r.arm.flange_in_base(&self.q)), time_s);
@@ -370,7 +384,7 @@ impl HardwareDriver for Pa10Sim {
         }
         if due(&mut r.next[3], DISPLAY_PERIOD) {
             // The arm's frames come from the servo's joints: braked, it is silent.
-            if !self.braked {
+            if !self.watchdog.silent() {
                 let mut links = [0.0; link_pose_values(7)];
                 link_poses(&r.arm, &self.q, &mut links);
                 out.write(ch::LINKS, &links, time_s);

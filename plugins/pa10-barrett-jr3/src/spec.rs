@@ -8,6 +8,10 @@ use nalgebra::Vector2;
 pub const SERVO_PERIOD: f64 = 0.002;
 /// Missed command cycles after which the servo brakes (3; same source).
 pub const WATCHDOG_CYCLES: f64 = 3.0;
+/// How fast the braked arm slows the tool, m/s² (**assumed**).
+pub const BRAKE_DECELERATION: f64 = 5.0;
+/// How fast the braked arm slows the tool's rotation, rad/s² (**assumed**).
+pub const BRAKE_ANGULAR_DECELERATION: f64 = 10.0;
 
 /// The JR3's thickness between flange and hand, m (**assumed**).
 pub const JR3_THICKNESS: f64 = 0.0381;

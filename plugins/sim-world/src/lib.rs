@@ -32,6 +32,7 @@ mod grip;
 mod kinematics;
 mod rng;
 mod robots;
+mod watchdog;
 mod world;
 
 pub use barrett::{BarrettGeometry, BarrettHand, Finger, HandCommand, HandStep};
@@ -44,6 +45,7 @@ pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
 pub use rng::{CellNoise, NoiseTable, Rng};
 pub use robots::{pa10, rv3sb};
+pub use watchdog::{CommandWatchdog, WatchdogState};
 pub use world::{
     FLOOR_Z, GRAVITY, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, Obb, Object, ObjectSpec, Obstacle,
     ObstacleSpec, Phase, Shape, World, WorldSpec,
