@@ -666,7 +666,13 @@ fn read_component(w: &mut Walker<'_>, t: Table<'_, '_>, controller: bool) -> Opt
     } else {
         Some(0)
     };
+    // A bad value is said with the component it is for, as the schema's
+    // range errors at translation are.
+    let before = w.issue_count();
     let (attributes, attribute_at) = w.attributes(t, "attributes");
+    if let Some(id) = &id {
+        w.prefix_issues_since(before, &format!("`{id}`: "));
+    }
     Some(ComponentUse { id: id?, priority: priority?, attributes, attribute_at, at: w.locate(t.path, t.span) })
 }
 

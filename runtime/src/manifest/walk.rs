@@ -76,6 +76,18 @@ impl<'t> Walker<'t> {
         self.issues.push(ManifestIssue { toml_path: toml_path.to_owned(), line, column, message: message.into() });
     }
 
+    /// How many issues have been reported so far.
+    pub fn issue_count(&self) -> usize {
+        self.issues.len()
+    }
+
+    /// Prefixes the message of every issue reported since `since` issues.
+    pub fn prefix_issues_since(&mut self, since: usize, prefix: &str) {
+        for i in self.issues.iter_mut().skip(since) {
+            i.message.insert_str(0, prefix);
+        }
+    }
+
     /// Reports every key of `t` not in `allowed`.
     pub fn allow(&mut self, t: Table<'_, '_>, allowed: &[&str]) {
         for (key, _) in t.table.iter() {

@@ -332,14 +332,20 @@ impl Ctx<'_> {
         d: &eima_plugin_api::ComponentDescriptor,
         given: &AttributeSet,
         from_action: &[&str],
+        from_hand_shape: &[(String, Located)],
         action_span: Span,
     ) -> Option<AttributeSet> {
         match AttributeSet::resolve(&d.attributes, given) {
             Ok(set) => Some(set),
             Err(problems) => {
                 for p in problems {
-                    let attr_at =
-                        u.attribute_at.iter().find(|(n, _)| p.contains(&format!("`{n}`"))).map(|(_, at)| at.clone());
+                    // Where the value was written: the rule, or the hand shape's table.
+                    let attr_at = u
+                        .attribute_at
+                        .iter()
+                        .chain(from_hand_shape)
+                        .find(|(n, _)| p.contains(&format!("`{n}`")))
+                        .map(|(_, at)| at.clone());
                     let action_supplied = from_action.iter().any(|n| p.contains(&format!("`{n}`")));
                     let blame = if action_supplied { Blame::Action } else { Blame::Configuration };
                     let at = attr_at.unwrap_or_else(|| u.at.clone());
@@ -434,12 +440,15 @@ impl Ctx<'_> {
                         from_action.push(name);
                     }
                 };
+            let mut from_hand_shape = Vec::new();
             if actuator == "hand"
                 && let Some(config) = hand
             {
                 for a in config.attributes.entries.iter() {
                     if has(&a.name) && given.get(&a.name).is_none() {
                         given.set(&a.name, a.value.clone());
+                        from_hand_shape
+                            .extend(config.attribute_at.iter().filter(|(n, _)| *n == a.name.as_str()).cloned());
                     }
                 }
             }
@@ -456,7 +465,9 @@ impl Ctx<'_> {
                 offer(&mut given, "object_mass", AttrValue::Number(o.mass), &mut from_action);
                 offer(&mut given, "object_size", AttrValue::Vector(o.size.to_vec().into()), &mut from_action);
             }
-            let Some(attributes) = self.resolve(u, &d, &given, &from_action, state.span) else { continue };
+            let Some(attributes) = self.resolve(u, &d, &given, &from_action, &from_hand_shape, state.span) else {
+                continue;
+            };
             if let Some(other) = out.iter().find(|c| c.actuator == actuator && c.priority == u.priority) {
                 let msg = format!(
                     "state `{}`: `{}` and `{}` both claim the {actuator} at priority {}",
@@ -539,7 +550,7 @@ impl Ctx<'_> {
                     from_action.push("seconds");
                 }
             }
-            match self.resolve(u, &d, &given, &from_action, span) {
+            match self.resolve(u, &d, &given, &from_action, &[], span) {
                 Some(attributes) => {
                     out.push(ConditionInstance { id: u.id.clone(), property, attributes: attrs_json(&attributes) })
                 }

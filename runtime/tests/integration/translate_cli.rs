@@ -484,3 +484,49 @@ fn a_trajectory_no_mapped_controller_follows() {
         ],
     );
 }
+
+/// Regression: a NaN attribute in a rule said where but not for which
+/// component (the out-of-range error names it); a bad value from a
+/// `[hand_shape.X]` table was reported at the rule's controller, not at the
+/// table's key that holds it.
+#[test]
+fn bad_attribute_values_are_named_for_their_component_and_located_where_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let translate = |m: &std::path::Path| -> Run {
+        eima()
+            .arg("translate")
+            .arg("--manifest")
+            .arg(m)
+            .arg(repo().join("actions/grasp_lift.xml"))
+            .output()
+            .unwrap()
+            .into()
+    };
+    let nan = crate::support::test_manifest(
+        dir.path(),
+        &[("attributes = { max_linear_speed = 0.25 }", "attributes = { max_linear_speed = nan }")],
+    );
+    let r = translate(&nan);
+    assert_eq!(r.code, 78, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("`state[0].controller[0].attributes.max_linear_speed`: `common.cartesian_move_to_pose`: NaN is not a finite number"),
+        "{}",
+        r.stderr
+    );
+    let wide = crate::support::test_manifest(
+        dir.path(),
+        &[("[hand_shape.open]\nopening = 0.068", "[hand_shape.open]\nopening = 7.0")],
+    );
+    let text = fs::read_to_string(&wide).unwrap();
+    let at = text.find("[hand_shape.open]").unwrap();
+    let key_line = text[..at].lines().count() + 2;
+    let r = translate(&wide);
+    assert_eq!(r.code, 78, "{}", r.stderr);
+    let located = format!("platform.toml:{key_line}:11 (`hand_shape.open.opening`)");
+    assert!(
+        r.stderr.contains("`testhand.move_to_opening`: attribute `opening` = 7 m is outside its range"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains(&located), "{located}\n{}", r.stderr);
+}
