@@ -136,14 +136,6 @@ fn checkout() -> Option<PathBuf> {
     exe.ancestors().find(|d| holds(d)).map(Path::to_path_buf)
 }
 
-fn outcome_name(o: Outcome) -> &'static str {
-    match o {
-        Outcome::Success => "success",
-        Outcome::Failure => "failure",
-        Outcome::Fault => "fault",
-    }
-}
-
 pub fn run(args: &Args) -> Result<u8, Failure> {
     let root = checkout().ok_or_else(|| {
         Failure::new(
@@ -216,6 +208,11 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         let mut text = serde_json::to_string_pretty(&report).map_err(|e| Failure::new(exit::IO_ERROR, e))?;
         text.push('\n');
         write_whole(&out.join(format!("{stem}.json")), text.as_bytes())?;
+        // A call that never returned leaves a thread stuck in a plugin: no
+        // further run in this process.
+        if let Some(f) = report.fault.as_ref().filter(|f| f.stuck) {
+            return Err(Failure::new(exit::FAULT, format!("{stem}: {}; the demo stops here", f.summary())));
+        }
         super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), None)?;
         let expected = report.result == case.expected && report.recording_error.is_none();
         all_expected &= expected;
@@ -223,7 +220,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         rows.push([
             manifest.platform.clone(),
             scenario_name,
-            format!("{}{}", outcome_name(report.result), if expected { "" } else { " (UNEXPECTED)" }),
+            format!("{}{}", report.result.name(), if expected { "" } else { " (UNEXPECTED)" }),
             if via.is_empty() { report.final_state.clone() } else { format!("{} via {via}", report.final_state) },
             report.states.len().to_string(),
             format!("{:.3} s", report.sim_time_s),

@@ -2,8 +2,15 @@
 //! socket (`eima run --control PATH`), served by threads of their own.
 //!
 //! Requests, one per line, each answered by one line:
-//! - `{"cmd":"status"}` → `{"ok":true,"state":…,"tick":…,"time_s":…}`
-//! - `{"cmd":"abort"}` → `{"ok":true}`; the run stops safely as a failure (exit 1)
+//! - `{"cmd":"status"}` → `{"ok":true,"state":…,"tick":…,"time_s":…}`: the
+//!   state executing, the tick and its simulated time; and, when a plugin
+//!   call has been running for longer than the watchdog's look interval,
+//!   `"call":{"component":…,"bundle":…,"call":…,"running_ms":…}` (a call
+//!   stuck in a plugin, named while it is stuck)
+//! - `{"cmd":"abort"}` → `{"ok":true}`; the run stops safely as a failure
+//!   (exit 1). If the control thread is stuck in a plugin call, the
+//!   watchdog's thread stops the drivers and ends the run without it (a
+//!   fault, exit 70).
 //! - `{"cmd":"set_attribute","state":…,"component":…,"name":…,"value":…}` →
 //!   `{"ok":true}` or `{"ok":false,"error":"…"}`
 //!
@@ -17,15 +24,13 @@ use std::{
     io::{BufRead, BufReader, Write},
     os::unix::net::{UnixListener, UnixStream},
     path::{Path, PathBuf},
-    sync::{
-        Arc,
-        atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering},
-    },
+    sync::{Arc, atomic::Ordering},
 };
 
-use crossbeam_queue::ArrayQueue;
 use eima_plugin_api::{AttrSpec, AttrValue};
 use serde_json::{Value, json};
+
+use super::monitor::{CallTable, Monitor};
 
 /// Which component of a state an update is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -42,15 +47,6 @@ pub(super) struct AttrUpdate {
     pub target: Target,
     pub index: u32,
     pub value: AttrValue,
-}
-
-/// What the control thread and the socket threads share; all lock-free.
-pub(super) struct Shared {
-    pub state: AtomicUsize,
-    pub tick: AtomicU64,
-    pub time_bits: AtomicU64,
-    pub abort: AtomicBool,
-    pub updates: ArrayQueue<AttrUpdate>,
 }
 
 /// One component of a state, as the socket threads know it.
@@ -70,7 +66,6 @@ pub(super) struct Catalog {
 /// Keeps the socket file while the run lasts; removes it after.
 pub struct ControlSocket {
     path: PathBuf,
-    pub(super) shared: Arc<Shared>,
 }
 
 impl Drop for ControlSocket {
@@ -79,7 +74,27 @@ impl Drop for ControlSocket {
     }
 }
 
-fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
+/// What the socket threads read and write.
+struct Served {
+    monitor: Arc<Monitor>,
+    calls: Arc<CallTable>,
+    catalog: Catalog,
+}
+
+/// The call in progress that has been seen running longest, if any.
+fn call_in_progress(monitor: &Monitor, calls: &CallTable) -> Option<Value> {
+    (0..monitor.slots())
+        .filter_map(|slot| {
+            let info = calls.get(monitor.in_progress(slot).1)?;
+            let ms = monitor.age_ms(slot);
+            (ms > 0).then_some((ms, info))
+        })
+        .max_by_key(|(ms, _)| *ms)
+        .map(|(ms, i)| json!({"component": i.component, "bundle": i.bundle, "call": i.call, "running_ms": ms}))
+}
+
+fn answer(served: &Served, line: &str) -> Value {
+    let (shared, catalog) = (&*served.monitor, &served.catalog);
     let fail = |e: String| json!({"ok": false, "error": e});
     let Ok(req) = serde_json::from_str::<Value>(line) else {
         return fail("not a JSON object; send one request per line, e.g. {\"cmd\":\"status\"}".to_owned());
@@ -87,12 +102,16 @@ fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
     match req.get("cmd").and_then(Value::as_str) {
         Some("status") => {
             let s = shared.state.load(Ordering::Relaxed);
-            json!({
+            let mut status = json!({
                 "ok": true,
                 "state": catalog.states.get(s).map(|(n, _)| n.as_str()),
                 "tick": shared.tick.load(Ordering::Relaxed),
-                "time_s": f64::from_bits(shared.time_bits.load(Ordering::Relaxed)),
-            })
+                "time_s": shared.time_s(),
+            });
+            if let Some(call) = call_in_progress(shared, &served.calls) {
+                status["call"] = call;
+            }
+            status
         }
         Some("abort") => {
             shared.abort.store(true, Ordering::Relaxed);
@@ -160,14 +179,14 @@ fn answer(shared: &Shared, catalog: &Catalog, line: &str) -> Value {
     }
 }
 
-fn serve(stream: UnixStream, shared: Arc<Shared>, catalog: Arc<Catalog>) {
+fn serve(stream: UnixStream, served: Arc<Served>) {
     let Ok(mut out) = stream.try_clone() else { return };
     for line in BufReader::new(stream).lines() {
         let Ok(line) = line else { return };
         if line.trim().is_empty() {
             continue;
         }
-        let mut reply = answer(&shared, &catalog, &line).to_string();
+        let mut reply = answer(&served, &line).to_string();
         reply.push('\n');
         if out.write_all(reply.as_bytes()).is_err() {
             return;
@@ -176,7 +195,12 @@ fn serve(stream: UnixStream, shared: Arc<Shared>, catalog: Arc<Catalog>) {
 }
 
 /// Opens the control socket at `path` and serves it on background threads.
-pub(super) fn open(path: &Path, catalog: Catalog) -> Result<ControlSocket, String> {
+pub(super) fn open(
+    path: &Path,
+    catalog: Catalog,
+    monitor: Arc<Monitor>,
+    calls: Arc<CallTable>,
+) -> Result<ControlSocket, String> {
     if path.exists() {
         if UnixStream::connect(path).is_ok() {
             return Err(format!("{}: a control socket is already served there (another run?)", path.display()));
@@ -191,24 +215,16 @@ pub(super) fn open(path: &Path, catalog: Catalog) -> Result<ControlSocket, Strin
     }
     let listener =
         UnixListener::bind(path).map_err(|e| format!("{}: cannot open the control socket: {e}", path.display()))?;
-    let shared = Arc::new(Shared {
-        state: AtomicUsize::new(0),
-        tick: AtomicU64::new(0),
-        time_bits: AtomicU64::new(0),
-        abort: AtomicBool::new(false),
-        updates: ArrayQueue::new(256),
-    });
-    let catalog = Arc::new(catalog);
-    let s = shared.clone();
+    let served = Arc::new(Served { monitor, calls, catalog });
     std::thread::Builder::new()
         .name("eima-control".to_owned())
         .spawn(move || {
             for stream in listener.incoming().flatten() {
-                let (s, c) = (s.clone(), catalog.clone());
+                let s = served.clone();
                 let _ =
-                    std::thread::Builder::new().name("eima-control-conn".to_owned()).spawn(move || serve(stream, s, c));
+                    std::thread::Builder::new().name("eima-control-conn".to_owned()).spawn(move || serve(stream, s));
             }
         })
         .map_err(|e| format!("cannot start the control thread: {e}"))?;
-    Ok(ControlSocket { path: path.to_path_buf(), shared })
+    Ok(ControlSocket { path: path.to_path_buf() })
 }

@@ -2,39 +2,21 @@
 //! (`melfa_rv3sb_pg70  state grasp  t=4.21 s  overruns 0`), redrawn a few
 //! times a second with `\r` from a thread of its own and cleared at the end.
 //!
-//! The control thread only stores three atomics a tick ([`Progress`]); all
-//! the formatting and writing happen here, off the control thread.
+//! The control thread only stores a few atomics a tick (in the run's
+//! [`Monitor`]); all the formatting and writing happen here, off the control
+//! thread.
 
 use std::{
     io::Write,
     sync::{
         Arc,
-        atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering},
+        atomic::{AtomicBool, Ordering},
     },
     thread::JoinHandle,
     time::Duration,
 };
 
-/// What the control thread publishes for the view, each tick.
-#[derive(Debug, Default)]
-pub(super) struct Progress {
-    /// The current state's index.
-    pub state: AtomicUsize,
-    /// The simulated time, s, as `f64` bits.
-    pub time_bits: AtomicU64,
-    /// Overruns so far.
-    pub overruns: AtomicU64,
-}
-
-impl Progress {
-    /// Stores one tick's figures (relaxed stores; nothing else).
-    #[inline]
-    pub fn publish(&self, state: usize, time_s: f64, overruns: u64) {
-        self.state.store(state, Ordering::Relaxed);
-        self.time_bits.store(time_s.to_bits(), Ordering::Relaxed);
-        self.overruns.store(overruns, Ordering::Relaxed);
-    }
-}
+use super::monitor::Monitor;
 
 /// How often the line is redrawn.
 const REDRAW: Duration = Duration::from_millis(200);
@@ -61,14 +43,14 @@ pub(super) struct StatusView {
     handle: Option<JoinHandle<()>>,
 }
 
-/// Starts redrawing the status line of `platform` on `out` from `progress`
+/// Starts redrawing the status line of `platform` on `out` from `monitor`
 /// (`states` names the state indices). `None` if no thread can be started:
 /// the run goes on without the view.
 pub(super) fn start(
     mut out: Box<dyn Write + Send>,
     platform: String,
     states: Vec<String>,
-    progress: Arc<Progress>,
+    progress: Arc<Monitor>,
 ) -> Option<StatusView> {
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
@@ -77,7 +59,7 @@ pub(super) fn start(
         .spawn(move || {
             loop {
                 let state = progress.state.load(Ordering::Relaxed);
-                let time = f64::from_bits(progress.time_bits.load(Ordering::Relaxed));
+                let time = progress.time_s();
                 let overruns = progress.overruns.load(Ordering::Relaxed);
                 let name = states.get(state).map_or("?", String::as_str);
                 // `\r`, the line, then erase to the end of the line (a
@@ -141,11 +123,14 @@ mod tests {
     #[test]
     fn the_view_redraws_in_place_and_clears_at_the_end() {
         let out = Shared::default();
-        let progress = Arc::new(Progress::default());
-        progress.publish(1, 2.5, 3);
+        let progress = Arc::new(Monitor::new(0));
+        let enter = |state| progress.enter(super::super::monitor::Visit { state, via: None, at: 0.0 });
+        enter(1);
+        progress.progress(0, 2.5, 3);
         let view = start(Box::new(out.clone()), "plat".into(), vec!["a".into(), "b".into()], progress.clone()).unwrap();
         std::thread::sleep(Duration::from_millis(50));
-        progress.publish(0, 2.75, 4);
+        enter(0);
+        progress.progress(1, 2.75, 4);
         std::thread::sleep(REDRAW + Duration::from_millis(150));
         view.finish();
         let text = String::from_utf8(out.0.lock().unwrap().clone()).unwrap();

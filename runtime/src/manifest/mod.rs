@@ -137,12 +137,26 @@ pub struct Budgets {
     pub condition_us: Option<f64>,
     /// Each driver call on its driver thread (`command`, `publish`, `advance`), µs.
     pub driver_us: Option<f64>,
+    /// The runtime watchdog's wall-clock deadline of each controller call,
+    /// ms, on both clocks (default: 1000 on lockstep, max(200, 50 control
+    /// periods) on realtime).
+    pub controller_deadline_ms: Option<f64>,
+    /// The same for each condition call, ms.
+    pub condition_deadline_ms: Option<f64>,
+    /// The same for each driver call, ms (`start` and `stop`: at least 10 s).
+    pub driver_deadline_ms: Option<f64>,
+    /// `false` switches the runtime watchdog off: for testing the drivers'
+    /// own command watchdogs, never for running a robot.
+    pub watchdog: bool,
     /// Where `[budgets]` is.
     pub at: Located,
 }
 
 /// The range of every budget, µs.
 pub const BUDGET_RANGE_US: (f64, f64) = (1.0, 100_000.0);
+
+/// The range of each `[budgets]` watchdog deadline, ms.
+pub const DEADLINE_RANGE_MS: (f64, f64) = (1.0, 600_000.0);
 
 /// A component used by the mapping, with its attributes.
 #[derive(Debug, Clone)]
@@ -469,21 +483,42 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
         let table = w.table("budgets", v)?;
         let span = v.span();
         let t = Table { table, path: "budgets", span: &span };
-        w.allow(t, &["controller_us", "condition_us", "driver_us"]);
-        let (lo, hi) = BUDGET_RANGE_US;
-        let get = |w: &mut Walker<'_>, key: &str| -> Result<Option<f64>, ()> {
+        w.allow(
+            t,
+            &[
+                "controller_us",
+                "condition_us",
+                "driver_us",
+                "controller_deadline_ms",
+                "condition_deadline_ms",
+                "driver_deadline_ms",
+                "watchdog",
+            ],
+        );
+        let get = |w: &mut Walker<'_>, key: &str, (lo, hi): (f64, f64), unit: &str| -> Result<Option<f64>, ()> {
             match t.table.get(key) {
                 None => Ok(None),
-                Some(_) => w.number_in(t, key, false, lo, hi, "µs").map(Some).ok_or(()),
+                Some(_) => w.number_in(t, key, false, lo, hi, unit).map(Some).ok_or(()),
             }
         };
-        let controller_us = get(w, "controller_us");
-        let condition_us = get(w, "condition_us");
-        let driver_us = get(w, "driver_us");
+        let controller_us = get(w, "controller_us", BUDGET_RANGE_US, "µs");
+        let condition_us = get(w, "condition_us", BUDGET_RANGE_US, "µs");
+        let driver_us = get(w, "driver_us", BUDGET_RANGE_US, "µs");
+        let controller_deadline_ms = get(w, "controller_deadline_ms", DEADLINE_RANGE_MS, "ms");
+        let condition_deadline_ms = get(w, "condition_deadline_ms", DEADLINE_RANGE_MS, "ms");
+        let driver_deadline_ms = get(w, "driver_deadline_ms", DEADLINE_RANGE_MS, "ms");
+        let watchdog = match w.get(t, "watchdog", false) {
+            None => Some(true),
+            Some(v) => w.boolean("budgets.watchdog", v),
+        };
         Some(Budgets {
             controller_us: controller_us.ok()?,
             condition_us: condition_us.ok()?,
             driver_us: driver_us.ok()?,
+            controller_deadline_ms: controller_deadline_ms.ok()?,
+            condition_deadline_ms: condition_deadline_ms.ok()?,
+            driver_deadline_ms: driver_deadline_ms.ok()?,
+            watchdog: watchdog?,
             at: w.locate("budgets", &span),
         })
     });

@@ -63,9 +63,39 @@ pub(crate) struct Names {
 /// A recording being written.
 pub(crate) struct Recorder {
     pub queue: Arc<ArrayQueue<Record>>,
-    thread: Option<JoinHandle<Result<(), String>>>,
-    done: Arc<std::sync::atomic::AtomicBool>,
+    end: RecorderEnd,
     pub dropped: u64,
+}
+
+/// The thread that writes a recording, and its result.
+type WriterThread = JoinHandle<Result<(), String>>;
+
+/// What closes a recording, from whichever thread ends the run first (the
+/// control loop, or the watchdog when the control loop is stuck).
+#[derive(Clone)]
+pub(crate) struct RecorderEnd {
+    thread: Arc<std::sync::Mutex<Option<WriterThread>>>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+    /// Set by the recorder thread as it ends.
+    exited: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl RecorderEnd {
+    /// Writes what is queued, closes the file and renames it into place;
+    /// `Ok` also if another thread already did.
+    pub fn finish(&self) -> Result<(), String> {
+        self.done.store(true, std::sync::atomic::Ordering::Release);
+        let thread = self.thread.lock().map_err(|_| "the recorder's handle was poisoned".to_owned())?.take();
+        match thread.map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err("the recorder thread panicked".to_owned()),
+            None => Ok(()),
+        }
+    }
+
+    fn running(&self) -> bool {
+        !self.exited.load(std::sync::atomic::Ordering::Acquire)
+    }
 }
 
 const STATE_SCHEMA: &str = r#"{"type":"object","title":"eima state entry","properties":{"state":{"type":"string"},"time_s":{"type":"number"},"via":{"type":"array","items":{"type":"string"}}},"required":["state","time_s"]}"#;
@@ -89,21 +119,24 @@ impl Recorder {
         let file = File::create(&part).map_err(|e| format!("{}: cannot write the recording: {e}", path.display()))?;
         let queue = Arc::new(ArrayQueue::new(4096));
         let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (q, d, target) = (queue.clone(), done.clone(), path.to_path_buf());
+        let exited = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (q, d, x, target) = (queue.clone(), done.clone(), exited.clone(), path.to_path_buf());
         let thread = std::thread::Builder::new()
             .name("eima-recorder".to_owned())
             .spawn(move || {
-                let result = write(file, &q, &d, &names, &attachments);
-                match result {
+                let result = match write(file, &q, &d, &names, &attachments) {
                     Ok(()) => std::fs::rename(&part, &target).map_err(|e| format!("{}: {e}", target.display())),
                     Err(e) => {
                         let _ = std::fs::remove_file(&part);
                         Err(e)
                     }
-                }
+                };
+                x.store(true, std::sync::atomic::Ordering::Release);
+                result
             })
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
-        Ok(Recorder { queue, thread: Some(thread), done, dropped: 0 })
+        let end = RecorderEnd { thread: Arc::new(std::sync::Mutex::new(Some(thread))), done, exited };
+        Ok(Recorder { queue, end, dropped: 0 })
     }
 
     /// Hands a record to the recorder. `wait`: when the queue is full, wait
@@ -116,7 +149,7 @@ impl Recorder {
                 Ok(()) => return,
                 // Wait for room, unless the recorder thread has stopped (a
                 // write error): then nothing will ever make room.
-                Err(back) if wait && self.thread.as_ref().is_some_and(|t| !t.is_finished()) => {
+                Err(back) if wait && self.end.running() => {
                     r = back;
                     std::thread::yield_now();
                 }
@@ -129,13 +162,13 @@ impl Recorder {
     }
 
     /// Writes what is queued, closes the file and renames it into place.
-    pub fn finish(mut self) -> Result<(), String> {
-        self.done.store(true, std::sync::atomic::Ordering::Release);
-        match self.thread.take().map(JoinHandle::join) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the recorder thread panicked".to_owned()),
-            None => Ok(()),
-        }
+    pub fn finish(self) -> Result<(), String> {
+        self.end.finish()
+    }
+
+    /// What closes the recording from another thread.
+    pub fn end(&self) -> RecorderEnd {
+        self.end.clone()
     }
 }
 

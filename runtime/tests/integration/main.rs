@@ -51,6 +51,12 @@ mod platforms_cli;
 /// status line (on a terminal only) and `-v` logs.
 mod realtime_cli;
 
+/// The watchdogs: the drivers' own command watchdogs brake the arm when the
+/// control thread stalls; the runtime's deadline on every plugin call ends
+/// a run whose call never returns, on both clocks; the control socket works
+/// while a call is stuck; no spurious trips beside a CPU hog.
+mod watchdog_cli;
+
 /// Third-party development: the template bundle, built outside the
 /// workspace against its plugin-api, dropped into a manifest and really used.
 mod third_party;

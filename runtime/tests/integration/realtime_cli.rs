@@ -293,3 +293,26 @@ fn verbose_runs_log_on_stderr() {
     // The report on stdout is the same.
     assert_eq!(quiet.stdout, info.stdout);
 }
+
+/// Regression: on a loaded 2-core machine, plain realtime runs sometimes
+/// ended in `hardware_failure`: staleness was judged in the control
+/// thread's time, so a driver thread the machine did not schedule for a
+/// while looked like a dead link. Judged in the driver's own time, a driver
+/// that stalls 100 ms now and then (longer than three of its 20 ms periods)
+/// is no dead link; one that really goes silent still is.
+#[test]
+fn a_driver_thread_the_machine_did_not_schedule_is_not_a_dead_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let paused = "id = \"testhand.sim\"\nattributes = { pause_every_ticks = 400, pause_ms = 100 }";
+    let m = manifest_with(dir.path(), &[("id = \"testhand.sim\"", paused)], "");
+    let r: Run = eima()
+        .args(["run", "--clock", "realtime", "--json", "--manifest"])
+        .arg(&m)
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .output()
+        .unwrap()
+        .into();
+    let report: Value = serde_json::from_str(&r.stdout).unwrap_or_else(|e| panic!("{e}: {}", r.stderr));
+    assert_eq!(r.code, 0, "{report:#}\n{}", r.stderr);
+    assert_eq!(report["result"], "success", "{report:#}");
+}

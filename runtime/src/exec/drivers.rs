@@ -1,0 +1,210 @@
+//! A run's drivers behind one interface, whichever clock: on the lockstep
+//! clock they are called inline by the control thread (publish, command,
+//! advance, in the tick); on the realtime clock each runs on a thread of its
+//! own ([`super::threads`]) and the tick only exchanges latest values with it.
+
+use std::{sync::Arc, time::Duration};
+
+use eima_plugin_api::{ActuatorCommand, ChannelWriter, Twist};
+
+use super::{
+    Actuator, ExecDriver,
+    budget::Budget,
+    monitor::Monitor,
+    threads::{self, DriverThread, Placement, SafeStop},
+};
+use crate::plugin::ComponentFault;
+
+/// How long the end of a run waits for a driver thread to stop.
+const JOIN_WAIT: Duration = Duration::from_secs(2);
+
+/// The drivers of a run.
+pub(super) enum DriverSet {
+    /// Called by the control thread (lockstep).
+    Inline(Vec<ExecDriver>),
+    /// Each on a thread of its own (realtime).
+    Threads(Vec<DriverThread>),
+}
+
+impl DriverSet {
+    /// Moves each driver onto a thread of its own, its calls on the
+    /// monitor's slot 1 + its index. On failure every driver is back inline
+    /// (started threads joined) and the error says why.
+    pub fn spawn(
+        drivers: Vec<ExecDriver>,
+        actuators: &[Actuator],
+        arm: Option<usize>,
+        place: impl Fn(usize) -> Placement,
+    ) -> Result<DriverSet, (Vec<ExecDriver>, String)> {
+        let mut threads: Vec<DriverThread> = Vec::new();
+        let mut rest = drivers.into_iter().enumerate();
+        while let Some((i, d)) = rest.next() {
+            let own: Vec<usize> = actuators.iter().enumerate().filter(|(_, a)| a.driver == i).map(|(k, _)| k).collect();
+            let local_arm = arm.and_then(|a| own.iter().position(|&k| k == a));
+            match threads::spawn(d, own, local_arm, place(i)) {
+                Ok(t) => threads.push(t),
+                Err(e) => {
+                    let mut back: Vec<ExecDriver> = threads.into_iter().filter_map(|t| t.join(JOIN_WAIT)).collect();
+                    back.extend(rest.map(|(_, d)| d));
+                    return Err((back, e));
+                }
+            }
+        }
+        Ok(DriverSet::Threads(threads))
+    }
+
+    /// Handles that stop each driver thread safely (none inline: those
+    /// drivers advance only when the control thread calls them).
+    pub fn safe_stops(&self) -> Vec<SafeStop> {
+        match self {
+            DriverSet::Inline(_) => Vec::new(),
+            DriverSet::Threads(t) => t.iter().map(DriverThread::safe_stop).collect(),
+        }
+    }
+
+    /// Waits (at most a second) until every driver thread has published a
+    /// sample, so channels are not stale before the first tick.
+    pub fn wait_for_samples(&mut self, data: &mut [f64], stamps: &mut [f64]) {
+        let DriverSet::Threads(threads) = self else { return };
+        let from = std::time::Instant::now();
+        while !threads.iter_mut().all(|t| t.read(data, stamps).0) && from.elapsed() < Duration::from_secs(1) {
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+
+    /// The tick's sensor samples into the frame, and each driver's own time
+    /// (`times[d]`: the time of its latest samples; the tick's time inline).
+    #[inline]
+    pub fn sense(
+        &mut self,
+        time: f64,
+        data: &mut [f64],
+        stamps: &mut [f64],
+        times: &mut [f64],
+        monitor: &Monitor,
+    ) -> Result<(), ComponentFault> {
+        match self {
+            DriverSet::Inline(drivers) => {
+                for (d, t) in drivers.iter_mut().zip(times.iter_mut()) {
+                    let mut writer = ChannelWriter::new(data, stamps, &d.slots);
+                    monitor.call(0, d.calls.publish, || d.driver.publish(time, &mut writer))?;
+                    *t = time;
+                }
+            }
+            DriverSet::Threads(threads) => {
+                for (d, t) in threads.iter_mut().zip(times.iter_mut()) {
+                    *t = d.read(data, stamps).1;
+                    if let Some(f) = d.fault() {
+                        return Err(f);
+                    }
+                    // Its time would stand still, and its channels never look stale.
+                    if d.ended() {
+                        return Err(ComponentFault {
+                            component: d.id.clone(),
+                            during: "its thread",
+                            error: eima_plugin_api::PluginError::new("the driver's thread ended during the run"),
+                        });
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Sends the tick's commands: `commands[a]` to actuator `a` where a
+    /// controller commanded it (`last[a]` is what was sent).
+    #[inline]
+    pub fn command(
+        &mut self,
+        commands: &[Option<(i64, ActuatorCommand)>],
+        last: &[ActuatorCommand],
+        actuators: &[Actuator],
+        monitor: &Monitor,
+    ) -> Result<(), ComponentFault> {
+        match self {
+            DriverSet::Inline(drivers) => {
+                for (a, act) in actuators.iter().enumerate() {
+                    if commands[a].is_none() {
+                        continue;
+                    }
+                    let d = &mut drivers[act.driver];
+                    monitor.call(0, d.calls.command, || d.driver.command(act.index, &last[a]))?;
+                }
+            }
+            DriverSet::Threads(threads) => {
+                for t in threads {
+                    t.send(|a| commands[a].map(|_| last[a]));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances inline drivers by one tick (driver threads keep their own pace).
+    #[inline]
+    pub fn advance(&mut self, dt: f64, monitor: &Monitor) -> Result<(), ComponentFault> {
+        if let DriverSet::Inline(drivers) = self {
+            for d in drivers {
+                monitor.call(0, d.calls.advance, || d.driver.advance(dt))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The end of a run: the arm stopped (zero twist; the hand keeps its last
+    /// command), then every driver stopped. Driver threads get the zero
+    /// twist first and three ticks to apply it, then are joined; one that
+    /// does not stop in time (stuck in a call) is left behind and named in
+    /// the error. `arm` is the arm's actuator index.
+    pub fn shut_down(
+        self,
+        arm: Option<usize>,
+        actuators: &[Actuator],
+        dt: f64,
+        monitor: &Monitor,
+    ) -> Result<(), String> {
+        let zero = ActuatorCommand::from_twist(Twist::ZERO);
+        let mut lost = Vec::new();
+        let mut drivers = match self {
+            DriverSet::Inline(drivers) => drivers,
+            DriverSet::Threads(mut threads) => {
+                for t in &mut threads {
+                    t.send(|a| (Some(a) == arm).then_some(zero));
+                }
+                std::thread::sleep(Duration::from_secs_f64(3.0 * dt));
+                let mut back = Vec::new();
+                for t in threads {
+                    let id = t.id.clone();
+                    match t.join(JOIN_WAIT) {
+                        Some(d) => back.push(d),
+                        None => lost.push(id),
+                    }
+                }
+                back
+            }
+        };
+        // Driver indices hold only while every driver came back.
+        if lost.is_empty()
+            && let Some(a) = arm.map(|a| &actuators[a])
+            && let Some(d) = drivers.get_mut(a.driver)
+        {
+            let _ = monitor.call(0, d.calls.command, || d.driver.command(a.index, &zero));
+        }
+        for d in &mut drivers {
+            let _ = monitor.call(0, d.calls.stop, || d.driver.stop());
+        }
+        if lost.is_empty() { Ok(()) } else { Err(lost.join(", ")) }
+    }
+}
+
+/// Builds the placement of driver thread `i`.
+pub(super) fn placement(
+    start: std::time::Instant,
+    dt: f64,
+    frame_len: (usize, usize),
+    budget: Budget,
+    monitor: &Arc<Monitor>,
+) -> impl Fn(usize) -> Placement {
+    let monitor = monitor.clone();
+    move |i| Placement { start, dt, frame_len, budget, monitor: monitor.clone(), slot: 1 + i }
+}

@@ -1,0 +1,741 @@
+//! Running a prepared machine: the control loop on a thread of its own,
+//! one [`Prepared::tick`] at a time, watched by the thread that called
+//! [`Prepared::run`] (the runtime watchdog, [`super::watchdog`]).
+//!
+//! The recorder, the status view and the control socket are observers: the
+//! tick only stores atomics for them (the [`Monitor`]) and copies fixed-size
+//! records into the recorder's lock-free queue.
+
+use std::{
+    sync::{Arc, Mutex, atomic::Ordering},
+    time::{Duration, Instant},
+};
+
+use eima_plugin_api::{ActuatorCommand, SensorFrame, StepStatus, TickContext, Twist};
+
+use super::{
+    Clock, ExecState, Fault, Outcome, Prepared, RunOptions, RunReport,
+    budget::Budgets,
+    control,
+    drivers::{self, DriverSet},
+    monitor::{CallTable, Monitor, Visit},
+    property_names, report, status,
+    threads::SafeStop,
+    watchdog::{Deadlines, Stuck, Watch},
+};
+use crate::{
+    plugin::ComponentFault,
+    record::{Record, RecorderEnd},
+};
+
+/// Lateness of tick starts against their deadlines, in 1 µs buckets up to
+/// 100 ms (preallocated: recording a tick allocates nothing).
+struct Lateness {
+    buckets: Vec<u64>,
+    max_ns: u64,
+    overruns: u64,
+    ticks: u64,
+}
+
+impl Lateness {
+    const BUCKETS: usize = 100_000;
+
+    fn new() -> Self {
+        Self { buckets: vec![0; Self::BUCKETS + 1], max_ns: 0, overruns: 0, ticks: 0 }
+    }
+
+    #[inline]
+    fn record(&mut self, late_ns: u64, period_ns: u64) {
+        let us = (late_ns / 1000) as usize;
+        self.buckets[us.min(Self::BUCKETS)] += 1;
+        self.max_ns = self.max_ns.max(late_ns);
+        self.overruns += u64::from(late_ns > period_ns);
+        self.ticks += 1;
+    }
+
+    /// The lateness below which a fraction `q` of the ticks started, µs.
+    fn quantile_us(&self, q: f64) -> f64 {
+        let target = (q * self.ticks as f64).ceil().max(1.0) as u64;
+        let mut seen = 0;
+        for (us, n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if seen >= target {
+                return us as f64;
+            }
+        }
+        Self::BUCKETS as f64
+    }
+
+    fn figures(&self, dt: f64, wall_time_s: f64) -> report::RealtimeFigures {
+        report::RealtimeFigures {
+            rate_hz: 1.0 / dt,
+            overruns: self.overruns,
+            lateness_p50_us: self.quantile_us(0.50),
+            lateness_p99_us: self.quantile_us(0.99),
+            lateness_p999_us: self.quantile_us(0.999),
+            lateness_max_us: self.max_ns as f64 / 1000.0,
+            wall_time_s,
+        }
+    }
+}
+
+/// Waits until `deadline`: sleeps while more than 200 µs remain, then spins.
+#[inline]
+fn wait_until(deadline: Instant) {
+    const SPIN: Duration = Duration::from_micros(200);
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > SPIN {
+            std::thread::sleep(left - SPIN);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// Why the loop ends.
+enum End {
+    /// An end state was reached, or the time limit.
+    Outcome(Outcome),
+    /// A plugin faulted: safe stop.
+    Fault(Fault),
+    /// The control socket asked for it.
+    Aborted,
+    /// The watchdog ended the run (a call did not return): send nothing more.
+    TakenOver,
+    /// No end state within the run's simulated time.
+    TimeLimit,
+}
+
+impl From<ComponentFault> for End {
+    fn from(f: ComponentFault) -> Self {
+        End::Fault(f.into())
+    }
+}
+
+/// The loop's own state between ticks.
+struct Loop {
+    drivers: DriverSet,
+    commands: Vec<Option<(i64, ActuatorCommand)>>,
+    last: Vec<ActuatorCommand>,
+    /// Each driver's own time at its latest samples.
+    times: Vec<f64>,
+    current: usize,
+    entered_at: f64,
+    controllers_done: bool,
+    /// Whether the current state still has to be entered (the initial one).
+    fresh: bool,
+    tick: u64,
+    max_ticks: u64,
+    budgets: Budgets,
+    lateness: Option<Lateness>,
+    start: Instant,
+    period_ns: u64,
+    /// Lockstep: wait for room in the recorder's queue rather than drop.
+    wait_for_recorder: bool,
+    recorded_stamps: Vec<f64>,
+}
+
+/// Calls `enter` of the state's controllers and conditions.
+fn enter(state: &mut ExecState, ctx: &TickContext, budgets: &Budgets, monitor: &Monitor) -> Result<(), End> {
+    for c in &mut state.controllers {
+        let measured = budgets.controller.measure(|| monitor.call(0, c.calls[0], || c.controller.enter(ctx)));
+        budgets.controller.check(measured, c.controller.id(), "enter")?;
+    }
+    for t in &mut state.transitions {
+        for c in &mut t.conditions {
+            let measured = budgets.condition.measure(|| monitor.call(0, c.calls[0], || c.condition.enter(ctx)));
+            budgets.condition.check(measured, c.condition.id(), "enter")?;
+        }
+    }
+    Ok(())
+}
+
+/// Checks every condition of the state (stateful conditions, debouncers
+/// among them, see every sample); the first transition whose conditions
+/// all hold fires — but while the hardware is faulty, a `hardware_failure`
+/// transition that holds wins over any other (their sensor data is stale).
+fn transition(
+    state: &mut ExecState,
+    frame: &SensorFrame<'_>,
+    ctx: &TickContext,
+    budgets: &Budgets,
+    monitor: &Monitor,
+) -> Result<Option<usize>, End> {
+    let mut fired = None;
+    let mut fired_hw = false;
+    for (i, t) in state.transitions.iter_mut().enumerate() {
+        let mut all = true;
+        for c in &mut t.conditions {
+            let measured = budgets.condition.measure(|| monitor.call(0, c.calls[1], || c.condition.check(frame, ctx)));
+            all &= budgets.condition.check(measured, c.condition.id(), "check")?;
+        }
+        if all && (fired.is_none() || (ctx.hardware_fault && t.hardware_failure && !fired_hw)) {
+            fired = Some(i);
+            fired_hw = t.hardware_failure;
+        }
+    }
+    Ok(fired)
+}
+
+/// Steps the state's controllers; the arbitrator keeps the highest
+/// priority's command per actuator. Whether all are done.
+fn step(
+    state: &mut ExecState,
+    frame: &SensorFrame<'_>,
+    ctx: &TickContext,
+    budgets: &Budgets,
+    monitor: &Monitor,
+    commands: &mut [Option<(i64, ActuatorCommand)>],
+) -> Result<bool, End> {
+    commands.iter_mut().for_each(|c| *c = None);
+    let mut all_done = true;
+    for c in &mut state.controllers {
+        let mut out = ActuatorCommand::default();
+        let measured =
+            budgets.controller.measure(|| monitor.call(0, c.calls[1], || c.controller.step(frame, ctx, &mut out)));
+        all_done &= budgets.controller.check(measured, c.controller.id(), "step")? == StepStatus::Done;
+        if !out.is_finite() {
+            return Err(End::Fault(Fault {
+                component: c.controller.id().to_owned(),
+                bundle: String::new(),
+                during: "step".to_owned(),
+                reason: format!("commanded a non-finite value: {:?}", out.as_slice()),
+                stuck: false,
+            }));
+        }
+        let slot = &mut commands[c.actuator];
+        if slot.as_ref().is_none_or(|(p, _)| c.priority > *p) {
+            *slot = Some((c.priority, out));
+        }
+    }
+    Ok(all_done)
+}
+
+impl Prepared {
+    /// Runs the machine on the chosen clock until an end state, a fault or
+    /// the time limit. The control loop runs on a thread of its own; this
+    /// thread watches every plugin call against its deadline (see
+    /// [`super::watchdog`]) and, when one does not return in time, ends the
+    /// run itself: the report it gives then says so ([`RunReport::stuck`]).
+    pub fn run(mut self, options: &RunOptions) -> RunReport {
+        let deadlines = Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref());
+        let watcher = Watcher {
+            monitor: self.monitor.clone(),
+            calls: self.calls.clone(),
+            recording: self.recorder.as_ref().map(|r| r.end()),
+            safe_stops: Arc::new(Mutex::new(Vec::new())),
+            report: self.report_head(),
+            states: self.states.iter().map(|s| s.name.clone()).collect(),
+            vias: self
+                .states
+                .iter()
+                .map(|s| s.transitions.iter().map(|t| property_names(&t.properties)).collect())
+                .collect(),
+            dt: self.dt,
+        };
+        if deadlines.enabled {
+            tracing::info!(
+                "watchdog: controller calls within {} ms, condition calls {} ms, driver calls {} ms",
+                deadlines.controller.as_millis(),
+                deadlines.condition.as_millis(),
+                deadlines.driver.as_millis()
+            );
+        } else {
+            tracing::warn!(
+                "the runtime watchdog is off (`[budgets] watchdog = false`): only the drivers' own watchdogs stop the arm"
+            );
+        }
+        // The socket stays with this thread, which answers while the loop is stuck.
+        let _control = self.control.take();
+        let options = *options;
+        let stops = watcher.safe_stops.clone();
+        let spawned = std::thread::Builder::new()
+            .name("eima-control-loop".to_owned())
+            .spawn(move || self.run_loop(&options, &stops));
+        let handle = match spawned {
+            Ok(h) => h,
+            Err(e) => {
+                let mut report = watcher.report.clone();
+                report.stopped = Some(format!("cannot start the control loop's thread: {e}"));
+                report.finish(Outcome::Failure, 0, 0.0);
+                return report;
+            }
+        };
+        let mut watch = Watch::new(watcher.monitor.slots());
+        let mut abort_at = None;
+        loop {
+            if handle.is_finished() {
+                return handle.join().unwrap_or_else(|_| watcher.panicked());
+            }
+            std::thread::sleep(deadlines.poll());
+            if abort_at.is_none() && watcher.monitor.abort.load(Ordering::Relaxed) {
+                abort_at = Some(Instant::now());
+            }
+            if let Some(stuck) = watch.look(&watcher.monitor, &watcher.calls, &deadlines, abort_at) {
+                // The loop may have ended meanwhile: its own report then stands.
+                if handle.is_finished() {
+                    continue;
+                }
+                return watcher.take_over(stuck);
+            }
+        }
+    }
+
+    /// The report's platform, action and scenario.
+    fn report_head(&self) -> RunReport {
+        let mut report = RunReport::new(self.platform.clone(), self.action.clone());
+        report.scenario = self.scenario.clone();
+        report
+    }
+
+    /// The control loop: drivers started, ticks until the end, safe stop,
+    /// the report.
+    fn run_loop(mut self, options: &RunOptions, stops: &Mutex<Vec<SafeStop>>) -> RunReport {
+        let mut report = self.report_head();
+        for d in &mut self.drivers {
+            let (monitor, setup) = (&self.monitor, &self.setup);
+            if let Err(f) = monitor.call(0, d.calls.start, || d.driver.start(setup)) {
+                let mut report = report.faulted(f, 0, 0.0, &self.states[self.initial].name);
+                self.name_bundle(&mut report);
+                return report;
+            }
+        }
+        let mut lp = match self.start_loop(options) {
+            Ok(lp) => lp,
+            Err(e) => {
+                report.stopped = Some(e);
+                report.finish(Outcome::Failure, 0, 0.0);
+                return report;
+            }
+        };
+        if let Ok(mut s) = stops.lock() {
+            *s = lp.drivers.safe_stops();
+        }
+        self.log_start(&lp, options);
+        self.monitor.enter(Visit { state: lp.current, via: None, at: 0.0 });
+        if let Some(r) = &mut self.recorder {
+            r.push(Record::State { state: lp.current as u16, via: None, time_s: 0.0 }, lp.wait_for_recorder);
+        }
+        let view = self.start_status(options.clock);
+
+        // Allocations counted from here to the end of the loop: every tick.
+        let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
+        let runtime_count = eima_plugin_api::allocations();
+        let end = loop {
+            if let Err(end) = self.tick(&mut lp) {
+                break end;
+            }
+        };
+        let runtime = eima_plugin_api::allocations() - runtime_count;
+        let bundles = self.counters.iter().zip(&bundle_counts).map(|((name, f), before)| (name.clone(), f() - before));
+        report.tick_allocations = Some(report::TickAllocations { runtime, bundles: bundles.collect() });
+        if let Some(l) = &lp.lateness {
+            report.realtime = Some(l.figures(self.dt, lp.start.elapsed().as_secs_f64()));
+        }
+        if let Some(v) = view {
+            v.finish();
+        }
+        self.finish(lp, end, report)
+    }
+
+    /// The loop's state, the driver threads started on the realtime clock.
+    fn start_loop(&mut self, options: &RunOptions) -> Result<Loop, String> {
+        let realtime = options.clock == Clock::Realtime;
+        let budgets = if realtime { self.budgets } else { Budgets::default() };
+        let start = Instant::now();
+        let inline = std::mem::take(&mut self.drivers);
+        let n = inline.len();
+        let mut drivers = if realtime {
+            let place =
+                drivers::placement(start, self.dt, (self.data.len(), self.stamps.len()), budgets.driver, &self.monitor);
+            match DriverSet::spawn(inline, &self.actuators, self.arm, place) {
+                Ok(d) => d,
+                Err((mut back, e)) => {
+                    for d in &mut back {
+                        let _ = self.monitor.call(0, d.calls.stop, || d.driver.stop());
+                    }
+                    return Err(e);
+                }
+            }
+        } else {
+            DriverSet::Inline(inline)
+        };
+        // The first samples, before the first tick.
+        drivers.wait_for_samples(&mut self.data, &mut self.stamps);
+        Ok(Loop {
+            drivers,
+            commands: vec![None; self.actuators.len()],
+            last: vec![ActuatorCommand::default(); self.actuators.len()],
+            times: vec![0.0; n],
+            current: self.initial,
+            entered_at: 0.0,
+            controllers_done: false,
+            fresh: true,
+            tick: 0,
+            max_ticks: (options.max_sim_time_s / self.dt) as u64,
+            budgets,
+            lateness: realtime.then(Lateness::new),
+            start,
+            period_ns: (self.dt * 1e9) as u64,
+            wait_for_recorder: !realtime,
+            recorded_stamps: vec![f64::NAN; self.channels.len()],
+        })
+    }
+
+    fn log_start(&self, lp: &Loop, options: &RunOptions) {
+        let realtime = options.clock == Clock::Realtime;
+        tracing::info!(
+            "running `{}` on `{}`: {} states, {} clock at {} Hz",
+            self.action.as_deref().unwrap_or("(unnamed)"),
+            self.platform,
+            self.states.len(),
+            if realtime { "realtime" } else { "lockstep" },
+            1.0 / self.dt
+        );
+        let budgets = lp.budgets;
+        if budgets.any() {
+            let show = |b: super::budget::Budget| b.us().map_or_else(|| "none".to_owned(), |us| format!("{us} µs"));
+            tracing::info!(
+                "budgets of thread CPU time per call: controller {}, condition {}, driver {}",
+                show(budgets.controller),
+                show(budgets.condition),
+                show(budgets.driver)
+            );
+        } else if self.budgets.any() {
+            tracing::info!("the manifest's [budgets] are ignored on the lockstep clock");
+        }
+    }
+
+    /// The status view (realtime, when asked for), on a thread of its own.
+    fn start_status(&mut self, clock: Clock) -> Option<status::StatusView> {
+        let out = self.status.take()?;
+        if clock != Clock::Realtime {
+            return None;
+        }
+        let names = self.states.iter().map(|s| s.name.clone()).collect();
+        status::start(out, self.platform.clone(), names, self.monitor.clone())
+    }
+
+    /// One tick: sensors, transitions, controllers, arbitrator, safety
+    /// filter, drivers. `Err` ends the run.
+    fn tick(&mut self, lp: &mut Loop) -> Result<(), End> {
+        let dt = self.dt;
+        let time = lp.tick as f64 * dt;
+        if let Some(l) = &mut lp.lateness {
+            let deadline = lp.start + Duration::from_nanos(lp.tick * lp.period_ns);
+            wait_until(deadline);
+            l.record(Instant::now().saturating_duration_since(deadline).as_nanos() as u64, lp.period_ns);
+        }
+        self.observe_control(lp, time)?;
+
+        // Sensors.
+        lp.drivers.sense(time, &mut self.data, &mut self.stamps, &mut lp.times, &self.monitor)?;
+        self.refuse_non_finite_samples();
+        if let Some(j) = &mut self.joints {
+            j.record(&SensorFrame::new(&self.data, &self.stamps));
+        }
+        let hardware_fault = self.stale(&lp.times);
+        self.record_samples(lp);
+        let frame = SensorFrame::new(&self.data, &self.stamps);
+        let mut ctx = TickContext {
+            tick: lp.tick,
+            time_s: time,
+            dt_s: dt,
+            state_time_s: time - lp.entered_at,
+            controllers_done: lp.controllers_done,
+            hardware_fault,
+        };
+        if lp.fresh {
+            enter(&mut self.states[lp.current], &ctx, &lp.budgets, &self.monitor)?;
+            lp.fresh = false;
+        }
+
+        // Transitions.
+        if let Some(i) = transition(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor)? {
+            let next = self.states[lp.current].transitions[i].destination;
+            self.monitor.enter(Visit { state: next, via: Some((lp.current, i)), at: time });
+            if let Some(r) = &mut self.recorder {
+                let via = Some((lp.current as u16, i as u16));
+                r.push(Record::State { state: next as u16, via, time_s: time }, lp.wait_for_recorder);
+            }
+            lp.current = next;
+            lp.entered_at = time;
+            if let Some(end) = self.states[next].end {
+                return Err(End::Outcome(end));
+            }
+            ctx.state_time_s = 0.0;
+            ctx.controllers_done = false;
+            enter(&mut self.states[next], &ctx, &lp.budgets, &self.monitor)?;
+        }
+
+        // Controllers, the arbitrator; an arm no controller of this state
+        // claims holds still (drivers keep their last command, which may be
+        // the last state's motion).
+        lp.controllers_done =
+            step(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor, &mut lp.commands)?;
+        if let Some(a) = self.arm
+            && lp.commands[a].is_none()
+        {
+            lp.commands[a] = Some((i64::MIN, ActuatorCommand::from_twist(Twist::ZERO)));
+        }
+
+        // The safety filter, then the drivers.
+        for (a, cmd) in lp.commands.iter().enumerate() {
+            let Some((_, mut cmd)) = *cmd else { continue };
+            if Some(a) == self.arm {
+                self.safety(&mut cmd, &frame);
+            }
+            lp.last[a] = cmd;
+            if let Some(r) = &mut self.recorder {
+                let (len, values) = (cmd.len.min(eima_plugin_api::COMMAND_CAPACITY as u32) as u16, cmd.values);
+                r.push(Record::Command { actuator: a as u16, time_s: time, len, values }, lp.wait_for_recorder);
+            }
+        }
+        if self.monitor.taken_over.load(Ordering::Relaxed) {
+            return Err(End::TakenOver);
+        }
+        lp.drivers.command(&lp.commands, &lp.last, &self.actuators, &self.monitor)?;
+        lp.drivers.advance(dt, &self.monitor)?;
+        lp.tick += 1;
+        if lp.tick > lp.max_ticks {
+            return Err(End::TimeLimit);
+        }
+        Ok(())
+    }
+
+    /// The slow interface and the watchers: an abort, attribute changes, the
+    /// tick's progress. Atomics and a lock-free queue, nothing else.
+    fn observe_control(&mut self, lp: &Loop, time: f64) -> Result<(), End> {
+        let m = &self.monitor;
+        if m.taken_over.load(Ordering::Relaxed) {
+            return Err(End::TakenOver);
+        }
+        if m.abort.load(Ordering::Relaxed) {
+            return Err(End::Aborted);
+        }
+        while let Some(u) = m.updates.pop() {
+            let state = &mut self.states[u.state];
+            let applied = match u.target {
+                control::Target::Controller(i) => {
+                    state.controllers.get_mut(i).map(|c| c.controller.set_attribute(u.index, &u.value))
+                }
+                control::Target::Condition(t, c) => state
+                    .transitions
+                    .get_mut(t)
+                    .and_then(|t| t.conditions.get_mut(c))
+                    .map(|c| c.condition.set_attribute(u.index, &u.value)),
+            };
+            if let Some(Err(f)) = applied {
+                tracing::warn!("attribute change refused: {f}");
+            }
+        }
+        m.progress(lp.tick, time, lp.lateness.as_ref().map_or(0, |l| l.overruns));
+        Ok(())
+    }
+
+    /// Each channel's new sample, to the recorder.
+    fn record_samples(&mut self, lp: &mut Loop) {
+        let Some(r) = &mut self.recorder else { return };
+        for (i, c) in self.channels.iter().enumerate() {
+            let stamp = self.stamps[c.slot.index as usize];
+            if stamp.is_nan() || stamp == lp.recorded_stamps[i] {
+                continue; // no new sample since the last one recorded
+            }
+            lp.recorded_stamps[i] = stamp;
+            let start = c.slot.offset as usize;
+            let len = (c.slot.len as usize).min(crate::record::MAX_VALUES);
+            let mut values = [0.0; crate::record::MAX_VALUES];
+            values[..len].copy_from_slice(&self.data[start..start + len]);
+            r.push(Record::Sample { channel: i as u16, time_s: stamp, len: len as u16, values }, lp.wait_for_recorder);
+        }
+    }
+
+    /// The end of a run: the safe stop first, before anything slow (the arm
+    /// stops whatever the outcome: an end state runs nothing, and the last
+    /// twist of the state before would otherwise stay commanded), then the
+    /// recording, the report.
+    fn finish(mut self, lp: Loop, end: End, mut report: RunReport) -> RunReport {
+        let time = lp.tick as f64 * self.dt;
+        let outcome = match end {
+            End::Outcome(o) => o,
+            End::Fault(f) => {
+                report.fault = Some(f);
+                Outcome::Fault
+            }
+            End::Aborted => {
+                report.stopped = Some("aborted through the control socket".to_owned());
+                Outcome::Failure
+            }
+            End::TakenOver => {
+                // The watchdog writes the report; stop sending, stop the drivers.
+                let _ = lp.drivers.shut_down(self.arm, &self.actuators, self.dt, &self.monitor);
+                return report;
+            }
+            End::TimeLimit => {
+                report.stopped =
+                    Some(format!("no end state after {} s of simulated time", lp.max_ticks as f64 * self.dt));
+                Outcome::Failure
+            }
+        };
+        if let Err(lost) = lp.drivers.shut_down(self.arm, &self.actuators, self.dt, &self.monitor) {
+            tracing::error!("driver thread(s) did not stop: {lost}");
+            report.stopped.get_or_insert(format!("the thread of driver `{lost}` did not stop"));
+        }
+        if let Some(r) = self.recorder.take() {
+            let dropped = r.dropped;
+            if let Err(e) = r.finish() {
+                report.recording_error = Some(e);
+            } else if dropped > 0 {
+                report.recording_error =
+                    Some(format!("{dropped} records were dropped: the recorder could not keep up"));
+            }
+        }
+        let (visits, _) = self.monitor.visits();
+        self.visits_into(&mut report, &visits);
+        let frame = SensorFrame::new(&self.data, &self.stamps);
+        if let Some(slot) = self.pose_slot {
+            report.final_tool_pose = eima_plugin_api::Pose::from_slice(frame.read(slot))
+                .map(|p| report::ReportPose::new(report::PoseFrame::World, p));
+        }
+        if let Some(j) = &self.joints {
+            let (joints, arm) = j.summary(&frame);
+            report.joints = Some(joints);
+            report.arm = arm;
+        }
+        report.non_finite_samples = self
+            .channels
+            .iter()
+            .zip(&self.non_finite)
+            .filter(|(_, n)| **n > 0)
+            .map(|(c, n)| (c.name.clone(), *n))
+            .collect();
+        for (channel, n) in &report.non_finite_samples {
+            tracing::warn!("{n} samples of `{channel}` held a non-finite value and were refused");
+        }
+        report.finish(outcome, lp.tick, time);
+        self.name_bundle(&mut report);
+        log_end(&report);
+        report
+    }
+
+    /// The report's states, from the visits logged.
+    fn visits_into(&self, report: &mut RunReport, visits: &[Visit]) {
+        for (k, v) in visits.iter().enumerate() {
+            if k > 0 {
+                report.exit(v.at);
+            }
+            let via = v.via.map(|(from, t)| property_names(&self.states[from].transitions[t].properties));
+            report.enter(&self.states[v.state].name, v.at, via);
+        }
+    }
+
+    /// Names the faulty component's bundle.
+    fn name_bundle(&self, report: &mut RunReport) {
+        if let Some(f) = &mut report.fault
+            && let Some(b) = self.bundle_of.get(&f.component)
+        {
+            f.bundle.clone_from(b);
+        }
+    }
+}
+
+fn log_end(report: &RunReport) {
+    for v in &report.states {
+        match &v.via {
+            Some(via) => tracing::debug!("entered `{}` at {:.3} s via {}", v.name, v.entered_at, via.join(" ∧ ")),
+            None => tracing::debug!("entered `{}` at {:.3} s", v.name, v.entered_at),
+        }
+    }
+    if let Some(f) = &report.fault {
+        tracing::info!("{}", f.summary());
+    }
+    tracing::info!(
+        "{} in `{}` after {} ticks ({:.3} s)",
+        report.result.name(),
+        report.final_state,
+        report.ticks,
+        report.sim_time_s
+    );
+}
+
+/// What the watching thread needs to end a stuck run itself.
+struct Watcher {
+    monitor: Arc<Monitor>,
+    calls: Arc<CallTable>,
+    recording: Option<RecorderEnd>,
+    safe_stops: Arc<Mutex<Vec<SafeStop>>>,
+    report: RunReport,
+    states: Vec<String>,
+    vias: Vec<Vec<Vec<String>>>,
+    dt: f64,
+}
+
+impl Watcher {
+    /// A call did not return: the drivers stop the arm safely, the
+    /// recording is closed, and the report names the call. The stuck thread
+    /// is left; the process must exit once the report is written.
+    fn take_over(self, stuck: Stuck) -> RunReport {
+        self.monitor.taken_over.store(true, Ordering::Release);
+        if let Ok(stops) = self.safe_stops.lock() {
+            stops.iter().for_each(SafeStop::request);
+        }
+        let info = self.calls.get(stuck.call).cloned();
+        let (component, bundle, call) =
+            info.map_or_else(|| ("?".to_owned(), String::new(), "?"), |i| (i.component, i.bundle, i.call));
+        let reason = match stuck.deadline {
+            Some(d) => format!("did not return within {} ms", d.as_millis()),
+            None => format!(
+                "did not return: the run was aborted through the control socket while the call had run for {} ms",
+                stuck.running.as_millis()
+            ),
+        };
+        let mut report = self.report;
+        report.fault = Some(Fault { component, bundle, during: call.to_owned(), reason, stuck: true });
+        if stuck.deadline.is_none() {
+            report.stopped = Some("aborted through the control socket".to_owned());
+        }
+        let (visits, dropped) = self.monitor.visits();
+        for (k, v) in visits.iter().enumerate() {
+            if k > 0 {
+                report.exit(v.at);
+            }
+            let via = v.via.and_then(|(from, t)| self.vias.get(from).and_then(|s| s.get(t)).cloned());
+            report.enter(self.states.get(v.state).map_or("?", String::as_str), v.at, via);
+        }
+        if dropped > 0 {
+            tracing::warn!("{dropped} state visits past the first {} are not in the report", visits.len());
+        }
+        // The driver threads apply the zero twist and stop, meanwhile.
+        std::thread::sleep(Duration::from_secs_f64(5.0 * self.dt).max(Duration::from_millis(20)));
+        if let Some(end) = &self.recording
+            && let Err(e) = end.finish()
+        {
+            report.recording_error = Some(e);
+        }
+        let tick = self.monitor.tick.load(Ordering::Relaxed);
+        report.finish(Outcome::Fault, tick, self.monitor.time_s());
+        if let Some(f) = &report.fault {
+            let thread = if stuck.slot == 0 {
+                "the control thread".to_owned()
+            } else {
+                format!("driver thread {}", stuck.slot - 1)
+            };
+            tracing::error!("{} (on {thread}): the run was ended by the watchdog", f.summary());
+        }
+        report
+    }
+
+    /// The control loop's thread panicked (a runtime defect, not a plugin's).
+    fn panicked(self) -> RunReport {
+        let mut report = self.report;
+        report.stopped = Some("the runtime's control loop panicked: a defect of eima, please report it".to_owned());
+        let tick = self.monitor.tick.load(Ordering::Relaxed);
+        report.finish(Outcome::Failure, tick, self.monitor.time_s());
+        report
+    }
+}
