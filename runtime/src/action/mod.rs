@@ -34,8 +34,8 @@ use std::{fs, io::Read, path::Path};
 
 pub use diagnostic::{Diagnostic, Severity};
 pub use model::{
-    AbstractMachine, Frame, Movement, ObjectBelief, Obstacle, Pose, Property, PropertyUse, SEED_HAND_SHAPES, State,
-    StateType, Trajectory, Transition, Waypoint,
+    AbstractMachine, FailureEnd, Frame, IMPLICIT_FAILURE, Movement, ObjectBelief, Obstacle, Pose, Property,
+    PropertyUse, SEED_HAND_SHAPES, State, StateType, Trajectory, Transition, Waypoint,
 };
 pub use scxml::to_scxml;
 pub use source::{Source, Span};

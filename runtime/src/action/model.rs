@@ -285,6 +285,51 @@ impl AbstractMachine {
     pub fn outgoing(&self, i: usize) -> impl Iterator<Item = &Transition> {
         self.transitions.iter().filter(move |t| t.origin == i)
     }
+
+    /// Whether state `i` gets the implicit transition on `property`
+    /// ([`Property::HardwareFailure`] or [`Property::Timeout`]) to
+    /// [`Self::implicit_failure_end`]: it is a working state and has no
+    /// transition of its own on that property alone. A conjunction of the
+    /// property with others does not replace the implicit one, or the
+    /// property alone would lead nowhere. Translation adds the implicit
+    /// `hardware_failure` transition before the state's own and the implicit
+    /// `timeout` after them (checked first and last); the SCXML export does
+    /// the same.
+    pub fn gets_implicit(&self, i: usize, property: Property) -> bool {
+        !self.states[i].ty.is_end()
+            && !self.outgoing(i).any(|t| t.properties.len() == 1 && t.properties[0].property == property)
+    }
+
+    /// The failure end state the implicit transitions lead to: the first
+    /// failure end state of the document, or, when there is none, one that
+    /// translation (and the SCXML export) adds, named [`IMPLICIT_FAILURE`]
+    /// with `_` appended while a state has that name.
+    pub fn implicit_failure_end(&self) -> FailureEnd {
+        match self.states.iter().find(|s| s.ty == StateType::Failure) {
+            Some(s) => FailureEnd { name: s.name.clone(), added: false },
+            None => {
+                let mut name = IMPLICIT_FAILURE.to_owned();
+                while self.state_index(&name).is_some() {
+                    name.push('_');
+                }
+                FailureEnd { name, added: true }
+            }
+        }
+    }
+}
+
+/// The name of the failure end state added for the implicit transitions of
+/// an action that has none.
+pub const IMPLICIT_FAILURE: &str = "implicit_failure_end";
+
+/// Where the implicit `timeout` and `hardware_failure` transitions lead
+/// ([`AbstractMachine::implicit_failure_end`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FailureEnd {
+    /// The state's name.
+    pub name: String,
+    /// Whether it is added (the action has no failure end state of its own).
+    pub added: bool,
 }
 
 /// The seed hand-shape vocabulary every seed platform maps (DESIGN.md).

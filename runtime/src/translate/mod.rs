@@ -78,7 +78,7 @@ impl fmt::Display for TranslateError {
 }
 
 /// The name of the failure end state translation adds when the action has none.
-pub const IMPLICIT_FAILURE: &str = "implicit_failure_end";
+pub use crate::action::IMPLICIT_FAILURE;
 
 /// The properties of the implicit transitions every working state gets: a
 /// manifest must map both.
@@ -558,21 +558,15 @@ pub fn translate(
         }
     }
 
-    let failure = machine.states.iter().find(|s| s.ty == StateType::Failure).map(|s| s.name.clone());
-    let failure_name = failure.clone().unwrap_or_else(|| {
-        let mut name = IMPLICIT_FAILURE.to_owned();
-        while machine.state_index(&name).is_some() {
-            name.push('_');
-        }
-        name
-    });
+    let failure = machine.implicit_failure_end();
+    let failure_name = failure.name.clone();
 
     let mut outgoing: Vec<Vec<&crate::action::Transition>> = vec![Vec::new(); machine.states.len()];
     for t in &machine.transitions {
         outgoing[t.origin].push(t);
     }
     let mut states = Vec::new();
-    for (state, explicit) in machine.states.iter().zip(&outgoing) {
+    for (i, (state, explicit)) in machine.states.iter().zip(&outgoing).enumerate() {
         if state.ty.is_end() {
             states.push(EmbodiedState {
                 name: state.name.clone(),
@@ -584,12 +578,8 @@ pub fn translate(
             continue;
         }
         let controllers = cx.state_controllers(state);
-        // An explicit transition on the property alone replaces the implicit
-        // one; a conjunction with others (`hardware_failure` and `timeout`)
-        // does not, or the property alone would lead nowhere.
-        let has = |p: Property| explicit.iter().any(|t| t.properties.len() == 1 && t.properties[0].property == p);
         let mut transitions = Vec::new();
-        if !has(Property::HardwareFailure)
+        if machine.gets_implicit(i, Property::HardwareFailure)
             && let Some(conditions) = cx.conditions(Property::HardwareFailure, None, state.span)
         {
             transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
@@ -611,7 +601,7 @@ pub fn translate(
                 });
             }
         }
-        if !has(Property::Timeout)
+        if machine.gets_implicit(i, Property::Timeout)
             && let Some(conditions) = cx.conditions(Property::Timeout, None, state.span)
         {
             transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
@@ -624,7 +614,7 @@ pub fn translate(
             transitions,
         });
     }
-    if failure.is_none() {
+    if failure.added {
         states.push(EmbodiedState {
             name: failure_name,
             ty: StateType::Failure.name().to_owned(),
