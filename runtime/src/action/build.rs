@@ -22,6 +22,9 @@ struct Builder<'a> {
     diags: Vec<Diagnostic>,
 }
 
+/// Whether `s` is a name: ASCII letters, digits, `_`, `-` and `.`, starting
+/// with a letter or `_`. Every such name is an XML NCName, so the SCXML
+/// export writes it as it is wherever SCXML wants an ID, IDREF or NMTOKEN.
 fn is_identifier(s: &str) -> bool {
     let mut chars = s.chars();
     matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
@@ -406,7 +409,14 @@ impl<'s> MachineBuilder<'s> {
         }
         self.root_ok = true;
         let attrs = b.attrs(root, &["name", "initial"], &[]);
-        self.name = attrs.get("name").map(|a| a.value.to_string());
+        // The action's name follows the rule of state names (`grasp_and_lift`,
+        // not `grasp and lift`): it is an identifier, and it stays one name
+        // everywhere it appears (the SCXML export's `name`, an NMTOKEN; the
+        // embodied machine's `action`). Exporting a mangled token beside the
+        // original would give the action a second name that statechart tools
+        // show and nobody wrote, and map `grasp and lift` and `grasp_and_lift`
+        // to the same one; one error with the fix, once, is simpler.
+        self.name = b.named(root, &attrs, "action");
         self.initial = attrs.get("initial").map(|a| NameRef { name: a.value.to_string(), span: a.value_span });
     }
 
@@ -869,5 +879,41 @@ impl<'a> super::xml::Sink<'a> for MachineBuilder<'_> {
 
     fn child(&mut self, child: Element<'a>) {
         MachineBuilder::child(self, child);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_identifier;
+
+    /// XML 1.0 (5th edition) `NameStartChar` without `:`, i.e. an NCName's first character.
+    fn ncname_start(c: char) -> bool {
+        matches!(c, 'A'..='Z' | '_' | 'a'..='z' | '\u{C0}'..='\u{D6}' | '\u{D8}'..='\u{F6}' | '\u{F8}'..='\u{2FF}'
+            | '\u{370}'..='\u{37D}' | '\u{37F}'..='\u{1FFF}' | '\u{200C}'..='\u{200D}' | '\u{2070}'..='\u{218F}'
+            | '\u{2C00}'..='\u{2FEF}' | '\u{3001}'..='\u{D7FF}' | '\u{F900}'..='\u{FDCF}' | '\u{FDF0}'..='\u{FFFD}'
+            | '\u{10000}'..='\u{EFFFF}')
+    }
+
+    /// XML 1.0 `NameChar` without `:`.
+    fn ncname_char(c: char) -> bool {
+        ncname_start(c)
+            || matches!(c, '-' | '.' | '0'..='9' | '\u{B7}' | '\u{300}'..='\u{36F}' | '\u{203F}'..='\u{2040}')
+    }
+
+    /// Every name validation accepts is an NCName, so valid as an SCXML
+    /// `id`, in `initial`/`target` and as the document's `name` (an
+    /// NMTOKEN, which NCNames are too): checked for every character, first
+    /// and later.
+    #[test]
+    fn every_accepted_name_is_an_xml_ncname() {
+        for c in (0..=0x10FFFF).filter_map(char::from_u32) {
+            if is_identifier(&c.to_string()) {
+                assert!(ncname_start(c), "{c:?} starts a name but not an NCName");
+            }
+            if is_identifier(&format!("a{c}")) {
+                assert!(ncname_char(c), "{c:?} is in a name but not in an NCName");
+            }
+        }
+        assert!(!is_identifier("grasp and lift"));
     }
 }

@@ -43,11 +43,21 @@
 //!
 //! # Names
 //!
-//! Validated state names are ASCII letters, digits, `_`, `-` and `.`,
-//! starting with a letter or `_`: XML NCNames, valid as a state's `id`
-//! (`xsd:ID`) and in `initial` and `target` (`xsd:IDREFS`). Event names are
-//! property names (lowercase ASCII and `_`) joined by `_and_`: valid SCXML
-//! event descriptors, one token each.
+//! The export writes names as they are, never mangled: validation accepts
+//! for the action and its states only ASCII letters, digits, `_`, `-` and
+//! `.`, starting with a letter or `_`. Every such name is an XML NCName, so
+//! it is valid as a state's `id` (`xsd:ID`), in `initial` and `target`
+//! (`xsd:IDREFS`) and as the document's `name` (`xsd:NMTOKEN`). Event names
+//! are property names (lowercase ASCII and `_`) joined by `_and_`: valid
+//! SCXML event descriptors, one token each.
+//!
+//! The action's name is held to the rule of state names, rather than
+//! exported as a token with the original beside it, because it is an
+//! identifier like them and should be one name everywhere: a mangled
+//! `grasp_and_lift` for an action named `grasp and lift` would be the name
+//! statechart tools show, which nobody wrote and which an action really
+//! named `grasp_and_lift` has too. Validation refuses `grasp and lift` with
+//! the fix: ``write `grasp_and_lift` ``.
 
 use std::fmt::Write as _;
 

@@ -501,6 +501,52 @@ fn scxml_round_trips_through_an_independent_reader() {
     }
 }
 
+/// An action name that is not a name (`grasp and lift`) is refused as state
+/// names are: exit 65, located at the value, with the name to write; the
+/// export writes nothing. The suggested name is valid, and its export loads
+/// in the SCXML engine under that name.
+#[test]
+fn an_action_name_with_blanks_is_refused_with_the_name_to_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = "grasp and lift";
+    let text = grasp_lift_with(&[("name=\"grasp_and_lift\"", &format!("name=\"{bad}\""))]);
+    let action = dir.path().join("spaced.xml");
+    fs::write(&action, &text).unwrap();
+    let at = text.find(&format!("\"{bad}\"")).unwrap() + 1;
+    let line = text[..at].matches('\n').count() + 1;
+    let column = at - text[..at].rfind('\n').map_or(0, |i| i + 1) + 1;
+
+    let run: Run = eima().arg("validate").arg(&action).output().unwrap().into();
+    assert_eq!(run.code, 65, "{}", run.stderr);
+    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+    assert!(run.stderr.contains(&format!("action name `{bad}` is not a valid name")), "{}", run.stderr);
+    assert!(run.stderr.contains(&format!("{}:{line}:{column}", action.display())), "{}", run.stderr);
+
+    let json: Run = eima().arg("validate").arg(&action).arg("--json").output().unwrap().into();
+    assert_eq!(json.code, 65);
+    let report: Value = serde_json::from_str(&json.stdout).unwrap();
+    assert_eq!(report["valid"], false);
+    let diags = report["diagnostics"].as_array().unwrap();
+    assert_eq!(diags.len(), 1, "{report:#}");
+    assert_eq!((diags[0]["line"].as_u64(), diags[0]["column"].as_u64()), (Some(line as u64), Some(column as u64)));
+    let help = diags[0]["help"].as_str().unwrap();
+    let fixed = help.strip_prefix("write `").and_then(|h| h.strip_suffix('`')).unwrap_or_else(|| panic!("{help}"));
+    assert!(!fixed.contains(char::is_whitespace) && fixed.split('_').eq(bad.split(' ')), "{fixed}");
+
+    let out = dir.path().join("spaced.scxml");
+    let run: Run = eima().args(["export", "--scxml"]).arg(&action).arg("-o").arg(&out).output().unwrap().into();
+    assert_eq!(run.code, 65, "{}", run.stderr);
+    assert!(run.stderr.contains(&format!("action name `{bad}` is not a valid name")), "{}", run.stderr);
+    assert!(!out.exists());
+
+    // The name the help gives.
+    fs::write(&action, text.replace(&format!("\"{bad}\""), &format!("\"{fixed}\""))).unwrap();
+    let run: Run = eima().arg("validate").arg(&action).output().unwrap().into();
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let found = engine(&export(&action, dir.path()), &[]);
+    assert_eq!(found.name, fixed);
+}
+
 /// An invalid action exports nothing: exit 65, no output file, not even a partial one.
 #[test]
 fn an_invalid_action_exports_nothing() {
