@@ -118,12 +118,33 @@ pub struct DriverSetup {
 ///
 /// The runtime summarises the first driver of the manifest that provides
 /// `arm.joints`; without one, the report has neither field.
+///
+/// # The command watchdog
+///
+/// A robot controller never trusts its client: a driver of an arm must stop
+/// it when the commands stop. The runtime sends the arm a command every
+/// control tick (zero twist when no controller moves it); when a driver has
+/// received no fresh arm command for N of its device's command periods T,
+/// it brakes the arm to a stop (at a deceleration a it documents) and holds
+/// the hand at its last command, and then stops publishing the arm's
+/// channels, which go stale: the runtime raises `hardware_failure`. It
+/// ignores arm commands from then on (the real devices need their error
+/// cleared; a new run starts the driver again). Document N, T and a per
+/// device (as attributes with defaults, where they are the device's
+/// settings): the tool then moves at most `v·N·T + v²/(2a)` from speed `v`
+/// once its commands stop, whatever the control thread is doing. On the
+/// lockstep clock every tick commands the arm, so it never trips; on the
+/// realtime clock it is what stops the arm while the control thread is
+/// stalled, before the runtime's own watchdog (a deadline on every plugin
+/// call) ends the run. The PA-10's real servo brakes after 3 missed 2 ms
+/// cycles; the Panda stops after about 20 lost 1 ms packets.
 pub trait HardwareDriver: Component {
     /// Builds the driver from its attributes (backend, device settings).
     fn build(attributes: &AttributeSet) -> Result<Self, PluginError>;
 
     /// Sends the arbitrated command for the `actuator`-th actuator of the
-    /// descriptor.
+    /// descriptor. An arm command feeds the command watchdog (see the
+    /// trait's docs); once it has tripped, arm commands are ignored.
     fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError>;
 
     /// Publishes the latest samples of the provided channels.
@@ -139,7 +160,9 @@ pub trait HardwareDriver: Component {
         Ok(())
     }
 
-    /// Brings the device to a safe stop.
+    /// Brings the device to a safe stop. Called at the end of every run,
+    /// and from the driver's own thread when the runtime's watchdog ends a
+    /// run whose control thread is stuck (after a zero twist to the arm).
     fn stop(&mut self) -> Result<(), PluginError> {
         Ok(())
     }

@@ -9,7 +9,13 @@
 //!   release;
 //! - `template.arm_settled` (transition condition): holds once the tool
 //!   centre point has moved less than `tolerance` for `window_s` — the arm
-//!   has come to rest.
+//!   has come to rest;
+//! - `template.sim` (hardware driver, arm): a minimal simulated arm — a
+//!   tool centre point that follows the commanded twist — with the command
+//!   watchdog every arm driver must have: no fresh command for
+//!   `watchdog_cycles` command periods, and it brakes to a stop at
+//!   `brake_deceleration`, then goes silent (its `arm.pose` goes stale, so
+//!   the runtime raises `hardware_failure`).
 //!
 //! Replace them with your own; the rules for `build`, `enter`, `step` and
 //! `check` are in docs/writing-plugins.md (no allocation, no blocking, no
@@ -32,8 +38,9 @@
 //! ```
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, Pose,
-    PrimitiveController, SensorFrame, StepStatus, TickContext, TransitionCondition, Twist,
+    ActuatorCommand, AttrSpec, AttributeSet, ChannelSlot, ChannelWriter, Component, ComponentDescriptor,
+    DriverSetup, HardwareDriver, PluginError, Pose, PrimitiveController, SensorFrame, StepStatus, TickContext,
+    TransitionCondition, Twist,
 };
 
 /// Holds the entry pose for `seconds`, then reports done (and keeps holding).
@@ -152,11 +159,115 @@ impl TransitionCondition for ArmSettled {
     }
 }
 
-// One line exports both components, the bundle's info symbol and its root
+/// A minimal simulated arm: its tool centre point follows the commanded
+/// twist (no joints), publishes `arm.pose` every command period, and stops
+/// by its command watchdog when the commands stop.
+pub struct TemplateSim {
+    position: [f64; 3],
+    velocity: [f64; 3],
+    /// The device's command period, s (here: its `arm.pose` period).
+    period_s: f64,
+    watchdog_cycles: f64,
+    brake_deceleration: f64,
+    since_command_s: f64,
+    tripped: bool,
+    next_publish_s: f64,
+}
+
+impl TemplateSim {
+    /// The device's command period (and `arm.pose`'s), s.
+    pub const PERIOD_S: f64 = 0.004;
+}
+
+impl Component for TemplateSim {
+    const ID: &'static str = "template.sim";
+
+    fn descriptor() -> ComponentDescriptor {
+        ComponentDescriptor::driver(Self::ID, &["arm"])
+            .doc("A tool centre point that follows the commanded twist, with a command watchdog.")
+            .provides("arm.pose", 7, Self::PERIOD_S, "m, quaternion (tool centre point, world)")
+            .attribute(AttrSpec::vector("start_position", "m", 3).default_vector(&[0.4, 0.0, 0.3]))
+            .attribute(
+                AttrSpec::number("watchdog_cycles", "")
+                    .doc("Command periods without a fresh arm command after which the arm brakes and goes silent.")
+                    .range(1.0, 1000.0)
+                    .default_number(3.0),
+            )
+            .attribute(
+                AttrSpec::number("brake_deceleration", "m/s²")
+                    .doc("How fast the tripped watchdog brakes the tool.")
+                    .range(0.1, 100.0)
+                    .default_number(5.0),
+            )
+    }
+}
+
+impl HardwareDriver for TemplateSim {
+    fn build(a: &AttributeSet) -> Result<Self, PluginError> {
+        let p = a.vector("start_position")?;
+        Ok(Self {
+            position: [p[0], p[1], p[2]],
+            velocity: [0.0; 3],
+            period_s: Self::PERIOD_S,
+            watchdog_cycles: a.number("watchdog_cycles")?,
+            brake_deceleration: a.number("brake_deceleration")?,
+            since_command_s: 0.0,
+            tripped: false,
+            next_publish_s: 0.0,
+        })
+    }
+
+    fn start(&mut self, _setup: &DriverSetup) -> Result<(), PluginError> {
+        Ok(())
+    }
+
+    fn command(&mut self, _actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+        // Once tripped the arm ignores commands until the driver is started again.
+        if !self.tripped {
+            self.velocity = command.twist().linear;
+            self.since_command_s = 0.0;
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, dt: f64) -> Result<(), PluginError> {
+        self.since_command_s += dt;
+        if self.since_command_s > self.watchdog_cycles * self.period_s + 1e-9 {
+            self.tripped = true;
+            // Brake: the speed falls by brake_deceleration·dt a step.
+            let speed = self.velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let scale = if speed <= self.brake_deceleration * dt { 0.0 } else { 1.0 - self.brake_deceleration * dt / speed };
+            self.velocity.iter_mut().for_each(|v| *v *= scale);
+        }
+        for (p, v) in self.position.iter_mut().zip(self.velocity) {
+            *p += v * dt;
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<(), PluginError> {
+        // Tripped and at rest: silent, so the channel goes stale.
+        let stopped = self.tripped && self.velocity == [0.0; 3];
+        if !stopped && time_s + 1e-9 >= self.next_publish_s {
+            self.next_publish_s += self.period_s;
+            let [x, y, z] = self.position;
+            out.write(0, &[x, y, z, 0.0, 0.0, 0.0, 1.0], time_s);
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), PluginError> {
+        self.velocity = [0.0; 3];
+        Ok(())
+    }
+}
+
+// One line exports the components, the bundle's info symbol and its root
 // module, and wraps every call in a panic-containing shim.
 eima_plugin_api::export_bundle! {
     controllers: [Dwell],
     conditions: [ArmSettled],
+    drivers: [TemplateSim],
 }
 
 #[cfg(test)]
@@ -192,5 +303,36 @@ mod tests {
             let ctx = TickContext { time_s: t, ..TickContext::default() };
             assert!(!s.check(&SensorFrame::new(&pose, &[t]), &ctx).unwrap(), "at {t} s");
         }
+    }
+
+    /// The driver contract's command watchdog: commands keep the arm moving;
+    /// once they stop, it brakes within v·N·T + v²/(2a) and goes silent.
+    #[test]
+    fn the_sim_brakes_and_goes_silent_when_its_commands_stop() {
+        let mut sim = TemplateSim::build(&attrs::<TemplateSim>()).unwrap();
+        let go = ActuatorCommand::from_twist(Twist { linear: [0.2, 0.0, 0.0], angular: [0.0; 3] });
+        let (mut data, mut stamps) = ([0.0; 7], [f64::NAN]);
+        let slots = [ChannelSlot { index: 0, offset: 0, len: 7 }];
+        let dt = 0.001;
+        let mut t = 0.0;
+        for _ in 0..100 {
+            sim.command(0, &go).unwrap();
+            sim.advance(dt).unwrap();
+            t += dt;
+        }
+        let at_stall = sim.position[0];
+        // The commands stop; the arm keeps being stepped, and published.
+        for _ in 0..2000 {
+            sim.advance(dt).unwrap();
+            t += dt;
+            sim.publish(t, &mut ChannelWriter::new(&mut data, &mut stamps, &slots)).unwrap();
+        }
+        let moved = sim.position[0] - at_stall;
+        let bound = 0.2 * 3.0 * TemplateSim::PERIOD_S + 0.2 * 0.2 / (2.0 * 5.0);
+        assert!(moved > 0.0 && moved <= bound, "moved {moved} m, bound {bound} m");
+        assert!(t - stamps[0] > 1.0, "still publishing: last sample at {} s", stamps[0]);
+        sim.command(0, &go).unwrap();
+        sim.advance(dt).unwrap();
+        assert_eq!(sim.velocity, [0.0; 3], "a tripped arm ignores commands");
     }
 }
