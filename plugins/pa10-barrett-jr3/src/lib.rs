@@ -55,12 +55,20 @@ mod tests {
     use crate::tool;
 
     /// The manifest's placement (base 0.4 m behind the world origin) and home
-    /// configuration: home points the tool down above the table, and every
-    /// seed waypoint is reachable top-down from it, clear of the joint limits.
+    /// configuration, read from `manifests/pa10_barrett_jr3.toml`: home
+    /// points the tool down above the table, and every seed waypoint is
+    /// reachable top-down from it, clear of the joint limits.
     #[test]
     fn home_and_the_seed_waypoints_are_reachable_top_down() {
-        let arm = pa10(Isometry3::translation(-0.4, 0.0, 0.0), tool());
-        let home = [0.0, -0.16, 0.0, 1.19, 0.0, -2.6, 0.0];
+        let manifest: toml::Table = include_str!("../../../manifests/pa10_barrett_jr3.toml").parse().unwrap();
+        let numbers = |key: &str| -> Vec<f64> {
+            let v = manifest["robot"][key].as_array().unwrap_or_else(|| panic!("robot.{key}"));
+            v.iter().map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)).unwrap()).collect()
+        };
+        let (base, orientation) = (numbers("base_position"), numbers("base_orientation"));
+        assert_eq!(orientation, [0.0, 0.0, 0.0, 1.0], "the test places the base unturned");
+        let arm = pa10(Isometry3::translation(base[0], base[1], base[2]), tool());
+        let home: [f64; 7] = numbers("home_joints").try_into().unwrap();
         let at_home = arm.tool_in_world(&home);
         assert!(at_home.rotation.angle() < 0.02, "home points the tool down: {at_home}");
         assert!(at_home.translation.z > 0.3, "{at_home}");

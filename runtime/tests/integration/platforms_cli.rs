@@ -170,7 +170,9 @@ fn noise_raises_no_false_collision_on_any_seed() {
     let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
     for seed in 11..15 {
         let s = dir.path().join(format!("seed{seed}.toml"));
-        fs::write(&s, bottle.replace("seed = 1", &format!("seed = {seed}"))).unwrap();
+        let seeded = bottle.replace("seed = 1", &format!("seed = {seed}"));
+        assert_ne!(seeded, bottle, "the scenario's seed line changed");
+        fs::write(&s, seeded).unwrap();
         for p in &PLATFORMS {
             let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
             assert_eq!(r.code, 0, "{}: seed {seed}: {rep:#}", p.manifest);
@@ -432,7 +434,9 @@ fn an_object_a_few_millimetres_off_centre_is_still_grasped() {
     let dir = tempfile::tempdir().unwrap();
     let s = dir.path().join("off.toml");
     let bottle = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
-    fs::write(&s, bottle.replace("position = [0.45, 0.0, 0.08]", "position = [0.455, 0.0, 0.08]")).unwrap();
+    let off = bottle.replace("position = [0.45, 0.0, 0.08]", "position = [0.455, 0.0, 0.08]");
+    assert_ne!(off, bottle, "the scenario's position line changed");
+    fs::write(&s, off).unwrap();
     for p in &PLATFORMS {
         let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 0, "{}: {rep:#}", p.manifest);

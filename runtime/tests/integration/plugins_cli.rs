@@ -111,15 +111,14 @@ fn a_text_file_is_refused() {
     assert_refused(&run, &[&f.display().to_string(), "not a shared library", "text file"]);
 }
 
+/// A program (here the `eima` binary itself, which every test machine has)
+/// is refused as one, not loaded.
 #[test]
 fn an_executable_program_is_refused() {
-    let ls = std::path::Path::new("/bin/ls");
-    if !ls.exists() {
-        return;
-    }
+    let program = std::path::Path::new(env!("CARGO_BIN_EXE_eima"));
     let dir = tempfile::tempdir().unwrap();
-    let run = plugins(&manifest(dir.path(), &by_path(ls)), &[]);
-    assert_refused(&run, &["/bin/ls", "not a shared library", "executable program"]);
+    let run = plugins(&manifest(dir.path(), &by_path(program)), &[]);
+    assert_refused(&run, &[&program.display().to_string(), "not a shared library", "executable program"]);
 }
 
 #[test]
@@ -213,12 +212,16 @@ fn a_sha256_pin_mismatch_is_refused_before_opening() {
 fn a_matching_sha256_pin_loads() {
     let dir = tempfile::tempdir().unwrap();
     let f = bundle_file("eima_common");
-    let digest = eima_runtime::plugin::sha256_file(&f).unwrap();
-    // Cross-check our digest against the system's sha256sum where there is one.
-    if let Ok(out) = std::process::Command::new("sha256sum").arg(&f).output() {
-        let text = String::from_utf8(out.stdout).unwrap();
-        assert_eq!(text.split_whitespace().next().unwrap(), digest);
-    }
+    // The pin from another implementation of sha256 (Python's hashlib),
+    // so a wrong digest in eima could not pin and check itself.
+    let out = python()
+        .args(["-c", "import hashlib, sys; print(hashlib.sha256(open(sys.argv[1], 'rb').read()).hexdigest())"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let digest = String::from_utf8(out.stdout).unwrap().trim().to_owned();
+    assert_eq!(eima_runtime::plugin::sha256_file(&f).unwrap(), digest);
     let m = manifest(dir.path(), &format!("{}sha256 = \"{}\"\n", by_path(&f), digest.to_uppercase()));
     let run = plugins(&m, &[]);
     assert_eq!(run.code, 0, "{}", run.stderr);

@@ -18,7 +18,7 @@ from jsonschema.validators import validator_for
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.records import Chunk
-validators, counts, invalid, first = {}, Counter(), Counter(), {}
+validators, counts, invalid, first, lengths = {}, Counter(), Counter(), {}, set()
 with open(sys.argv[1], "rb") as f:
     for schema, channel, message in make_reader(f).iter_messages():
         if schema.id not in validators:
@@ -27,7 +27,10 @@ with open(sys.argv[1], "rb") as f:
             cls.check_schema(s)
             validators[schema.id] = cls(s)
         counts[channel.topic] += 1
-        errors = list(validators[schema.id].iter_errors(json.loads(message.data)))
+        body = json.loads(message.data)
+        if channel.topic == "/sensor/sim.object_poses":
+            lengths.add(len(body["values"]))
+        errors = list(validators[schema.id].iter_errors(body))
         if errors:
             invalid[channel.topic] += 1
             first.setdefault(channel.topic, f"{errors[0].json_path}: {errors[0].message}")
@@ -36,7 +39,7 @@ with open(sys.argv[1], "rb") as f:
     for r in StreamReader(f, emit_chunks=True).records:
         if isinstance(r, Chunk):
             chunks.append([r.compression, r.uncompressed_size, len(r.data)])
-print(json.dumps({"counts": counts, "invalid": invalid, "first_error": first, "chunks": chunks}))
+print(json.dumps({"counts": counts, "invalid": invalid, "first_error": first, "chunks": chunks, "object_pose_lengths": sorted(lengths)}))
 "#;
     python_mcap(SCRIPT, path)
 }
@@ -80,7 +83,11 @@ fn every_recorded_message_validates_against_its_channels_schema() {
         let topics =
             ["/state", "/sensor/arm.pose", "/sensor/sim.object_poses", "/tf", "/scene/objects", "/command/arm"];
         let v = assert_valid(&out, &topics);
-        // Each objects message carries the scenario's one object: 7 values.
+        // Each objects message carries the scenario's objects, 7 values
+        // each, without the padding.
+        let scenario: toml::Table = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap().parse().unwrap();
+        let objects = scenario["object"].as_array().unwrap().len();
+        assert_eq!(v["object_pose_lengths"], serde_json::json!([7 * objects]), "{manifest}");
         assert!(v["counts"]["/sensor/sim.object_poses"].as_u64().unwrap() > 10, "{manifest}");
     }
 }

@@ -45,11 +45,15 @@ fn seed_actions_succeed_visiting_every_state_in_order() {
         );
         // Entered and exited in time order, each via the properties of its transition.
         let visits = report["states"].as_array().unwrap();
+        let at = |v: &Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
         for pair in visits.windows(2) {
+            assert!(at(&pair[1], "entered_at") > at(&pair[0], "entered_at"), "{action}: {pair:?}");
             assert_eq!(pair[0]["exited_at"], pair[1]["entered_at"]);
             assert!(pair[1]["via"].as_array().is_some_and(|v| !v.is_empty()));
         }
-        assert!(report["sim_time_s"].as_f64().unwrap() > 1.0);
+        let sim_time = report["sim_time_s"].as_f64().unwrap();
+        assert!(at(visits.last().unwrap(), "entered_at") <= sim_time, "{action}: {report:#}");
+        assert!(sim_time > 1.0);
     }
 }
 

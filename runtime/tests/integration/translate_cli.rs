@@ -382,7 +382,7 @@ fn a_waypoint_beyond_the_arms_reach() {
         "<position>0.30 0.5 0.5</position>",
         1,
     );
-    let c = case(&[("workspace_max = [0.8, 0.6, 0.9]", "workspace_max = [0.8, 0.6, 0.9]")], &action);
+    let c = case(&[], &action);
     let line = line_of(&action, "<position>0.30 0.5 0.5</position>");
     assert_fails(&c, 65, &["beyond its reach of 0.7 m", &format!("action.xml:{line}:"), "`robot`"]);
 }

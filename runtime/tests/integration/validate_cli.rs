@@ -757,9 +757,9 @@ fn regression_max_bytes_at_its_largest_reads_the_file() {
 fn regression_crlf_positions_are_exact() {
     let xml = vary(&[("<mass>0.5</mass>", "<mass>\n      @@0.5x\n    </mass>")]);
     let (lf_code, lf, marks) = validate(&xml, &[]);
-    let (crlf_code, crlf, crlf_marks) = validate(&xml.replace('\n', "\r\n"), &[]);
+    let (crlf_code, crlf, _) = validate(&xml.replace('\n', "\r\n"), &[]);
     assert_eq!((lf_code, crlf_code), (65, 65));
-    assert_eq!(marks, crlf_marks);
+    // The same line and column in both: the \r is not a column.
     assert_diag(&lf, "error", "`0.5x` is not a number", marks[0]);
     assert_diag(&crlf, "error", "`0.5x` is not a number", marks[0]);
 }
