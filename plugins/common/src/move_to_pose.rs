@@ -21,7 +21,9 @@ mod attr {
 
 /// Moves the arm's tool centre point through a list of waypoints in straight
 /// lines, at most `max_linear_speed` / `max_angular_speed`, slowing with a
-/// proportional law (`gain`) into the last one; the commanded velocity
+/// proportional law (`gain`) into the last one. Position and orientation
+/// move together: each waypoint's orientation is reached as its position is,
+/// the slower of the two setting the pace. The commanded velocity
 /// changes by at most `max_linear_acceleration` / `max_angular_acceleration`
 /// (from rest on entry), so it never jumps. Done when the last waypoint is
 /// reached within the tolerances. A waypoint without orientation keeps the
@@ -243,17 +245,23 @@ impl PrimitiveController for CartesianMoveToPose {
 
         let error = target - position;
         let distance = error.norm();
-        let speed = if last { (self.gain * distance).min(self.max_linear_speed) } else { self.max_linear_speed };
-        let linear = if distance > 1e-12 { error * (speed / distance) } else { Vector3::zeros() };
-
         // Rotation that takes the current orientation to the target, in the world frame.
         let rotation = target_q * orientation.inverse();
-        let (angular, angle) = match rotation.axis_angle() {
-            Some((axis, angle)) => {
-                let rate = if last { (self.gain * angle).min(self.max_angular_speed) } else { self.max_angular_speed };
-                (axis.into_inner() * rate, angle)
-            }
-            None => (Vector3::zeros(), 0.0),
+        let (axis, angle) = rotation.axis_angle().map_or((Vector3::zeros(), 0.0), |(a, angle)| (a.into_inner(), angle));
+        // One straight line in position and orientation: both cover the same
+        // fraction of what is left each tick, so they arrive together, at the
+        // pace of the slower at its speed limit (into the last waypoint no
+        // faster than the proportional law). Paced apart, the turn arrived
+        // long before the position at full angular speed, overshot by ω²/2α
+        // (a waypoint on the way gets no slowing) and swung around its
+        // target undamped while the position swung around its own: a
+        // waypoint needing both at one tick could be missed for ever.
+        let settle = if last { 1.0 / self.gain } else { 0.0 };
+        let time_to_go = (distance / self.max_linear_speed).max(angle / self.max_angular_speed).max(settle);
+        let (linear, angular) = if time_to_go > 0.0 {
+            (error / time_to_go, axis * (angle / time_to_go))
+        } else {
+            (Vector3::zeros(), Vector3::zeros())
         };
 
         if last && distance <= self.position_tolerance && angle <= self.orientation_tolerance {
@@ -327,12 +335,27 @@ mod tests {
     /// Integrates the commanded twist as a perfect arm would, so the test
     /// checks where the controller really takes the tool.
     fn run(c: &mut CartesianMoveToPose, start: [f64; 7], ticks: usize) -> ([f64; 7], usize, f64) {
+        run_sampled(c, start, ticks, 1)
+    }
+
+    /// [`run`] with the pose published every `period` ticks only (the
+    /// PA-10's servo answers every 2 ms, the control tick is 1 ms).
+    fn run_sampled(
+        c: &mut CartesianMoveToPose,
+        start: [f64; 7],
+        ticks: usize,
+        period: usize,
+    ) -> ([f64; 7], usize, f64) {
         let dt = 0.001;
         let mut pose = start;
+        let mut published = start;
         let mut max_speed: f64 = 0.0;
         c.enter(&TickContext::default()).unwrap();
         for tick in 0..ticks {
-            let frame = SensorFrame::new(&pose, &[0.0]);
+            if tick % period == 0 {
+                published = pose;
+            }
+            let frame = SensorFrame::new(&published, &[0.0]);
             let ctx = TickContext { tick: tick as u64, dt_s: dt, ..Default::default() };
             let mut out = ActuatorCommand::default();
             let status = c.step(&frame, &ctx, &mut out).unwrap();
@@ -398,6 +421,38 @@ mod tests {
         let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
         let target = quaternion([0.0, 0.0, s, s]).unwrap();
         assert!(q.angle_to(&target) <= 0.01, "{}", q.angle_to(&target));
+    }
+
+    /// Regression (issue 15, item 11): a turn about z on the way, the turned
+    /// orientation given to the middle and the last of three waypoints, as
+    /// `lift_object` carrying the bottle. The turn used to be made at the full
+    /// angular speed while the position took its time: the orientation came
+    /// early, overshot by ω²/2α (no braking towards a waypoint that is not the
+    /// last) and swung around it, the position swung around its waypoint, and
+    /// the middle waypoint, which needs both at once, was missed for ever at
+    /// about one angle in ten (here 8°, 28°, 48°, 68°, 88° among others; on
+    /// the PA-10 20°, 40°, 60°, 80°). Position and orientation now arrive
+    /// together, at every angle.
+    #[test]
+    fn a_turn_on_the_way_arrives_with_the_position_at_every_angle() {
+        for period in [1, 2] {
+            for k in 0..=45 {
+                let yaw = f64::from(2 * k).to_radians();
+                let (s, w) = (0.5 * yaw).sin_cos();
+                let mut c = build(
+                    &[0.45, 0.0, 0.23, 0.45, 0.1, 0.23, 0.45, 0.2, 0.23],
+                    &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, s, w, 0.0, 0.0, s, w],
+                );
+                c.max_linear_speed = 0.05;
+                let (pose, ticks, _) = run_sampled(&mut c, [0.45, 0.0, 0.23, 0.0, 0.0, 0.0, 1.0], 15_000, period);
+                assert!(ticks < 15_000, "{}°, pose every {period} ms: never done, at {pose:?}", yaw.to_degrees());
+                let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
+                let target = quaternion([0.0, 0.0, s, w]).unwrap();
+                assert!(q.angle_to(&target) <= 0.01, "{}°: {}", yaw.to_degrees(), q.angle_to(&target));
+                let p = Vector3::new(pose[0], pose[1], pose[2]);
+                assert!((p - Vector3::new(0.45, 0.2, 0.23)).norm() <= 1e-3, "{}°: {p}", yaw.to_degrees());
+            }
+        }
     }
 
     #[test]
