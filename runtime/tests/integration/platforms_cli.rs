@@ -159,6 +159,91 @@ fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
     }
 }
 
+// --- carrying with a turn ---
+
+/// `actions/grasp_lift.xml` with its lift made a carry with a turn: up to
+/// 0.15 m above the object's centre as before, then two waypoints along +y
+/// (0.10 m, 0.20 m), both turned by `yaw_deg` about z; every waypoint has an
+/// orientation. Returns the action and the last waypoint in the object frame.
+fn turning_lift(yaw_deg: f64) -> (String, [f64; 3]) {
+    let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let lift = text.find("<state name=\"lift_object\"").expect("a lift_object state");
+    let start = lift + text[lift..].find("<trajectory").expect("the lift's trajectory");
+    let end = start + text[start..].find("</trajectory>").unwrap() + "</trajectory>".len();
+    let (s, w) = (0.5 * yaw_deg.to_radians()).sin_cos();
+    let last = [0.0, 0.20, 0.15];
+    let trajectory = format!(
+        "<trajectory frame=\"object\">\
+         <waypoint><position>0 0 0.15</position><orientation>0 0 0 1</orientation></waypoint>\
+         <waypoint><position>0 0.10 0.15</position><orientation>0 0 {s} {w}</orientation></waypoint>\
+         <waypoint><position>{} {} {}</position><orientation>0 0 {s} {w}</orientation></waypoint>\
+         </trajectory>",
+        last[0], last[1], last[2]
+    );
+    (format!("{}{trajectory}{}", &text[..start], &text[end..]), last)
+}
+
+/// Regression (issue 15, item 11): carrying the bottle, the hand turns about
+/// z on the way (the turn given to the middle and the last waypoint of the
+/// lift), from 0° to 90°, on both platforms. Each run succeeds and ends at
+/// the commanded yaw (within 0.6°: the controller's tolerance is 0.01 rad)
+/// and the last waypoint (within 2 mm). The PA-10 used to miss the middle
+/// waypoint for ever at 20°, 40°, 60°, 80° and at 8.5°, 14.3°, 17°, 25.5°,
+/// 28.6°, 45.5°, 74.5° among others (its turn came early, overshot and swung
+/// around the target while the position swung around its own), and time out.
+#[test]
+fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_both_platforms() {
+    let dir = tempfile::tempdir().unwrap();
+    let doc_text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let doc = roxmltree::Document::parse(&doc_text).unwrap();
+    let numbers = |tag: &str| -> Vec<f64> {
+        let object = doc.descendants().find(|n| n.has_tag_name("object")).unwrap();
+        let n = object.descendants().find(|n| n.has_tag_name(tag)).unwrap();
+        n.text().unwrap().split_whitespace().map(|v| v.parse().unwrap()).collect()
+    };
+    let centre = numbers("position");
+    assert_eq!(numbers("orientation"), [0.0, 0.0, 0.0, 1.0], "the object frame is the world's turned by nothing");
+    let scenario = repo().join("scenarios/bottle.toml");
+    // Every 5°, and angles between that the PA-10 used to fail at.
+    let off = [8.5, 14.3, 17.0, 25.5, 28.6, 45.5, 74.5];
+    let angles: Vec<f64> = (0..=18).map(|k| f64::from(5 * k)).chain(off).collect();
+    let actions: Vec<(f64, PathBuf, [f64; 3])> = angles
+        .iter()
+        .map(|&yaw| {
+            let (text, last) = turning_lift(yaw);
+            let file = dir.path().join(format!("turn_{yaw}.xml"));
+            fs::write(&file, text).unwrap();
+            (yaw, file, last)
+        })
+        .collect();
+    // One platform a thread: the runs are independent processes.
+    std::thread::scope(|scope| {
+        for p in &PLATFORMS {
+            let (actions, scenario, centre) = (&actions, &scenario, &centre);
+            scope.spawn(move || {
+                for (yaw, file, last) in actions {
+                    let (r, rep) = run_json(&p.manifest(), file, Some(scenario));
+                    let what = format!("{}: {yaw}°", p.manifest);
+                    assert_eq!(r.code, 0, "{what}: {:#}", rep["states"]);
+                    assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"), "{what}");
+                    let pose = &rep["final_tool_pose"];
+                    let f = |k: &str| -> Vec<f64> {
+                        pose[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+                    };
+                    let (position, q) = (f("position"), f("orientation"));
+                    let (s, w) = (0.5 * yaw.to_radians()).sin_cos();
+                    // The angle between the final and the commanded orientation.
+                    let dot = (q[2] * s + q[3] * w).abs() / q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    let off = 2.0 * dot.min(1.0).acos();
+                    assert!(off <= 0.6_f64.to_radians(), "{what}: ended {:.2}° off, at {q:?}", off.to_degrees());
+                    let miss = (0..3).map(|i| (position[i] - centre[i] - last[i]).powi(2)).sum::<f64>().sqrt();
+                    assert!(miss <= 2e-3, "{what}: ended {:.1} mm from the last waypoint", miss * 1e3);
+                }
+            });
+        }
+    });
+}
+
 // --- the sensors' noise and determinism ---
 
 /// With noise on, no seed raises a false collision or contact: the
