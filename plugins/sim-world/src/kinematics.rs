@@ -163,6 +163,18 @@ const LIMIT_BRAKING: f64 = 4.0;
 /// Gain of the null-space motion away from the joint limits (redundant arms), 1/s.
 const NULL_SPACE_GAIN: f64 = 0.5;
 
+/// The speed from which joint `j` can still stop within `room` (rad, ≥ 0)
+/// of its limit, braking at [`LIMIT_BRAKING`] or within one step `dt`, and
+/// at most its speed limit: `min(max_speed, √(2 b room), room / dt)`. Far
+/// from the limit that is the speed limit, known without a square root or
+/// division (bit for bit the formula's value; the margin keeps the shortcut
+/// on the safe side of the rounding of its threshold).
+#[inline]
+fn allowed_speed(j: &DhJoint, room: f64, dt: f64) -> f64 {
+    let far = (1.0 + 1e-12) * j.max_speed * (j.max_speed / (2.0 * LIMIT_BRAKING)).max(dt);
+    if room >= far { j.max_speed } else { j.max_speed.min((2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt)) }
+}
+
 /// A joint's range middle and the null-space gain towards it: the motion
 /// q̇₀ = −k (q − mid), k growing as the range narrows.
 fn centring(j: &DhJoint) -> (f64, f64) {
@@ -380,17 +392,9 @@ impl<const N: usize> Arm<N> {
             if v.abs() < 1e-15 {
                 continue;
             }
-            // Room left in the direction of motion, and the speed from which
-            // the joint can still stop in it (far from the limit, the speed
-            // limit: no square root or division needed to know).
+            // Room left in the direction of motion.
             let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
-            // (The margin keeps the shortcut on the safe side of rounding.)
-            let far = (1.0 + 1e-12) * j.max_speed * (j.max_speed / (2.0 * LIMIT_BRAKING)).max(dt);
-            let allowed = if room >= far {
-                j.max_speed
-            } else {
-                j.max_speed.min((2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt))
-            };
+            let allowed = allowed_speed(j, room, dt);
             if allowed < j.max_speed {
                 at_limit |= allowed < v.abs();
             }
@@ -585,6 +589,243 @@ mod tests {
             let (s, c) = t.at(x);
             assert!((s - x.sin()).abs() < 4e-16 && (c - x.cos()).abs() < 4e-16, "{x}: {s} {c}");
         }
+    }
+
+    // --- the speed-ups against plain reference implementations ---
+
+    /// The chain as its definition gives it: each joint's
+    /// [`DhJoint::transform`] (library sine and cosine, the general product)
+    /// from the base.
+    fn plain_frames<const N: usize>(arm: &Arm<N>, q: &[f64; N]) -> [Isometry3<f64>; N] {
+        let mut t = *arm.base();
+        let mut out = [t; N];
+        for (f, (j, qi)) in out.iter_mut().zip(arm.joints().iter().zip(q)) {
+            t *= j.transform(*qi);
+            *f = t;
+        }
+        out
+    }
+
+    /// The geometric Jacobian by its definition, from [`plain_frames`].
+    fn plain_jacobian<const N: usize>(arm: &Arm<N>, q: &[f64; N]) -> SMatrix<f64, 6, N> {
+        let frames = plain_frames(arm, q);
+        let tip = (frames[N - 1] * arm.tool()).translation.vector;
+        let mut jac = SMatrix::<f64, 6, N>::zeros();
+        for i in 0..N {
+            let before = if i == 0 { *arm.base() } else { frames[i - 1] };
+            let z = before.rotation * Vector3::z();
+            let v = z.cross(&(tip - before.translation.vector));
+            jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
+            jac.fixed_view_mut::<3, 1>(3, i).copy_from(&z);
+        }
+        jac
+    }
+
+    /// The largest difference of two poses: of their rotation matrices'
+    /// entries and of their origins (m).
+    fn pose_difference(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
+        let r = (a.rotation.to_rotation_matrix().matrix() - b.rotation.to_rotation_matrix().matrix()).amax();
+        r.max((a.translation.vector - b.translation.vector).amax())
+    }
+
+    /// A joint step as a moving arm makes them: at rest (the same angle
+    /// again), creeping, a millirad a tick, near the series' reach on either
+    /// side, or a jump.
+    fn random_step(rng: &mut Rng) -> f64 {
+        let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+        sign * match (rng.uniform() * 6.0) as u32 {
+            0 => 0.0,
+            1 => 1e-9 * rng.uniform(),
+            2 => 2e-3 * rng.uniform(),
+            3 => SinCos::REACH * (1.0 + 1e-3 * (rng.uniform() - 0.5)),
+            4 => 0.5 * rng.uniform(),
+            _ => SinCos::REACH * rng.uniform(),
+        }
+    }
+
+    /// The DH product by structure, the chain's cache and the joints'
+    /// series sine and cosine (claimed: to rounding) against the plain
+    /// chain along random walks of both arms, placed anywhere with a tool:
+    /// every frame, the tool, the flange in the base and the Jacobian agree
+    /// to 1e-13 (m, or per unit; what rounding leaves is about 1e-15).
+    #[test]
+    fn the_chain_is_the_plain_dh_product_to_rounding_along_random_walks() {
+        fn walk<const N: usize>(arm: &Arm<N>, rng: &mut Rng) -> f64 {
+            let mut worst: f64 = 0.0;
+            let mut q = random_q(arm, rng, 0.0);
+            for _ in 0..3000 {
+                for (v, j) in q.iter_mut().zip(arm.joints()) {
+                    *v = (*v + random_step(rng)).clamp(j.min, j.max);
+                }
+                let plain = plain_frames(arm, &q);
+                for (f, p) in arm.frames(&q).iter().zip(&plain) {
+                    worst = worst.max(pose_difference(f, p));
+                }
+                worst = worst.max(pose_difference(&arm.tool_in_world(&q), &(plain[N - 1] * arm.tool())));
+                let flange = arm.base().inverse() * plain[N - 1];
+                worst = worst.max(pose_difference(&arm.flange_in_base(&q), &flange));
+                worst = worst.max((arm.jacobian(&q) - plain_jacobian(arm, &q)).amax());
+            }
+            worst
+        }
+        let mut rng = Rng::new(20261217);
+        for k in 0..4 {
+            let base = Isometry3::new(
+                Vector3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, 0.3 * rng.uniform()),
+                Vector3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, 6.0 * rng.uniform() - 3.0),
+            );
+            let tool =
+                Isometry3::new(Vector3::new(0.01, -0.02, 0.1 + 0.1 * rng.uniform()), Vector3::new(0.1, 0.0, 0.3));
+            let worst = if k % 2 == 0 { walk(&pa10(base, tool), &mut rng) } else { walk(&rv3sb(base, tool), &mut rng) };
+            assert!(worst <= 1e-13, "walk {k}: the chain is {worst:e} from the plain product");
+        }
+    }
+
+    /// The series sine and cosine (claimed: exact to rounding) against the
+    /// library's over random walks of angles anywhere in ±7 rad: within
+    /// 4e-16 (two units in the last place of a value near 1).
+    #[test]
+    fn sine_and_cosine_near_the_last_exact_ones_are_the_library_ones_to_rounding() {
+        let mut rng = Rng::new(41);
+        let mut worst: f64 = 0.0;
+        for _ in 0..50 {
+            let mut t = SinCos::new();
+            let mut x = 14.0 * rng.uniform() - 7.0;
+            for _ in 0..4000 {
+                x += random_step(&mut rng);
+                let (s, c) = t.at(x);
+                let (es, ec) = x.sin_cos();
+                worst = worst.max((s - es).abs()).max((c - ec).abs());
+            }
+        }
+        assert!(worst <= 4e-16, "{worst:e}");
+    }
+
+    /// [`SinCos`] before it kept its last answer: the claim (commit cc08aa6)
+    /// is that answering a repeated angle from it changes nothing, bit for bit.
+    #[derive(Clone, Copy)]
+    struct UncachedSinCos {
+        base: f64,
+        sin: f64,
+        cos: f64,
+    }
+
+    impl UncachedSinCos {
+        fn at(&mut self, x: f64) -> (f64, f64) {
+            let d = x - self.base;
+            if d.abs() > SinCos::REACH || d.is_nan() {
+                (self.sin, self.cos) = x.sin_cos();
+                self.base = x;
+                return (self.sin, self.cos);
+            }
+            let d2 = d * d;
+            let sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))));
+            let cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
+            (self.sin * cd + self.cos * sd, self.cos * cd - self.sin * sd)
+        }
+    }
+
+    /// Over random walks that stop often (the same angle again, and again),
+    /// the last answer is what the computation gives, bit for bit. (One
+    /// exception, not reachable by a joint, whose θ = q + offset is never
+    /// −0.0: at x = −0.0 the uncached form answers sin −0.0 first and +0.0
+    /// after, the cached one −0.0 each time: equal numbers, other bits.)
+    #[test]
+    fn a_repeated_angle_is_answered_bit_for_bit_as_computed() {
+        let mut rng = Rng::new(43);
+        for _ in 0..100 {
+            let (mut cached, mut plain) =
+                (SinCos::new(), UncachedSinCos { base: f64::NAN, sin: f64::NAN, cos: f64::NAN });
+            let mut x = 14.0 * rng.uniform() - 7.0;
+            for _ in 0..2000 {
+                if rng.uniform() < 0.5 {
+                    x += random_step(&mut rng);
+                }
+                let (a, b) = (cached.at(x), plain.at(x));
+                assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()), "at {x}");
+            }
+        }
+        let (mut cached, mut plain) = (SinCos::new(), UncachedSinCos { base: f64::NAN, sin: f64::NAN, cos: f64::NAN });
+        for _ in 0..2 {
+            assert_eq!(cached.at(-0.0), plain.at(-0.0));
+        }
+    }
+
+    /// The joint-speed shortcut (claimed bit for bit, then given a margin)
+    /// against the formula it skips, over random speed limits (down to ones
+    /// below 8 dt, where the first form was an ulp off), steps, and rooms
+    /// spread around the shortcut's threshold and anywhere: the same bits.
+    #[test]
+    fn the_joint_speed_shortcut_allows_what_the_formula_allows_bit_for_bit() {
+        let arm = pa10(Isometry3::identity(), Isometry3::identity());
+        let mut rng = Rng::new(47);
+        let mut shortcut = 0;
+        for k in 0..200_000 {
+            let max_speed = match k % 4 {
+                0 => 20.0 * rng.uniform(),
+                1 => 8e-3 * rng.uniform(),
+                2 => arm.joints()[k / 4 % 7].max_speed, // the PA-10's own
+                _ => 1e-6 * rng.uniform(),
+            };
+            let dt = if k % 3 == 0 { 0.001 } else { 1e-4 + 1e-2 * rng.uniform() };
+            let j = DhJoint { max_speed, ..arm.joints()[0] };
+            let threshold = max_speed * (max_speed / (2.0 * LIMIT_BRAKING)).max(dt);
+            let room = match k % 5 {
+                0 => threshold * (1.0 + 1e-11 * (rng.uniform() - 0.5)),
+                1 => f64::from_bits(threshold.to_bits() + (rng.next_u64() % 64)) - 32.0 * f64::EPSILON * threshold,
+                2 => 10.0 * rng.uniform(),
+                3 => threshold * 4.0 * rng.uniform(),
+                _ => 0.0,
+            }
+            .max(0.0);
+            let plain = max_speed.min((2.0 * LIMIT_BRAKING * room).sqrt().min(room / dt));
+            let fast = allowed_speed(&j, room, dt);
+            shortcut += usize::from(room >= (1.0 + 1e-12) * threshold);
+            assert_eq!(fast.to_bits(), plain.to_bits(), "max_speed {max_speed}, dt {dt}, room {room}");
+        }
+        assert!(shortcut > 50_000, "the shortcut was taken {shortcut} times");
+    }
+
+    /// The redundant arm's one-solve step q̇₀ + J⁺(v − J q̇₀) (claimed
+    /// equal to J⁺v + (I − J⁺J) q̇₀) against the textbook form with J⁺ =
+    /// Jᵀ(J Jᵀ + λ²)⁻¹ from the plain Jacobian and an explicit inverse, at
+    /// the step's own damping and scale, over random configurations and
+    /// twists (some near the wrist singularity; a fresh arm each, so its σ_min
+    /// is its own): each joint's motion in a 1 ms step agrees to 1e-10 of the
+    /// largest joint motion (equal to rounding, amplified by J Jᵀ's
+    /// condition: 1.6e-12 at worst here).
+    #[test]
+    fn the_null_space_step_is_the_textbook_projection_to_rounding() {
+        let mut rng = Rng::new(53);
+        let (mut damped, mut worst): (usize, f64) = (0, 0.0);
+        for k in 0..2000 {
+            let arm = pa10(Isometry3::identity(), Isometry3::identity());
+            let mut q = random_q(&arm, &mut rng, 0.2);
+            if k % 5 == 0 {
+                q[5] = 1e-3 * (rng.uniform() - 0.5); // W1 near 0: the wrist singularity
+            }
+            let twist = Vector6::from_fn(|i, _| (rng.uniform() - 0.5) * if i < 3 { 0.2 } else { 1.0 });
+            let dt = 0.001;
+            let before = q;
+            let step = arm.velocity_step(&mut q, &twist, dt);
+            let jac = plain_jacobian(&arm, &before);
+            let lambda2 = step.damping * step.damping + 1e-12;
+            let inverse = (jac * jac.transpose() + Matrix6::identity() * lambda2).try_inverse().unwrap();
+            let pseudo = jac.transpose() * inverse;
+            let q0 = SVector::<f64, 7>::from_fn(|i, _| {
+                let (mid, gain) = centring(&arm.joints()[i]);
+                gain * (before[i] - mid)
+            });
+            let dq = pseudo * twist + (SMatrix::<f64, 7, 7>::identity() - pseudo * jac) * q0;
+            for i in 0..7 {
+                let j = arm.joints()[i];
+                let expected = (before[i] + dq[i] * step.scale * dt).clamp(j.min, j.max);
+                worst = worst.max((q[i] - expected).abs() / (dq.amax() * step.scale * dt).max(1e-300));
+            }
+            damped += usize::from(step.damping > 0.0);
+        }
+        assert!(worst <= 1e-10, "{worst:e} of the step");
+        assert!(damped > 50, "the damped case was reached {damped} times");
     }
 
     #[test]
