@@ -617,6 +617,43 @@ mod tests {
         w.objects[0].pose.translation.z - z0
     }
 
+    /// The fingertips' trigonometry near the last exact values (commit
+    /// 764511f: "to rounding") and the cached closing directions against
+    /// the library's over random walks of the finger angles and the spread,
+    /// stopping often: the tip and its levers agree to 1e-16 m, the
+    /// directions bit for bit.
+    #[test]
+    fn fingertips_and_directions_are_the_plain_ones_along_random_walks() {
+        let g = geometry();
+        let mut hand = BarrettHand::new(g);
+        let mut rng = crate::Rng::new(73);
+        let step = |rng: &mut crate::Rng| match rng.next_u64() % 4 {
+            0 => 0.0,
+            1 => 4e-3 * (rng.uniform() - 0.5),
+            2 => 0.03 * (rng.uniform() - 0.5),
+            _ => 0.5 * (rng.uniform() - 0.5),
+        };
+        let (mut p, mut q) = (0.0_f64, 0.0_f64);
+        let mut worst: f64 = 0.0;
+        for _ in 0..100_000 {
+            p = (p + step(&mut rng)).clamp(0.0, g.max_angles[0]);
+            q = (q + step(&mut rng)).clamp(0.0, g.max_angles[1]);
+            let (tip, (du_p, du_q)) = g.tip_near(&mut hand.fingers[0].trig, p, q);
+            let plain = g.tip(p, q);
+            let lever = g.distal * (p + q).cos();
+            worst = worst.max((tip.0 - plain.0).abs()).max((tip.1 - plain.1).abs());
+            worst = worst.max((du_p - plain.1).abs()).max((du_q - lever).abs());
+            if rng.uniform() < 0.3 {
+                hand.spread = (hand.spread + step(&mut rng)).clamp(0.0, g.max_spread);
+            }
+            let (cached, plain) = (hand.directions(), g.directions(hand.spread));
+            for (a, b) in cached.iter().zip(&plain) {
+                assert_eq!((a.x.to_bits(), a.y.to_bits()), (b.x.to_bits(), b.y.to_bits()), "spread {}", hand.spread);
+            }
+        }
+        assert!(worst <= 1e-16, "{worst:e} m");
+    }
+
     #[test]
     fn three_fingers_balance_and_hold_within_their_friction() {
         // Balanced Y: f, f, 2 f cos α; the vertical capacity is μ (2 f + 2 f cos α).

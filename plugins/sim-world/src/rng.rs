@@ -228,6 +228,37 @@ mod tests {
         assert_eq!(cells.cell(-2.0, false), 0.0);
     }
 
+    /// Unloaded cells by look-up (claimed bit for bit, commit ef3c780)
+    /// against the computation the sims made before, a table draw per cell:
+    /// `((load + σ·noise).clamp(0, max) + 0.5) as u32`, over random seeds,
+    /// noise levels, full scales and loads (unloaded most, as on a pad):
+    /// the same bits, loaded or not, noisy or not.
+    #[test]
+    fn a_looked_up_cell_is_the_computed_one_bit_for_bit() {
+        let mut rng = Rng::new(61);
+        for _ in 0..200 {
+            let seed = rng.next_u64();
+            let sigma = 0.1 + 20.0 * rng.uniform();
+            let max = [4095.0, 3500.0, 255.0][(rng.next_u64() % 3) as usize];
+            let (mut cells, mut table) =
+                (CellNoise::new(&mut Rng::new(seed), sigma, max), NoiseTable::new(&mut Rng::new(seed)));
+            for _ in 0..2000 {
+                let load = match rng.next_u64() % 4 {
+                    0 | 1 => 0.0,
+                    2 => 50.0 * rng.uniform(),
+                    _ => 1.2 * max * rng.uniform(),
+                };
+                let noisy = rng.uniform() < 0.9;
+                let mut counts = load;
+                if noisy {
+                    counts += table.sample() * sigma;
+                }
+                let computed = ((counts.clamp(0.0, max) + 0.5) as u32) as f64;
+                assert_eq!(cells.cell(load, noisy).to_bits(), computed.to_bits(), "load {load}, σ {sigma}");
+            }
+        }
+    }
+
     #[test]
     fn the_noise_table_is_standard_normal_and_seeded() {
         let mut a = NoiseTable::new(&mut Rng::new(5));

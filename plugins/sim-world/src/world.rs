@@ -541,6 +541,104 @@ mod tests {
         .unwrap()
     }
 
+    /// The box tests as they were before the matrix form (commit ef3c780,
+    /// which called it bit for bit; commit ca5f813 corrected that to
+    /// rounding): a quaternion rotation per axis and point.
+    mod quaternion_form {
+        use nalgebra::{Point3, Vector3};
+
+        use super::Obb;
+
+        pub fn support(b: &Obb, d: &Vector3<f64>) -> f64 {
+            let local = b.pose.rotation.inverse() * d;
+            (0..3).map(|i| local[i].abs() * b.half[i]).sum()
+        }
+
+        pub fn penetration(b: &Obb, point: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
+            let local = b.pose.inverse_transform_point(point);
+            let mut best = (f64::INFINITY, Vector3::zeros());
+            for i in 0..3 {
+                let depth = b.half[i] - local[i].abs();
+                if depth <= 0.0 {
+                    return None;
+                }
+                if depth < best.0 {
+                    let mut n = Vector3::zeros();
+                    n[i] = local[i].signum();
+                    best = (depth, b.pose.rotation * n);
+                }
+            }
+            Some(best)
+        }
+
+        pub fn overlap(a: &Obb, other: &Obb) -> Option<(f64, Vector3<f64>)> {
+            let d = other.pose.translation.vector - a.pose.translation.vector;
+            // Broad phase: the bounding spheres, then the other's sphere
+            // against this box's slabs (the face axes alone would call some
+            // boxes apart along an edge-edge axis overlapping).
+            let reach = other.half.norm();
+            if d.norm_squared() > (a.half.norm() + reach).powi(2) {
+                return None;
+            }
+            let local = a.pose.rotation.inverse() * d;
+            if (0..3).any(|i| local[i].abs() > a.half[i] + reach) {
+                return None;
+            }
+            let mut best = (f64::INFINITY, Vector3::zeros());
+            for (owner, k) in [(a, 0), (a, 1), (a, 2), (other, 0), (other, 1), (other, 2)] {
+                let axis = owner.pose.rotation * Vector3::ith(k, 1.0);
+                let depth = support(a, &axis) + support(other, &axis) - d.dot(&axis).abs();
+                if depth <= 0.0 {
+                    return None;
+                }
+                if depth < best.0 {
+                    best = (depth, if d.dot(&axis) >= 0.0 { axis } else { -axis });
+                }
+            }
+            Some(best)
+        }
+    }
+
+    /// The boxes' matrix form against the quaternion form, over random
+    /// boxes, directions and points: the same answers to 1e-15 m and 1e-14
+    /// in the normals (equal to rounding), the same contact or none except
+    /// where the quaternion form's depth is within 1e-15 m of zero.
+    #[test]
+    fn the_box_tests_are_the_quaternion_ones_to_rounding() {
+        let mut rng = Rng::new(59);
+        let random_box = |rng: &mut Rng, spread: f64| Obb {
+            pose: Isometry3::new(
+                Vector3::from_fn(|_, _| spread * (rng.uniform() - 0.5)),
+                Vector3::from_fn(|_, _| 6.0 * (rng.uniform() - 0.5)),
+            ),
+            half: Vector3::from_fn(|_, _| 0.005 + 0.1 * rng.uniform()),
+        };
+        let same = |a: Option<(f64, Vector3<f64>)>, b: Option<(f64, Vector3<f64>)>, what: &str| match (a, b) {
+            (Some((da, na)), Some((db, nb))) => {
+                assert!((da - db).abs() <= 1e-15 && (na - nb).amax() <= 1e-14, "{what}: {da} {na} vs {db} {nb}")
+            }
+            (None, None) => {}
+            (a, b) => {
+                let depth = a.or(b).unwrap().0;
+                assert!(depth <= 1e-15, "{what}: {a:?} vs {b:?}");
+            }
+        };
+        let (mut contacts, mut points_inside) = (0, 0);
+        for _ in 0..20_000 {
+            let (a, b) = (random_box(&mut rng, 0.3), random_box(&mut rng, 0.3));
+            let d = Vector3::from_fn(|_, _| rng.uniform() - 0.5).normalize();
+            assert!((a.support(&d) - quaternion_form::support(&a, &d)).abs() <= 1e-15);
+            let fast = a.overlap(&b);
+            same(fast, quaternion_form::overlap(&a, &b), "overlap");
+            contacts += usize::from(fast.is_some());
+            let p = Point3::from(a.pose.translation.vector + Vector3::from_fn(|_, _| 0.15 * (rng.uniform() - 0.5)));
+            let inside = a.penetration(&p);
+            same(inside, quaternion_form::penetration(&a, &p), "penetration");
+            points_inside += usize::from(inside.is_some());
+        }
+        assert!(contacts > 2000 && points_inside > 2000, "{contacts} overlaps, {points_inside} points inside");
+    }
+
     #[test]
     fn texture_rows_are_the_texture_at_each_row() {
         let w = World::new(&spec());
@@ -552,6 +650,28 @@ mod tests {
             assert!((t - exact).abs() < 1e-13, "row {k}: {t} vs {exact}");
         }
         assert!(rows.iter().any(|t| (t - 1.0).abs() > 0.01), "a textured surface");
+    }
+
+    /// Texture rows by angle addition (commit 764511f) against the texture
+    /// at each row, over random ripples, starts, pitches and row counts (up
+    /// to 64 rows, a pad has 13 or 14): equal to 1e-13 (rounding, growing
+    /// with the row).
+    #[test]
+    fn texture_rows_are_the_texture_at_each_row_for_random_ripples() {
+        let mut o = World::new(&spec()).objects[0].clone();
+        let mut rng = Rng::new(79);
+        let mut rows = [0.0; 64];
+        let mut worst: f64 = 0.0;
+        for _ in 0..5000 {
+            o.texture = [0, 1].map(|_| (0.3 * rng.uniform(), 0.003 + 0.03 * rng.uniform(), 6.3 * rng.uniform()));
+            let (s0, pitch) = (0.2 * (rng.uniform() - 0.5), 0.001 + 0.005 * rng.uniform());
+            let n = 1 + (rng.next_u64() % 64) as usize;
+            o.texture_rows(s0, pitch, &mut rows[..n]);
+            for (k, t) in rows[..n].iter().enumerate() {
+                worst = worst.max((t - o.texture_at(s0 + k as f64 * pitch)).abs());
+            }
+        }
+        assert!(worst <= 1e-13, "{worst:e}");
     }
 
     #[test]
