@@ -270,6 +270,105 @@ mod tests {
         }
     }
 
+    /// A small seeded generator (SplitMix64) for the random images below;
+    /// this crate depends on no random source.
+    struct Random(u64);
+
+    impl Random {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        }
+
+        /// An image of `n` cells as a pad gives them: noise in most cells,
+        /// a patch of load in some, now and then nothing at all.
+        fn image(&mut self, n: usize) -> Vec<f64> {
+            let kind = self.uniform();
+            let (lo, hi) = ((self.uniform() * n as f64) as usize, (self.uniform() * n as f64) as usize);
+            (0..n)
+                .map(|i| {
+                    let noise = (3.0 * self.uniform()).floor();
+                    if kind < 0.05 {
+                        0.0
+                    } else if (lo.min(hi)..=lo.max(hi)).contains(&i) || kind > 0.9 {
+                        (4095.0 * self.uniform()).floor()
+                    } else {
+                        noise
+                    }
+                })
+                .collect()
+        }
+    }
+
+    /// `pattern_change` before its totals were shared (the definition).
+    fn plain_pattern_change(now: &[f64], reference: &[f64], threshold: f64) -> f64 {
+        let keep = |c: f64| if c > threshold { c } else { 0.0 };
+        let a: f64 = now.iter().map(|c| keep(*c)).sum();
+        let b: f64 = reference.iter().map(|c| keep(*c)).sum();
+        if a <= 0.0 || b <= 0.0 {
+            return if a == b { 0.0 } else { 1.0 };
+        }
+        let (ia, ib) = (1.0 / a, 1.0 / b);
+        0.5 * now.iter().zip(reference).map(|(x, y)| (keep(*x) * ia - keep(*y) * ib).abs()).sum::<f64>()
+    }
+
+    /// The kept reference and the reading's total (claimed bit for bit,
+    /// commits ef3c780, dbee61d and 9febaef) against the definition, over
+    /// random images of both arrays and random thresholds: the same bits.
+    #[test]
+    fn a_kept_reference_changes_as_the_definition_bit_for_bit() {
+        let mut rng = Random(67);
+        for k in 0..20_000 {
+            let a = if k % 2 == 0 { WEISS_6X14 } else { WEISS_6X13 };
+            let (now, reference) = (rng.image(a.cells()), rng.image(a.cells()));
+            let threshold = [0.0, 2.0, 20.0, 200.0 * rng.uniform()][k % 4];
+            let plain = plain_pattern_change(&now, &reference, threshold);
+            assert_eq!(pattern_change(&now, &reference, threshold).to_bits(), plain.to_bits());
+            let kept = PatternReference::new(&reference, threshold);
+            assert_eq!(kept.change(&now).to_bits(), plain.to_bits(), "image {k}");
+            let read = a.read(&now, threshold);
+            assert_eq!(kept.change_read(&now, &read).to_bits(), plain.to_bits(), "image {k}");
+        }
+    }
+
+    /// The reading as counts converted once (claimed equal to rounding,
+    /// commit dbee61d) against the cell-by-cell definition it replaced
+    /// (each loaded cell's force at its centre), over random images and
+    /// thresholds: the same cells, force to 1e-12 of itself, centre of
+    /// pressure to 1e-15 m.
+    #[test]
+    fn a_reading_is_the_cell_by_cell_definition_to_rounding_on_random_images() {
+        let mut rng = Random(71);
+        for k in 0..20_000 {
+            let a = if k % 2 == 0 { WEISS_6X14 } else { WEISS_6X13 };
+            let cells = rng.image(a.cells());
+            let threshold = [2.0, 20.0, 500.0 * rng.uniform()][k % 3];
+            let mut plain = PadReading::default();
+            let mut moment = [0.0; 2];
+            for (i, &c) in cells.iter().enumerate() {
+                if c > threshold {
+                    let f = a.cell_force(c);
+                    let [x, z] = a.cell_center(i);
+                    plain.force += f;
+                    plain.active += 1;
+                    plain.counts += c;
+                    moment[0] += f * x;
+                    moment[1] += f * z;
+                }
+            }
+            if plain.force > 0.0 {
+                plain.cop = [moment[0] / plain.force, moment[1] / plain.force];
+            }
+            let r = a.read(&cells, threshold);
+            assert_eq!((r.active, r.counts.to_bits()), (plain.active, plain.counts.to_bits()), "image {k}");
+            assert!((r.force - plain.force).abs() <= 1e-12 * plain.force, "image {k}: {} vs {}", r.force, plain.force);
+            assert!(r.cop_distance(&plain) <= 1e-15, "image {k}: {:?} vs {:?}", r.cop, plain.cop);
+        }
+    }
+
     #[test]
     fn the_fingertip_array_is_centred_too() {
         let a = WEISS_6X13;
