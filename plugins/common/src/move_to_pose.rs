@@ -404,6 +404,7 @@ mod tests {
         let dt = 0.001;
         let mut pose = [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
         let mut last = Vector3::zeros();
+        let (mut ticks, mut fastest) = (0, 0.0_f64);
         c.enter(&TickContext::default()).unwrap();
         for tick in 0..5000 {
             let frame = SensorFrame::new(&pose, &[0.0]);
@@ -415,10 +416,15 @@ mod tests {
             let v = Vector3::from(out.twist().linear);
             assert!((v - last).norm() <= 0.5 * dt + 1e-12, "tick {tick}: jump {}", (v - last).norm());
             last = v;
+            ticks += 1;
+            fastest = fastest.max(v.norm());
             for (p, v) in pose.iter_mut().zip(out.twist().linear) {
                 *p += v * dt;
             }
         }
+        // The move happened: it accelerated to its speed limit and arrived.
+        assert!(ticks > 500 && ticks < 5000, "{ticks} ticks");
+        assert!((fastest - 0.2).abs() < 1e-9, "fastest {fastest} m/s");
     }
 
     #[test]

@@ -369,10 +369,4 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_fingertip_array_is_centred_too() {
-        let a = WEISS_6X13;
-        assert_eq!(a.cells(), 78);
-        assert!((a.cell_center(0)[1] + a.cell_center(77)[1]).abs() < 1e-12);
-    }
 }

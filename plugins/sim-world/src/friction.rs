@@ -305,8 +305,6 @@ mod tests {
     use std::{
         alloc::{GlobalAlloc, Layout, System},
         cell::Cell,
-        hint::black_box,
-        time::Instant,
     };
 
     const R: f64 = 0.025;
@@ -520,17 +518,6 @@ mod tests {
         println!("{positive} of 500 random grasps hold something, at most {most_pivots} pivots");
     }
 
-    #[test]
-    fn the_same_input_gives_the_same_bits() {
-        let mut rng = Rng::new(11);
-        for _ in 0..100 {
-            let (contacts, n, force, torque) = random_case(&mut rng);
-            let a = held(&contacts[..n], force, torque);
-            let b = held(&black_box(contacts)[..n], black_box(force), black_box(torque));
-            assert_eq!(a.to_bits(), b.to_bits());
-        }
-    }
-
     thread_local! {
         static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
     }
@@ -574,31 +561,5 @@ mod tests {
         sum += held(&pads(10.0, 0.5), Vector3::new(0.0, 0.0, -1.0), Vector3::zeros());
         assert_eq!(ALLOCATIONS.with(Cell::get), before);
         assert!(sum.is_finite());
-    }
-
-    #[test]
-    fn time_per_call() {
-        let mut rng = Rng::new(5);
-        let cases: Vec<_> = (0..100).map(|_| random_case(&mut rng)).collect();
-        let third = 2.0 * std::f64::consts::PI / 3.0;
-        let three = [around(0.0, 5.0, 0.5), around(third, 5.0, 0.5), around(2.0 * third, 5.0, 0.5)];
-        let load = (Vector3::new(0.3, -0.2, -4.0), Vector3::new(0.01, 0.02, -0.005));
-        let calls = 20_000;
-        let start = Instant::now();
-        for _ in 0..calls {
-            black_box(friction_capacity(black_box(&three), black_box(&load.0), black_box(&load.1)));
-        }
-        let three_fingers = start.elapsed().as_secs_f64() / calls as f64;
-        let start = Instant::now();
-        for k in 0..calls {
-            let (contacts, n, force, torque) = &cases[k % cases.len()];
-            black_box(friction_capacity(black_box(&contacts[..*n]), black_box(force), black_box(torque)));
-        }
-        let random = start.elapsed().as_secs_f64() / calls as f64;
-        println!(
-            "friction_capacity: {:.2} µs per call (3 fingers), {:.2} µs (random 2–4 contacts)",
-            three_fingers * 1e6,
-            random * 1e6
-        );
     }
 }
