@@ -180,7 +180,71 @@ fn turning_lift(yaw_deg: f64) -> (String, [f64; 3]) {
          </trajectory>",
         last[0], last[1], last[2]
     );
-    (format!("{}{trajectory}{}", &text[..start], &text[end..]), last)
+    (lift_with(&trajectory), last)
+}
+
+/// `actions/grasp_lift.xml` with `trajectory` (a `<trajectory>` element) as
+/// its lift's.
+fn lift_with(trajectory: &str) -> String {
+    let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let lift = text.find("<state name=\"lift_object\"").expect("a lift_object state");
+    let start = lift + text[lift..].find("<trajectory").expect("the lift's trajectory");
+    let end = start + text[start..].find("</trajectory>").unwrap() + "</trajectory>".len();
+    format!("{}{trajectory}{}", &text[..start], &text[end..])
+}
+
+/// The run's final tool orientation `x y z w`, and its angle from the turn
+/// by `yaw_deg` about z, rad.
+fn yaw_error(report: &Value, yaw_deg: f64) -> ([f64; 4], f64) {
+    let q: Vec<f64> =
+        report["final_tool_pose"]["orientation"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let (s, w) = (0.5 * yaw_deg.to_radians()).sin_cos();
+    let dot = (q[2] * s + q[3] * w).abs() / q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    ([q[0], q[1], q[2], q[3]], 2.0 * dot.min(1.0).acos())
+}
+
+/// Regression (issue 15, item 2): translation refused actions/README.md's
+/// own trajectory example, which gives one waypoint an orientation and not
+/// the other. A waypoint without one keeps the orientation the tool has
+/// when it starts towards it. Both platforms carry the bottle through the
+/// README's example (taken from the README), and through (none, turned 30°
+/// about z, none): each succeeds, and ends turned as the last orientation
+/// given says.
+#[test]
+fn waypoints_without_an_orientation_keep_the_last_one_given_on_both_platforms() {
+    let dir = tempfile::tempdir().unwrap();
+    let readme = fs::read_to_string(repo().join("actions/README.md")).unwrap();
+    let start = readme.find("<trajectory frame=\"object\">").expect("the README's trajectory example");
+    let end = start + readme[start..].find("</trajectory>").unwrap() + "</trajectory>".len();
+    let example = &readme[start..end];
+    let mixed = |xml: &str| {
+        xml.matches("<orientation>").count() > 0
+            && xml.matches("<position>").count() > xml.matches("<orientation>").count()
+    };
+    assert!(mixed(example), "the README's example mixes waypoints with and without orientation: {example}");
+    let (s, w) = (15f64.to_radians().sin(), 15f64.to_radians().cos());
+    let three = format!(
+        "<trajectory frame=\"object\"><position>0 0 0.15</position>\
+         <position>0 0.10 0.15</position><orientation>0 0 {s} {w}</orientation>\
+         <position>0 0.20 0.15</position></trajectory>"
+    );
+    // The README's example ends with the identity given; the other keeps 30°.
+    for (name, trajectory, yaw) in [("readme", example.to_owned(), 0.0), ("none_30_none", three, 30.0)] {
+        let action = dir.path().join(format!("{name}.xml"));
+        fs::write(&action, lift_with(&trajectory)).unwrap();
+        for p in &PLATFORMS {
+            let (r, rep) = run_json(&p.manifest(), &action, Some(&repo().join("scenarios/bottle.toml")));
+            assert_eq!(r.code, 0, "{name} on {}: {:#}\n{}", p.manifest, rep["states"], r.stderr);
+            assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"), "{name} on {}", p.manifest);
+            let (q, off) = yaw_error(&rep, yaw);
+            assert!(
+                off <= 0.6_f64.to_radians(),
+                "{name} on {}: {:.2}° from {yaw}° ({q:?})",
+                p.manifest,
+                off.to_degrees()
+            );
+        }
+    }
 }
 
 /// Regression (issue 15, item 11): carrying the bottle, the hand turns about
@@ -226,15 +290,14 @@ fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_both_platforms() {
                     let what = format!("{}: {yaw}°", p.manifest);
                     assert_eq!(r.code, 0, "{what}: {:#}", rep["states"]);
                     assert_eq!(visited(&rep), success_path("actions/grasp_lift.xml"), "{what}");
-                    let pose = &rep["final_tool_pose"];
-                    let f = |k: &str| -> Vec<f64> {
-                        pose[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
-                    };
-                    let (position, q) = (f("position"), f("orientation"));
-                    let (s, w) = (0.5 * yaw.to_radians()).sin_cos();
+                    let position: Vec<f64> = rep["final_tool_pose"]["position"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|v| v.as_f64().unwrap())
+                        .collect();
                     // The angle between the final and the commanded orientation.
-                    let dot = (q[2] * s + q[3] * w).abs() / q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    let off = 2.0 * dot.min(1.0).acos();
+                    let (q, off) = yaw_error(&rep, *yaw);
                     assert!(off <= 0.6_f64.to_radians(), "{what}: ended {:.2}° off, at {q:?}", off.to_degrees());
                     let miss = (0..3).map(|i| (position[i] - centre[i] - last[i]).powi(2)).sum::<f64>().sqrt();
                     assert!(miss <= 2e-3, "{what}: ended {:.1} mm from the last waypoint", miss * 1e3);
