@@ -96,6 +96,23 @@ impl JointStats {
         }
     }
 
+    /// The first joint of the latest sample within 0.01 rad of a declared
+    /// limit: its index, the limit, and whether it is the upper one.
+    pub fn at_limit(&self, frame: &SensorFrame<'_>) -> Option<(usize, f64, bool)> {
+        const NEAR: f64 = 0.01;
+        let q = frame.read(self.slot);
+        let (min, max) = (self.limits.min.as_deref()?, self.limits.max.as_deref()?);
+        q.iter().enumerate().find_map(|(i, &x)| {
+            if x >= max[i] - NEAR {
+                Some((i, max[i], true))
+            } else if x <= min[i] + NEAR {
+                Some((i, min[i], false))
+            } else {
+                None
+            }
+        })
+    }
+
     /// The report's `joints`, and its `arm` if a sample ever came.
     pub fn summary(&self, frame: &SensorFrame<'_>) -> (Vec<JointSummary>, Option<ArmSummary>) {
         let at = |v: &Option<Vec<f64>>, i: usize| v.as_ref().map(|v| v[i]);

@@ -62,6 +62,7 @@ mod monitor;
 mod prepare;
 mod report;
 mod run;
+mod stall;
 mod status;
 mod threads;
 mod watchdog;
@@ -74,7 +75,7 @@ pub use control::ControlSocket;
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
 pub use prepare::prepare;
 pub use report::{
-    ArmSummary, Fault, JointSummary, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport, ScenarioInfo,
+    ArmSummary, Fault, JointSummary, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport, ScenarioInfo, Stalled,
     StateVisit, TickAllocations,
 };
 pub use status::status_line;
@@ -249,6 +250,8 @@ pub struct Prepared {
     setup: DriverSetup,
     /// The arm's joint figures, if a driver provides `arm.joints`.
     joints: Option<joints::JointStats>,
+    /// Whether the arm follows its commands, if a driver provides `arm.pose`.
+    stall: Option<stall::StallWatch>,
     /// The scenario simulated, for the report.
     scenario: Option<ScenarioInfo>,
     /// Each loaded bundle's allocation counter.

@@ -293,6 +293,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         .flat_map(|b| b.components.iter().map(|c| (c.id.to_string(), b.name.clone())))
         .collect();
     let n = channels.len();
+    let stall = by_name.get("arm.pose").map(|&slot| super::stall::StallWatch::new(slot));
     Ok(Prepared {
         platform: machine.platform.clone(),
         action: machine.action.clone(),
@@ -314,6 +315,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         limits: manifest.limits.clone(),
         setup,
         joints,
+        stall,
         scenario: None,
         counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
         catalog: Some(catalog(machine, registry)),

@@ -127,6 +127,9 @@ pub struct RunReport {
     /// Why the run was stopped without an end state, if it was.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped: Option<String>,
+    /// Where the arm stalled, if it did: commanded to move, it did not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stalled: Option<Stalled>,
     /// The tool centre point's pose of the last `arm.pose` sample, in the
     /// world frame (`frame: "world"`).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -146,6 +149,17 @@ pub struct RunReport {
     /// Realtime clock only: pacing figures (wall-clock, so not deterministic).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeFigures>,
+}
+
+/// The arm stalled: its commands asked it to move, and it did not follow.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stalled {
+    /// The state it stalled in.
+    pub state: String,
+    /// When the stall was seen, s of simulated time.
+    pub at_s: f64,
+    /// What blocks the motion.
+    pub reason: String,
 }
 
 /// One joint of the arm over a run: the range it moved through and its
@@ -272,6 +286,7 @@ impl RunReport {
             scenario: None,
             fault: None,
             stopped: None,
+            stalled: None,
             final_tool_pose: None,
             tick_allocations: None,
             non_finite_samples: Vec::new(),

@@ -109,6 +109,8 @@ enum End {
     TakenOver,
     /// No end state within the run's simulated time.
     TimeLimit,
+    /// The arm does not follow its commands (see [`super::stall`]).
+    Stalled,
 }
 
 impl From<ComponentFault> for End {
@@ -471,6 +473,9 @@ impl Prepared {
             ctx.state_time_s = 0.0;
             ctx.controllers_done = false;
             enter(&mut self.states[next], &ctx, &lp.budgets, &self.monitor)?;
+            if let Some(w) = &mut self.stall {
+                w.restart(time);
+            }
         }
 
         // Controllers, the arbitrator; an arm no controller of this state
@@ -489,6 +494,11 @@ impl Prepared {
             let Some((_, mut cmd)) = *cmd else { continue };
             if Some(a) == self.arm {
                 self.safety(&mut cmd, &frame);
+                if let Some(w) = &mut self.stall
+                    && w.tick(time, dt, &cmd.twist(), &frame)
+                {
+                    return Err(End::Stalled);
+                }
             }
             lp.last[a] = cmd;
             if let Some(r) = &mut self.recorder {
@@ -579,6 +589,16 @@ impl Prepared {
             End::TimeLimit => {
                 report.stopped =
                     Some(format!("no end state after {} s of simulated time", lp.max_ticks as f64 * self.dt));
+                Outcome::Failure
+            }
+            End::Stalled => {
+                let frame = SensorFrame::new(&self.data, &self.stamps);
+                let reason = super::stall::what_blocks(self.joints.as_ref(), &frame);
+                let state = self.states[lp.current].name.clone();
+                let stopped = format!("the arm stalled in `{state}` at {time:.3} s: {reason}");
+                tracing::warn!("{stopped}");
+                report.stopped = Some(stopped);
+                report.stalled = Some(super::Stalled { state, at_s: time, reason });
                 Outcome::Failure
             }
         };

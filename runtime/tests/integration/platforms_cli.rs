@@ -166,10 +166,6 @@ fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
 /// (0.10 m, 0.20 m), both turned by `yaw_deg` about z; every waypoint has an
 /// orientation. Returns the action and the last waypoint in the object frame.
 fn turning_lift(yaw_deg: f64) -> (String, [f64; 3]) {
-    let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
-    let lift = text.find("<state name=\"lift_object\"").expect("a lift_object state");
-    let start = lift + text[lift..].find("<trajectory").expect("the lift's trajectory");
-    let end = start + text[start..].find("</trajectory>").unwrap() + "</trajectory>".len();
     let (s, w) = (0.5 * yaw_deg.to_radians()).sin_cos();
     let last = [0.0, 0.20, 0.15];
     let trajectory = format!(
@@ -305,6 +301,55 @@ fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_both_platforms() {
             });
         }
     });
+}
+
+/// Regression (issue 15, item 11): a target the arm truly cannot reach
+/// ended in a silent timeout 12 s later. Now the run ends when the arm
+/// stops following its commands, seconds earlier, saying what blocks: on
+/// the Melfa, a waypoint far out presses J3 into its limit; on the PA-10, a
+/// top-down pose at the edge of its reach, every joint clear of its limits.
+/// The reason agrees with the report's own final joints and limits.
+#[test]
+fn an_unreachable_target_stalls_the_run_saying_what_blocks() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let approach =
+        "<trajectory frame=\"object\"><position>0 0 0.15</position><orientation>0 0 0 1</orientation></trajectory>";
+    assert!(text.contains(approach), "grasp_lift's approach changed");
+    for (p, at) in [(&PLATFORMS[0], "0.80 0.0 0.35"), (&PLATFORMS[1], "0.52 0.0 0.40")] {
+        let far = format!(
+            "<trajectory frame=\"world\"><position>{at}</position><orientation>0 0 0 1</orientation></trajectory>"
+        );
+        let action = dir.path().join(format!("{}.xml", p.driver));
+        fs::write(&action, text.replacen(approach, &far, 1)).unwrap();
+        let (r, rep) = run_json(&p.manifest(), &action, None);
+        assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
+        let stalled = &rep["stalled"];
+        assert_eq!(stalled["state"], "approach", "{}: {rep:#}", p.manifest);
+        let at_s = stalled["at_s"].as_f64().unwrap();
+        assert!(at_s < 4.0, "{}: stalled only at {at_s} s", p.manifest);
+        assert_eq!(rep["final_state"], "approach", "{}", p.manifest);
+        // The reason, against the final joints and the driver's limits.
+        let q = rep["arm"]["final_joints"].as_array().unwrap();
+        let joints = rep["joints"].as_array().unwrap();
+        let pressed: Vec<usize> = (0..q.len())
+            .filter(|&i| {
+                let (x, lo, hi) = (
+                    q[i].as_f64().unwrap(),
+                    joints[i]["limit_min"].as_f64().unwrap(),
+                    joints[i]["limit_max"].as_f64().unwrap(),
+                );
+                x <= lo + 0.01 || x >= hi - 0.01
+            })
+            .collect();
+        let reason = stalled["reason"].as_str().unwrap();
+        match pressed.first() {
+            Some(i) => assert!(reason.contains(&format!("joint J{} is at its", i + 1)), "{}: {reason}", p.manifest),
+            None => assert!(reason.contains("every joint is clear of its limits"), "{}: {reason}", p.manifest),
+        }
+        assert!(rep["stopped"].as_str().unwrap().contains(reason), "{rep:#}");
+        println!("{}: {}", p.driver, rep["stopped"].as_str().unwrap());
+    }
 }
 
 // --- the sensors' noise and determinism ---
