@@ -24,13 +24,19 @@ load_ms() {
         echo $(( (e - s) / 1000 ))
     done | median
 }
-# Instructions of one whole `eima run` (callgrind): unlike seconds, the same
-# for the same binary and inputs whatever else the machine is doing.
-instructions() {
+# The run loop's instructions per simulated second: a whole `eima run`
+# minus an identical `eima translate` (the start-up: loading the bundles,
+# parsing and translating the action), over the run's simulated time.
+loop_instructions() {
     command -v valgrind >/dev/null || { echo "valgrind not installed"; return; }
-    valgrind --tool=callgrind --callgrind-out-file=/dev/null "$eima" run --manifest "$1" actions/pick_and_place.xml \
-        --scenario scenarios/bottle.toml 2>&1 >/dev/null | sed -n 's/.*Collected : \([0-9]*\).*/\1/p' \
-        | awk '{printf "%.1f M instructions", $1 / 1e6}'
+    count() { valgrind --tool=callgrind --callgrind-out-file=/dev/null "$@" 2>&1 >/dev/null | sed -n 's/.*Collected : \([0-9]*\).*/\1/p'; }
+    local run tr sim
+    run=$(count "$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml)
+    tr=$(count "$eima" translate --manifest "$1" actions/pick_and_place.xml)
+    sim=$("$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml --json \
+        | python3 -c 'import json, sys; print(json.load(sys.stdin)["sim_time_s"])')
+    awk -v r="$run" -v t="$tr" -v s="$sim" 'BEGIN {
+        printf "%.1f M instructions in all; the run loop **%.2f M per simulated second** ((%.1f M − %.1f M of an identical `eima translate`) / %.3f s)", r / 1e6, (r - t) / s / 1e6, r / 1e6, t / 1e6, s }'
 }
 peak_kb() {
     /usr/bin/time -f %M "$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml 2>&1 >/dev/null | tail -1
@@ -58,12 +64,12 @@ peak_kb() {
     echo "## Lockstep simulation speed"
     echo "The ~14 s pick-and-place with the bottle: simulated time over the run loop's wall time, and over the whole \`eima run\` process (\`--bench platform_speed\`). Target: the run loop ≥ 500× real time."
     echo '```'; grep -E "real time" "$tmp/platform_speed.txt" || true; echo '```'
-    echo "The speed in × real time is the machine's as much as the code's: on this VM it has moved by more than 2× between sessions for the same code. The two platforms' ratio in one run is the figure to compare across runs."
+    echo "Both figures come from the same \`eima -v run\` process: the run loop as the process times it (its log line), and the process from exec to exit. The speed in × real time is the machine's as much as the code's: on this VM it has moved by more than 2× between sessions for the same code. The two platforms' ratio in one run is the figure to compare across runs."
     echo
-    echo "The same runs counted in instructions (\`valgrind --tool=callgrind\`, the whole \`eima run\` process including bundle loading), which repeat exactly on any x86-64 machine for the same build:"
+    echo "The figure of record, in instructions (\`valgrind --tool=callgrind\`), which repeat exactly on any x86-64 machine for the same build: the whole \`eima run\`, and its run loop per simulated second (the whole run minus an identical \`eima translate\`, over the simulated time):"
     echo
     for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
-        echo "- \`$m\`: $(instructions "$m")"
+        echo "- \`$m\`: $(loop_instructions "$m")"
     done
     echo
     echo "## Realtime lateness at 1 kHz over 60 s"

@@ -107,10 +107,14 @@ thread_local! {
 /// panics outside component calls go to the hook that was there before.
 pub fn as_component<R>(id: &'static str, f: impl FnOnce() -> R) -> R {
     install_panic_hook();
-    let before = CURRENT.with(|c| c.replace(Some(id)));
-    let value = f();
-    CURRENT.with(|c| c.set(before));
-    value
+    // One look-up of the thread-local for both the set and the restore (in
+    // a shared library each costs a call into the dynamic loader).
+    CURRENT.with(|c| {
+        let before = c.replace(Some(id));
+        let value = f();
+        c.set(before);
+        value
+    })
 }
 
 fn install_panic_hook() {
@@ -167,7 +171,13 @@ impl<T> Contained<T> {
             return RErr(PluginError::with_kind(ErrorKind::Poisoned, "the component panicked earlier"));
         }
         let inner: &mut T = &mut self.inner;
-        let result = as_component(self.id, || contain(move || f(inner)));
+        // The hook was installed when this was built (`named`).
+        let result = CURRENT.with(|c| {
+            let before = c.replace(Some(self.id));
+            let result = contain(move || f(inner));
+            c.set(before);
+            result
+        });
         if let RErr(PluginError { kind: ErrorKind::Panicked, .. }) = &result {
             self.poisoned = true;
         }

@@ -368,5 +368,4 @@ mod tests {
             assert!(r.cop_distance(&plain) <= 1e-15, "image {k}: {:?} vs {:?}", r.cop, plain.cop);
         }
     }
-
 }

@@ -77,6 +77,7 @@ impl DriverSet {
     #[inline]
     pub fn sense(
         &mut self,
+        tick: u64,
         time: f64,
         data: &mut [f64],
         stamps: &mut [f64],
@@ -87,7 +88,7 @@ impl DriverSet {
             DriverSet::Inline(drivers) => {
                 for (d, t) in drivers.iter_mut().zip(times.iter_mut()) {
                     let mut writer = ChannelWriter::new(data, stamps, &d.slots);
-                    monitor.call(0, d.calls.publish, || d.driver.publish(time, &mut writer))?;
+                    monitor.call(0, tick, d.calls.publish, || d.driver.publish(time, &mut writer))?;
                     *t = time;
                 }
             }
@@ -116,6 +117,7 @@ impl DriverSet {
     #[inline]
     pub fn command(
         &mut self,
+        tick: u64,
         commands: &[Option<(i64, ActuatorCommand)>],
         last: &[ActuatorCommand],
         actuators: &[Actuator],
@@ -128,7 +130,7 @@ impl DriverSet {
                         continue;
                     }
                     let d = &mut drivers[act.driver];
-                    monitor.call(0, d.calls.command, || d.driver.command(act.index, &last[a]))?;
+                    monitor.call(0, tick, d.calls.command, || d.driver.command(act.index, &last[a]))?;
                 }
             }
             DriverSet::Threads(threads) => {
@@ -142,10 +144,10 @@ impl DriverSet {
 
     /// Advances inline drivers by one tick (driver threads keep their own pace).
     #[inline]
-    pub fn advance(&mut self, dt: f64, monitor: &Monitor) -> Result<(), ComponentFault> {
+    pub fn advance(&mut self, tick: u64, dt: f64, monitor: &Monitor) -> Result<(), ComponentFault> {
         if let DriverSet::Inline(drivers) = self {
             for d in drivers {
-                monitor.call(0, d.calls.advance, || d.driver.advance(dt))?;
+                monitor.call(0, tick, d.calls.advance, || d.driver.advance(dt))?;
             }
         }
         Ok(())
@@ -188,11 +190,12 @@ impl DriverSet {
             && let Some(a) = arm.map(|a| &actuators[a])
             && let Some(d) = drivers.get_mut(a.driver)
         {
-            let _ = monitor.call(0, d.calls.command, || d.driver.command(a.index, &zero));
+            let _ = monitor.call(0, u64::MAX, d.calls.command, || d.driver.command(a.index, &zero));
         }
         for d in &mut drivers {
-            let _ = monitor.call(0, d.calls.stop, || d.driver.stop());
+            let _ = monitor.call(0, u64::MAX, d.calls.stop, || d.driver.stop());
         }
+        monitor.idle(0, u64::MAX);
         if lost.is_empty() { Ok(()) } else { Err(lost.join(", ")) }
     }
 }

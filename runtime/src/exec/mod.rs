@@ -173,6 +173,22 @@ struct Channel {
     display_only: bool,
 }
 
+/// What the tick checks of each channel, packed tight (it runs every tick).
+#[derive(Clone, Copy)]
+struct Watched {
+    /// The channel's stamp index, data offset and length.
+    index: u32,
+    offset: u32,
+    len: u32,
+    /// Its driver.
+    driver: u32,
+    /// How old a sample may be before the channel is stale: three of its
+    /// periods, or of the tick's when it is faster than the control rate, s.
+    stale_after: f64,
+    /// Display-only: not checked for finite values.
+    display_only: bool,
+}
+
 struct ExecController {
     controller: Controller,
     actuator: usize,
@@ -236,14 +252,12 @@ pub struct Prepared {
     channels: Vec<Channel>,
     data: Vec<f64>,
     stamps: Vec<f64>,
-    /// The last sample of each channel whose values were all finite, and its
-    /// stamp: a sample with a non-finite value is replaced by it.
-    good_data: Vec<f64>,
-    good_stamps: Vec<f64>,
-    /// The stamp of each channel's last refused sample.
-    refused_stamps: Vec<f64>,
-    /// Per channel, the samples refused for a non-finite value.
-    non_finite: Vec<u64>,
+    /// Each channel as the tick checks it.
+    watched: Vec<Watched>,
+    /// The stamp of each channel's last sample checked to be finite.
+    checked_stamps: Vec<f64>,
+    /// Each driver's id (its index in `drivers`), for fault messages.
+    driver_ids: Vec<String>,
     arm: Option<usize>,
     pose_slot: Option<ChannelSlot>,
     limits: Option<crate::manifest::Limits>,
@@ -370,36 +384,38 @@ impl Prepared {
         cmd.set_twist(t);
     }
 
-    /// A sample holding a non-finite value (NaN, ±∞) is no measurement: it is
-    /// refused as if it had never arrived. The channel keeps its last good
-    /// sample and that sample's stamp, so a driver that keeps publishing
-    /// non-finite values lets its channel go stale, which raises
-    /// `hardware_failure` as a dead link does; one bad sample among good ones
-    /// costs nothing. Display-only channels are exempt (NaN pads them past
-    /// their content; nothing reads them). Counted per channel in the report.
-    /// Allocation-free: a copy of the channel's values per fresh sample.
-    fn refuse_non_finite_samples(&mut self) {
-        for (i, c) in self.channels.iter().enumerate() {
-            let k = c.slot.index as usize;
+    /// A sample holding a non-finite value (NaN, ±∞) is no measurement: a
+    /// driver with no measurement publishes nothing (its channel goes stale),
+    /// so one that publishes a non-finite value is at fault — safe stop, the
+    /// driver and the channel named — before any component reads the value
+    /// or the recorder writes it. Display-only channels are exempt (NaN pads
+    /// them past their content; nothing reads them). Each sample is checked
+    /// once (a driver thread's latest is read again until it publishes
+    /// another); allocation-free but for the fault's message.
+    fn check_finite_samples(&mut self) -> Result<(), Fault> {
+        for (i, w) in self.watched.iter().enumerate() {
+            let k = w.index as usize;
             let stamp = self.stamps[k];
-            if c.display_only || stamp.to_bits() == self.good_stamps[k].to_bits() {
+            if stamp.to_bits() == self.checked_stamps[k].to_bits() || w.display_only {
                 continue; // no new sample
             }
-            let range = c.slot.offset as usize..(c.slot.offset + c.slot.len) as usize;
-            if stamp.is_finite() && self.data[range.clone()].iter().all(|v| v.is_finite()) {
-                self.good_data[range.clone()].copy_from_slice(&self.data[range]);
-                self.good_stamps[k] = stamp;
-            } else {
-                self.data[range.clone()].copy_from_slice(&self.good_data[range]);
-                self.stamps[k] = self.good_stamps[k];
-                // A driver thread's latest sample is read again every tick
-                // until it publishes another: count each sample once.
-                if stamp.to_bits() != self.refused_stamps[k].to_bits() {
-                    self.refused_stamps[k] = stamp;
-                    self.non_finite[i] += 1;
-                }
+            self.checked_stamps[k] = stamp;
+            let values = &self.data[w.offset as usize..(w.offset + w.len) as usize];
+            if !(stamp.is_finite() || stamp.is_nan()) || !all_finite(values) {
+                let c = &self.channels[i];
+                return Err(Fault {
+                    component: self.driver_ids[c.driver].clone(),
+                    bundle: String::new(),
+                    during: "publish".to_owned(),
+                    reason: format!(
+                        "published a non-finite value on `{}` (a driver with no measurement publishes nothing): {values:?}",
+                        c.name
+                    ),
+                    stuck: false,
+                });
             }
         }
+        Ok(())
     }
 
     /// Whether a channel is stale: older than three of its periods in its
@@ -407,11 +423,12 @@ impl Prepared {
     /// A channel faster than the control rate is published once a tick, so
     /// its period counts as the tick's.
     fn stale(&self, times: &[f64]) -> bool {
-        self.channels.iter().any(|c| {
-            let now = times[c.driver];
-            let s = self.stamps[c.slot.index as usize];
+        self.watched.iter().any(|w| {
+            let now = times[w.driver as usize];
+            let s = self.stamps[w.index as usize];
+            // A NaN stamp (never published) compares false: age from 0.
             let age = if s.is_nan() { now } else { now - s };
-            age > 3.0 * c.period_s.max(self.dt) + 1e-9
+            age > w.stale_after
         })
     }
 }
@@ -419,4 +436,42 @@ impl Prepared {
 /// The names of `properties`, for reports and recordings.
 fn property_names(properties: &[Property]) -> Vec<String> {
     properties.iter().map(|p| p.name().to_owned()).collect()
+}
+
+/// Whether every value is finite: `x − x` is 0 for a finite `x` and NaN
+/// for NaN or ±∞, so the sum of those is 0 exactly when all are finite (in
+/// any order: four lanes, which the compiler vectorises).
+#[inline]
+#[allow(clippy::eq_op)] // x − x on purpose: 0, or NaN for a non-finite x
+fn all_finite(values: &[f64]) -> bool {
+    let mut lanes = [0.0; 4];
+    let mut chunks = values.chunks_exact(4);
+    for c in &mut chunks {
+        for (lane, x) in lanes.iter_mut().zip(c) {
+            *lane += x - x;
+        }
+    }
+    let rest: f64 = chunks.remainder().iter().map(|x| x - x).sum();
+    lanes[0] + lanes[1] + lanes[2] + lanes[3] + rest == 0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_finds_any_nan_or_infinity_wherever_it_is() {
+        for n in 0..13 {
+            let mut v: Vec<f64> = (0..n).map(|i| (i as f64 - 6.0) * 1e300).collect();
+            assert!(all_finite(&v), "{v:?}");
+            for i in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let keep = v[i];
+                    v[i] = bad;
+                    assert!(!all_finite(&v), "{bad} at {i} of {n}");
+                    v[i] = keep;
+                }
+            }
+        }
+    }
 }

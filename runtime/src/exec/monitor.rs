@@ -58,9 +58,9 @@ impl CallTable {
     }
 }
 
-/// One thread's call in progress: a sequence number (every call a new one)
-/// and the call's id, packed, so a watcher tells a long call from many
-/// short calls to the same component.
+/// One thread's call in progress: the thread's tick and the call's id,
+/// packed, so a watcher tells a long call from the same call made again
+/// each tick (and from no call: id 0).
 #[derive(Debug, Default)]
 struct CallSlot {
     now: AtomicU64,
@@ -130,19 +130,22 @@ impl Monitor {
         self.calls.len()
     }
 
-    /// Runs `f` as call `id` on slot `slot`: marks it in progress, then idle.
+    /// Runs `f` as call `id` of tick `tick` on slot `slot`: one relaxed store
+    /// marks it in progress. The slot's thread marks itself [`idle`](Self::idle)
+    /// at the end of each tick.
     #[inline]
-    pub fn call<T>(&self, slot: usize, id: CallId, f: impl FnOnce() -> T) -> T {
-        let s = &self.calls[slot];
-        // Only the slot's own thread writes it: load and store need no RMW.
-        let seq = (s.now.load(Ordering::Relaxed) >> 32).wrapping_add(1) & 0xffff_ffff;
-        s.now.store(seq << 32 | u64::from(id.0), Ordering::Relaxed);
-        let value = f();
-        s.now.store(seq << 32, Ordering::Relaxed);
-        value
+    pub fn call<T>(&self, slot: usize, tick: u64, id: CallId, f: impl FnOnce() -> T) -> T {
+        self.calls[slot].now.store((tick & 0xffff_ffff) << 32 | u64::from(id.0), Ordering::Relaxed);
+        f()
     }
 
-    /// The slot's call in progress: its sequence number and id (id 0: idle).
+    /// Marks slot `slot` in no call (the end of its thread's tick `tick`).
+    #[inline]
+    pub fn idle(&self, slot: usize, tick: u64) {
+        self.calls[slot].now.store((tick & 0xffff_ffff) << 32, Ordering::Relaxed);
+    }
+
+    /// The slot's call in progress: its tick and id (id 0: idle).
     pub fn in_progress(&self, slot: usize) -> (u32, CallId) {
         let v = self.calls[slot].now.load(Ordering::Relaxed);
         ((v >> 32) as u32, CallId(v as u32))
@@ -206,18 +209,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_call_is_in_progress_only_while_it_runs_and_each_call_is_told_apart() {
+    fn a_call_is_in_progress_until_its_thread_is_idle_and_each_tick_is_told_apart() {
         let m = Monitor::new(1);
         let mut table = CallTable::default();
         let step = table.id("x.c", "b", "step", CallKind::Controller);
         assert_eq!(table.id("x.c", "b", "step", CallKind::Controller), step);
         assert_eq!(table.get(step).unwrap().call, "step");
         assert_eq!(m.in_progress(0).1, CallId::default());
-        let seen = m.call(0, step, || m.in_progress(0));
+        let seen = m.call(0, 1, step, || m.in_progress(0));
         assert_eq!(seen.1, step);
-        let again = m.call(0, step, || m.in_progress(0));
-        assert_ne!(seen.0, again.0, "two calls, two sequence numbers");
+        m.idle(0, 1);
         assert_eq!(m.in_progress(0).1, CallId::default());
+        let again = m.call(0, 2, step, || m.in_progress(0));
+        assert_ne!(seen.0, again.0, "the same call in two ticks is told apart");
         assert_eq!(m.in_progress(1).1, CallId::default());
     }
 

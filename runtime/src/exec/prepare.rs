@@ -293,6 +293,17 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         .flat_map(|b| b.components.iter().map(|c| (c.id.to_string(), b.name.clone())))
         .collect();
     let n = channels.len();
+    let watched = channels
+        .iter()
+        .map(|c| super::Watched {
+            index: c.slot.index,
+            offset: c.slot.offset,
+            len: c.slot.len,
+            driver: c.driver as u32,
+            stale_after: 3.0 * c.period_s.max(dt) + 1e-9,
+            display_only: c.display_only,
+        })
+        .collect();
     let stall = by_name.get("arm.pose").map(|&slot| super::stall::StallWatch::new(slot));
     Ok(Prepared {
         platform: machine.platform.clone(),
@@ -306,12 +317,11 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         pose_slot: by_name.get("arm.pose").copied(),
         actuators,
         stamps: vec![f64::NAN; n],
-        good_stamps: vec![f64::NAN; n],
-        refused_stamps: vec![f64::NAN; n],
-        non_finite: vec![0; n],
+        watched,
+        checked_stamps: vec![f64::NAN; n],
+        driver_ids: manifest.drivers.iter().map(|d| d.id.clone()).collect(),
         channels,
         data: vec![0.0; values],
-        good_data: vec![0.0; values],
         limits: manifest.limits.clone(),
         setup,
         joints,

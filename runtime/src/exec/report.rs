@@ -139,10 +139,6 @@ pub struct RunReport {
     /// message is the one expected exception.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick_allocations: Option<TickAllocations>,
-    /// Per channel, the samples refused because a value was not finite
-    /// (the channel kept its last good sample; absent when there were none).
-    #[serde(skip_serializing_if = "Vec::is_empty", serialize_with = "as_map")]
-    pub non_finite_samples: Vec<(String, u64)>,
     /// Why the recording is incomplete or missing, if it is.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording_error: Option<String>,
@@ -289,7 +285,6 @@ impl RunReport {
             stalled: None,
             final_tool_pose: None,
             tick_allocations: None,
-            non_finite_samples: Vec::new(),
             recording_error: None,
             realtime: None,
         }

@@ -145,12 +145,13 @@ struct Loop {
 /// Calls `enter` of the state's controllers and conditions.
 fn enter(state: &mut ExecState, ctx: &TickContext, budgets: &Budgets, monitor: &Monitor) -> Result<(), End> {
     for c in &mut state.controllers {
-        let measured = budgets.controller.measure(|| monitor.call(0, c.calls[0], || c.controller.enter(ctx)));
+        let measured = budgets.controller.measure(|| monitor.call(0, ctx.tick, c.calls[0], || c.controller.enter(ctx)));
         budgets.controller.check(measured, c.controller.id(), "enter")?;
     }
     for t in &mut state.transitions {
         for c in &mut t.conditions {
-            let measured = budgets.condition.measure(|| monitor.call(0, c.calls[0], || c.condition.enter(ctx)));
+            let measured =
+                budgets.condition.measure(|| monitor.call(0, ctx.tick, c.calls[0], || c.condition.enter(ctx)));
             budgets.condition.check(measured, c.condition.id(), "enter")?;
         }
     }
@@ -173,7 +174,8 @@ fn transition(
     for (i, t) in state.transitions.iter_mut().enumerate() {
         let mut all = true;
         for c in &mut t.conditions {
-            let measured = budgets.condition.measure(|| monitor.call(0, c.calls[1], || c.condition.check(frame, ctx)));
+            let measured =
+                budgets.condition.measure(|| monitor.call(0, ctx.tick, c.calls[1], || c.condition.check(frame, ctx)));
             all &= budgets.condition.check(measured, c.condition.id(), "check")?;
         }
         if all && (fired.is_none() || (ctx.hardware_fault && t.hardware_failure && !fired_hw)) {
@@ -198,8 +200,9 @@ fn step(
     let mut all_done = true;
     for c in &mut state.controllers {
         let mut out = ActuatorCommand::default();
-        let measured =
-            budgets.controller.measure(|| monitor.call(0, c.calls[1], || c.controller.step(frame, ctx, &mut out)));
+        let measured = budgets
+            .controller
+            .measure(|| monitor.call(0, ctx.tick, c.calls[1], || c.controller.step(frame, ctx, &mut out)));
         all_done &= budgets.controller.check(measured, c.controller.id(), "step")? == StepStatus::Done;
         if !out.is_finite() {
             return Err(End::Fault(Fault {
@@ -256,9 +259,13 @@ impl Prepared {
         let _control = self.control.take();
         let options = *options;
         let stops = watcher.safe_stops.clone();
-        let spawned = std::thread::Builder::new()
-            .name("eima-control-loop".to_owned())
-            .spawn(move || self.run_loop(&options, &stops));
+        // The loop wakes this thread when it ends: no wait for the next look.
+        let watching = std::thread::current();
+        let spawned = std::thread::Builder::new().name("eima-control-loop".to_owned()).spawn(move || {
+            let report = self.run_loop(&options, &stops);
+            watching.unpark();
+            report
+        });
         let handle = match spawned {
             Ok(h) => h,
             Err(e) => {
@@ -274,7 +281,7 @@ impl Prepared {
             if handle.is_finished() {
                 return handle.join().unwrap_or_else(|_| watcher.panicked());
             }
-            std::thread::sleep(deadlines.poll());
+            std::thread::park_timeout(deadlines.poll());
             if abort_at.is_none() && watcher.monitor.abort.load(Ordering::Relaxed) {
                 abort_at = Some(Instant::now());
             }
@@ -301,12 +308,13 @@ impl Prepared {
         let mut report = self.report_head();
         for d in &mut self.drivers {
             let (monitor, setup) = (&self.monitor, &self.setup);
-            if let Err(f) = monitor.call(0, d.calls.start, || d.driver.start(setup)) {
+            if let Err(f) = monitor.call(0, 0, d.calls.start, || d.driver.start(setup)) {
                 let mut report = report.faulted(f, 0, 0.0, &self.states[self.initial].name);
                 self.name_bundle(&mut report);
                 return report;
             }
         }
+        self.monitor.idle(0, 0);
         let mut lp = match self.start_loop(options) {
             Ok(lp) => lp,
             Err(e) => {
@@ -328,11 +336,21 @@ impl Prepared {
         // Allocations counted from here to the end of the loop: every tick.
         let bundle_counts: Vec<u64> = self.counters.iter().map(|(_, f)| f()).collect();
         let runtime_count = eima_plugin_api::allocations();
+        let loop_start = Instant::now();
         let end = loop {
             if let Err(end) = self.tick(&mut lp) {
                 break end;
             }
         };
+        self.monitor.idle(0, lp.tick);
+        let wall = loop_start.elapsed().as_secs_f64();
+        let simulated = lp.tick as f64 * self.dt;
+        tracing::info!(
+            "run loop: {} ticks, {simulated:.3} s simulated in {:.1} ms of wall time ({:.0}× real time)",
+            lp.tick,
+            wall * 1e3,
+            simulated / wall.max(1e-9)
+        );
         let runtime = eima_plugin_api::allocations() - runtime_count;
         let bundles = self.counters.iter().zip(&bundle_counts).map(|((name, f), before)| (name.clone(), f() - before));
         report.tick_allocations = Some(report::TickAllocations { runtime, bundles: bundles.collect() });
@@ -359,7 +377,7 @@ impl Prepared {
                 Ok(d) => d,
                 Err((mut back, e)) => {
                     for d in &mut back {
-                        let _ = self.monitor.call(0, d.calls.stop, || d.driver.stop());
+                        let _ = self.monitor.call(0, 0, d.calls.stop, || d.driver.stop());
                     }
                     return Err(e);
                 }
@@ -436,8 +454,8 @@ impl Prepared {
         self.observe_control(lp, time)?;
 
         // Sensors.
-        lp.drivers.sense(time, &mut self.data, &mut self.stamps, &mut lp.times, &self.monitor)?;
-        self.refuse_non_finite_samples();
+        lp.drivers.sense(lp.tick, time, &mut self.data, &mut self.stamps, &mut lp.times, &self.monitor)?;
+        self.check_finite_samples().map_err(End::Fault)?;
         if let Some(j) = &mut self.joints {
             j.record(&SensorFrame::new(&self.data, &self.stamps));
         }
@@ -509,8 +527,9 @@ impl Prepared {
         if self.monitor.taken_over.load(Ordering::Relaxed) {
             return Err(End::TakenOver);
         }
-        lp.drivers.command(&lp.commands, &lp.last, &self.actuators, &self.monitor)?;
-        lp.drivers.advance(dt, &self.monitor)?;
+        lp.drivers.command(lp.tick, &lp.commands, &lp.last, &self.actuators, &self.monitor)?;
+        lp.drivers.advance(lp.tick, dt, &self.monitor)?;
+        self.monitor.idle(0, lp.tick);
         lp.tick += 1;
         if lp.tick > lp.max_ticks {
             return Err(End::TimeLimit);
@@ -626,16 +645,6 @@ impl Prepared {
             let (joints, arm) = j.summary(&frame);
             report.joints = Some(joints);
             report.arm = arm;
-        }
-        report.non_finite_samples = self
-            .channels
-            .iter()
-            .zip(&self.non_finite)
-            .filter(|(_, n)| **n > 0)
-            .map(|(c, n)| (c.name.clone(), *n))
-            .collect();
-        for (channel, n) in &report.non_finite_samples {
-            tracing::warn!("{n} samples of `{channel}` held a non-finite value and were refused");
         }
         report.finish(outcome, lp.tick, time);
         self.name_bundle(&mut report);

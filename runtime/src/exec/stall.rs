@@ -4,13 +4,14 @@
 //! a singularity — stops moving while its controller keeps commanding it;
 //! without this the run would only say so when the state's timeout fires,
 //! many seconds later. Over blocks of [`BLOCK_S`] the watch adds up the
-//! path the safety-filtered commands asked the tool centre point to travel
-//! (linear and angular) and the path `arm.pose` shows it travelled; when
-//! the arm moved less than a fifth of what was asked in two blocks running,
-//! while at least 2 mm (or 0.02 rad) was asked each time, the arm is
-//! stalled. The run ends as a failure at that moment, its report saying
-//! where and what blocks: a joint at its limit (from `arm.joints` and the
-//! limits the driver declares), or, with every joint clear of its limits,
+//! displacement the safety-filtered commands asked of the tool centre
+//! point (the sum of twist × dt, linear and angular) and compares it with
+//! the displacement `arm.pose` shows over the block; when the arm moved
+//! less than a fifth of what was asked in two blocks running, while at
+//! least 2 mm (or 0.02 rad) was asked each time, the arm is stalled. The
+//! run ends as a failure at that moment, its report saying where and what
+//! blocks: a joint at its limit (from `arm.joints` and the limits the
+//! driver declares), or, with every joint clear of its limits,
 //! a singularity or the arm's reach. Allocation-free; nothing runs without
 //! an `arm.pose` channel.
 
@@ -25,40 +26,32 @@ const ASKED: (f64, f64) = (2e-3, 0.02);
 /// The share of the asked path below which the arm did not follow.
 const FOLLOWED: f64 = 0.2;
 
-/// The running sums of one block.
-#[derive(Debug, Default, Clone, Copy)]
-struct Block {
-    asked: (f64, f64),
-    moved: (f64, f64),
-}
-
-impl Block {
-    /// Whether the arm failed to follow in this block.
-    fn stalled(&self) -> bool {
-        let linear = self.asked.0 >= ASKED.0 && self.moved.0 < FOLLOWED * self.asked.0;
-        let angular = self.asked.1 >= ASKED.1 && self.moved.1 < FOLLOWED * self.asked.1;
-        linear || angular
-    }
-}
-
 /// The watch over one run.
 pub(crate) struct StallWatch {
     pose: ChannelSlot,
-    block: Block,
+    /// What the commands asked over the block: a displacement, m, and a
+    /// rotation vector, rad (small steps add up).
+    asked: ([f64; 3], [f64; 3]),
+    /// The pose at the block's start.
+    from: Option<Pose>,
     block_start: f64,
     /// Blocks in a row in which the arm did not follow.
     stalled_blocks: u32,
-    last: Option<(f64, [f64; 3], [f64; 4])>,
+}
+
+fn norm(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
 impl StallWatch {
     pub fn new(pose: ChannelSlot) -> Self {
-        Self { pose, block: Block::default(), block_start: 0.0, stalled_blocks: 0, last: None }
+        Self { pose, asked: ([0.0; 3], [0.0; 3]), from: None, block_start: 0.0, stalled_blocks: 0 }
     }
 
     /// Restarts the watch (a state was entered: what it asks is new).
     pub fn restart(&mut self, time_s: f64) {
-        self.block = Block::default();
+        self.asked = ([0.0; 3], [0.0; 3]);
+        self.from = None;
         self.block_start = time_s;
         self.stalled_blocks = 0;
     }
@@ -67,26 +60,29 @@ impl StallWatch {
     /// frame. Whether the arm is stalled.
     #[inline]
     pub fn tick(&mut self, time_s: f64, dt: f64, sent: &Twist, frame: &SensorFrame<'_>) -> bool {
-        let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        self.block.asked.0 += norm(&sent.linear) * dt;
-        self.block.asked.1 += norm(&sent.angular) * dt;
-        let stamp = frame.stamp(self.pose);
-        if let Some(p) = Pose::from_slice(frame.read(self.pose)).filter(|_| !stamp.is_nan()) {
-            if let Some((s, position, orientation)) = self.last
-                && s != stamp
-            {
-                let d = [p.position[0] - position[0], p.position[1] - position[1], p.position[2] - position[2]];
-                self.block.moved.0 += norm(&d);
-                let dot = (0..4).map(|i| p.orientation[i] * orientation[i]).sum::<f64>().abs().min(1.0);
-                self.block.moved.1 += 2.0 * dot.acos();
-            }
-            self.last = Some((stamp, p.position, p.orientation));
+        for i in 0..3 {
+            self.asked.0[i] += sent.linear[i] * dt;
+            self.asked.1[i] += sent.angular[i] * dt;
         }
         if time_s - self.block_start + 1e-9 < BLOCK_S {
             return false;
         }
-        self.stalled_blocks = if self.block.stalled() { self.stalled_blocks + 1 } else { 0 };
-        self.block = Block::default();
+        // The block is over: what the arm did, against what was asked.
+        let now = Pose::from_slice(frame.read(self.pose)).filter(|_| !frame.stamp(self.pose).is_nan());
+        let stalled = match (self.from, now) {
+            (Some(a), Some(b)) => {
+                let d = [b.position[0] - a.position[0], b.position[1] - a.position[1], b.position[2] - a.position[2]];
+                let dot = (0..4).map(|i| a.orientation[i] * b.orientation[i]).sum::<f64>().abs().min(1.0);
+                let (moved, turned) = (norm(&d), 2.0 * dot.acos());
+                let (asked, asked_turn) = (norm(&self.asked.0), norm(&self.asked.1));
+                (asked >= ASKED.0 && moved < FOLLOWED * asked)
+                    || (asked_turn >= ASKED.1 && turned < FOLLOWED * asked_turn)
+            }
+            _ => false,
+        };
+        self.stalled_blocks = if stalled { self.stalled_blocks + 1 } else { 0 };
+        self.asked = ([0.0; 3], [0.0; 3]);
+        self.from = now;
         self.block_start = time_s;
         self.stalled_blocks >= 2
     }

@@ -106,9 +106,11 @@ pub(super) fn spawn(
                 if safe.load(Ordering::Acquire) {
                     if let Some(a) = arm {
                         let zero = ActuatorCommand::from_twist(Twist::ZERO);
-                        let _ = monitor.call(slot, calls.command, || driver.driver.command(a as u32, &zero));
+                        let _ = monitor
+                            .call(slot, u64::from(tick), calls.command, || driver.driver.command(a as u32, &zero));
                     }
-                    let _ = monitor.call(slot, calls.stop, || driver.driver.stop());
+                    let _ = monitor.call(slot, u64::from(tick), calls.stop, || driver.driver.stop());
+                    monitor.idle(slot, u64::from(tick));
                     break;
                 }
                 let time = f64::from(tick) * dt;
@@ -121,7 +123,9 @@ pub(super) fn spawn(
                             let mut cmd = ActuatorCommand::default();
                             cmd.set(&block[k * STRIDE + 1..k * STRIDE + 1 + len.min(COMMAND_CAPACITY)]);
                             let measured = budget.measure(|| {
-                                monitor.call(slot, calls.command, || driver.driver.command(k as u32, &cmd))
+                                monitor.call(slot, u64::from(tick), calls.command, || {
+                                    driver.driver.command(k as u32, &cmd)
+                                })
                             });
                             result = budget.check(measured, &tid, "command");
                         }
@@ -129,8 +133,9 @@ pub(super) fn spawn(
                 }
                 if result.is_ok() {
                     let mut writer = ChannelWriter::new(&mut frame, &mut stamp, &driver.slots);
-                    let measured = budget
-                        .measure(|| monitor.call(slot, calls.publish, || driver.driver.publish(time, &mut writer)));
+                    let measured = budget.measure(|| {
+                        monitor.call(slot, u64::from(tick), calls.publish, || driver.driver.publish(time, &mut writer))
+                    });
                     result = budget.check(measured, &tid, "publish");
                 }
                 if result.is_ok() {
@@ -139,9 +144,11 @@ pub(super) fn spawn(
                     buf[dr.len()..dr.len() + sr.len()].copy_from_slice(&stamp[sr.clone()]);
                     buf[dr.len() + sr.len()] = time;
                     sensor_out.publish();
-                    let measured = budget.measure(|| monitor.call(slot, calls.advance, || driver.driver.advance(dt)));
+                    let measured = budget
+                        .measure(|| monitor.call(slot, u64::from(tick), calls.advance, || driver.driver.advance(dt)));
                     result = budget.check(measured, &tid, "advance");
                 }
+                monitor.idle(slot, u64::from(tick));
                 if let Err(fault) = result {
                     let _ = f.push(fault);
                     break;

@@ -165,21 +165,24 @@ mod tests {
     }
 
     #[test]
-    fn a_call_running_past_its_deadline_is_stuck_and_many_short_calls_are_not() {
+    fn a_call_running_past_its_deadline_is_stuck_and_the_same_call_each_tick_is_not() {
         let m = Monitor::new(0);
         let mut table = CallTable::default();
         let id = table.id("x.c", "b", "step", CallKind::Controller);
         let d = deadlines(30);
         let mut w = Watch::new(1);
-        // Many short calls to the same component: never stuck.
+        // The same call every tick, never idle in between as the watchdog
+        // looks (a tight lockstep loop): never stuck.
         let until = Instant::now() + Duration::from_millis(80);
+        let mut tick = 0;
         while Instant::now() < until {
-            m.call(0, id, || std::thread::sleep(Duration::from_millis(1)));
+            tick += 1;
+            m.call(0, tick, id, || std::thread::sleep(Duration::from_millis(1)));
             assert!(w.look(&m, &table, &d, None).is_none());
         }
         // One long call: stuck once past the deadline, and not before.
         let stuck = std::thread::scope(|s| {
-            s.spawn(|| m.call(0, id, || std::thread::sleep(Duration::from_millis(120))));
+            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(120))));
             std::thread::sleep(Duration::from_millis(5));
             let start = Instant::now();
             loop {
@@ -202,7 +205,7 @@ mod tests {
         let d = deadlines(20);
         let mut w = Watch::new(1);
         std::thread::scope(|s| {
-            s.spawn(|| m.call(0, id, || std::thread::sleep(Duration::from_millis(100))));
+            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(100))));
             std::thread::sleep(Duration::from_millis(5));
             assert!(w.look(&m, &table, &d, None).is_none());
             // The watchdog "starved" for 60 ms: that time is not charged.

@@ -121,11 +121,12 @@ fn recordings_are_zstd_compressed_and_byte_identical_between_runs() {
     assert!((a.len() as u64) < content / 3, "the file is {} bytes for {content} of content", a.len());
 }
 
-/// A sensor that reads NaN is no measurement: its samples are refused (the
-/// channel keeps its last good one and goes stale, so `hardware_failure`
-/// fires as for a dead link), counted in the report, and never recorded.
+/// A sensor that reads NaN is no measurement: a driver with none publishes
+/// nothing, so one that publishes a non-finite value is at fault — safe
+/// stop at that sample, the driver, its bundle and the channel named,
+/// before any component reads it — and the value is never recorded.
 #[test]
-fn a_sensor_publishing_nan_goes_stale_and_is_never_recorded() {
+fn a_driver_publishing_nan_is_a_fault_and_the_value_is_never_recorded() {
     let dir = tempfile::tempdir().unwrap();
     let m = test_manifest(
         dir.path(),
@@ -133,16 +134,17 @@ fn a_sensor_publishing_nan_goes_stale_and_is_never_recorded() {
     );
     let out = dir.path().join("run.mcap");
     let (code, report) = record(&m, "actions/grasp_lift.xml", None, &out);
-    assert_eq!(code, 1, "{report:#}");
-    let last = report["states"].as_array().unwrap().last().unwrap().clone();
-    assert_eq!(last["via"], serde_json::json!(["hardware_failure"]), "{report:#}");
-    // Stale after three of the channel's 20 ms periods from the first NaN,
-    // one sample refused each tick until then.
-    let dt = report["sim_time_s"].as_f64().unwrap() / report["ticks"].as_f64().unwrap();
-    let failed_at = last["entered_at"].as_f64().unwrap();
-    let expected = 1500.0 * dt + 0.06;
-    assert!((failed_at - expected).abs() <= 1.5 * dt, "hardware_failure at {failed_at} s, expected {expected}");
-    let refused = report["non_finite_samples"]["testhand.force"].as_f64().expect("refused samples counted");
-    assert!((refused - 0.06 / dt).abs() <= 2.0, "{refused} samples refused in 60 ms of {dt} s ticks");
-    assert_valid(&out, &["/sensor/testhand.force"]);
+    assert_eq!(code, 70, "{report:#}");
+    let fault = &report["fault"];
+    assert_eq!(
+        (fault["component"].as_str(), fault["during"].as_str()),
+        (Some("testhand.sim"), Some("publish")),
+        "{report:#}"
+    );
+    assert_eq!(fault["bundle"], "eima_fixture_test_hand");
+    assert!(fault["reason"].as_str().unwrap().contains("non-finite value on `testhand.force`"), "{report:#}");
+    // At the first NaN sample, tick 1500.
+    assert_eq!(report["ticks"], 1500, "{report:#}");
+    let v = assert_valid(&out, &["/sensor/testhand.force"]);
+    assert_eq!(v["counts"]["/sensor/testhand.force"], 1500, "every finite sample, not the NaN one");
 }
