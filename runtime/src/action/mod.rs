@@ -35,7 +35,7 @@ use std::{fs, io::Read, path::Path};
 pub use diagnostic::{Diagnostic, Severity};
 pub use model::{
     AbstractMachine, FailureEnd, Frame, IMPLICIT_FAILURE, Movement, ObjectBelief, Obstacle, Pose, Property,
-    PropertyUse, SEED_HAND_SHAPES, State, StateType, Trajectory, Transition, Waypoint,
+    PropertyUse, SEED_HAND_SHAPES, State, StateType, Trajectory, Transition, Waypoint, gets_implicit_from,
 };
 pub use scxml::to_scxml;
 pub use source::{Source, Span};

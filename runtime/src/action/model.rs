@@ -297,9 +297,21 @@ impl AbstractMachine {
     /// `hardware_failure` transition before the state's own and the implicit
     /// `timeout` after them (checked first and last); the SCXML export does
     /// the same.
+    ///
+    /// Each call looks at every transition; for all states at once, give
+    /// [`Self::outgoing_by_state`]'s lists to [`gets_implicit_from`].
     pub fn gets_implicit(&self, i: usize, property: Property) -> bool {
-        !self.states[i].ty.is_end()
-            && !self.outgoing(i).any(|t| t.properties.len() == 1 && t.properties[0].property == property)
+        let outgoing: Vec<&Transition> = self.outgoing(i).collect();
+        gets_implicit_from(&self.states[i], &outgoing, property)
+    }
+
+    /// Every state's outgoing transitions, in document order, in one pass.
+    pub fn outgoing_by_state(&self) -> Vec<Vec<&Transition>> {
+        let mut out = vec![Vec::new(); self.states.len()];
+        for t in &self.transitions {
+            out[t.origin].push(t);
+        }
+        out
     }
 
     /// The failure end state the implicit transitions lead to: the first
@@ -318,6 +330,12 @@ impl AbstractMachine {
             }
         }
     }
+}
+
+/// [`AbstractMachine::gets_implicit`] for `state`, whose outgoing
+/// transitions are `outgoing`.
+pub fn gets_implicit_from(state: &State, outgoing: &[&Transition], property: Property) -> bool {
+    !state.ty.is_end() && !outgoing.iter().any(|t| t.properties.len() == 1 && t.properties[0].property == property)
 }
 
 /// The name of the failure end state added for the implicit transitions of

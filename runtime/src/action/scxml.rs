@@ -61,7 +61,7 @@
 
 use std::fmt::Write as _;
 
-use super::model::{AbstractMachine, Property, Transition};
+use super::model::{AbstractMachine, Property, Transition, gets_implicit_from};
 
 /// The namespace of the eima attributes.
 pub const EIMA_NS: &str = "https://eima.invalid/scxml/1";
@@ -120,7 +120,8 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
     }
     out.push_str(">\n");
     let failure = m.implicit_failure_end();
-    for (i, s) in m.states.iter().enumerate() {
+    let outgoing_of = m.outgoing_by_state();
+    for (s, outgoing) in m.states.iter().zip(&outgoing_of) {
         let tag = if s.ty.is_end() { "final" } else { "state" };
         let _ = write!(out, "  <{tag} id=\"{}\" eima:type=\"{}\"", escape(&s.name), s.ty.name());
         if let Some(mv) = s.movement {
@@ -129,10 +130,9 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
         if let Some(h) = &s.hand_shape {
             let _ = write!(out, " eima:hand_shape=\"{}\"", escape(h));
         }
-        let hardware_failure = m.gets_implicit(i, Property::HardwareFailure);
-        let timeout = m.gets_implicit(i, Property::Timeout);
-        let mut outgoing = m.outgoing(i).peekable();
-        if outgoing.peek().is_none() && !hardware_failure && !timeout {
+        let hardware_failure = gets_implicit_from(s, outgoing, Property::HardwareFailure);
+        let timeout = gets_implicit_from(s, outgoing, Property::Timeout);
+        if outgoing.is_empty() && !hardware_failure && !timeout {
             out.push_str("/>\n");
             continue;
         }

@@ -259,12 +259,10 @@ impl Prepared {
         let _control = self.control.take();
         let options = *options;
         let stops = watcher.safe_stops.clone();
-        // The loop wakes this thread when it ends: no wait for the next look.
-        let watching = std::thread::current();
+        // The loop hands its report over as it ends: no wait for the next look.
+        let (done, report) = std::sync::mpsc::sync_channel(1);
         let spawned = std::thread::Builder::new().name("eima-control-loop".to_owned()).spawn(move || {
-            let report = self.run_loop(&options, &stops);
-            watching.unpark();
-            report
+            let _ = done.send(self.run_loop(&options, &stops));
         });
         let handle = match spawned {
             Ok(h) => h,
@@ -278,17 +276,21 @@ impl Prepared {
         let mut watch = Watch::new(watcher.monitor.slots());
         let mut abort_at = None;
         loop {
-            if handle.is_finished() {
-                return handle.join().unwrap_or_else(|_| watcher.panicked());
+            match report.recv_timeout(deadlines.poll()) {
+                Ok(report) => {
+                    let _ = handle.join();
+                    return report;
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return watcher.panicked(),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             }
-            std::thread::park_timeout(deadlines.poll());
             if abort_at.is_none() && watcher.monitor.abort.load(Ordering::Relaxed) {
                 abort_at = Some(Instant::now());
             }
             if let Some(stuck) = watch.look(&watcher.monitor, &watcher.calls, &deadlines, abort_at) {
                 // The loop may have ended meanwhile: its own report then stands.
-                if handle.is_finished() {
-                    continue;
+                if let Ok(report) = report.try_recv() {
+                    return report;
                 }
                 return watcher.take_over(stuck);
             }

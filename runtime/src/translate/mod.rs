@@ -607,12 +607,9 @@ pub fn translate(
     let failure = machine.implicit_failure_end();
     let failure_name = failure.name.clone();
 
-    let mut outgoing: Vec<Vec<&crate::action::Transition>> = vec![Vec::new(); machine.states.len()];
-    for t in &machine.transitions {
-        outgoing[t.origin].push(t);
-    }
+    let outgoing = machine.outgoing_by_state();
     let mut states = Vec::new();
-    for (i, (state, explicit)) in machine.states.iter().zip(&outgoing).enumerate() {
+    for (state, explicit) in machine.states.iter().zip(&outgoing) {
         if state.ty.is_end() {
             states.push(EmbodiedState {
                 name: state.name.clone(),
@@ -625,7 +622,7 @@ pub fn translate(
         }
         let controllers = cx.state_controllers(state);
         let mut transitions = Vec::new();
-        if machine.gets_implicit(i, Property::HardwareFailure)
+        if crate::action::gets_implicit_from(state, explicit, Property::HardwareFailure)
             && let Some(conditions) = cx.conditions(Property::HardwareFailure, None, state.span)
         {
             transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
@@ -647,7 +644,7 @@ pub fn translate(
                 });
             }
         }
-        if machine.gets_implicit(i, Property::Timeout)
+        if crate::action::gets_implicit_from(state, explicit, Property::Timeout)
             && let Some(conditions) = cx.conditions(Property::Timeout, None, state.span)
         {
             transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
