@@ -162,7 +162,8 @@ pub trait HardwareDriver: Component {
 
     /// Brings the device to a safe stop. Called at the end of every run,
     /// and from the driver's own thread when the runtime's watchdog ends a
-    /// run whose control thread is stuck (after a zero twist to the arm).
+    /// run whose control thread is stuck (after a zero twist to the arm) —
+    /// so possibly twice: make it idempotent.
     fn stop(&mut self) -> Result<(), PluginError> {
         Ok(())
     }

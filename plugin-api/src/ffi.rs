@@ -110,10 +110,16 @@ pub fn as_component<R>(id: &'static str, f: impl FnOnce() -> R) -> R {
     // One look-up of the thread-local for both the set and the restore (in
     // a shared library each costs a call into the dynamic loader).
     CURRENT.with(|c| {
-        let before = c.replace(Some(id));
-        let value = f();
-        c.set(before);
-        value
+        // Restored by a guard, so a panic in `f` (caught further out, in a
+        // build) does not leave this component named on the thread.
+        struct Restore<'a>(&'a Cell<Option<&'static str>>, Option<&'static str>);
+        impl Drop for Restore<'_> {
+            fn drop(&mut self) {
+                self.0.set(self.1);
+            }
+        }
+        let _restore = Restore(c, c.replace(Some(id)));
+        f()
     })
 }
 

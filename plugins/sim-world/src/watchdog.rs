@@ -1,7 +1,8 @@
 //! The command watchdog of a simulated arm, as the driver contract asks of
 //! every driver (plugin-api's `HardwareDriver`; docs/writing-plugins.md):
-//! a robot controller never trusts its client. When no arm command has
-//! arrived for `cycles` of the device's command period, the arm brakes to a
+//! a robot controller never trusts its client. Armed by the first arm
+//! command, when no arm command has then arrived for `cycles` of the
+//! device's command period, the arm brakes to a
 //! stop at the device's decelerations and then goes silent: its channels
 //! stop, go stale, and the runtime raises `hardware_failure`. It stays so
 //! (the real devices need their error cleared): later commands are ignored.
@@ -15,6 +16,8 @@ use nalgebra::Vector6;
 /// Where a watched arm is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WatchdogState {
+    /// No command has arrived yet: nothing to miss (the arm holds still).
+    Waiting,
     /// Commands arrive; the arm follows them.
     Armed,
     /// No command for too long: braking to a stop.
@@ -45,17 +48,20 @@ impl CommandWatchdog {
             linear_deceleration,
             angular_deceleration,
             since_command_s: 0.0,
-            state: WatchdogState::Armed,
+            state: WatchdogState::Waiting,
         }
     }
 
-    /// An arm command arrived. `false` once tripped: the command is ignored.
+    /// An arm command arrived (the first arms the watchdog). `false` once
+    /// tripped: the command is ignored.
     pub fn fed(&mut self) -> bool {
-        if self.state == WatchdogState::Armed {
-            self.since_command_s = 0.0;
-            true
-        } else {
-            false
+        match self.state {
+            WatchdogState::Waiting | WatchdogState::Armed => {
+                self.state = WatchdogState::Armed;
+                self.since_command_s = 0.0;
+                true
+            }
+            WatchdogState::Braking | WatchdogState::Stopped => false,
         }
     }
 
@@ -63,6 +69,9 @@ impl CommandWatchdog {
     /// `cycles × period`; while tripped, brakes `twist` (linear, angular)
     /// towards zero. The state after the step.
     pub fn advance(&mut self, dt: f64, twist: &mut Vector6<f64>) -> WatchdogState {
+        if self.state == WatchdogState::Waiting {
+            return self.state;
+        }
         self.since_command_s += dt;
         if self.state == WatchdogState::Armed && self.since_command_s > self.timeout_s() + 1e-9 {
             self.state = WatchdogState::Braking;
@@ -114,6 +123,10 @@ mod tests {
     fn commands_keep_it_armed_and_their_absence_trips_it_after_n_periods() {
         let mut w = CommandWatchdog::new(0.002, 3.0, 5.0, 10.0);
         let mut twist = Vector6::new(0.2, 0.0, 0.0, 0.0, 0.0, 0.5);
+        // Before the first command there is nothing to miss.
+        for _ in 0..100 {
+            assert_eq!(w.advance(0.001, &mut twist), WatchdogState::Waiting);
+        }
         for _ in 0..1000 {
             assert!(w.fed());
             assert_eq!(w.advance(0.001, &mut twist), WatchdogState::Armed);
@@ -133,6 +146,7 @@ mod tests {
         let (dt, v) = (0.001, 0.25);
         let mut w = CommandWatchdog::new(0.0071, 3.0, 5.0, 10.0);
         let mut twist = Vector6::new(v, 0.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(w.fed());
         let mut travelled = 0.0;
         while w.advance(dt, &mut twist) != WatchdogState::Stopped {
             travelled += twist[0] * dt;

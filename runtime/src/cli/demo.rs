@@ -210,7 +210,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         write_whole(&out.join(format!("{stem}.json")), text.as_bytes())?;
         // A call that never returned leaves a thread stuck in a plugin: no
         // further run in this process.
-        if let Some(f) = report.fault.as_ref().filter(|f| f.stuck) {
+        if let Some(f) = report.fault.as_ref().filter(|_| report.stuck()) {
             return Err(Failure::new(exit::FAULT, format!("{stem}: {}; the demo stops here", f.summary())));
         }
         super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), None)?;

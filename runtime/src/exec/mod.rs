@@ -1,4 +1,4 @@
-//! The executor: runs an [`EmbodiedMachine`], the hybrid automaton, tick by
+//! The executor: runs an [`EmbodiedMachine`](crate::translate::EmbodiedMachine), the hybrid automaton, tick by
 //! tick (DESIGN.md, "Execution").
 //!
 //! Everything is built at start-up ([`prepare`]): every controller and
@@ -38,7 +38,7 @@
 //! time (took M µs)". The lockstep clock ignores budgets: it has no
 //! wall-clock budget at all, and its runs stay deterministic.
 //!
-//! The runtime watchdog ([`watchdog`]) puts a wall-clock deadline on every
+//! The runtime watchdog (`exec/watchdog.rs`) puts a wall-clock deadline on every
 //! plugin call, on both clocks: the control loop runs on a thread of its
 //! own, and the thread that called [`Prepared::run`] watches every call.
 //! One that does not return in time ends the run: the driver threads stop
@@ -193,14 +193,34 @@ struct ExecController {
     controller: Controller,
     actuator: usize,
     priority: i64,
-    /// Its `enter` and `step` calls.
-    calls: [CallId; 2],
+    /// Its `enter`, `step` and `set_attribute` calls.
+    calls: [CallId; 3],
 }
 
 struct ExecCondition {
     condition: Condition,
-    /// Its `enter` and `check` calls.
-    calls: [CallId; 2],
+    /// Its `enter`, `check` and `set_attribute` calls.
+    calls: [CallId; 3],
+}
+
+/// The names a report needs of the machine: the states', and the
+/// properties of each state's transitions.
+pub(crate) struct Names {
+    pub states: Vec<String>,
+    pub vias: Vec<Vec<Vec<String>>>,
+}
+
+impl Names {
+    /// The report's states, from the visits logged.
+    fn visits_into(&self, report: &mut RunReport, visits: &[monitor::Visit]) {
+        for (k, v) in visits.iter().enumerate() {
+            if k > 0 {
+                report.exit(v.at);
+            }
+            let via = v.via.and_then(|(from, t)| self.vias.get(from).and_then(|s| s.get(t)).cloned());
+            report.enter(self.states.get(v.state).map_or("?", String::as_str), v.at, via);
+        }
+    }
 }
 
 struct ExecTransition {
@@ -284,6 +304,8 @@ pub struct Prepared {
     monitor: Arc<Monitor>,
     /// Each component's bundle, for fault messages.
     bundle_of: HashMap<String, String>,
+    /// The states' and transitions' names, for reports and recordings.
+    names: Arc<Names>,
     /// Where the realtime status line is drawn, if it is.
     status: Option<Box<dyn std::io::Write + Send>>,
 }
@@ -305,12 +327,8 @@ impl Prepared {
         attachments: Vec<(String, String, Vec<u8>)>,
     ) -> Result<(), String> {
         let names = crate::record::Names {
-            states: self.states.iter().map(|s| s.name.clone()).collect(),
-            vias: self
-                .states
-                .iter()
-                .map(|s| s.transitions.iter().map(|t| property_names(&t.properties)).collect())
-                .collect(),
+            states: self.names.states.clone(),
+            vias: self.names.vias.clone(),
             channels: self.channels.iter().map(|c| (c.name.clone(), c.unit.clone())).collect(),
             actuators: self.actuators.iter().map(|a| a.name.clone()).collect(),
             scene: serde_json::from_str::<crate::scenario::SimWorld>(self.world_json()).ok().map(|world| {
@@ -422,14 +440,27 @@ impl Prepared {
     /// driver's own time (`times`), one that never published counted from 0.
     /// A channel faster than the control rate is published once a tick, so
     /// its period counts as the tick's.
-    fn stale(&self, times: &[f64]) -> bool {
-        self.watched.iter().any(|w| {
-            let now = times[w.driver as usize];
-            let s = self.stamps[w.index as usize];
-            // A NaN stamp (never published) compares false: age from 0.
-            let age = if s.is_nan() { now } else { now - s };
-            age > w.stale_after
-        })
+    /// A driver whose time has not moved for `frozen_after` s of control
+    /// time (a driver thread starved, or stuck where no deadline sees it)
+    /// counts as stale too: its samples are not news. `progress` holds, per
+    /// driver, its time last seen and the control time it last moved.
+    fn stale(&self, times: &[f64], now: f64, progress: &mut [(f64, f64)], frozen_after: f64) -> bool {
+        let mut frozen = false;
+        for (t, (seen, moved_at)) in times.iter().zip(progress.iter_mut()) {
+            if t.to_bits() != seen.to_bits() {
+                *seen = *t;
+                *moved_at = now;
+            }
+            frozen |= now - *moved_at > frozen_after;
+        }
+        frozen
+            || self.watched.iter().any(|w| {
+                let now = times[w.driver as usize];
+                let s = self.stamps[w.index as usize];
+                // A NaN stamp (never published) compares false: age from 0.
+                let age = if s.is_nan() { now } else { now - s };
+                age > w.stale_after
+            })
     }
 }
 

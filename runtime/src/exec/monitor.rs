@@ -100,6 +100,9 @@ pub(crate) struct Monitor {
     /// Set by the supervisor when it has ended a stuck run: the control loop
     /// sends nothing more and stops at its next tick boundary.
     pub taken_over: AtomicBool,
+    /// Set by the control loop when its ticks are over (the teardown's
+    /// calls are no longer an abort's to cut short).
+    pub loop_ended: AtomicBool,
     /// Checked attribute changes from the control socket, applied by the tick.
     pub updates: ArrayQueue<AttrUpdate>,
     /// Slot 0: the control thread; slot 1 + k: driver thread k.
@@ -118,6 +121,7 @@ impl Monitor {
             overruns: AtomicU64::new(0),
             abort: AtomicBool::new(false),
             taken_over: AtomicBool::new(false),
+            loop_ended: AtomicBool::new(false),
             updates: ArrayQueue::new(256),
             calls: (0..=driver_threads).map(|_| CallSlot::default()).collect(),
             visits: (0..MAX_VISITS).map(|_| [AtomicU64::new(0), AtomicU64::new(0)]).collect(),

@@ -170,7 +170,7 @@ impl StateBuilder<'_> {
             .collect()
     }
 
-    fn call_ids(&mut self, id: &str, kind: CallKind, calls: [&'static str; 2]) -> [super::CallId; 2] {
+    fn call_ids(&mut self, id: &str, kind: CallKind, calls: [&'static str; 3]) -> [super::CallId; 3] {
         let bundle = self.registry.component(id).map(|(b, _)| b.name.clone()).unwrap_or_default();
         calls.map(|call| self.calls.id(id, &bundle, call, kind))
     }
@@ -190,7 +190,7 @@ impl StateBuilder<'_> {
                     actuator: c.actuator.clone(),
                 }
             })?;
-            let calls = self.call_ids(&c.id, CallKind::Controller, ["enter", "step"]);
+            let calls = self.call_ids(&c.id, CallKind::Controller, ["enter", "step", "set_attribute"]);
             controllers.push(ExecController { controller, actuator, priority: c.priority, calls });
         }
         let mut transitions = Vec::new();
@@ -207,7 +207,7 @@ impl StateBuilder<'_> {
                 let attrs = attributes_from_json(&c.attributes).map_err(|e| inconsistent(&c.id, e))?;
                 let slots = self.slots(&s.name, &c.id)?;
                 let condition = self.registry.build_condition(&c.id, &attrs, &slots).map_err(build)?;
-                let calls = self.call_ids(&c.id, CallKind::Condition, ["enter", "check"]);
+                let calls = self.call_ids(&c.id, CallKind::Condition, ["enter", "check", "set_attribute"]);
                 conditions.push(ExecCondition { condition, calls });
                 if !properties.contains(&c.property) {
                     properties.push(c.property);
@@ -305,6 +305,13 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         })
         .collect();
     let stall = by_name.get("arm.pose").map(|&slot| super::stall::StallWatch::new(slot));
+    let names = super::Names {
+        states: states.iter().map(|s| s.name.clone()).collect(),
+        vias: states
+            .iter()
+            .map(|s| s.transitions.iter().map(|t| super::property_names(&t.properties)).collect())
+            .collect(),
+    };
     Ok(Prepared {
         platform: machine.platform.clone(),
         action: machine.action.clone(),
@@ -335,6 +342,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         manifest_budgets: manifest.budgets.clone(),
         calls: Arc::new(calls),
         bundle_of,
+        names: Arc::new(names),
         status: None,
     })
 }

@@ -18,8 +18,8 @@ use super::{
     budget::Budgets,
     control,
     drivers::{self, DriverSet},
-    monitor::{CallTable, Monitor, Visit},
-    property_names, report, status,
+    monitor::{CallKind, CallTable, Monitor, Visit},
+    report, status,
     threads::SafeStop,
     watchdog::{Deadlines, Stuck, Watch},
 };
@@ -126,6 +126,11 @@ struct Loop {
     last: Vec<ActuatorCommand>,
     /// Each driver's own time at its latest samples.
     times: Vec<f64>,
+    /// Each driver's time last seen, and the control time it last moved.
+    progress: Vec<(f64, f64)>,
+    /// A driver whose time stands still this long is stale, s (its
+    /// watchdog deadline).
+    frozen_after: f64,
     current: usize,
     entered_at: f64,
     controllers_done: bool,
@@ -225,7 +230,7 @@ impl Prepared {
     /// Runs the machine on the chosen clock until an end state, a fault or
     /// the time limit. The control loop runs on a thread of its own; this
     /// thread watches every plugin call against its deadline (see
-    /// [`super::watchdog`]) and, when one does not return in time, ends the
+    /// `exec/watchdog.rs`) and, when one does not return in time, ends the
     /// run itself: the report it gives then says so ([`RunReport::stuck`]).
     pub fn run(mut self, options: &RunOptions) -> RunReport {
         let deadlines = Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref());
@@ -235,12 +240,7 @@ impl Prepared {
             recording: self.recorder.as_ref().map(|r| r.end()),
             safe_stops: Arc::new(Mutex::new(Vec::new())),
             report: self.report_head(),
-            states: self.states.iter().map(|s| s.name.clone()).collect(),
-            vias: self
-                .states
-                .iter()
-                .map(|s| s.transitions.iter().map(|t| property_names(&t.properties)).collect())
-                .collect(),
+            names: self.names.clone(),
             dt: self.dt,
         };
         if deadlines.enabled {
@@ -262,25 +262,25 @@ impl Prepared {
         // The loop hands its report over as it ends: no wait for the next look.
         let (done, report) = std::sync::mpsc::sync_channel(1);
         let spawned = std::thread::Builder::new().name("eima-control-loop".to_owned()).spawn(move || {
-            let _ = done.send(self.run_loop(&options, &stops));
+            let mut prepared = self;
+            let _ = done.send(prepared.run_loop(&options, &stops));
+            // The plugins' destructors after the report: one that hangs
+            // delays nobody (the process may exit meanwhile).
+            drop(prepared);
         });
-        let handle = match spawned {
-            Ok(h) => h,
-            Err(e) => {
+        if let Err(e) = spawned {
+            {
                 let mut report = watcher.report.clone();
                 report.stopped = Some(format!("cannot start the control loop's thread: {e}"));
                 report.finish(Outcome::Failure, 0, 0.0);
                 return report;
             }
-        };
+        }
         let mut watch = Watch::new(watcher.monitor.slots());
         let mut abort_at = None;
         loop {
             match report.recv_timeout(deadlines.poll()) {
-                Ok(report) => {
-                    let _ = handle.join();
-                    return report;
-                }
+                Ok(report) => return report,
                 Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return watcher.panicked(),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             }
@@ -292,7 +292,7 @@ impl Prepared {
                 if let Ok(report) = report.try_recv() {
                     return report;
                 }
-                return watcher.take_over(stuck);
+                return watcher.take_over(stuck, deadlines.of(CallKind::Driver, "stop"));
             }
         }
     }
@@ -306,7 +306,7 @@ impl Prepared {
 
     /// The control loop: drivers started, ticks until the end, safe stop,
     /// the report.
-    fn run_loop(mut self, options: &RunOptions, stops: &Mutex<Vec<SafeStop>>) -> RunReport {
+    fn run_loop(&mut self, options: &RunOptions, stops: &Mutex<Vec<SafeStop>>) -> RunReport {
         let mut report = self.report_head();
         for d in &mut self.drivers {
             let (monitor, setup) = (&self.monitor, &self.setup);
@@ -345,6 +345,7 @@ impl Prepared {
             }
         };
         self.monitor.idle(0, lp.tick);
+        self.monitor.loop_ended.store(true, Ordering::Release);
         let wall = loop_start.elapsed().as_secs_f64();
         let simulated = lp.tick as f64 * self.dt;
         tracing::info!(
@@ -394,6 +395,10 @@ impl Prepared {
             commands: vec![None; self.actuators.len()],
             last: vec![ActuatorCommand::default(); self.actuators.len()],
             times: vec![0.0; n],
+            progress: vec![(f64::NAN, 0.0); n],
+            frozen_after: Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref())
+                .of(CallKind::Driver, "advance")
+                .as_secs_f64(),
             current: self.initial,
             entered_at: 0.0,
             controllers_done: false,
@@ -429,7 +434,9 @@ impl Prepared {
                 show(budgets.driver)
             );
         } else if self.budgets.any() {
-            tracing::info!("the manifest's [budgets] are ignored on the lockstep clock");
+            tracing::info!(
+                "the manifest's CPU-time budgets are ignored on the lockstep clock (its watchdog deadlines hold)"
+            );
         }
     }
 
@@ -461,7 +468,10 @@ impl Prepared {
         if let Some(j) = &mut self.joints {
             j.record(&SensorFrame::new(&self.data, &self.stamps));
         }
-        let hardware_fault = self.stale(&lp.times);
+        // The plugin calls are over till the conditions' (what follows is
+        // the runtime's own work, never a plugin's to be blamed for).
+        self.monitor.idle(0, lp.tick);
+        let hardware_fault = self.stale(&lp.times, time, &mut lp.progress, lp.frozen_after);
         self.record_samples(lp);
         let frame = SensorFrame::new(&self.data, &self.stamps);
         let mut ctx = TickContext {
@@ -479,6 +489,7 @@ impl Prepared {
 
         // Transitions.
         if let Some(i) = transition(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor)? {
+            self.monitor.idle(0, lp.tick);
             let next = self.states[lp.current].transitions[i].destination;
             self.monitor.enter(Visit { state: next, via: Some((lp.current, i)), at: time });
             if let Some(r) = &mut self.recorder {
@@ -503,6 +514,7 @@ impl Prepared {
         // the last state's motion).
         lp.controllers_done =
             step(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor, &mut lp.commands)?;
+        self.monitor.idle(0, lp.tick);
         if let Some(a) = self.arm
             && lp.commands[a].is_none()
         {
@@ -552,15 +564,17 @@ impl Prepared {
         while let Some(u) = m.updates.pop() {
             let state = &mut self.states[u.state];
             let applied = match u.target {
-                control::Target::Controller(i) => {
-                    state.controllers.get_mut(i).map(|c| c.controller.set_attribute(u.index, &u.value))
-                }
+                control::Target::Controller(i) => state
+                    .controllers
+                    .get_mut(i)
+                    .map(|c| m.call(0, lp.tick, c.calls[2], || c.controller.set_attribute(u.index, &u.value))),
                 control::Target::Condition(t, c) => state
                     .transitions
                     .get_mut(t)
                     .and_then(|t| t.conditions.get_mut(c))
-                    .map(|c| c.condition.set_attribute(u.index, &u.value)),
+                    .map(|c| m.call(0, lp.tick, c.calls[2], || c.condition.set_attribute(u.index, &u.value))),
             };
+            m.idle(0, lp.tick);
             if let Some(Err(f)) = applied {
                 tracing::warn!("attribute change refused: {f}");
             }
@@ -590,7 +604,7 @@ impl Prepared {
     /// stops whatever the outcome: an end state runs nothing, and the last
     /// twist of the state before would otherwise stay commanded), then the
     /// recording, the report.
-    fn finish(mut self, lp: Loop, end: End, mut report: RunReport) -> RunReport {
+    fn finish(&mut self, lp: Loop, end: End, mut report: RunReport) -> RunReport {
         let time = lp.tick as f64 * self.dt;
         let outcome = match end {
             End::Outcome(o) => o,
@@ -623,9 +637,18 @@ impl Prepared {
                 Outcome::Failure
             }
         };
+        let mut outcome = outcome;
         if let Err(lost) = lp.drivers.shut_down(self.arm, &self.actuators, self.dt, &self.monitor) {
+            // Its thread is stuck in a call: the process must exit.
             tracing::error!("driver thread(s) did not stop: {lost}");
-            report.stopped.get_or_insert(format!("the thread of driver `{lost}` did not stop"));
+            report.fault.get_or_insert(Fault {
+                component: lost,
+                bundle: String::new(),
+                during: "its thread".to_owned(),
+                reason: "its thread did not end at the run's end (stuck in a call)".to_owned(),
+                stuck: true,
+            });
+            outcome = Outcome::Fault;
         }
         if let Some(r) = self.recorder.take() {
             let dropped = r.dropped;
@@ -636,8 +659,7 @@ impl Prepared {
                     Some(format!("{dropped} records were dropped: the recorder could not keep up"));
             }
         }
-        let (visits, _) = self.monitor.visits();
-        self.visits_into(&mut report, &visits);
+        self.names.visits_into(&mut report, &self.monitor.visits().0);
         let frame = SensorFrame::new(&self.data, &self.stamps);
         if let Some(slot) = self.pose_slot {
             report.final_tool_pose = eima_plugin_api::Pose::from_slice(frame.read(slot))
@@ -652,17 +674,6 @@ impl Prepared {
         self.name_bundle(&mut report);
         log_end(&report);
         report
-    }
-
-    /// The report's states, from the visits logged.
-    fn visits_into(&self, report: &mut RunReport, visits: &[Visit]) {
-        for (k, v) in visits.iter().enumerate() {
-            if k > 0 {
-                report.exit(v.at);
-            }
-            let via = v.via.map(|(from, t)| property_names(&self.states[from].transitions[t].properties));
-            report.enter(&self.states[v.state].name, v.at, via);
-        }
     }
 
     /// Names the faulty component's bundle.
@@ -701,20 +712,42 @@ struct Watcher {
     recording: Option<RecorderEnd>,
     safe_stops: Arc<Mutex<Vec<SafeStop>>>,
     report: RunReport,
-    states: Vec<String>,
-    vias: Vec<Vec<Vec<String>>>,
+    names: Arc<super::Names>,
     dt: f64,
 }
 
 impl Watcher {
-    /// A call did not return: the drivers stop the arm safely, the
-    /// recording is closed, and the report names the call. The stuck thread
-    /// is left; the process must exit once the report is written.
-    fn take_over(self, stuck: Stuck) -> RunReport {
-        self.monitor.taken_over.store(true, Ordering::Release);
-        if let Ok(stops) = self.safe_stops.lock() {
-            stops.iter().for_each(SafeStop::request);
+    /// Tells every driver thread to stop safely and waits, at most `wait`,
+    /// for those that can (not the one of slot `stuck`, if a driver's):
+    /// the drivers it waited for in vain.
+    fn stop_drivers(&self, stuck: Option<usize>, wait: Duration) -> Vec<String> {
+        let Ok(stops) = self.safe_stops.lock() else { return Vec::new() };
+        stops.iter().for_each(SafeStop::request);
+        let until = Instant::now() + wait;
+        let waited: Vec<&SafeStop> =
+            stops.iter().enumerate().filter(|(k, _)| stuck != Some(1 + k)).map(|(_, s)| s).collect();
+        while !waited.iter().all(|s| s.ended()) && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(1));
         }
+        waited.iter().filter(|s| !s.ended()).map(|s| s.id.clone()).collect()
+    }
+
+    /// Closes the recording (whichever thread gets there first).
+    fn close_recording(&self, report: &mut RunReport) {
+        if let Some(end) = &self.recording
+            && let Err(e) = end.finish()
+        {
+            report.recording_error = Some(e);
+        }
+    }
+
+    /// A call did not return: the drivers stop the arm safely (each
+    /// from its own thread; the watcher waits for them, up to `stop_wait`),
+    /// the recording is closed, and the report names the call. The stuck
+    /// thread is left; the process must exit once the report is written.
+    fn take_over(self, stuck: Stuck, stop_wait: Duration) -> RunReport {
+        self.monitor.taken_over.store(true, Ordering::Release);
+        let unstopped = self.stop_drivers(Some(stuck.slot), stop_wait.max(Duration::from_secs_f64(5.0 * self.dt)));
         let info = self.calls.get(stuck.call).cloned();
         let (component, bundle, call) =
             info.map_or_else(|| ("?".to_owned(), String::new(), "?"), |i| (i.component, i.bundle, i.call));
@@ -725,29 +758,20 @@ impl Watcher {
                 stuck.running.as_millis()
             ),
         };
-        let mut report = self.report;
+        let mut report = self.report.clone();
         report.fault = Some(Fault { component, bundle, during: call.to_owned(), reason, stuck: true });
         if stuck.deadline.is_none() {
             report.stopped = Some("aborted through the control socket".to_owned());
         }
-        let (visits, dropped) = self.monitor.visits();
-        for (k, v) in visits.iter().enumerate() {
-            if k > 0 {
-                report.exit(v.at);
-            }
-            let via = v.via.and_then(|(from, t)| self.vias.get(from).and_then(|s| s.get(t)).cloned());
-            report.enter(self.states.get(v.state).map_or("?", String::as_str), v.at, via);
+        if !unstopped.is_empty() {
+            report.stopped = Some(format!("driver(s) {} did not stop when told to", unstopped.join(", ")));
         }
+        let (visits, dropped) = self.monitor.visits();
+        self.names.visits_into(&mut report, &visits);
         if dropped > 0 {
             tracing::warn!("{dropped} state visits past the first {} are not in the report", visits.len());
         }
-        // The driver threads apply the zero twist and stop, meanwhile.
-        std::thread::sleep(Duration::from_secs_f64(5.0 * self.dt).max(Duration::from_millis(20)));
-        if let Some(end) = &self.recording
-            && let Err(e) = end.finish()
-        {
-            report.recording_error = Some(e);
-        }
+        self.close_recording(&mut report);
         let tick = self.monitor.tick.load(Ordering::Relaxed);
         report.finish(Outcome::Fault, tick, self.monitor.time_s());
         if let Some(f) = &report.fault {
@@ -761,10 +785,13 @@ impl Watcher {
         report
     }
 
-    /// The control loop's thread panicked (a runtime defect, not a plugin's).
+    /// The control loop's thread panicked (a runtime defect, not a plugin's):
+    /// the drivers stop safely, the recording is closed.
     fn panicked(self) -> RunReport {
-        let mut report = self.report;
+        let _ = self.stop_drivers(None, Duration::from_secs(1));
+        let mut report = self.report.clone();
         report.stopped = Some("the runtime's control loop panicked: a defect of eima, please report it".to_owned());
+        self.close_recording(&mut report);
         let tick = self.monitor.tick.load(Ordering::Relaxed);
         report.finish(Outcome::Failure, tick, self.monitor.time_s());
         report

@@ -32,12 +32,22 @@ const STRIDE: usize = 1 + COMMAND_CAPACITY;
 
 /// Tells one driver thread to stop safely; cloned for whoever may have to.
 #[derive(Clone)]
-pub(super) struct SafeStop(Arc<AtomicBool>);
+pub(super) struct SafeStop {
+    asked: Arc<AtomicBool>,
+    ended: Arc<AtomicBool>,
+    /// The driver's id.
+    pub id: String,
+}
 
 impl SafeStop {
     /// Asks the thread to command its arm a zero twist, stop its driver and end.
     pub fn request(&self) {
-        self.0.store(true, Ordering::Release);
+        self.asked.store(true, Ordering::Release);
+    }
+
+    /// Whether the thread has ended (stopped safely, or otherwise).
+    pub fn ended(&self) -> bool {
+        self.ended.load(Ordering::Acquire)
     }
 }
 
@@ -88,10 +98,18 @@ pub(super) fn spawn(
     let (commands, mut command_in) = latest::channel(actuators.len() * STRIDE);
     let faults = Arc::new(ArrayQueue::new(1));
     let stop = Arc::new(AtomicBool::new(false));
-    let safe_stop = SafeStop(Arc::new(AtomicBool::new(false)));
     let id = driver.driver.id().to_owned();
-    let (f, s, safe, dr, sr, tid) =
-        (faults.clone(), stop.clone(), safe_stop.0.clone(), data.clone(), stamps.clone(), id.clone());
+    let safe_stop =
+        SafeStop { asked: Arc::new(AtomicBool::new(false)), ended: Arc::new(AtomicBool::new(false)), id: id.clone() };
+    let (f, s, safe, ended, dr, sr, tid) = (
+        faults.clone(),
+        stop.clone(),
+        safe_stop.asked.clone(),
+        safe_stop.ended.clone(),
+        data.clone(),
+        stamps.clone(),
+        id.clone(),
+    );
     let count = actuators.len();
     let Placement { start, dt, frame_len, budget, monitor, slot } = at;
     let handle = std::thread::Builder::new()
@@ -102,6 +120,7 @@ pub(super) fn spawn(
             let period = Duration::from_secs_f64(dt);
             let calls = driver.calls;
             let mut tick: u32 = 0;
+            let mut next = start;
             while !s.load(Ordering::Acquire) {
                 if safe.load(Ordering::Acquire) {
                     if let Some(a) = arm {
@@ -156,14 +175,21 @@ pub(super) fn spawn(
                 tick += 1;
                 // Sleep only: the control thread spins for its own deadline,
                 // and two spinning threads would take both cores of a small
-                // machine. A driver a little late is fine: staleness is
-                // judged in the driver's own time.
-                let deadline = start + period * tick;
+                // machine. A thread the machine did not schedule for more than
+                // a period does not replay the ticks it missed in a burst (its
+                // device's time pauses instead): a burst would advance the
+                // device with no chance for a command to arrive, and its
+                // command watchdog would trip on the driver's own lateness.
+                // Staleness is judged in the driver's own time.
+                next += period;
                 let now = Instant::now();
-                if deadline > now {
-                    std::thread::sleep(deadline - now);
+                if next + period < now {
+                    next = now;
+                } else if next > now {
+                    std::thread::sleep(next - now);
                 }
             }
+            ended.store(true, Ordering::Release);
             driver
         })
         .map_err(|e| format!("cannot start a thread for driver `{id}`: {e}"))?;

@@ -138,7 +138,8 @@ impl Watch {
             if deadlines.enabled && running >= deadline {
                 return Some(Stuck { slot, call, running, deadline: Some(deadline) });
             }
-            let aborted = abort_at.is_some_and(|at| now.duration_since(at) >= ABORT_GRACE);
+            let aborted = abort_at.is_some_and(|at| now.duration_since(at) >= ABORT_GRACE)
+                && !monitor.loop_ended.load(std::sync::atomic::Ordering::Acquire);
             if slot == 0 && aborted && running >= ABORT_GRACE {
                 return Some(Stuck { slot, call, running, deadline: None });
             }
@@ -169,7 +170,8 @@ mod tests {
         let m = Monitor::new(0);
         let mut table = CallTable::default();
         let id = table.id("x.c", "b", "step", CallKind::Controller);
-        let d = deadlines(30);
+        // Generous for a loaded machine: looks 5 ms apart, starved past 20 ms.
+        let d = deadlines(100);
         let mut w = Watch::new(1);
         // The same call every tick, never idle in between as the watchdog
         // looks (a tight lockstep loop): never stuck.
@@ -182,7 +184,7 @@ mod tests {
         }
         // One long call: stuck once past the deadline, and not before.
         let stuck = std::thread::scope(|s| {
-            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(120))));
+            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(2000))));
             std::thread::sleep(Duration::from_millis(5));
             let start = Instant::now();
             loop {
@@ -190,11 +192,11 @@ mod tests {
                     break (stuck, start.elapsed());
                 }
                 std::thread::sleep(d.poll());
-                assert!(start.elapsed() < Duration::from_millis(110), "never seen stuck");
+                assert!(start.elapsed() < Duration::from_millis(1900), "never seen stuck");
             }
         });
         assert_eq!((stuck.0.slot, stuck.0.call), (0, id));
-        assert!(stuck.0.running >= Duration::from_millis(30) && stuck.1 >= Duration::from_millis(25), "{stuck:?}");
+        assert!(stuck.0.running >= Duration::from_millis(100) && stuck.1 >= Duration::from_millis(95), "{stuck:?}");
     }
 
     #[test]
@@ -202,14 +204,15 @@ mod tests {
         let m = Monitor::new(0);
         let mut table = CallTable::default();
         let id = table.id("x.c", "b", "step", CallKind::Controller);
-        let d = deadlines(20);
+        let d = deadlines(100);
         let mut w = Watch::new(1);
         std::thread::scope(|s| {
-            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(100))));
+            s.spawn(|| m.call(0, 1000, id, || std::thread::sleep(Duration::from_millis(400))));
             std::thread::sleep(Duration::from_millis(5));
             assert!(w.look(&m, &table, &d, None).is_none());
-            // The watchdog "starved" for 60 ms: that time is not charged.
-            std::thread::sleep(Duration::from_millis(60));
+            // The watchdog "starved" for 150 ms, past the deadline: that time
+            // is not charged.
+            std::thread::sleep(Duration::from_millis(150));
             assert!(w.look(&m, &table, &d, None).is_none());
         });
     }

@@ -165,7 +165,7 @@ pub enum LoadError {
     /// A controller or condition reads a display-only channel: the
     /// simulation's truth, which no real device publishes.
     #[error(
-        "{}: {kind} `{component}` reads `{channel}`, a display-only channel (for recordings and live views; no real device publishes it), so it could only work in simulation\n  help: read what the real device publishes instead (docs/writing-plugins.md, \"Display channels\"), and rebuild the bundle",
+        "{}: {kind} `{component}` reads `{channel}`, a display-only channel (for recordings and live views; no real device publishes it), so it could only work in simulation\n  help: read what the real device publishes instead (docs/writing-plugins.md, \"The sensor channel contract\"), and rebuild the bundle",
         path.display()
     )]
     ReadsDisplayChannel {

@@ -67,8 +67,11 @@ pub(crate) struct Recorder {
     pub dropped: u64,
 }
 
-/// The thread that writes a recording, and its result.
-type WriterThread = JoinHandle<Result<(), String>>;
+/// The thread that writes a recording, or, once it is joined, its result.
+enum WriterThread {
+    Running(JoinHandle<Result<(), String>>),
+    Joined(Result<(), String>),
+}
 
 /// What closes a recording, from whichever thread ends the run first (the
 /// control loop, or the watchdog when the control loop is stuck).
@@ -85,11 +88,19 @@ impl RecorderEnd {
     /// `Ok` also if another thread already did.
     pub fn finish(&self) -> Result<(), String> {
         self.done.store(true, std::sync::atomic::Ordering::Release);
-        let thread = self.thread.lock().map_err(|_| "the recorder's handle was poisoned".to_owned())?.take();
-        match thread.map(JoinHandle::join) {
-            Some(Ok(r)) => r,
-            Some(Err(_)) => Err("the recorder thread panicked".to_owned()),
-            None => Ok(()),
+        // The lock is held across the join: a second caller waits for the
+        // first, and gets its result, so neither returns before the file is
+        // in place.
+        let mut thread = self.thread.lock().map_err(|_| "the recorder's handle was poisoned".to_owned())?;
+        if let Some(WriterThread::Running(_)) = &*thread
+            && let Some(WriterThread::Running(h)) = thread.take()
+        {
+            let result = h.join().unwrap_or_else(|_| Err("the recorder thread panicked".to_owned()));
+            *thread = Some(WriterThread::Joined(result));
+        }
+        match &*thread {
+            Some(WriterThread::Joined(r)) => r.clone(),
+            _ => Ok(()),
         }
     }
 
@@ -135,7 +146,8 @@ impl Recorder {
                 result
             })
             .map_err(|e| format!("cannot start the recorder thread: {e}"))?;
-        let end = RecorderEnd { thread: Arc::new(std::sync::Mutex::new(Some(thread))), done, exited };
+        let end =
+            RecorderEnd { thread: Arc::new(std::sync::Mutex::new(Some(WriterThread::Running(thread)))), done, exited };
         Ok(Recorder { queue, end, dropped: 0 })
     }
 

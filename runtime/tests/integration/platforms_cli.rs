@@ -316,7 +316,8 @@ fn an_unreachable_target_stalls_the_run_saying_what_blocks() {
     let approach =
         "<trajectory frame=\"object\"><position>0 0 0.15</position><orientation>0 0 0 1</orientation></trajectory>";
     assert!(text.contains(approach), "grasp_lift's approach changed");
-    for (p, at) in [(&PLATFORMS[0], "0.80 0.0 0.35"), (&PLATFORMS[1], "0.52 0.0 0.40")] {
+    // Where each is sent, and whether a joint limit (and which) is to blame.
+    for (p, at, blocked_by) in [(&PLATFORMS[0], "0.80 0.0 0.35", Some(3)), (&PLATFORMS[1], "0.52 0.0 0.40", None)] {
         let far = format!(
             "<trajectory frame=\"world\"><position>{at}</position><orientation>0 0 0 1</orientation></trajectory>"
         );
@@ -343,8 +344,9 @@ fn an_unreachable_target_stalls_the_run_saying_what_blocks() {
             })
             .collect();
         let reason = stalled["reason"].as_str().unwrap();
-        match pressed.first() {
-            Some(i) => assert!(reason.contains(&format!("joint J{} is at its", i + 1)), "{}: {reason}", p.manifest),
+        assert_eq!(pressed.first().map(|i| i + 1), blocked_by, "{}: the joints at a limit: {q:?}", p.manifest);
+        match blocked_by {
+            Some(j) => assert!(reason.contains(&format!("joint J{j} is at its")), "{}: {reason}", p.manifest),
             None => assert!(reason.contains("every joint is clear of its limits"), "{}: {reason}", p.manifest),
         }
         assert!(rep["stopped"].as_str().unwrap().contains(reason), "{rep:#}");

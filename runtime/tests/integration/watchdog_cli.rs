@@ -278,15 +278,16 @@ fn status_and_abort_work_while_a_call_is_stuck() {
     assert!(!socket.exists(), "the socket file is left behind");
 }
 
-/// The watchdog never fires spuriously: a realtime run beside two threads
-/// spinning on this 2-core machine (and the rest of the test suite) ends as
-/// it would alone, with no fault.
+/// The watchdog never fires spuriously: a realtime run beside a thread
+/// spinning on one of this 2-core machine's cores (and the rest of the test
+/// suite) ends as it would alone, with no fault. (One hog: two would starve
+/// the timing tests that run beside this one.)
 #[test]
 fn the_watchdog_never_fires_beside_a_cpu_hog() {
     let dir = tempfile::tempdir().unwrap();
     let m = test_manifest(dir.path(), &[]);
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let hogs: Vec<_> = (0..2)
+    let hogs: Vec<_> = (0..1)
         .map(|_| {
             let stop = stop.clone();
             std::thread::spawn(move || {

@@ -170,6 +170,8 @@ pub struct TemplateSim {
     watchdog_cycles: f64,
     brake_deceleration: f64,
     since_command_s: f64,
+    /// Armed by the first command.
+    armed: bool,
     tripped: bool,
     next_publish_s: f64,
 }
@@ -212,6 +214,7 @@ impl HardwareDriver for TemplateSim {
             watchdog_cycles: a.number("watchdog_cycles")?,
             brake_deceleration: a.number("brake_deceleration")?,
             since_command_s: 0.0,
+            armed: false,
             tripped: false,
             next_publish_s: 0.0,
         })
@@ -226,13 +229,14 @@ impl HardwareDriver for TemplateSim {
         if !self.tripped {
             self.velocity = command.twist().linear;
             self.since_command_s = 0.0;
+            self.armed = true;
         }
         Ok(())
     }
 
     fn advance(&mut self, dt: f64) -> Result<(), PluginError> {
         self.since_command_s += dt;
-        if self.since_command_s > self.watchdog_cycles * self.period_s + 1e-9 {
+        if self.armed && self.since_command_s > self.watchdog_cycles * self.period_s + 1e-9 {
             self.tripped = true;
             // Brake: the speed falls by brake_deceleration·dt a step.
             let speed = self.velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
