@@ -15,8 +15,5 @@ fn main() {
         .unwrap_or_else(|| "rustc (unknown version)".to_owned());
     println!("cargo:rustc-env=EIMA_RUSTC_VERSION={version}");
     println!("cargo:rerun-if-env-changed=RUSTC");
-    // Set only by the frozen 0.1.0 snapshot the compatibility tests build
-    // (tests/compat/): it compiles these sources without what 0.1.1 added.
-    println!("cargo::rustc-check-cfg=cfg(eima_api_snapshot_0_1_0)");
     println!("cargo:rerun-if-changed=build.rs");
 }

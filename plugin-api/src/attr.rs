@@ -4,6 +4,8 @@
 
 use std::fmt;
 
+use crate::error::PluginError;
+
 use abi_stable::{
     StableAbi,
     std_types::{ROption, RString, RVec},
@@ -15,9 +17,11 @@ use abi_stable::{
 pub enum AttrType {
     /// A finite floating-point number.
     Number,
+    /// A whole number (written without a fraction in a manifest).
+    Integer,
     /// `true` or `false`.
     Bool,
-    /// A string.
+    /// A string; with `choices`, one of a closed set.
     Text,
     /// A list of finite numbers (a position, a quaternion, waypoints, …).
     Vector,
@@ -28,6 +32,7 @@ impl AttrType {
     pub fn name(self) -> &'static str {
         match self {
             AttrType::Number => "number",
+            AttrType::Integer => "integer",
             AttrType::Bool => "bool",
             AttrType::Text => "text",
             AttrType::Vector => "vector",
@@ -47,6 +52,8 @@ impl fmt::Display for AttrType {
 pub enum AttrValue {
     /// A number.
     Number(f64),
+    /// A whole number.
+    Integer(i64),
     /// A boolean.
     Bool(bool),
     /// A string.
@@ -60,6 +67,7 @@ impl AttrValue {
     pub fn ty(&self) -> AttrType {
         match self {
             AttrValue::Number(_) => AttrType::Number,
+            AttrValue::Integer(_) => AttrType::Integer,
             AttrValue::Bool(_) => AttrType::Bool,
             AttrValue::Text(_) => AttrType::Text,
             AttrValue::Vector(_) => AttrType::Vector,
@@ -70,6 +78,14 @@ impl AttrValue {
     pub fn as_number(&self) -> Option<f64> {
         match self {
             AttrValue::Number(v) => Some(*v),
+            _ => None,
+        }
+    }
+
+    /// The whole number, if this is one.
+    pub fn as_integer(&self) -> Option<i64> {
+        match self {
+            AttrValue::Integer(v) => Some(*v),
             _ => None,
         }
     }
@@ -103,6 +119,7 @@ impl fmt::Display for AttrValue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             AttrValue::Number(v) => write!(f, "{v}"),
+            AttrValue::Integer(v) => write!(f, "{v}"),
             AttrValue::Bool(v) => write!(f, "{v}"),
             AttrValue::Text(v) => write!(f, "{:?}", v.as_str()),
             AttrValue::Vector(v) => {
@@ -119,7 +136,7 @@ impl fmt::Display for AttrValue {
     }
 }
 
-/// An inclusive range for a number, or for every element of a vector.
+/// An inclusive range for a number or an integer, or for every element of a vector.
 #[repr(C)]
 #[derive(StableAbi, Debug, Clone, Copy, PartialEq)]
 pub struct AttrRange {
@@ -158,6 +175,8 @@ pub struct AttrSpec {
     pub len: u32,
     /// Whether `len` is a multiple (waypoint lists) rather than an exact length.
     pub len_is_multiple: bool,
+    /// For a text attribute: the values it may take (empty: any text).
+    pub choices: RVec<RString>,
 }
 
 impl AttrSpec {
@@ -171,7 +190,35 @@ impl AttrSpec {
             range: ROption::RNone,
             len: 0,
             len_is_multiple: false,
+            choices: RVec::new(),
         }
+    }
+
+    /// The attribute `name` of the Rust type `T` (what
+    /// `#[derive(Attributes)]` writes for each field).
+    pub fn of<T: AttrField>(name: &str, unit: &str) -> Self {
+        let mut s = Self::new(name, T::TYPE, unit);
+        s.len = T::LEN;
+        s.choices(&T::choices())
+    }
+
+    /// An integer attribute.
+    pub fn integer(name: &str, unit: &str) -> Self {
+        Self::new(name, AttrType::Integer, unit)
+    }
+
+    /// Makes a vector attribute a list of `tuple`-sized groups (positions:
+    /// 3, quaternions: 4), possibly empty.
+    pub fn tuple(mut self, tuple: u32) -> Self {
+        self.len = tuple;
+        self.len_is_multiple = true;
+        self
+    }
+
+    /// Restricts a text attribute to `choices`.
+    pub fn choices(mut self, choices: &[&str]) -> Self {
+        self.choices = choices.iter().map(|c| RString::from(*c)).collect();
+        self
     }
 
     /// A number attribute.
@@ -244,8 +291,20 @@ impl AttrSpec {
             return Err(format!("attribute `{}` must be a {}, found a {}", self.name, self.ty, value.ty()));
         }
         let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+        if let AttrValue::Text(t) = value
+            && !self.choices.is_empty()
+            && !self.choices.iter().any(|c| c == t)
+        {
+            let list: Vec<&str> = self.choices.iter().map(|c| c.as_str()).collect();
+            return Err(format!("attribute `{}` = {:?} is not one of: {}", self.name, t.as_str(), list.join(", ")));
+        }
+        let integer;
         let numbers: &[f64] = match value {
             AttrValue::Number(v) => std::slice::from_ref(v),
+            AttrValue::Integer(v) => {
+                integer = *v as f64;
+                std::slice::from_ref(&integer)
+            }
             AttrValue::Vector(v) => {
                 let n = v.len();
                 let want = self.len as usize;
@@ -331,6 +390,11 @@ impl AttributeSet {
         self.get(name).and_then(AttrValue::as_number).ok_or_else(|| format!("missing number attribute `{name}`"))
     }
 
+    /// The integer `name`, or an error naming it.
+    pub fn integer(&self, name: &str) -> Result<i64, String> {
+        self.get(name).and_then(AttrValue::as_integer).ok_or_else(|| format!("missing integer attribute `{name}`"))
+    }
+
     /// The boolean `name`, or an error naming it.
     pub fn boolean(&self, name: &str) -> Result<bool, String> {
         self.get(name).and_then(AttrValue::as_bool).ok_or_else(|| format!("missing bool attribute `{name}`"))
@@ -383,4 +447,182 @@ impl AttributeSet {
         }
         if problems.is_empty() { Ok(out) } else { Err(problems) }
     }
+}
+
+/// A component's attributes as one typed struct: written by
+/// `#[derive(Attributes)]` (see [`derive@Attributes`]), which declares each
+/// attribute once, on a field, with its doc comment, unit, range and
+/// default. The runtime checks what a manifest gives against
+/// [`schema`](Self::schema) before anything is built, so
+/// [`from_set`](Self::from_set) only converts.
+pub trait Attributes: Sized + Clone + Send + 'static {
+    /// Every attribute, in field order.
+    fn schema() -> Vec<AttrSpec>;
+
+    /// The struct from a set already checked against the schema (every
+    /// attribute present, defaults filled in).
+    fn from_set(set: &AttributeSet) -> Result<Self, PluginError>;
+
+    /// Sets the attribute at `index` of the schema (the slow interface,
+    /// while running); `value` is already checked against its spec.
+    fn set(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError>;
+
+    /// Checks `given` against the schema, fills the defaults and converts:
+    /// what the runtime does before a build, for tests and tools. The error
+    /// lists every problem.
+    fn parse(given: &AttributeSet) -> Result<Self, PluginError> {
+        let set = AttributeSet::resolve(&Self::schema(), given).map_err(|p| PluginError::new(p.join("; ")))?;
+        Self::from_set(&set)
+    }
+
+    /// Every attribute at its default ([`parse`](Self::parse) of nothing).
+    fn defaults() -> Result<Self, PluginError> {
+        Self::parse(&AttributeSet::new())
+    }
+}
+
+/// No attributes.
+impl Attributes for () {
+    fn schema() -> Vec<AttrSpec> {
+        Vec::new()
+    }
+    fn from_set(_: &AttributeSet) -> Result<Self, PluginError> {
+        Ok(())
+    }
+    fn set(&mut self, index: usize, _: &AttrValue) -> Result<(), PluginError> {
+        Err(PluginError::new(format!("no attribute at index {index}: this component has none")))
+    }
+}
+
+/// A Rust type an attribute field may have, and its attribute type.
+pub trait AttrField: Sized {
+    /// The attribute type.
+    const TYPE: AttrType;
+    /// For a vector: its exact length (0: any).
+    const LEN: u32 = 0;
+    /// The value as an attribute.
+    fn to_value(&self) -> AttrValue;
+    /// The field from a value of its type; `None` for another type (or an
+    /// integer out of this type's range).
+    fn from_value(value: &AttrValue) -> Option<Self>;
+    /// For an enumerated text attribute: the names it may take.
+    fn choices() -> Vec<&'static str> {
+        Vec::new()
+    }
+}
+
+impl AttrField for f64 {
+    const TYPE: AttrType = AttrType::Number;
+    fn to_value(&self) -> AttrValue {
+        AttrValue::Number(*self)
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        value.as_number()
+    }
+}
+
+macro_rules! integer_field {
+    ($($t:ty),*) => {$(
+        impl AttrField for $t {
+            const TYPE: AttrType = AttrType::Integer;
+            fn to_value(&self) -> AttrValue {
+                AttrValue::Integer(i64::try_from(*self).unwrap_or(i64::MAX))
+            }
+            fn from_value(value: &AttrValue) -> Option<Self> {
+                value.as_integer().and_then(|v| <$t>::try_from(v).ok())
+            }
+        }
+    )*};
+}
+integer_field!(i32, i64, u8, u16, u32, u64, usize);
+
+impl AttrField for bool {
+    const TYPE: AttrType = AttrType::Bool;
+    fn to_value(&self) -> AttrValue {
+        AttrValue::Bool(*self)
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        value.as_bool()
+    }
+}
+
+impl AttrField for String {
+    const TYPE: AttrType = AttrType::Text;
+    fn to_value(&self) -> AttrValue {
+        AttrValue::Text(self.as_str().into())
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        value.as_text().map(str::to_owned)
+    }
+}
+
+impl AttrField for Vec<f64> {
+    const TYPE: AttrType = AttrType::Vector;
+    fn to_value(&self) -> AttrValue {
+        AttrValue::Vector(self.iter().copied().collect())
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        value.as_vector().map(<[f64]>::to_vec)
+    }
+}
+
+impl<const N: usize> AttrField for [f64; N] {
+    const TYPE: AttrType = AttrType::Vector;
+    const LEN: u32 = N as u32;
+    fn to_value(&self) -> AttrValue {
+        AttrValue::Vector(self.iter().copied().collect())
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        value.as_vector().and_then(|v| v.try_into().ok())
+    }
+}
+
+/// An enumerated text attribute: a closed set of names, each a variant of a
+/// fieldless enum. Implement it (or use [`choices!`](crate::choices)) and
+/// the enum is an [`AttrField`] whose spec lists its choices.
+pub trait Choice: Sized + Copy + 'static {
+    /// Every variant with its name, in the order listings show them.
+    const CHOICES: &'static [(&'static str, Self)];
+}
+
+impl<T: Choice + PartialEq> AttrField for T {
+    const TYPE: AttrType = AttrType::Text;
+    fn to_value(&self) -> AttrValue {
+        let name = T::CHOICES.iter().find(|(_, v)| v == self).map_or("", |(n, _)| n);
+        AttrValue::Text(name.into())
+    }
+    fn from_value(value: &AttrValue) -> Option<Self> {
+        let text = value.as_text()?;
+        T::CHOICES.iter().find(|(n, _)| *n == text).map(|(_, v)| *v)
+    }
+    fn choices() -> Vec<&'static str> {
+        T::CHOICES.iter().map(|(n, _)| *n).collect()
+    }
+}
+
+/// Declares a fieldless enum as an enumerated text attribute ([`Choice`]):
+///
+/// ```
+/// eima_plugin_api::choices! {
+///     /// Which pad a condition watches.
+///     pub enum Pad { Left = "left", Right = "right", Both = "both" }
+/// }
+/// use eima_plugin_api::{AttrField, AttrValue};
+/// assert_eq!(Pad::from_value(&AttrValue::Text("both".into())), Some(Pad::Both));
+/// assert_eq!(Pad::choices(), ["left", "right", "both"]);
+/// ```
+#[macro_export]
+macro_rules! choices {
+    (
+        $(#[$meta:meta])*
+        $vis:vis enum $name:ident { $($(#[$vmeta:meta])* $variant:ident = $text:literal),+ $(,)? }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        $vis enum $name { $($(#[$vmeta])* $variant),+ }
+
+        impl $crate::Choice for $name {
+            const CHOICES: &'static [(&'static str, Self)] = &[$(($text, $name::$variant)),+];
+        }
+    };
 }

@@ -5,41 +5,52 @@
 use abi_stable::std_types::RVec;
 
 use crate::{
-    attr::{AttrValue, AttributeSet},
-    data::{ActuatorCommand, ChannelSlot, ChannelWriter, Pose, SensorFrame, StepStatus, TickContext},
-    descriptor::ComponentDescriptor,
+    attr::{AttrValue, Attributes},
+    channel::{ChannelId, Inputs, Outputs, Provided},
+    command::Command,
+    data::{ChannelWriter, Pose, SensorFrame, StepStatus, TickContext},
+    descriptor::{ComponentDescriptor, ComponentKind},
     error::PluginError,
+    world::WorldSpec,
 };
 
-/// What every component has: a unique id and a descriptor.
+/// What every component has: a unique id, a sentence on what it does, and
+/// its attributes — each declared once, here.
 pub trait Component: Sized + Send + 'static {
-    /// The component's globally unique id (`common.timeout`).
+    /// The component's globally unique id, `bundle_prefix.name`
+    /// (`common.timeout`).
     const ID: &'static str;
-
-    /// The component's descriptor. Its `id` and `kind` are filled in by the
-    /// registration macro from [`Component::ID`] and the list it appears in.
-    fn descriptor() -> ComponentDescriptor;
+    /// One sentence on what it does (listings, `eima plugins`).
+    const DOC: &'static str;
+    /// Its attributes: a struct with `#[derive(Attributes)]`, or `()`.
+    type Attributes: Attributes;
 }
 
 /// A primitive controller: the lowest level of control, one per actuator and
 /// state (paper §III). Built once at start-up with its checked attributes and
-/// its sensor channels resolved to slots; reset by [`enter`](Self::enter) on
-/// every entry of its state; stepped every tick.
+/// its sensor channels resolved to typed handles; reset by
+/// [`enter`](Self::enter) on every entry of its state; stepped every tick.
 ///
 /// Hot-path rules: `enter` and `step` must not allocate, block or panic (a
 /// panic is caught and ends the run in a safe stop).
 pub trait PrimitiveController: Component {
-    /// Builds the controller. `attributes` holds every attribute of the
-    /// schema (defaults filled in, already range-checked); `channels` holds
-    /// one slot per entry of the descriptor's `requires`, in that order.
-    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError>;
+    /// The one actuator it commands: [`ARM`](crate::ARM) (it writes a
+    /// [`Command::Twist`]) or [`HAND`](crate::HAND).
+    const ACTUATOR: &'static str;
+    /// The sensor channels it reads (`&[ARM_POSE.id()]`).
+    const READS: &'static [ChannelId] = &[];
 
-    /// One control step: read the frame, write the actuator command into `out`.
+    /// Builds the controller from its attributes (checked against their
+    /// schema, defaults filled in) and its inputs: `inputs.get(ARM_POSE)?`
+    /// for each channel of `READS`.
+    fn build(attributes: Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError>;
+
+    /// One control step: read the frame, write the actuator's command.
     fn step(
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError>;
 
     /// Called when the controller's state is entered, before its first step.
@@ -47,10 +58,26 @@ pub trait PrimitiveController: Component {
         Ok(())
     }
 
-    /// Changes the attribute at `index` of the schema while running (the slow
-    /// interface). The value is already checked against the schema.
-    fn set_attribute(&mut self, _index: usize, _value: &AttrValue) -> Result<(), PluginError> {
-        Err(PluginError::new("this controller does not accept attribute changes while running"))
+    /// Its attributes, for changes while running (the slow interface):
+    /// return them to accept changes, and apply them in
+    /// [`attributes_changed`](Self::attributes_changed).
+    fn attributes_mut(&mut self) -> Option<&mut Self::Attributes> {
+        None
+    }
+
+    /// Called after an attribute changed while running. An error undoes
+    /// the change.
+    fn attributes_changed(&mut self) -> Result<(), PluginError> {
+        Ok(())
+    }
+
+    /// Its descriptor, from the declarations above.
+    fn descriptor() -> ComponentDescriptor {
+        let mut d = ComponentDescriptor::new(Self::ID, ComponentKind::Controller, Self::DOC);
+        d.actuators.push(Self::ACTUATOR.into());
+        d.requires = Self::READS.iter().map(Into::into).collect();
+        d.attributes = Self::Attributes::schema().into();
+        d
     }
 }
 
@@ -59,8 +86,11 @@ pub trait PrimitiveController: Component {
 ///
 /// The same hot-path rules as for [`PrimitiveController`] apply.
 pub trait TransitionCondition: Component {
+    /// The sensor channels it reads.
+    const READS: &'static [ChannelId] = &[];
+
     /// Builds the condition (see [`PrimitiveController::build`]).
-    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError>;
+    fn build(attributes: Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError>;
 
     /// Whether the property holds on this tick.
     fn check(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError>;
@@ -70,10 +100,48 @@ pub trait TransitionCondition: Component {
         Ok(())
     }
 
-    /// Changes the attribute at `index` of the schema while running.
-    fn set_attribute(&mut self, _index: usize, _value: &AttrValue) -> Result<(), PluginError> {
-        Err(PluginError::new("this condition does not accept attribute changes while running"))
+    /// See [`PrimitiveController::attributes_mut`].
+    fn attributes_mut(&mut self) -> Option<&mut Self::Attributes> {
+        None
     }
+
+    /// See [`PrimitiveController::attributes_changed`].
+    fn attributes_changed(&mut self) -> Result<(), PluginError> {
+        Ok(())
+    }
+
+    /// Its descriptor, from the declarations above.
+    fn descriptor() -> ComponentDescriptor {
+        let mut d = ComponentDescriptor::new(Self::ID, ComponentKind::Condition, Self::DOC);
+        d.requires = Self::READS.iter().map(Into::into).collect();
+        d.attributes = Self::Attributes::schema().into();
+        d
+    }
+}
+
+/// Sets attribute `index` of a running component to `value`, through its
+/// [`attributes_mut`](PrimitiveController::attributes_mut) and
+/// [`attributes_changed`](PrimitiveController::attributes_changed): an error
+/// restores the attributes it had.
+pub(crate) fn set_attribute<T: Component>(
+    component: &mut T,
+    index: usize,
+    value: &AttrValue,
+    attributes_mut: fn(&mut T) -> Option<&mut T::Attributes>,
+    changed: fn(&mut T) -> Result<(), PluginError>,
+) -> Result<(), PluginError> {
+    let Some(attributes) = attributes_mut(component) else {
+        return Err(PluginError::new(format!("{} does not accept attribute changes while running", T::ID)));
+    };
+    let before = attributes.clone();
+    let result = attributes.set(index, value).and_then(|()| changed(component));
+    if result.is_err()
+        && let Some(attributes) = attributes_mut(component)
+    {
+        *attributes = before;
+        let _ = changed(component);
+    }
+    result
 }
 
 /// What a driver is told when the run starts.
@@ -86,9 +154,9 @@ pub struct DriverSetup {
     pub base_pose: Pose,
     /// The arm's home joint configuration, rad.
     pub home_joints: RVec<f64>,
-    /// The simulated world (objects, obstacles) as JSON, for `sim` backends;
-    /// empty for hardware.
-    pub world_json: abi_stable::std_types::RString,
+    /// The world the run starts in (the scenario's truth, or the action's
+    /// beliefs), for `sim` backends; hardware ignores it.
+    pub world: WorldSpec,
 }
 
 /// A hardware driver (arm, hand or sensors), with a `sim` or a hardware
@@ -139,13 +207,21 @@ pub struct DriverSetup {
 /// call) ends the run. The PA-10's real servo brakes after 3 missed 2 ms
 /// cycles; the Panda stops after about 20 lost 1 ms packets.
 pub trait HardwareDriver: Component {
-    /// Builds the driver from its attributes (backend, device settings).
-    fn build(attributes: &AttributeSet) -> Result<Self, PluginError>;
+    /// The actuators it drives, in the order of [`command`](Self::command)'s
+    /// `actuator` index.
+    const ACTUATORS: &'static [&'static str];
+    /// The channels it publishes, each with its period
+    /// (`ARM_POSE.every(0.004)`), no others than the device has.
+    const PROVIDES: &'static [Provided];
 
-    /// Sends the arbitrated command for the `actuator`-th actuator of the
-    /// descriptor. An arm command feeds the command watchdog (see the
+    /// Builds the driver from its attributes (backend, device settings) and
+    /// its outputs: `outputs.get(ARM_POSE)?` for each channel of `PROVIDES`.
+    fn build(attributes: Self::Attributes, outputs: &Outputs) -> Result<Self, PluginError>;
+
+    /// Sends the arbitrated command for the `actuator`-th entry of
+    /// `ACTUATORS`. An arm command feeds the command watchdog (see the
     /// trait's docs); once it has tripped, arm commands are ignored.
-    fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError>;
+    fn command(&mut self, actuator: usize, command: &Command) -> Result<(), PluginError>;
 
     /// Publishes the latest samples of the provided channels.
     fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<(), PluginError>;
@@ -166,5 +242,14 @@ pub trait HardwareDriver: Component {
     /// so possibly twice: make it idempotent.
     fn stop(&mut self) -> Result<(), PluginError> {
         Ok(())
+    }
+
+    /// Its descriptor, from the declarations above.
+    fn descriptor() -> ComponentDescriptor {
+        let mut d = ComponentDescriptor::new(Self::ID, ComponentKind::Driver, Self::DOC);
+        d.actuators = Self::ACTUATORS.iter().map(|a| (*a).into()).collect();
+        d.provides = Self::PROVIDES.iter().map(Into::into).collect();
+        d.attributes = Self::Attributes::schema().into();
+        d
     }
 }

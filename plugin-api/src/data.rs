@@ -1,10 +1,12 @@
-//! Plain `#[repr(C)]` data passed on the hot path: poses, twists, the sensor
-//! frame, the tick context and actuator commands. Nothing here allocates.
+//! Plain `#[repr(C)]` data passed on the hot path: poses, the sensor frame,
+//! the channel writer and the tick context. Nothing here allocates.
 
 use abi_stable::{
     StableAbi,
     std_types::{RSlice, RSliceMut},
 };
+
+use crate::channel::{ChannelSlot, Input, Output, Sample};
 
 /// A pose: position in metres and orientation as a unit quaternion `[x, y, z, w]`.
 #[repr(C)]
@@ -33,35 +35,6 @@ impl Pose {
         let [qx, qy, qz, qw] = self.orientation;
         [x, y, z, qx, qy, qz, qw]
     }
-}
-
-/// A Cartesian velocity: linear (m/s) and angular (rad/s), in the world frame.
-/// The one arm interface every arm speaks (paper §III-B).
-#[repr(C)]
-#[derive(StableAbi, Debug, Clone, Copy, PartialEq, Default)]
-pub struct Twist {
-    /// Linear velocity, m/s.
-    pub linear: [f64; 3],
-    /// Angular velocity, rad/s.
-    pub angular: [f64; 3],
-}
-
-impl Twist {
-    /// No motion.
-    pub const ZERO: Twist = Twist { linear: [0.0; 3], angular: [0.0; 3] };
-}
-
-/// Where one sensor channel lives in the sensor frame. The runtime resolves a
-/// component's channel names to slots once, at start-up; the tick indexes by slot.
-#[repr(C)]
-#[derive(StableAbi, Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ChannelSlot {
-    /// Index of the channel (into the frame's per-channel stamps).
-    pub index: u32,
-    /// Offset of the channel's first value in the frame's data.
-    pub offset: u32,
-    /// Number of values in the channel.
-    pub len: u32,
 }
 
 /// The latest sample of every sensor channel, drained into one preallocated
@@ -93,6 +66,21 @@ impl<'a> SensorFrame<'a> {
     pub fn stamp(&self, slot: ChannelSlot) -> f64 {
         self.stamps.as_slice().get(slot.index as usize).copied().unwrap_or(f64::NAN)
     }
+
+    /// The latest sample of an input; `None` if the channel has never
+    /// published (or, in a test's hand-made frame, lies outside it).
+    #[inline]
+    pub fn get<T: Sample>(&self, input: &Input<T>) -> Option<T::Ref<'a>> {
+        let values = self.read(input.slot);
+        let whole = values.len() == input.slot.len as usize;
+        (whole && !self.stamp(input.slot).is_nan()).then(|| T::read(values))
+    }
+
+    /// The time, s, of an input's latest sample; NaN if it never published.
+    #[inline]
+    pub fn stamp_of<T: Sample>(&self, input: &Input<T>) -> f64 {
+        self.stamp(input.slot)
+    }
 }
 
 /// Where a driver writes the channels it provides, in the order of its
@@ -115,27 +103,26 @@ impl<'a> ChannelWriter<'a> {
         }
     }
 
-    /// Publishes the `i`-th provided channel's sample taken at `time_s`.
-    /// Returns false (and writes nothing) if `i` is not a provided channel or
-    /// `values` does not have the channel's length.
+    /// Publishes a sample of `channel` taken at `time_s`. The handle was
+    /// checked against the driver's `PROVIDES` when it was built, so the
+    /// sample fits its slot.
     #[inline]
-    pub fn write(&mut self, i: usize, values: &[f64], time_s: f64) -> bool {
-        let Some(slot) = self.slots.as_slice().get(i).copied() else {
-            return false;
+    pub fn write<T: Sample>(&mut self, channel: Output<T>, value: T::Ref<'_>, time_s: f64) {
+        let Some(slot) = self.slots.as_slice().get(channel.index as usize).copied() else {
+            return;
         };
+        if T::LEN != 0 && slot.len as usize != T::LEN {
+            return; // (a test's hand-made writer; the runtime's slots fit)
+        }
         let start = slot.offset as usize;
         let end = start + slot.len as usize;
-        if values.len() != slot.len as usize {
-            return false;
-        }
-        let (Some(dst), true) =
-            (self.data.as_mut_slice().get_mut(start..end), (slot.index as usize) < self.stamps.len())
+        let (Some(dst), Some(stamp)) =
+            (self.data.as_mut_slice().get_mut(start..end), self.stamps.as_mut_slice().get_mut(slot.index as usize))
         else {
-            return false;
+            return;
         };
-        dst.copy_from_slice(values);
-        self.stamps.as_mut_slice()[slot.index as usize] = time_s;
-        true
+        T::write(value, dst);
+        *stamp = time_s;
     }
 }
 
@@ -157,72 +144,6 @@ pub struct TickContext {
     /// Whether the runtime has seen a hardware fault: a driver reported one,
     /// or a sensor channel went stale (older than three of its periods).
     pub hardware_fault: bool,
-}
-
-/// Most values one actuator command carries.
-pub const COMMAND_CAPACITY: usize = 16;
-
-/// One command for one actuator. For the arm it is a [`Twist`] (values 0–5:
-/// linear then angular velocity); a hand's layout is its platform's own.
-#[repr(C)]
-#[derive(StableAbi, Debug, Clone, Copy, PartialEq)]
-pub struct ActuatorCommand {
-    /// The values; only the first `len` are meaningful.
-    pub values: [f64; COMMAND_CAPACITY],
-    /// How many values are set.
-    pub len: u32,
-}
-
-impl Default for ActuatorCommand {
-    fn default() -> Self {
-        Self { values: [0.0; COMMAND_CAPACITY], len: 0 }
-    }
-}
-
-impl ActuatorCommand {
-    /// An arm command.
-    pub fn from_twist(twist: Twist) -> Self {
-        let mut cmd = Self::default();
-        cmd.set_twist(twist);
-        cmd
-    }
-
-    /// Overwrites this command with an arm twist.
-    #[inline]
-    pub fn set_twist(&mut self, twist: Twist) {
-        self.values[..3].copy_from_slice(&twist.linear);
-        self.values[3..6].copy_from_slice(&twist.angular);
-        self.len = 6;
-    }
-
-    /// Reads this command as an arm twist (zero where fewer than six values are set).
-    pub fn twist(&self) -> Twist {
-        if self.len < 6 {
-            return Twist::ZERO;
-        }
-        Twist {
-            linear: [self.values[0], self.values[1], self.values[2]],
-            angular: [self.values[3], self.values[4], self.values[5]],
-        }
-    }
-
-    /// Overwrites this command with `values` (truncated to the capacity).
-    #[inline]
-    pub fn set(&mut self, values: &[f64]) {
-        let n = values.len().min(COMMAND_CAPACITY);
-        self.values[..n].copy_from_slice(&values[..n]);
-        self.len = n as u32;
-    }
-
-    /// The meaningful values.
-    pub fn as_slice(&self) -> &[f64] {
-        &self.values[..(self.len as usize).min(COMMAND_CAPACITY)]
-    }
-
-    /// Whether every meaningful value is finite.
-    pub fn is_finite(&self) -> bool {
-        self.as_slice().iter().all(|v| v.is_finite())
-    }
 }
 
 /// What a primitive controller reports after a step.

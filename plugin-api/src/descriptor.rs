@@ -8,7 +8,10 @@ use abi_stable::{
     std_types::{RString, RVec},
 };
 
-use crate::attr::AttrSpec;
+use crate::{
+    attr::AttrSpec,
+    channel::{ChannelId, Provided},
+};
 
 /// The three kinds of component a bundle provides.
 #[repr(u8)]
@@ -51,6 +54,37 @@ pub struct ChannelSpec {
     pub period_s: f64,
     /// Unit of the values.
     pub unit: RString,
+    /// For display only: recordings draw the scene from it; no controller
+    /// or condition may read it.
+    pub display_only: bool,
+}
+
+impl From<&Provided> for ChannelSpec {
+    fn from(p: &Provided) -> Self {
+        Self {
+            name: p.name.into(),
+            len: p.len,
+            period_s: p.period_s,
+            unit: p.unit.into(),
+            display_only: p.display_only,
+        }
+    }
+}
+
+/// A sensor channel a controller or condition reads.
+#[repr(C)]
+#[derive(StableAbi, Debug, Clone, PartialEq, Eq)]
+pub struct ChannelRequirement {
+    /// Channel name.
+    pub name: RString,
+    /// The values per sample it reads them as (0: any number).
+    pub len: u32,
+}
+
+impl From<&ChannelId> for ChannelRequirement {
+    fn from(c: &ChannelId) -> Self {
+        Self { name: c.name.into(), len: c.len }
+    }
 }
 
 /// What one component is, claims and needs.
@@ -68,7 +102,7 @@ pub struct ComponentDescriptor {
     pub actuators: RVec<RString>,
     /// Controllers and conditions: the sensor channels they read, in the order
     /// of the slots they are bound to.
-    pub requires: RVec<RString>,
+    pub requires: RVec<ChannelRequirement>,
     /// Drivers: the sensor channels they publish, in the order they write them.
     pub provides: RVec<ChannelSpec>,
     /// The attributes it accepts.
@@ -76,59 +110,17 @@ pub struct ComponentDescriptor {
 }
 
 impl ComponentDescriptor {
-    fn new(id: &str, kind: ComponentKind) -> Self {
+    /// A descriptor of `kind` with nothing declared yet.
+    pub fn new(id: &str, kind: ComponentKind, doc: &str) -> Self {
         Self {
             id: id.into(),
             kind,
-            doc: RString::new(),
+            doc: doc.into(),
             actuators: RVec::new(),
             requires: RVec::new(),
             provides: RVec::new(),
             attributes: RVec::new(),
         }
-    }
-
-    /// A primitive controller claiming `actuator`.
-    pub fn controller(id: &str, actuator: &str) -> Self {
-        let mut d = Self::new(id, ComponentKind::Controller);
-        d.actuators.push(actuator.into());
-        d
-    }
-
-    /// A transition condition.
-    pub fn condition(id: &str) -> Self {
-        Self::new(id, ComponentKind::Condition)
-    }
-
-    /// A hardware driver of the given actuators.
-    pub fn driver(id: &str, actuators: &[&str]) -> Self {
-        let mut d = Self::new(id, ComponentKind::Driver);
-        d.actuators = actuators.iter().map(|a| RString::from(*a)).collect();
-        d
-    }
-
-    /// Sets the documentation sentence.
-    pub fn doc(mut self, doc: &str) -> Self {
-        self.doc = doc.into();
-        self
-    }
-
-    /// Adds a sensor channel this component reads.
-    pub fn requires(mut self, channel: &str) -> Self {
-        self.requires.push(channel.into());
-        self
-    }
-
-    /// Adds a sensor channel this driver publishes.
-    pub fn provides(mut self, channel: &str, len: u32, period_s: f64, unit: &str) -> Self {
-        self.provides.push(ChannelSpec { name: channel.into(), len, period_s, unit: unit.into() });
-        self
-    }
-
-    /// Adds an attribute.
-    pub fn attribute(mut self, spec: AttrSpec) -> Self {
-        self.attributes.push(spec);
-        self
     }
 
     /// The index of the attribute `name` in the schema.

@@ -17,8 +17,9 @@ use abi_stable::{
 
 use crate::{
     attr::AttrValue,
-    component::{DriverSetup, HardwareDriver, PrimitiveController, TransitionCondition},
-    data::{ActuatorCommand, ChannelWriter, SensorFrame, StepStatus, TickContext},
+    command::Command,
+    component::{DriverSetup, HardwareDriver, PrimitiveController, TransitionCondition, set_attribute},
+    data::{ChannelWriter, SensorFrame, StepStatus, TickContext},
     error::{ErrorKind, PluginError},
 };
 
@@ -32,9 +33,10 @@ pub trait ControllerFfi: Send {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> RResult<StepStatus, PluginError>;
-    /// See [`PrimitiveController::set_attribute`].
+    /// Sets the attribute at `index` of the schema while running (see
+    /// [`PrimitiveController::attributes_mut`]).
     #[sabi(last_prefix_field)]
     fn set_attribute(&mut self, index: u32, value: &AttrValue) -> RResult<(), PluginError>;
 }
@@ -46,7 +48,8 @@ pub trait ConditionFfi: Send {
     fn enter(&mut self, ctx: &TickContext) -> RResult<(), PluginError>;
     /// See [`TransitionCondition::check`].
     fn check(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext) -> RResult<bool, PluginError>;
-    /// See [`TransitionCondition::set_attribute`].
+    /// Sets the attribute at `index` of the schema while running (see
+    /// [`TransitionCondition::attributes_mut`]).
     #[sabi(last_prefix_field)]
     fn set_attribute(&mut self, index: u32, value: &AttrValue) -> RResult<(), PluginError>;
 }
@@ -57,7 +60,7 @@ pub trait DriverFfi: Send {
     /// See [`HardwareDriver::start`].
     fn start(&mut self, setup: &DriverSetup) -> RResult<(), PluginError>;
     /// See [`HardwareDriver::command`].
-    fn command(&mut self, actuator: u32, command: &ActuatorCommand) -> RResult<(), PluginError>;
+    fn command(&mut self, actuator: u32, command: &Command) -> RResult<(), PluginError>;
     /// See [`HardwareDriver::advance`].
     fn advance(&mut self, dt_s: f64) -> RResult<(), PluginError>;
     /// See [`HardwareDriver::publish`].
@@ -201,13 +204,13 @@ impl<T: PrimitiveController> ControllerFfi for Contained<T> {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> RResult<StepStatus, PluginError> {
         self.call(|c| c.step(frame, ctx, out))
     }
 
     fn set_attribute(&mut self, index: u32, value: &AttrValue) -> RResult<(), PluginError> {
-        self.call(|c| c.set_attribute(index as usize, value))
+        self.call(|c| set_attribute(c, index as usize, value, T::attributes_mut, T::attributes_changed))
     }
 }
 
@@ -222,7 +225,7 @@ impl<T: TransitionCondition> ConditionFfi for Contained<T> {
     }
 
     fn set_attribute(&mut self, index: u32, value: &AttrValue) -> RResult<(), PluginError> {
-        self.call(|c| c.set_attribute(index as usize, value))
+        self.call(|c| set_attribute(c, index as usize, value, T::attributes_mut, T::attributes_changed))
     }
 }
 
@@ -231,7 +234,7 @@ impl<T: HardwareDriver> DriverFfi for Contained<T> {
         self.call(|d| d.start(setup))
     }
 
-    fn command(&mut self, actuator: u32, command: &ActuatorCommand) -> RResult<(), PluginError> {
+    fn command(&mut self, actuator: u32, command: &Command) -> RResult<(), PluginError> {
         self.call(|d| d.command(actuator as usize, command))
     }
 

@@ -5,17 +5,24 @@
 //! provides three kinds of component:
 //!
 //! - **primitive controllers** ([`PrimitiveController`]): each tick, read the
-//!   sensor frame and write one actuator's command (the arm's Cartesian
-//!   [`Twist`], a hand's platform command);
+//!   sensor frame and write one actuator's [`Command`] (the arm's Cartesian
+//!   [`Twist`], a gripper's or a multi-finger hand's command);
 //! - **transition conditions** ([`TransitionCondition`]): each tick, say
 //!   whether an abstract transition property (`grasp_stable`, `timeout`, …)
 //!   holds on this platform's sensors;
 //! - **hardware drivers** ([`HardwareDriver`]): drive actuators and publish
 //!   the sensor channels the real device has.
 //!
-//! Every component has a [`ComponentDescriptor`]: id, kind, claimed actuator,
-//! required sensor channels and attribute schema, so the runtime can check a
-//! translation before anything runs.
+//! Each thing is declared once. A component's id, documentation and
+//! attributes (a struct with `#[derive(Attributes)]`: each field's doc
+//! comment, unit, range and default) are on [`Component`]; a controller's
+//! actuator and the channels it reads, a driver's actuators and the channels
+//! it provides, are constants of its trait. From them the registration
+//! writes each [`ComponentDescriptor`] (id, kind, actuators, channels,
+//! attribute schema), so the runtime can check a translation before
+//! anything runs. Sensor channels are typed constants ([`Channel`]; the
+//! well-known ones in [`channels`]), bound by name to typed handles at build
+//! time; commands are typed ([`Command`]).
 //!
 //! A bundle implements the plain Rust traits above and registers them with
 //! one macro, [`export_bundle!`]. The macro exports
@@ -44,9 +51,8 @@
 //!
 //! ```
 //! use eima_plugin_api::{
-//!     ActuatorCommand, AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor,
-//!     PluginError, PrimitiveController, SensorFrame, StepStatus, TickContext,
-//!     TransitionCondition, Twist,
+//!     ARM, Attributes, Command, Component, Inputs, PluginError, PrimitiveController, SensorFrame,
+//!     StepStatus, TickContext, TransitionCondition, Twist,
 //! };
 //!
 //! /// Holds the arm still.
@@ -54,45 +60,44 @@
 //!
 //! impl Component for Hold {
 //!     const ID: &'static str = "example.hold";
-//!     fn descriptor() -> ComponentDescriptor {
-//!         ComponentDescriptor::controller(Self::ID, "arm").doc("Commands zero twist.")
-//!     }
+//!     const DOC: &'static str = "Commands zero twist.";
+//!     type Attributes = ();
 //! }
 //!
 //! impl PrimitiveController for Hold {
-//!     fn build(_: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
+//!     const ACTUATOR: &'static str = ARM;
+//!     fn build(_: (), _: &Inputs<'_>) -> Result<Self, PluginError> {
 //!         Ok(Hold)
 //!     }
-//!     fn step(
-//!         &mut self,
-//!         _: &SensorFrame<'_>,
-//!         _: &TickContext,
-//!         out: &mut ActuatorCommand,
-//!     ) -> Result<StepStatus, PluginError> {
-//!         out.set_twist(Twist::ZERO);
+//!     fn step(&mut self, _: &SensorFrame<'_>, _: &TickContext, out: &mut Command) -> Result<StepStatus, PluginError> {
+//!         *out = Command::Twist(Twist::ZERO);
 //!         Ok(StepStatus::Done)
 //!     }
 //! }
 //!
-//! /// Holds once the state has lasted `seconds`.
-//! pub struct After {
+//! /// When the state has lasted long enough.
+//! #[derive(Attributes, Clone)]
+//! pub struct AfterAttributes {
+//!     /// How long the state must last.
+//!     #[attr(unit = "s", range = (0, 3600), default = 1.0)]
 //!     seconds: f64,
 //! }
 //!
+//! /// Holds once the state has lasted `seconds`.
+//! pub struct After(AfterAttributes);
+//!
 //! impl Component for After {
 //!     const ID: &'static str = "example.after";
-//!     fn descriptor() -> ComponentDescriptor {
-//!         ComponentDescriptor::condition(Self::ID)
-//!             .attribute(AttrSpec::number("seconds", "s").range(0.0, 3600.0).default_number(1.0))
-//!     }
+//!     const DOC: &'static str = "Holds once the state has lasted `seconds`.";
+//!     type Attributes = AfterAttributes;
 //! }
 //!
 //! impl TransitionCondition for After {
-//!     fn build(attributes: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
-//!         Ok(After { seconds: attributes.number("seconds")? })
+//!     fn build(attributes: AfterAttributes, _: &Inputs<'_>) -> Result<Self, PluginError> {
+//!         Ok(After(attributes))
 //!     }
 //!     fn check(&mut self, _: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {
-//!         Ok(ctx.state_time_s >= self.seconds)
+//!         Ok(ctx.state_time_s >= self.0.seconds)
 //!     }
 //! }
 //!
@@ -104,10 +109,11 @@
 //!
 //! # fn main() {
 //! // In-process, the same components can be driven through their ABI shims:
-//! let mut after = eima_plugin_api::condition_box(
-//!     After::build(&AttributeSet::new().with("seconds", eima_plugin_api::AttrValue::Number(0.5)), &[])
-//!         .unwrap(),
-//! );
+//! let attributes = AfterAttributes::parse(
+//!     &eima_plugin_api::AttributeSet::new().with("seconds", eima_plugin_api::AttrValue::Number(0.5)),
+//! )
+//! .unwrap();
+//! let mut after = eima_plugin_api::condition_box(After::build(attributes, &Inputs::new(After::ID, &[], &[])).unwrap());
 //! let frame = SensorFrame::new(&[], &[]);
 //! let ctx = TickContext { state_time_s: 0.6, ..TickContext::default() };
 //! assert_eq!(after.check(&frame, &ctx).unwrap(), true);
@@ -116,8 +122,14 @@
 
 #![deny(missing_docs)]
 
+// The derive names this crate by its absolute path, from inside it too.
+#[cfg(test)]
+extern crate self as eima_plugin_api;
+
 mod alloc;
 mod attr;
+mod channel;
+mod command;
 mod component;
 mod data;
 mod descriptor;
@@ -129,12 +141,27 @@ mod info;
 mod root;
 
 pub use alloc::{BUNDLE_ALLOCATIONS_SYMBOL, BundleAllocationsFn, CountingAllocator, allocations};
-pub use attr::{AttrRange, AttrSpec, AttrType, AttrValue, Attribute, AttributeSet};
-pub use component::{Component, DriverSetup, HardwareDriver, PrimitiveController, TransitionCondition};
-pub use data::{
-    ActuatorCommand, COMMAND_CAPACITY, ChannelSlot, ChannelWriter, Pose, SensorFrame, StepStatus, TickContext, Twist,
+pub use attr::{AttrField, AttrRange, AttrSpec, AttrType, AttrValue, Attribute, AttributeSet, Attributes, Choice};
+pub use channel::{
+    Channel, ChannelId, ChannelSlot, Input, Inputs, Output, Outputs, Provided, Sample, Values, channels,
 };
-pub use descriptor::{ChannelSpec, ComponentDescriptor, ComponentKind};
+pub use command::{ARM, Command, FingersCommand, GripperCommand, HAND, Twist};
+pub use component::{Component, DriverSetup, HardwareDriver, PrimitiveController, TransitionCondition};
+pub use data::{ChannelWriter, Pose, SensorFrame, StepStatus, TickContext};
+pub use descriptor::{ChannelRequirement, ChannelSpec, ComponentDescriptor, ComponentKind};
+/// Declares a component's attributes once, on a struct (see the trait [`Attributes`]).
+///
+/// Each named field is one attribute: its type the attribute's type
+/// (`f64`, an integer, `bool`, `String`, `Vec<f64>`, `[f64; N]`, or a
+/// [`choices!`] enum), its doc comment the attribute's documentation, and
+/// `#[attr(…)]` its `unit = "m/s"`, `range = (min, max)` (inclusive, of a
+/// number or integer, or of each element of a vector), `tuple = 3` (a
+/// vector's length a multiple of 3), `default = value` (without it the
+/// attribute is required), `choices = ["a", "b"]` (a `String` from a closed
+/// set), and `name = "…"` (when it is not the field's name).
+pub use eima_plugin_api_derive::Attributes;
+/// The world a run starts in, as drivers receive it ([`DriverSetup::world`]).
+pub use eima_world as world;
 pub use error::{ErrorKind, PluginError};
 pub use ffi::{
     ConditionBox, ConditionFfi, ConditionFfi_TO, Contained, ControllerBox, ControllerFfi, ControllerFfi_TO, DriverBox,
@@ -164,16 +191,53 @@ pub mod __private {
     };
 
     use crate::{
-        AttributeSet, ChannelSlot, Component, ComponentDescriptor, ComponentKind, ConditionBox, ControllerBox,
-        DriverBox, ErrorKind, HardwareDriver, PluginError, PrimitiveController, TransitionCondition,
+        AttrField, AttrValue, AttributeSet, Attributes, ChannelSlot, Component, ConditionBox, ControllerBox, DriverBox,
+        ErrorKind, HardwareDriver, Inputs, Outputs, PluginError, PrimitiveController, TransitionCondition,
     };
 
-    /// The descriptor of `T`, with the id and kind the registration says.
-    pub fn describe<T: Component>(kind: ComponentKind) -> ComponentDescriptor {
-        let mut d = T::descriptor();
-        d.id = T::ID.into();
-        d.kind = kind;
-        d
+    /// The attribute `name` of a resolved set, as the field's type (what
+    /// `#[derive(Attributes)]` writes in `from_set`).
+    pub fn attribute<T: AttrField>(set: &AttributeSet, name: &str) -> Result<T, PluginError> {
+        let given = set.get(name).ok_or_else(|| PluginError::new(format!("missing attribute `{name}`")))?;
+        value::<T>(name, given)
+    }
+
+    /// A value as the field's type (what `#[derive(Attributes)]` writes in `set`).
+    pub fn value<T: AttrField>(name: &str, value: &AttrValue) -> Result<T, PluginError> {
+        T::from_value(value).ok_or_else(|| {
+            PluginError::new(format!("attribute `{name}` must be a {}, found {value} ({})", T::TYPE, value.ty()))
+        })
+    }
+
+    /// What a `default = …` may be for a field of type `T`: a `T`, or a
+    /// string for a `String`, or an array for a `Vec<f64>`.
+    pub trait AttrDefault<T> {
+        /// The default as the field's type.
+        fn into_default(self) -> T;
+    }
+
+    impl<T: AttrField> AttrDefault<T> for T {
+        fn into_default(self) -> T {
+            self
+        }
+    }
+
+    impl AttrDefault<String> for &str {
+        fn into_default(self) -> String {
+            self.to_owned()
+        }
+    }
+
+    impl<const N: usize> AttrDefault<Vec<f64>> for [f64; N] {
+        fn into_default(self) -> Vec<f64> {
+            self.to_vec()
+        }
+    }
+
+    /// The default value of a field of type `T` (what `#[derive(Attributes)]`
+    /// writes for `default = …`).
+    pub fn default_of<T: AttrField, D: AttrDefault<T>>(default: D) -> AttrValue {
+        default.into_default().to_value()
     }
 
     /// Builds a controller of type `T`.
@@ -181,7 +245,10 @@ pub mod __private {
         attributes: &AttributeSet,
         channels: &[ChannelSlot],
     ) -> Result<ControllerBox, PluginError> {
-        Ok(crate::controller_box(crate::as_component(T::ID, || T::build(attributes, channels))?))
+        let built = crate::as_component(T::ID, || {
+            T::build(T::Attributes::from_set(attributes)?, &Inputs::new(T::ID, T::READS, channels))
+        })?;
+        Ok(crate::controller_box(built))
     }
 
     /// Builds a condition of type `T`.
@@ -189,12 +256,18 @@ pub mod __private {
         attributes: &AttributeSet,
         channels: &[ChannelSlot],
     ) -> Result<ConditionBox, PluginError> {
-        Ok(crate::condition_box(crate::as_component(T::ID, || T::build(attributes, channels))?))
+        let built = crate::as_component(T::ID, || {
+            T::build(T::Attributes::from_set(attributes)?, &Inputs::new(T::ID, T::READS, channels))
+        })?;
+        Ok(crate::condition_box(built))
     }
 
     /// Builds a driver of type `T`.
     pub fn build_driver<T: HardwareDriver>(attributes: &AttributeSet) -> Result<DriverBox, PluginError> {
-        Ok(crate::driver_box(crate::as_component(T::ID, || T::build(attributes))?))
+        let built = crate::as_component(T::ID, || {
+            T::build(T::Attributes::from_set(attributes)?, &Outputs::new(T::ID, T::PROVIDES))
+        })?;
+        Ok(crate::driver_box(built))
     }
 
     /// The root module of a bundle from its functions. Built here, not in
@@ -207,14 +280,11 @@ pub mod __private {
         build_driver: crate::BuildDriverFn,
         description: extern "C" fn() -> RStr<'static>,
     ) -> crate::BundleRootRef {
-        #[cfg(eima_api_snapshot_0_1_0)]
-        let _ = description;
         PrefixTypeTrait::leak_into_prefix(crate::BundleRoot {
             components,
             build_controller,
             build_condition,
             build_driver,
-            #[cfg(not(eima_api_snapshot_0_1_0))]
             description,
         })
     }
@@ -223,6 +293,10 @@ pub mod __private {
     pub fn unknown(id: &str, kind: &str) -> PluginError {
         PluginError::with_kind(ErrorKind::Unknown, format!("this bundle provides no {kind} `{id}`"))
     }
+
+    /// Checks that `T` is a component (the registration macro's type check
+    /// for a list entry).
+    pub fn is_component<T: Component>() {}
 }
 
 /// Registers a bundle's components and exports the bundle: the info symbol
@@ -288,9 +362,9 @@ macro_rules! export_bundle {
                 $crate::contain(|| {
                     #[allow(unused_mut)]
                     let mut list = __p::RVec::new();
-                    $($(list.push(__p::describe::<$controller>($crate::ComponentKind::Controller));)*)?
-                    $($(list.push(__p::describe::<$condition>($crate::ComponentKind::Condition));)*)?
-                    $($(list.push(__p::describe::<$driver>($crate::ComponentKind::Driver));)*)?
+                    $($(list.push(<$controller as $crate::PrimitiveController>::descriptor());)*)?
+                    $($(list.push(<$condition as $crate::TransitionCondition>::descriptor());)*)?
+                    $($(list.push(<$driver as $crate::HardwareDriver>::descriptor());)*)?
                     Ok(list)
                 })
             }
@@ -425,38 +499,100 @@ mod tests {
     }
 
     #[test]
-    fn channel_writer_refuses_wrong_lengths() {
-        let mut data = [0.0; 5];
+    fn handles_bind_by_name_and_length_and_write_where_they_point() {
+        const PAD: Channel<[f64; 2]> = Channel::new("test.pad", "counts");
+        const PROVIDES: &[Provided] = &[channels::ARM_POSE.every(0.01), PAD.every(0.02)];
+        let outputs = Outputs::new("test.sim", PROVIDES);
+        outputs.get(channels::ARM_POSE).unwrap();
+        let pad = outputs.get(PAD).unwrap();
+        let e = outputs.get(channels::ARM_WRENCH).unwrap_err();
+        assert!(e.message.contains("does not list it in PROVIDES"), "{e}");
+        let e = outputs.get(Channel::<[f64; 3]>::new("test.pad", "")).unwrap_err();
+        assert!(e.message.contains("as 3 values but lists it with 2"), "{e}");
+
+        let mut data = [0.0; 9];
         let mut stamps = [f64::NAN; 2];
-        let slots = [ChannelSlot { index: 0, offset: 0, len: 3 }, ChannelSlot { index: 1, offset: 3, len: 2 }];
+        let slots = [ChannelSlot { index: 0, offset: 0, len: 7 }, ChannelSlot { index: 1, offset: 7, len: 2 }];
         let mut w = ChannelWriter::new(&mut data, &mut stamps, &slots);
-        assert!(w.write(1, &[7.0, 8.0], 0.5));
-        assert!(!w.write(0, &[1.0], 0.5));
-        assert!(!w.write(2, &[1.0], 0.5));
+        w.write(pad, &[7.0, 8.0], 0.5);
         let frame = SensorFrame::new(&data, &stamps);
-        assert_eq!(frame.read(slots[1]), &[7.0, 8.0]);
-        assert_eq!(frame.stamp(slots[1]), 0.5);
-        assert!(frame.stamp(slots[0]).is_nan());
-        assert!(frame.read(ChannelSlot { index: 9, offset: 4, len: 3 }).is_empty());
+
+        const READS: &[ChannelId] = &[channels::ARM_POSE.id(), PAD.id()];
+        let inputs = Inputs::new("test.reader", READS, &slots);
+        let read_pad = inputs.get(PAD).unwrap();
+        let read_pose = inputs.get(channels::ARM_POSE).unwrap();
+        assert_eq!(frame.get(&read_pad), Some(&[7.0, 8.0]));
+        assert_eq!(frame.stamp_of(&read_pad), 0.5);
+        assert_eq!(frame.get(&read_pose), None, "never published");
+        let e = inputs.get(channels::ARM_WRENCH).unwrap_err();
+        assert!(e.message.contains("does not list it in READS"), "{e}");
+        let short = [ChannelSlot { index: 0, offset: 0, len: 6 }, slots[1]];
+        let e = Inputs::new("test.reader", READS, &short).get(channels::ARM_POSE).unwrap_err();
+        assert!(e.message.contains("as 7 values; the platform's has 6"), "{e}");
+    }
+
+    #[derive(Attributes, Clone, Debug, PartialEq)]
+    struct Gains {
+        /// Proportional gain.
+        #[attr(unit = "1/s", range = (0, 10), default = 2.0)]
+        gain: f64,
+        /// Samples averaged.
+        #[attr(range = (1, 100), default = 8)]
+        samples: u32,
+        /// Waypoints.
+        #[attr(unit = "m", tuple = 3, default = [])]
+        positions: Vec<f64>,
+        /// Where.
+        target: [f64; 3],
+        /// How.
+        #[attr(choices = ["fast", "gentle"], default = "gentle")]
+        mode: String,
+    }
+
+    #[test]
+    fn the_derive_declares_parses_and_sets_each_attribute_once() {
+        let schema = Gains::schema();
+        let names: Vec<&str> = schema.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["gain", "samples", "positions", "target", "mode"]);
+        assert_eq!(schema[0].doc, "Proportional gain.");
+        assert_eq!((schema[0].unit.as_str(), schema[0].ty), ("1/s", AttrType::Number));
+        assert_eq!(schema[1].ty, AttrType::Integer);
+        assert_eq!((schema[2].len, schema[2].len_is_multiple), (3, true));
+        assert_eq!((schema[3].len, schema[3].len_is_multiple), (3, false));
+        assert!(schema[3].default.is_none(), "no default: required");
+        assert_eq!(schema[4].choices.len(), 2);
+
+        let e = Gains::defaults().unwrap_err();
+        assert!(e.message.contains("missing required attribute `target`"), "{e}");
+        let given = AttributeSet::new()
+            .with("target", AttrValue::Vector(vec![1.0, 2.0, 3.0].into()))
+            .with("samples", AttrValue::Integer(4));
+        let mut g = Gains::parse(&given).unwrap();
+        let expected =
+            Gains { gain: 2.0, samples: 4, positions: vec![], target: [1.0, 2.0, 3.0], mode: "gentle".into() };
+        assert_eq!(g, expected);
+        g.set(1, &AttrValue::Integer(9)).unwrap();
+        assert_eq!(g.samples, 9);
+        assert!(g.set(1, &AttrValue::Number(9.0)).is_err(), "an integer attribute refuses a number");
+        assert!(g.set(1, &AttrValue::Integer(-1)).is_err(), "u32 refuses a negative");
+        let bad = given.clone().with("samples", AttrValue::Integer(500)).with("mode", AttrValue::Text("slow".into()));
+        let e = Gains::parse(&bad).unwrap_err();
+        assert!(e.message.contains("`samples` = 500 is outside its range [1, 100]"), "{e}");
+        assert!(e.message.contains("\"slow\" is not one of: fast, gentle"), "{e}");
     }
 
     struct Panicky;
     impl Component for Panicky {
         const ID: &'static str = "test.panicky";
-        fn descriptor() -> ComponentDescriptor {
-            ComponentDescriptor::controller(Self::ID, "arm")
-        }
+        const DOC: &'static str = "Panics.";
+        type Attributes = ();
     }
     impl PrimitiveController for Panicky {
-        fn build(_: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
+        const ACTUATOR: &'static str = ARM;
+        fn build(_: (), _: &Inputs<'_>) -> Result<Self, PluginError> {
             Ok(Panicky)
         }
-        fn step(
-            &mut self,
-            _: &SensorFrame<'_>,
-            _: &TickContext,
-            _: &mut ActuatorCommand,
-        ) -> Result<StepStatus, PluginError> {
+        fn step(&mut self, _: &SensorFrame<'_>, _: &TickContext, _: &mut Command) -> Result<StepStatus, PluginError> {
             panic!("boom at step")
         }
     }
@@ -469,12 +605,11 @@ mod tests {
     }
     impl Component for PanicOnDrop {
         const ID: &'static str = "test.panic_on_drop";
-        fn descriptor() -> ComponentDescriptor {
-            ComponentDescriptor::condition(Self::ID)
-        }
+        const DOC: &'static str = "Panics when dropped.";
+        type Attributes = ();
     }
     impl TransitionCondition for PanicOnDrop {
-        fn build(_: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
+        fn build(_: (), _: &Inputs<'_>) -> Result<Self, PluginError> {
             Ok(PanicOnDrop)
         }
         fn check(&mut self, _: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
@@ -493,7 +628,7 @@ mod tests {
     fn contained_controller_turns_panic_into_error_and_poisons() {
         let mut c = controller_box(Panicky);
         let frame = SensorFrame::new(&[], &[]);
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let e = c.step(&frame, &TickContext::default(), &mut out).unwrap_err();
         assert_eq!(e.kind, ErrorKind::Panicked);
         assert_eq!(e.message.as_str(), "boom at step");

@@ -11,7 +11,7 @@ use abi_stable::{
 
 use crate::{
     attr::AttributeSet,
-    data::ChannelSlot,
+    channel::ChannelSlot,
     descriptor::ComponentDescriptor,
     error::PluginError,
     ffi::{ConditionBox, ControllerBox, DriverBox},
@@ -46,15 +46,13 @@ pub struct BundleRoot {
     pub build_condition:
         extern "C" fn(RStr<'_>, &AttributeSet, RSlice<'_, ChannelSlot>) -> RResult<ConditionBox, PluginError>,
     /// Builds one of its hardware drivers.
-    #[sabi(last_prefix_field)]
     pub build_driver: extern "C" fn(RStr<'_>, &AttributeSet) -> RResult<DriverBox, PluginError>,
     /// The bundle's one-line description (its package's `description`).
-    /// Since plugin-api 0.1.1: a bundle built against 0.1.0 does not have it,
-    /// and the runtime reads it as absent (`missing_field(option)`). Fields
-    /// appended after `build_driver` are how a compatible release adds to
-    /// the root module (docs/writing-plugins.md, "Compatibility policy").
-    #[cfg(not(eima_api_snapshot_0_1_0))]
-    #[sabi(missing_field(option))]
+    /// The last field of 0.2.0's prefix: fields appended after it are how a
+    /// compatible release adds to the root module, each read as absent from
+    /// an older bundle of the line (`missing_field(option)`;
+    /// docs/writing-plugins.md, "Compatibility policy").
+    #[sabi(last_prefix_field)]
     pub description: extern "C" fn() -> RStr<'static>,
 }
 

@@ -1,25 +1,23 @@
 //! The compatibility fixture bundle (docs/writing-plugins.md, "Compatibility
-//! policy"): the same source built against three plugin-api versions — the
-//! frozen 0.1.0 snapshot (older than the runtime), the runtime's own, and a
-//! 0.1.99 (newer) — by `runtime/tests/integration/compat.rs`.
+//! policy"): this source built against the runtime's own plugin-api and
+//! against a newer one of its line (0.2.99), by
+//! `runtime/tests/integration/compat.rs`. `bundle_0_1.rs` is the same
+//! bundle written for plugin-api 0.1, built against the frozen 0.1.2
+//! sources in `plugin-api-0.1.2/`.
 
-use eima_plugin_api::{
-    AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
-    TransitionCondition,
-};
+use eima_plugin_api::{Component, Inputs, PluginError, SensorFrame, TickContext, TransitionCondition};
 
 /// Holds once the state has lasted a second.
 pub struct AfterOneSecond;
 
 impl Component for AfterOneSecond {
     const ID: &'static str = "compat.after_one_second";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID).doc("Holds once the state has lasted a second.")
-    }
+    const DOC: &'static str = "Holds once the state has lasted a second.";
+    type Attributes = ();
 }
 
 impl TransitionCondition for AfterOneSecond {
-    fn build(_: &AttributeSet, _: &[ChannelSlot]) -> Result<Self, PluginError> {
+    fn build(_: (), _: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self)
     }
     fn check(&mut self, _: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {

@@ -587,13 +587,15 @@ mod tests {
                 mass,
                 static_friction: mu,
                 kinetic_friction: 0.75 * mu,
-            }],
+            }]
+            .into(),
             obstacles: vec![ObstacleSpec {
                 name: "table".into(),
                 position: [0.5, 0.0, -0.01],
                 orientation: [0.0, 0.0, 0.0, 1.0],
                 size: [0.8, 1.2, 0.02],
-            }],
+            }]
+            .into(),
         })
     }
 

@@ -5,10 +5,9 @@
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
-use crate::{
-    kinematics::Arm,
-    world::{World, WorldSpec},
-};
+use eima_plugin_api::channels::OBJECT_POSE_VALUES;
+
+use crate::{kinematics::Arm, world::World};
 
 /// A pose as the seven values of a pose channel: `x y z qx qy qz qw`.
 pub fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
@@ -72,41 +71,13 @@ pub fn place_arm<const N: usize>(
     Ok((arm, q))
 }
 
-/// The world a sim driver is given as JSON (`DriverSetup::world_json`).
-pub fn world_from_json(text: &str) -> Result<World, String> {
-    if text.is_empty() {
-        return Err("the sim backend needs a world (objects, obstacles); none was given".to_owned());
-    }
-    Ok(World::new(&WorldSpec::from_json(text)?))
-}
-
 /// The period of the display channels (`arm.link_poses`,
 /// `sim.object_poses`), s: 50 Hz, smooth to the eye and cheap to record.
 pub const DISPLAY_PERIOD: f64 = 0.02;
 
-/// The most objects `sim.object_poses` shows.
-pub const MAX_DISPLAYED_OBJECTS: usize = 8;
-
-/// The length of `sim.object_poses`: seven values per object.
-pub const OBJECT_POSE_VALUES: usize = 7 * MAX_DISPLAYED_OBJECTS;
-
-/// The length of `arm.link_poses` for an arm of `joints` joints: seven
-/// values for each of the base, the joint frames and the tool centre point.
-pub const fn link_pose_values(joints: usize) -> usize {
-    7 * (joints + 2)
-}
-
-/// The unit text of `arm.link_poses`.
-pub const LINK_POSES_UNIT: &str =
-    "m, quaternion per frame: base, joints 1…N (the last the flange), tool centre point; world";
-
-/// The unit text of `sim.object_poses`.
-pub const OBJECT_POSES_UNIT: &str =
-    "m, quaternion per object in the world's order (the simulation's truth, for display; NaN past the last)";
-
 /// Writes `arm.link_poses`: the base, the joint frames 1…N and the tool
 /// centre point of `arm` at `q`, world frame, seven values each. `out`
-/// holds [`link_pose_values`]`(N)` values.
+/// holds `link_pose_values(N)` values.
 pub fn link_poses<const N: usize>(arm: &Arm<N>, q: &[f64; N], out: &mut [f64]) {
     let frames = arm.frames(q);
     let tool = arm.tool_in_world(q);
@@ -117,7 +88,7 @@ pub fn link_poses<const N: usize>(arm: &Arm<N>, q: &[f64; N], out: &mut [f64]) {
 }
 
 /// Writes `sim.object_poses`: each object's pose in the world's order, NaN
-/// past the last (and past [`MAX_DISPLAYED_OBJECTS`]).
+/// past the last (and past `MAX_DISPLAYED_OBJECTS`).
 pub fn object_poses(world: &World, out: &mut [f64; OBJECT_POSE_VALUES]) {
     out.fill(f64::NAN);
     for (chunk, o) in out.chunks_exact_mut(7).zip(&world.objects) {
@@ -146,7 +117,7 @@ mod tests {
         let base = Isometry3::translation(-0.4, 0.1, 0.0);
         let arm = crate::pa10(base, tool_along_flange(0.1));
         let q = [0.1, -0.3, 0.2, 1.0, -0.1, -1.2, 0.4];
-        let mut out = [0.0; link_pose_values(7)];
+        let mut out = [0.0; eima_plugin_api::channels::link_pose_values(7)];
         link_poses(&arm, &q, &mut out);
         let pose = |k: usize| &out[7 * k..7 * k + 7];
         assert_eq!(pose(0), pose_array(&base));
@@ -160,11 +131,13 @@ mod tests {
 
     #[test]
     fn object_poses_fill_the_objects_and_pad_with_nan() {
-        let world = world_from_json(
-            r#"{"seed":1,"objects":[{"name":"a","shape":"box","position":[0.4,0,0.05],"size":[0.05,0.05,0.1],"mass":0.3}],
-               "obstacles":[{"name":"table","position":[0.45,0,-0.01],"size":[0.8,1.2,0.02]}]}"#,
-        )
-        .unwrap();
+        let world = World::new(
+            &serde_json::from_str(
+                r#"{"seed":1,"objects":[{"name":"a","shape":"box","position":[0.4,0,0.05],"size":[0.05,0.05,0.1],"mass":0.3}],
+                   "obstacles":[{"name":"table","position":[0.45,0,-0.01],"size":[0.8,1.2,0.02]}]}"#,
+            )
+            .unwrap(),
+        );
         let mut out = [0.0; OBJECT_POSE_VALUES];
         object_poses(&world, &mut out);
         assert_eq!(out[..7], pose_array(&world.objects[0].pose));

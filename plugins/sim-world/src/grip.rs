@@ -379,13 +379,15 @@ mod tests {
                 mass,
                 static_friction: mu_s,
                 kinetic_friction: mu_k,
-            }],
+            }]
+            .into(),
             obstacles: vec![ObstacleSpec {
                 name: "table".into(),
                 position: [0.45, 0.0, -0.01],
                 orientation: [0.0, 0.0, 0.0, 1.0],
                 size: [0.8, 1.2, 0.02],
-            }],
+            }]
+            .into(),
         })
     }
 

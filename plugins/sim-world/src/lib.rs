@@ -36,10 +36,7 @@ mod watchdog;
 mod world;
 
 pub use barrett::{BarrettGeometry, BarrettHand, Finger, HandCommand, HandStep};
-pub use driver::{
-    DISPLAY_PERIOD, LINK_POSES_UNIT, MAX_DISPLAYED_OBJECTS, OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, due,
-    link_pose_values, link_poses, object_poses, place_arm, pose_array, tool_along_flange, world_from_json,
-};
+pub use driver::{DISPLAY_PERIOD, due, link_poses, object_poses, place_arm, pose_array, tool_along_flange};
 pub use friction::{MAX_CONTACTS, PointContact, friction_capacity};
 pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};

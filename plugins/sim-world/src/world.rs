@@ -7,133 +7,18 @@
 //! under gravity when nothing holds them, and follow a hand while the
 //! contacts' Coulomb friction capacity covers the load.
 
+pub use eima_world::{NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, ObjectSpec, ObstacleSpec, Shape, WorldSpec};
 use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use serde::Deserialize;
 
 use crate::rng::Rng;
 
 /// Gravity, m/s².
 pub const GRAVITY: f64 = 9.81;
-/// Nominal static friction between a finger pad and an object, used when
-/// neither the scenario nor the action says otherwise (rubber-like pad on
-/// plastic, an assumption kept in this one place).
-pub const NOMINAL_STATIC_FRICTION: f64 = 0.6;
-/// Nominal kinetic friction (see [`NOMINAL_STATIC_FRICTION`]).
-pub const NOMINAL_KINETIC_FRICTION: f64 = 0.45;
 /// The boxes of a body [`World::contact_wrench`] converts once per call
 /// (a hand's palm and fingers); any more are converted per test.
 const MAX_CONTACT_BOXES: usize = 8;
 /// Where objects stop falling when no obstacle is below them, world z, m.
 pub const FLOOR_Z: f64 = -1.0;
-
-/// The shape of an object.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Shape {
-    /// A box of `size` (x y z).
-    #[default]
-    Box,
-    /// An upright cylinder (axis along the object's z): diameter `size[0]`, height `size[2]`.
-    Cylinder,
-}
-
-/// The world as a driver receives it (`DriverSetup::world_json`): the
-/// scenario's truth, or the action's beliefs with nominal friction.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WorldSpec {
-    /// Seed of every noise source.
-    #[serde(default = "one")]
-    pub seed: u64,
-    /// Whether sensors add their noise.
-    #[serde(default = "yes")]
-    pub noise: bool,
-    /// The objects.
-    #[serde(default)]
-    pub objects: Vec<ObjectSpec>,
-    /// The obstacles (boxes).
-    #[serde(default)]
-    pub obstacles: Vec<ObstacleSpec>,
-}
-
-fn one() -> u64 {
-    1
-}
-fn yes() -> bool {
-    true
-}
-fn identity() -> [f64; 4] {
-    [0.0, 0.0, 0.0, 1.0]
-}
-fn nominal_static() -> f64 {
-    NOMINAL_STATIC_FRICTION
-}
-fn nominal_kinetic() -> f64 {
-    NOMINAL_KINETIC_FRICTION
-}
-
-/// One object.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObjectSpec {
-    /// Its name.
-    pub name: String,
-    /// Its shape.
-    #[serde(default)]
-    pub shape: Shape,
-    /// Its centre, world frame, m.
-    pub position: [f64; 3],
-    /// Its orientation `x y z w`.
-    #[serde(default = "identity")]
-    pub orientation: [f64; 4],
-    /// Its size, m.
-    pub size: [f64; 3],
-    /// Its true mass, kg.
-    pub mass: f64,
-    /// Static friction against the finger pads.
-    #[serde(default = "nominal_static")]
-    pub static_friction: f64,
-    /// Kinetic friction against the finger pads.
-    #[serde(default = "nominal_kinetic")]
-    pub kinetic_friction: f64,
-}
-
-/// One obstacle: a box.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObstacleSpec {
-    /// Its name.
-    pub name: String,
-    /// Its centre, world frame, m.
-    pub position: [f64; 3],
-    /// Its orientation `x y z w`.
-    #[serde(default = "identity")]
-    pub orientation: [f64; 4],
-    /// Its size, m.
-    pub size: [f64; 3],
-}
-
-impl WorldSpec {
-    /// Reads the JSON a driver is given.
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        let spec: WorldSpec =
-            serde_json::from_str(text).map_err(|e| format!("the world description is not valid: {e}"))?;
-        for o in &spec.objects {
-            let ok = o.mass > 0.0
-                && o.size.iter().all(|s| *s > 0.0 && s.is_finite())
-                && o.static_friction > 0.0
-                && o.kinetic_friction > 0.0
-                && o.kinetic_friction <= o.static_friction;
-            if !ok {
-                return Err(format!(
-                    "object `{}`: mass and size must be positive and 0 < kinetic_friction <= static_friction",
-                    o.name
-                ));
-            }
-        }
-        Ok(spec)
-    }
-}
 
 fn rotation(q: [f64; 4]) -> UnitQuaternion<f64> {
     let [x, y, z, w] = q;
@@ -374,6 +259,15 @@ pub struct World {
 }
 
 impl World {
+    /// The world a sim driver is given (`DriverSetup::world`), checked: an
+    /// error names the first problem's field.
+    pub fn from_spec(spec: &WorldSpec) -> Result<Self, String> {
+        if let Some((path, problem)) = spec.problems().into_iter().next() {
+            return Err(format!("the world cannot be simulated: {path} {problem}"));
+        }
+        Ok(Self::new(spec))
+    }
+
     /// Builds the world and lets every object settle onto its support.
     pub fn new(spec: &WorldSpec) -> Self {
         let mut rng = Rng::new(spec.seed);
@@ -381,7 +275,7 @@ impl World {
             .obstacles
             .iter()
             .map(|o| Obstacle {
-                name: o.name.clone(),
+                name: o.name.to_string(),
                 bounds: Obb { pose: pose(o.position, o.orientation), half: Vector3::from(o.size) * 0.5 },
             })
             .collect();
@@ -392,7 +286,7 @@ impl World {
             .map(|o| {
                 let mut ripple = |l: f64| (0.15, l * (0.8 + 0.4 * texture_rng.uniform()), texture_rng.uniform() * 6.3);
                 Object {
-                    name: o.name.clone(),
+                    name: o.name.to_string(),
                     shape: o.shape,
                     size: o.size,
                     mass: o.mass,
@@ -533,7 +427,7 @@ mod tests {
     use super::*;
 
     fn spec() -> WorldSpec {
-        WorldSpec::from_json(
+        serde_json::from_str(
             r#"{"seed":3,"objects":[{"name":"salt","shape":"box","position":[0.4,0.1,0.5],
                 "size":[0.05,0.05,0.12],"mass":0.5}],
                "obstacles":[{"name":"table","position":[0.45,0,-0.01],"size":[0.8,1.2,0.02]}]}"#,
@@ -688,12 +582,12 @@ mod tests {
     }
 
     #[test]
-    fn bad_worlds_are_refused_with_the_object_named() {
+    fn bad_worlds_are_refused_with_the_field_named() {
         let bad = r#"{"objects":[{"name":"jar","position":[0,0,0],"size":[0.1,0.1,0.1],"mass":0.5,
                        "static_friction":0.3,"kinetic_friction":0.5}]}"#;
-        let e = WorldSpec::from_json(bad).unwrap_err();
-        assert!(e.contains("jar"), "{e}");
-        assert!(WorldSpec::from_json(r#"{"objects":[],"gravity":1}"#).is_err());
+        let e = World::from_spec(&serde_json::from_str(bad).unwrap()).unwrap_err();
+        assert!(e.contains("objects[0].kinetic_friction"), "{e}");
+        assert!(serde_json::from_str::<WorldSpec>(r#"{"objects":[],"gravity":1}"#).is_err());
     }
 
     /// A body of more boxes than are converted once per call feels the sum

@@ -10,9 +10,9 @@ use crate::support::*;
 
 /// The plugin-api a compatibility fixture is built against.
 enum Api {
-    /// The frozen 0.1.0 snapshot: plugin-api's sources without what 0.1.1
-    /// appended to the root module.
-    Snapshot010,
+    /// The frozen plugin-api 0.1.2 sources (`tests/compat/plugin-api-0.1.2`),
+    /// the last release of the previous line.
+    Frozen012,
     /// This workspace's plugin-api, the runtime's own.
     Current,
     /// The runtime's sources under a newer version number of its line.
@@ -23,33 +23,43 @@ fn quoted(p: &Path) -> String {
     format!("{:?}", p.display().to_string())
 }
 
-/// Builds `tests/compat/bundle.rs` as bundle `name` against `api`, in a
-/// temporary folder, with plain `cargo build --offline` (the target folder
-/// is kept under the workspace's `target/` so reruns are quick). Returns the
-/// built library.
-fn build_fixture(dir: &Path, name: &str, api: Api) -> PathBuf {
+/// A plugin-api package of `version` over the sources `lib` (its build
+/// script `build`, its dependencies `dependencies`), written in `dir`.
+fn api_package(dir: &Path, version: &str, build: &Path, lib: &Path, dependencies: &str) -> String {
+    let api_dir = dir.join(format!("plugin-api-{version}"));
+    fs::create_dir_all(&api_dir).unwrap();
+    fs::write(
+        api_dir.join("Cargo.toml"),
+        format!(
+            "[package]\nname = \"eima-plugin-api\"\nversion = \"{version}\"\nedition = \"2024\"\nbuild = {}\n\n\
+             [lib]\npath = {}\n\n[dependencies]\n{dependencies}",
+            quoted(build),
+            quoted(lib)
+        ),
+    )
+    .unwrap();
+    format!("{{ path = {} }}", quoted(&api_dir))
+}
+
+/// Builds `source` (under `tests/compat/`) as bundle `name` against `api`,
+/// in a temporary folder, with plain `cargo build --offline` (the target
+/// folder is kept under the workspace's `target/` so reruns are quick).
+/// Returns the built library.
+fn build_fixture(dir: &Path, name: &str, source: &str, api: Api) -> PathBuf {
     let plugin_api = repo().join("plugin-api");
     let dependency = match api {
         Api::Current => format!("{{ path = {} }}", quoted(&plugin_api)),
-        Api::Snapshot010 | Api::Newer(_) => {
-            let (version, build) = match api {
-                Api::Snapshot010 => ("0.1.0", repo().join("tests/compat/snapshot_build.rs")),
-                Api::Newer(v) => (v, plugin_api.join("build.rs")),
-                Api::Current => unreachable!(),
-            };
-            let api_dir = dir.join(format!("plugin-api-{version}"));
-            fs::create_dir_all(&api_dir).unwrap();
-            fs::write(
-                api_dir.join("Cargo.toml"),
-                format!(
-                    "[package]\nname = \"eima-plugin-api\"\nversion = \"{version}\"\nedition = \"2024\"\nbuild = {}\n\n\
-                     [lib]\npath = {}\n\n[dependencies]\nabi_stable = \"0.11.3\"\n",
-                    quoted(&build),
-                    quoted(&plugin_api.join("src/lib.rs"))
-                ),
-            )
-            .unwrap();
-            format!("{{ path = {} }}", quoted(&api_dir))
+        Api::Frozen012 => {
+            let frozen = repo().join("tests/compat/plugin-api-0.1.2");
+            api_package(dir, "0.1.2", &frozen.join("build.rs"), &frozen.join("src/lib.rs"), "abi_stable = \"0.11.3\"\n")
+        }
+        Api::Newer(version) => {
+            let dependencies = format!(
+                "abi_stable = \"0.11.3\"\neima-plugin-api-derive = {{ path = {} }}\neima-world = {{ path = {} }}\n",
+                quoted(&plugin_api.join("derive")),
+                quoted(&repo().join("world"))
+            );
+            api_package(dir, version, &plugin_api.join("build.rs"), &plugin_api.join("src/lib.rs"), &dependencies)
         }
     };
     let package = dir.join(name);
@@ -61,7 +71,7 @@ fn build_fixture(dir: &Path, name: &str, api: Api) -> PathBuf {
              description = \"compatibility fixture {name}\"\n\n\
              [lib]\nname = \"{name}\"\npath = {}\ncrate-type = [\"cdylib\"]\n\n\
              [dependencies]\neima-plugin-api = {dependency}\n\n[workspace]\n",
-            quoted(&repo().join("tests/compat/bundle.rs"))
+            quoted(&repo().join("tests/compat").join(source))
         ),
     )
     .unwrap();
@@ -93,38 +103,35 @@ fn plugins_json(dir: &Path, lib: &Path) -> (Run, Option<Value>) {
 /// The compatibility policy, one combination each, with bundles really
 /// built against each plugin-api version:
 /// - the same version loads, with every root-module field;
-/// - a bundle built against an older plugin-api of the line (the 0.1.0
-///   snapshot, whose root module lacks the field 0.1.1 appended) loads in
-///   this newer runtime, and the appended field reads as absent;
 /// - a bundle built against a newer plugin-api of the line is refused, the
-///   message naming both versions and what to do.
+///   message naming both versions and what to do;
+/// - a bundle of the previous release line, built from the frozen 0.1.2
+///   sources, is refused with the sentence that says what to rebuild.
 ///
-/// (A bundle of another release line is refused by
-/// `plugins_cli::a_bundle_of_another_plugin_api_major_is_refused`.)
+/// (0.2.0 is the first release of its line, so no older bundle of the line
+/// exists yet: the first root-module field 0.2.1 appends gets the
+/// older-loads-in-newer combination back, as 0.1.1 had it.)
 #[test]
-fn bundles_load_from_the_same_or_an_older_plugin_api_of_the_line_only() {
+fn bundles_load_from_their_own_plugin_api_line_only() {
     let dir = tempfile::tempdir().unwrap();
     let runtime_api = eima_plugin_api::API_VERSION;
 
-    let same = build_fixture(dir.path(), "eima_compat_same", Api::Current);
+    let same = build_fixture(dir.path(), "eima_compat_same", "bundle.rs", Api::Current);
     let (r, listing) = plugins_json(dir.path(), &same);
     assert_eq!(r.code, 0, "{}", r.stderr);
     let b = &listing.unwrap()["bundles"][0];
     assert_eq!(b["plugin_api"], runtime_api);
     assert_eq!(b["description"], "compatibility fixture eima_compat_same");
-
-    let older = build_fixture(dir.path(), "eima_compat_older", Api::Snapshot010);
-    let (r, listing) = plugins_json(dir.path(), &older);
-    assert_eq!(r.code, 0, "an older bundle of the line must load: {}", r.stderr);
-    let b = &listing.unwrap()["bundles"][0];
-    assert_eq!(b["plugin_api"], "0.1.0");
-    assert_eq!(b["description"], Value::Null, "0.1.0 has no description field");
     assert_eq!(b["components"][0]["id"], "compat.after_one_second");
 
-    let newer = build_fixture(dir.path(), "eima_compat_newer", Api::Newer("0.1.99"));
+    let newer = build_fixture(dir.path(), "eima_compat_newer", "bundle.rs", Api::Newer("0.2.99"));
     let (r, _) = plugins_json(dir.path(), &newer);
     assert_refused(
         &r,
-        &["plugin-api 0.1.99", &format!("plugin-api {runtime_api}"), "upgrade eima", "rebuild the bundle"],
+        &["plugin-api 0.2.99", &format!("plugin-api {runtime_api}"), "upgrade eima", "rebuild the bundle"],
     );
+
+    let old = build_fixture(dir.path(), "eima_compat_old_line", "bundle_0_1.rs", Api::Frozen012);
+    let (r, _) = plugins_json(dir.path(), &old);
+    assert_refused(&r, &["was built against plugin-api 0.1.2", "rebuild the bundle against plugin-api 0.2"]);
 }
