@@ -155,3 +155,11 @@ pub enum StepStatus {
     /// Target reached (the abstract `success` property).
     Done,
 }
+
+impl StepStatus {
+    /// `Done` if `done`, else `Running`.
+    #[inline]
+    pub fn done_if(done: bool) -> Self {
+        if done { StepStatus::Done } else { StepStatus::Running }
+    }
+}
