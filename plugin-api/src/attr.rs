@@ -284,6 +284,20 @@ impl AttrSpec {
         self
     }
 
+    /// `value` in this spec's numeric type where it is a number of the
+    /// other one: an integer for a number attribute; a whole number for an
+    /// integer attribute (a manifest's `8.0`, a JSON `8`). Anything else
+    /// is returned as it is, for [`check`](Self::check) to judge.
+    pub fn coerce(&self, value: &AttrValue) -> AttrValue {
+        match (self.ty, value) {
+            (AttrType::Number, AttrValue::Integer(i)) => AttrValue::Number(*i as f64),
+            (AttrType::Integer, AttrValue::Number(x)) if x.fract() == 0.0 && x.abs() <= 9.007_199_254_740_992e15 => {
+                AttrValue::Integer(*x as i64)
+            }
+            _ => value.clone(),
+        }
+    }
+
     /// Checks `value` against this spec; the error says what is wrong in a
     /// sentence that names the attribute.
     pub fn check(&self, value: &AttrValue) -> Result<(), String> {
@@ -428,7 +442,7 @@ impl AttributeSet {
         let mut out = AttributeSet::new();
         for spec in schema {
             let value = match (given.get(&spec.name), &spec.default) {
-                (Some(v), _) => v.clone(),
+                (Some(v), _) => spec.coerce(v),
                 (None, ROption::RSome(d)) => d.clone(),
                 (None, ROption::RNone) => {
                     problems.push(format!(

@@ -51,6 +51,11 @@ fn attribute_json(a: &AttrSpec) -> Value {
         "range": match a.range { ROption::RSome(r) => json!([r.min, r.max]), ROption::RNone => Value::Null },
         "len": if a.len == 0 { Value::Null } else { json!(a.len) },
         "len_is_multiple": a.len_is_multiple,
+        "choices": if a.choices.is_empty() {
+            Value::Null
+        } else {
+            json!(a.choices.iter().map(|c| c.as_str()).collect::<Vec<_>>())
+        },
     })
 }
 
@@ -60,9 +65,10 @@ fn component_json(d: &ComponentDescriptor) -> Value {
         "kind": d.kind.name(),
         "doc": d.doc.as_str(),
         "actuators": d.actuators.iter().map(|a| a.as_str()).collect::<Vec<_>>(),
-        "requires": d.requires.iter().map(|c| c.as_str()).collect::<Vec<_>>(),
+        "requires": d.requires.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(),
         "provides": d.provides.iter().map(|c| json!({
             "name": c.name.as_str(), "len": c.len, "period_s": c.period_s, "unit": c.unit.as_str(),
+            "display_only": c.display_only,
         })).collect::<Vec<_>>(),
         "attributes": d.attributes.iter().map(attribute_json).collect::<Vec<_>>(),
     })
@@ -110,6 +116,10 @@ fn attribute_text(a: &AttrSpec) -> String {
     if let ROption::RSome(r) = a.range {
         s += &format!(", range [{}, {}]", r.min, r.max);
     }
+    if !a.choices.is_empty() {
+        let c: Vec<_> = a.choices.iter().map(|c| c.as_str()).collect();
+        s += &format!(", one of: {}", c.join(", "));
+    }
     if !a.doc.is_empty() {
         s += &format!(" — {}", a.doc);
     }
@@ -146,11 +156,15 @@ fn listing_text(manifest: &Manifest, registry: &Registry) -> String {
                 s += &format!("    actuator: {}\n", a.join(", "));
             }
             if !d.requires.is_empty() {
-                let r: Vec<_> = d.requires.iter().map(|c| c.as_str()).collect();
+                let r: Vec<_> = d.requires.iter().map(|c| c.name.as_str()).collect();
                 s += &format!("    reads: {}\n", r.join(", "));
             }
             for c in d.provides.iter() {
-                s += &format!("    publishes: {} ({} values, {}, every {} s)\n", c.name, c.len, c.unit, c.period_s);
+                let display = if c.display_only { ", for display only" } else { "" };
+                s += &format!(
+                    "    publishes: {} ({} values, {}, every {} s{display})\n",
+                    c.name, c.len, c.unit, c.period_s
+                );
             }
             for a in d.attributes.iter() {
                 s += &format!("    attribute {}\n", attribute_text(a));

@@ -93,90 +93,104 @@ fn call_in_progress(monitor: &Monitor, calls: &CallTable) -> Option<Value> {
         .map(|(ms, i)| json!({"component": i.component, "bundle": i.bundle, "call": i.call, "running_ms": ms}))
 }
 
+fn fail(e: String) -> Value {
+    json!({"ok": false, "error": e})
+}
+
 fn answer(served: &Served, line: &str) -> Value {
-    let (shared, catalog) = (&*served.monitor, &served.catalog);
-    let fail = |e: String| json!({"ok": false, "error": e});
     let Ok(req) = serde_json::from_str::<Value>(line) else {
         return fail("not a JSON object; send one request per line, e.g. {\"cmd\":\"status\"}".to_owned());
     };
     match req.get("cmd").and_then(Value::as_str) {
-        Some("status") => {
-            let s = shared.state.load(Ordering::Relaxed);
-            let mut status = json!({
-                "ok": true,
-                "state": catalog.states.get(s).map(|(n, _)| n.as_str()),
-                "tick": shared.tick.load(Ordering::Relaxed),
-                "time_s": shared.time_s(),
-            });
-            if let Some(call) = call_in_progress(shared, &served.calls) {
-                status["call"] = call;
-            }
-            status
-        }
+        Some("status") => status(served),
         Some("abort") => {
-            shared.abort.store(true, Ordering::Relaxed);
+            served.monitor.abort.store(true, Ordering::Relaxed);
             json!({"ok": true})
         }
-        Some("set_attribute") => {
-            let field = |k: &str| req.get(k).and_then(Value::as_str);
-            let (Some(state), Some(component), Some(name), Some(value)) =
-                (field("state"), field("component"), field("name"), req.get("value"))
-            else {
-                return fail("set_attribute needs `state`, `component`, `name` and `value`".to_owned());
-            };
-            let Some(si) = catalog.states.iter().position(|(n, _)| n == state) else {
-                let hint = crate::suggest::did_you_mean(state, catalog.states.iter().map(|(n, _)| n.as_str()))
-                    .map(|h| format!(" ({h})"))
-                    .unwrap_or_default();
-                return fail(format!("no state `{state}`{hint}"));
-            };
-            let all = &catalog.states[si].1;
-            let property = field("property");
-            let matching: Vec<&CatalogComponent> = all
-                .iter()
-                .filter(|c| c.id == component && (property.is_none() || c.property.as_deref() == property))
-                .collect();
-            let c = match matching.as_slice() {
-                [c] => *c,
-                [] => {
-                    let ids: Vec<&str> = all.iter().map(|c| c.id.as_str()).collect();
-                    return fail(format!(
-                        "state `{state}` has no component `{component}`{} (it has: {})",
-                        property.map(|p| format!(" for `{p}`")).unwrap_or_default(),
-                        ids.join(", ")
-                    ));
-                }
-                several => {
-                    // One condition component can stand for several properties
-                    // (a collision and a grasp threshold, say): never guess which.
-                    let props: Vec<&str> = several.iter().filter_map(|c| c.property.as_deref()).collect();
-                    return fail(format!(
-                        "state `{state}` runs `{component}` {} times (for {}): add \"property\" to say which",
-                        several.len(),
-                        props.join(", ")
-                    ));
-                }
-            };
-            let Some(index) = c.schema.iter().position(|a| a.name == name) else {
-                let names: Vec<&str> = c.schema.iter().map(|a| a.name.as_str()).collect();
-                return fail(format!("`{component}` has no attribute `{name}` (it has: {})", names.join(", ")));
-            };
-            let value = match crate::translate::attr_from_json(value) {
-                Ok(v) => v,
-                Err(e) => return fail(format!("`value`: {e}")),
-            };
-            if let Err(e) = c.schema[index].check(&value) {
-                return fail(e);
-            }
-            let update = AttrUpdate { state: si, target: c.target, index: index as u32, value };
-            if shared.updates.push(update).is_err() {
-                return fail("too many attribute changes waiting for the next tick; try again".to_owned());
-            }
-            json!({"ok": true})
-        }
+        Some("set_attribute") => set_attribute(served, &req).unwrap_or_else(fail),
         Some(other) => fail(format!("unknown cmd `{other}` (status, abort, set_attribute)")),
         None => fail("a request needs `cmd`".to_owned()),
     }
+}
+
+/// `status`: the state, the tick, the simulated time, the call in progress.
+fn status(served: &Served) -> Value {
+    let shared = &*served.monitor;
+    let s = shared.state.load(Ordering::Relaxed);
+    let mut status = json!({
+        "ok": true,
+        "state": served.catalog.states.get(s).map(|(n, _)| n.as_str()),
+        "tick": shared.tick.load(Ordering::Relaxed),
+        "time_s": shared.time_s(),
+    });
+    if let Some(call) = call_in_progress(shared, &served.calls) {
+        status["call"] = call;
+    }
+    status
+}
+
+/// The one component of `state` a `set_attribute` names (with `property`,
+/// when one condition component stands for several).
+fn named_component<'c>(
+    catalog: &'c Catalog,
+    state: &str,
+    component: &str,
+    property: Option<&str>,
+) -> Result<(usize, &'c CatalogComponent), String> {
+    let Some(si) = catalog.states.iter().position(|(n, _)| n == state) else {
+        let hint = crate::suggest::did_you_mean(state, catalog.states.iter().map(|(n, _)| n.as_str()))
+            .map(|h| format!(" ({h})"))
+            .unwrap_or_default();
+        return Err(format!("no state `{state}`{hint}"));
+    };
+    let all = &catalog.states[si].1;
+    let matching: Vec<&CatalogComponent> =
+        all.iter().filter(|c| c.id == component && (property.is_none() || c.property.as_deref() == property)).collect();
+    match matching.as_slice() {
+        [c] => Ok((si, *c)),
+        [] => {
+            let ids: Vec<&str> = all.iter().map(|c| c.id.as_str()).collect();
+            Err(format!(
+                "state `{state}` has no component `{component}`{} (it has: {})",
+                property.map(|p| format!(" for `{p}`")).unwrap_or_default(),
+                ids.join(", ")
+            ))
+        }
+        several => {
+            // One condition component can stand for several properties
+            // (a collision and a grasp threshold, say): never guess which.
+            let props: Vec<&str> = several.iter().filter_map(|c| c.property.as_deref()).collect();
+            Err(format!(
+                "state `{state}` runs `{component}` {} times (for {}): add \"property\" to say which",
+                several.len(),
+                props.join(", ")
+            ))
+        }
+    }
+}
+
+/// `set_attribute`: the value checked against the attribute's spec and
+/// queued for the next tick.
+fn set_attribute(served: &Served, req: &Value) -> Result<Value, String> {
+    let field = |k: &str| req.get(k).and_then(Value::as_str);
+    let (Some(state), Some(component), Some(name), Some(value)) =
+        (field("state"), field("component"), field("name"), req.get("value"))
+    else {
+        return Err("set_attribute needs `state`, `component`, `name` and `value`".to_owned());
+    };
+    let (si, c) = named_component(&served.catalog, state, component, field("property"))?;
+    let Some(index) = c.schema.iter().position(|a| a.name == name) else {
+        let names: Vec<&str> = c.schema.iter().map(|a| a.name.as_str()).collect();
+        return Err(format!("`{component}` has no attribute `{name}` (it has: {})", names.join(", ")));
+    };
+    let spec = &c.schema[index];
+    let value = spec.coerce(&crate::translate::attr_from_json(value).map_err(|e| format!("`value`: {e}"))?);
+    spec.check(&value)?;
+    let update = AttrUpdate { state: si, target: c.target, index: index as u32, value };
+    if served.monitor.updates.push(update).is_err() {
+        return Err("too many attribute changes waiting for the next tick; try again".to_owned());
+    }
+    Ok(json!({"ok": true}))
 }
 
 fn serve(stream: UnixStream, served: Arc<Served>) {

@@ -5,7 +5,7 @@
 
 use std::{sync::Arc, time::Duration};
 
-use eima_plugin_api::{ActuatorCommand, ChannelWriter, Twist};
+use eima_plugin_api::{ChannelWriter, Command, Twist};
 
 use super::{
     Actuator, ExecDriver,
@@ -118,8 +118,8 @@ impl DriverSet {
     pub fn command(
         &mut self,
         tick: u64,
-        commands: &[Option<(i64, ActuatorCommand)>],
-        last: &[ActuatorCommand],
+        commands: &[Option<(i64, Command)>],
+        last: &[Command],
         actuators: &[Actuator],
         monitor: &Monitor,
     ) -> Result<(), ComponentFault> {
@@ -165,7 +165,7 @@ impl DriverSet {
         dt: f64,
         monitor: &Monitor,
     ) -> Result<(), String> {
-        let zero = ActuatorCommand::from_twist(Twist::ZERO);
+        let zero = Command::Twist(Twist::ZERO);
         let mut lost = Vec::new();
         let mut drivers = match self {
             DriverSet::Inline(drivers) => drivers,

@@ -7,9 +7,9 @@ use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, Pose, SensorFrame};
 use super::report::{ArmSummary, JointSummary, PoseFrame, ReportPose};
 
 /// The channel of the arm's joint positions (N values, rad).
-pub const JOINTS_CHANNEL: &str = "arm.joints";
+pub const JOINTS_CHANNEL: &str = eima_plugin_api::channels::ARM_JOINTS.name;
 /// The channel of the arm's flange pose in the robot's base frame (7 values).
-pub const FLANGE_CHANNEL: &str = "arm.flange_pose";
+pub const FLANGE_CHANNEL: &str = eima_plugin_api::channels::ARM_FLANGE_POSE.name;
 
 /// The driver's declared limits, each as long as the joint vector.
 #[derive(Debug, Clone, Default)]

@@ -59,6 +59,7 @@ mod drivers;
 mod joints;
 pub mod latest;
 mod monitor;
+mod observe;
 mod prepare;
 mod report;
 mod run;
@@ -69,7 +70,7 @@ mod watchdog;
 
 use std::{collections::HashMap, sync::Arc};
 
-use eima_plugin_api::{ActuatorCommand, ChannelSlot, DriverSetup, Pose, SensorFrame};
+use eima_plugin_api::{ChannelSlot, Command, DriverSetup, Pose, SensorFrame, Twist};
 
 pub use control::ControlSocket;
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
@@ -293,7 +294,7 @@ pub struct Prepared {
     /// The states' components and schemas, for the control socket.
     catalog: Option<control::Catalog>,
     control: Option<ControlSocket>,
-    recorder: Option<crate::record::Recorder>,
+    recording: Option<observe::Recording>,
     /// The manifest's per-call budgets (honoured on the realtime clock).
     budgets: budget::Budgets,
     /// The manifest's `[budgets]` as written (the watchdog's deadlines).
@@ -318,6 +319,41 @@ fn clamp_norm(v: &mut [f64], max: f64) {
     }
 }
 
+/// The safety filter: clamps the arm's twist to the manifest's speed
+/// limits, and stops any motion that would leave the workspace box by the
+/// next tick (`dt` s on; the tool's pose from `pose_slot`). A command that is
+/// not a twist is left alone (the arbitrator refuses one for the arm).
+fn safety(
+    cmd: &mut Command,
+    frame: &SensorFrame<'_>,
+    limits: Option<&crate::manifest::Limits>,
+    pose_slot: Option<ChannelSlot>,
+    dt: f64,
+) {
+    let (Some(limits), Command::Twist(t)) = (limits, cmd) else { return };
+    clamp_norm(&mut t.linear, limits.max_linear_speed);
+    clamp_norm(&mut t.angular, limits.max_angular_speed);
+    // No `arm.pose` channel: the box cannot be checked here (the
+    // translation checked the waypoints).
+    let Some(slot) = pose_slot else { return };
+    match Pose::from_slice(frame.read(slot)).filter(|p| p.position.iter().all(|x| x.is_finite())) {
+        // Stop any component of the motion that would take the tool out of
+        // the box by the next tick.
+        Some(pose) => {
+            for i in 0..3 {
+                let next = pose.position[i] + t.linear[i] * dt;
+                if (next < limits.workspace_min[i] && t.linear[i] < 0.0)
+                    || (next > limits.workspace_max[i] && t.linear[i] > 0.0)
+                {
+                    t.linear[i] = 0.0;
+                }
+            }
+        }
+        // A pose channel without a valid pose: no motion at all.
+        None => *t = Twist::ZERO,
+    }
+}
+
 impl Prepared {
     /// Records this run into the MCAP file `path` (see [`crate::record`]),
     /// with `attachments` (name, media type, bytes: the action, the manifest).
@@ -331,29 +367,30 @@ impl Prepared {
             vias: self.names.vias.clone(),
             channels: self.channels.iter().map(|c| (c.name.clone(), c.unit.clone())).collect(),
             actuators: self.actuators.iter().map(|a| a.name.clone()).collect(),
-            scene: serde_json::from_str::<crate::scenario::SimWorld>(self.world_json()).ok().map(|world| {
+            scene: Some({
                 let find = |name: &str| self.channels.iter().position(|c| c.name == name);
                 crate::record::Scene {
                     links: find(crate::record::LINK_POSES),
                     objects: find(crate::record::OBJECT_POSES),
-                    world,
+                    world: self.setup.world.clone(),
                 }
             }),
         };
-        self.recorder = Some(crate::record::Recorder::start(path, names, attachments)?);
+        let recorder = crate::record::Recorder::start(path, names, attachments)?;
+        self.recording = Some(observe::Recording::new(recorder, self.channels.len()));
         Ok(())
     }
 
     /// Runs in the world of `scenario` instead of the action's beliefs: the
-    /// drivers receive its [`SimWorld`](crate::scenario::SimWorld), and the report names it.
+    /// drivers receive its [`WorldSpec`](crate::scenario::WorldSpec), and the report names it.
     pub fn use_scenario(&mut self, scenario: &Scenario) {
-        self.setup.world_json = scenario.world.to_json().into();
+        self.setup.world = scenario.world.clone();
         self.scenario = Some(ScenarioInfo { path: scenario.path.display().to_string(), seed: scenario.seed });
     }
 
-    /// The world JSON the drivers will receive (`DriverSetup::world_json`).
-    pub fn world_json(&self) -> &str {
-        self.setup.world_json.as_str()
+    /// The world the drivers will receive (`DriverSetup::world`).
+    pub fn world(&self) -> &crate::scenario::WorldSpec {
+        &self.setup.world
     }
 
     /// Draws the one-line status view of a realtime run on `out` (a
@@ -368,38 +405,6 @@ impl Prepared {
         let catalog = self.catalog.take().ok_or("the control socket is already open")?;
         self.control = Some(control::open(path, catalog, self.monitor.clone(), self.calls.clone())?);
         Ok(())
-    }
-
-    /// Clamps the arm's twist to the manifest's speed limits, and stops any
-    /// motion that would leave the workspace box.
-    fn safety(&self, cmd: &mut ActuatorCommand, frame: &SensorFrame<'_>) {
-        let Some(limits) = &self.limits else { return };
-        let mut t = cmd.twist();
-        clamp_norm(&mut t.linear, limits.max_linear_speed);
-        clamp_norm(&mut t.angular, limits.max_angular_speed);
-        let Some(slot) = self.pose_slot else {
-            // No `arm.pose` channel: the box cannot be checked here (the
-            // translation checked the waypoints).
-            cmd.set_twist(t);
-            return;
-        };
-        match Pose::from_slice(frame.read(slot)).filter(|p| p.position.iter().all(|x| x.is_finite())) {
-            // Stop any component of the motion that would take the tool out of
-            // the box by the next tick.
-            Some(pose) => {
-                for i in 0..3 {
-                    let next = pose.position[i] + t.linear[i] * self.dt;
-                    if (next < limits.workspace_min[i] && t.linear[i] < 0.0)
-                        || (next > limits.workspace_max[i] && t.linear[i] > 0.0)
-                    {
-                        t.linear[i] = 0.0;
-                    }
-                }
-            }
-            // A pose channel without a valid pose: no motion at all.
-            None => t = eima_plugin_api::Twist::ZERO,
-        }
-        cmd.set_twist(t);
     }
 
     /// A sample holding a non-finite value (NaN, ±∞) is no measurement: a

@@ -3,19 +3,19 @@
 
 use std::{collections::HashMap, sync::Arc};
 
-use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, DriverSetup, Pose};
+use eima_plugin_api::{ARM, AttrValue, AttributeSet, ChannelSlot, DriverSetup, Pose, channels::ARM_POSE};
 
 use super::{
     Actuator, Channel, DriverCalls, ExecCondition, ExecController, ExecDriver, ExecState, ExecTransition,
     FLANGE_CHANNEL, JOINTS_CHANNEL, Outcome, Prepared, StartError, budget, control,
     joints::{JointLimits, JointStats},
     monitor::{CallKind, CallTable, Monitor},
+    property_names,
 };
 use crate::{
     action::{Property, StateType},
     manifest::Manifest,
     plugin::{BuildError, Registry},
-    scenario::SimWorld,
     translate::{Attributes, EmbodiedMachine, EmbodiedState},
 };
 
@@ -121,7 +121,7 @@ fn devices(manifest: &Manifest, registry: &Registry, calls: &mut CallTable) -> R
                 slot,
                 period_s: c.period_s,
                 driver: i,
-                display_only: crate::plugin::DISPLAY_ONLY_CHANNELS.contains(&c.name.as_str()),
+                display_only: c.display_only || crate::plugin::DISPLAY_ONLY_CHANNELS.contains(&c.name.as_str()),
             });
         }
         for (k, a) in d.actuators.iter().enumerate() {
@@ -160,10 +160,10 @@ impl StateBuilder<'_> {
         d.requires
             .iter()
             .map(|ch| {
-                self.by_name.get(ch.as_str()).copied().ok_or_else(|| StartError::MissingChannel {
+                self.by_name.get(ch.name.as_str()).copied().ok_or_else(|| StartError::MissingChannel {
                     state: state.to_owned(),
                     component: id.to_owned(),
-                    channel: ch.to_string(),
+                    channel: ch.name.to_string(),
                     published: self.published.clone(),
                 })
             })
@@ -253,6 +253,33 @@ fn catalog(machine: &EmbodiedMachine, registry: &Registry) -> control::Catalog {
     control::Catalog { states }
 }
 
+/// What the drivers are told at start: the rate, the robot's base and
+/// home, the world (the action's beliefs until a scenario replaces them).
+fn driver_setup(machine: &EmbodiedMachine, manifest: &Manifest, dt: f64) -> DriverSetup {
+    let robot = manifest.robot.as_ref();
+    DriverSetup {
+        control_dt_s: dt,
+        base_pose: Pose {
+            position: robot.map_or([0.0; 3], |r| r.base_position),
+            orientation: robot.map_or([0.0, 0.0, 0.0, 1.0], |r| r.base_orientation),
+        },
+        home_joints: robot.map(|r| r.home_joints.iter().copied().collect()).unwrap_or_default(),
+        world: crate::scenario::world_from_beliefs(&machine.world),
+    }
+}
+
+/// What the tick checks of channel `c` at a control period of `dt`.
+fn watched(c: &Channel, dt: f64) -> super::Watched {
+    super::Watched {
+        index: c.slot.index,
+        offset: c.slot.offset,
+        len: c.slot.len,
+        driver: c.driver as u32,
+        stale_after: 3.0 * c.period_s.max(dt) + 1e-9,
+        display_only: c.display_only,
+    }
+}
+
 /// Builds everything a run of `machine` needs from the manifest's drivers
 /// and the loaded bundles.
 pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Registry) -> Result<Prepared, StartError> {
@@ -274,16 +301,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         .get(machine.initial.as_str())
         .ok_or_else(|| StartError::Inconsistent(format!("the initial state `{}` is no state", machine.initial)))?;
 
-    let robot = manifest.robot.as_ref();
-    let setup = DriverSetup {
-        control_dt_s: dt,
-        base_pose: Pose {
-            position: robot.map_or([0.0; 3], |r| r.base_position),
-            orientation: robot.map_or([0.0, 0.0, 0.0, 1.0], |r| r.base_orientation),
-        },
-        home_joints: robot.map(|r| r.home_joints.iter().copied().collect()).unwrap_or_default(),
-        world_json: SimWorld::from_beliefs(&machine.world).to_json().into(),
-    };
+    let setup = driver_setup(machine, manifest, dt);
     let joints = by_name
         .get(JOINTS_CHANNEL)
         .map(|&slot| JointStats::new(slot, by_name.get(FLANGE_CHANNEL).copied(), joint_limits.unwrap_or_default()));
@@ -293,24 +311,11 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         .flat_map(|b| b.components.iter().map(|c| (c.id.to_string(), b.name.clone())))
         .collect();
     let n = channels.len();
-    let watched = channels
-        .iter()
-        .map(|c| super::Watched {
-            index: c.slot.index,
-            offset: c.slot.offset,
-            len: c.slot.len,
-            driver: c.driver as u32,
-            stale_after: 3.0 * c.period_s.max(dt) + 1e-9,
-            display_only: c.display_only,
-        })
-        .collect();
-    let stall = by_name.get("arm.pose").map(|&slot| super::stall::StallWatch::new(slot));
+    let watched = channels.iter().map(|c| watched(c, dt)).collect();
+    let stall = by_name.get(ARM_POSE.name).map(|&slot| super::stall::StallWatch::new(slot));
     let names = super::Names {
         states: states.iter().map(|s| s.name.clone()).collect(),
-        vias: states
-            .iter()
-            .map(|s| s.transitions.iter().map(|t| super::property_names(&t.properties)).collect())
-            .collect(),
+        vias: states.iter().map(|s| s.transitions.iter().map(|t| property_names(&t.properties)).collect()).collect(),
     };
     Ok(Prepared {
         platform: machine.platform.clone(),
@@ -320,8 +325,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         states,
         monitor: Arc::new(Monitor::new(drivers.len())),
         drivers,
-        arm: actuators.iter().position(|a| a.name == "arm"),
-        pose_slot: by_name.get("arm.pose").copied(),
+        arm: actuators.iter().position(|a| a.name == ARM),
+        pose_slot: by_name.get(ARM_POSE.name).copied(),
         actuators,
         stamps: vec![f64::NAN; n],
         watched,
@@ -337,7 +342,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         counters: registry.bundles().iter().filter_map(|b| b.allocations.map(|f| (b.name.clone(), f))).collect(),
         catalog: Some(catalog(machine, registry)),
         control: None,
-        recorder: None,
+        recording: None,
         budgets: budget::Budgets::from_manifest(manifest.budgets.as_ref()),
         manifest_budgets: manifest.budgets.clone(),
         calls: Arc::new(calls),

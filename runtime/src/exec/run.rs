@@ -2,31 +2,30 @@
 //! one [`Prepared::tick`] at a time, watched by the thread that called
 //! [`Prepared::run`] (the runtime watchdog, [`super::watchdog`]).
 //!
-//! The recorder, the status view and the control socket are observers: the
-//! tick only stores atomics for them (the [`Monitor`]) and copies fixed-size
-//! records into the recorder's lock-free queue.
+//! The recording, the status view and the control socket are observers
+//! (`exec/observe.rs`): the tick only stores atomics for them (the
+//! [`Monitor`]) and copies fixed-size records into the recorder's lock-free
+//! queue.
 
 use std::{
     sync::{Arc, Mutex, atomic::Ordering},
     time::{Duration, Instant},
 };
 
-use eima_plugin_api::{ActuatorCommand, SensorFrame, StepStatus, TickContext, Twist};
+use eima_plugin_api::{Command, SensorFrame, StepStatus, TickContext, Twist};
 
 use super::{
     Clock, ExecState, Fault, Outcome, Prepared, RunOptions, RunReport,
     budget::Budgets,
     control,
     drivers::{self, DriverSet},
-    monitor::{CallKind, CallTable, Monitor, Visit},
-    report, status,
+    monitor::{CallKind, CallTable, Monitor},
+    observe::{Observer, Observers},
+    report, safety, status,
     threads::SafeStop,
     watchdog::{Deadlines, Stuck, Watch},
 };
-use crate::{
-    plugin::ComponentFault,
-    record::{Record, RecorderEnd},
-};
+use crate::{plugin::ComponentFault, record::RecorderEnd};
 
 /// Lateness of tick starts against their deadlines, in 1 µs buckets up to
 /// 100 ms (preallocated: recording a tick allocates nothing).
@@ -122,8 +121,8 @@ impl From<ComponentFault> for End {
 /// The loop's own state between ticks.
 struct Loop {
     drivers: DriverSet,
-    commands: Vec<Option<(i64, ActuatorCommand)>>,
-    last: Vec<ActuatorCommand>,
+    commands: Vec<Option<(i64, Command)>>,
+    last: Vec<Command>,
     /// Each driver's own time at its latest samples.
     times: Vec<f64>,
     /// Each driver's time last seen, and the control time it last moved.
@@ -142,9 +141,6 @@ struct Loop {
     lateness: Option<Lateness>,
     start: Instant,
     period_ns: u64,
-    /// Lockstep: wait for room in the recorder's queue rather than drop.
-    wait_for_recorder: bool,
-    recorded_stamps: Vec<f64>,
 }
 
 /// Calls `enter` of the state's controllers and conditions.
@@ -199,24 +195,36 @@ fn step(
     ctx: &TickContext,
     budgets: &Budgets,
     monitor: &Monitor,
-    commands: &mut [Option<(i64, ActuatorCommand)>],
+    commands: &mut [Option<(i64, Command)>],
+    arm: Option<usize>,
 ) -> Result<bool, End> {
     commands.iter_mut().for_each(|c| *c = None);
     let mut all_done = true;
     for c in &mut state.controllers {
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let measured = budgets
             .controller
             .measure(|| monitor.call(0, ctx.tick, c.calls[1], || c.controller.step(frame, ctx, &mut out)));
         all_done &= budgets.controller.check(measured, c.controller.id(), "step")? == StepStatus::Done;
-        if !out.is_finite() {
+        let bad = if !out.is_finite() {
+            Some(format!("commanded a non-finite value: {out:?}"))
+        } else if Some(c.actuator) == arm && !matches!(out, Command::Twist(_) | Command::None) {
+            Some(format!("wrote a {} command for the arm, which takes a twist", out.kind()))
+        } else {
+            None
+        };
+        if let Some(reason) = bad {
+            let component = c.controller.id().to_owned();
             return Err(End::Fault(Fault {
-                component: c.controller.id().to_owned(),
+                component,
                 bundle: String::new(),
                 during: "step".to_owned(),
-                reason: format!("commanded a non-finite value: {:?}", out.as_slice()),
+                reason,
                 stuck: false,
             }));
+        }
+        if out == Command::None {
+            continue; // (no command from it this tick)
         }
         let slot = &mut commands[c.actuator];
         if slot.as_ref().is_none_or(|(p, _)| c.priority > *p) {
@@ -237,7 +245,7 @@ impl Prepared {
         let watcher = Watcher {
             monitor: self.monitor.clone(),
             calls: self.calls.clone(),
-            recording: self.recorder.as_ref().map(|r| r.end()),
+            recording: self.recording.as_ref().map(|r| r.recorder.end()),
             safe_stops: Arc::new(Mutex::new(Vec::new())),
             report: self.report_head(),
             names: self.names.clone(),
@@ -329,10 +337,7 @@ impl Prepared {
             *s = lp.drivers.safe_stops();
         }
         self.log_start(&lp, options);
-        self.monitor.enter(Visit { state: lp.current, via: None, at: 0.0 });
-        if let Some(r) = &mut self.recorder {
-            r.push(Record::State { state: lp.current as u16, via: None, time_s: 0.0 }, lp.wait_for_recorder);
-        }
+        Observers::new(&self.monitor, &mut self.recording).entered(lp.current, None, 0.0);
         let view = self.start_status(options.clock);
 
         // Allocations counted from here to the end of the loop: every tick.
@@ -390,10 +395,13 @@ impl Prepared {
         };
         // The first samples, before the first tick.
         drivers.wait_for_samples(&mut self.data, &mut self.stamps);
+        if let Some(r) = &mut self.recording {
+            r.wait = !realtime;
+        }
         Ok(Loop {
             drivers,
             commands: vec![None; self.actuators.len()],
-            last: vec![ActuatorCommand::default(); self.actuators.len()],
+            last: vec![Command::None; self.actuators.len()],
             times: vec![0.0; n],
             progress: vec![(f64::NAN, 0.0); n],
             frozen_after: Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref())
@@ -409,8 +417,6 @@ impl Prepared {
             lateness: realtime.then(Lateness::new),
             start,
             period_ns: (self.dt * 1e9) as u64,
-            wait_for_recorder: !realtime,
-            recorded_stamps: vec![f64::NAN; self.channels.len()],
         })
     }
 
@@ -453,16 +459,44 @@ impl Prepared {
     /// One tick: sensors, transitions, controllers, arbitrator, safety
     /// filter, drivers. `Err` ends the run.
     fn tick(&mut self, lp: &mut Loop) -> Result<(), End> {
-        let dt = self.dt;
-        let time = lp.tick as f64 * dt;
+        let time = lp.tick as f64 * self.dt;
         if let Some(l) = &mut lp.lateness {
             let deadline = lp.start + Duration::from_nanos(lp.tick * lp.period_ns);
             wait_until(deadline);
             l.record(Instant::now().saturating_duration_since(deadline).as_nanos() as u64, lp.period_ns);
         }
-        self.observe_control(lp, time)?;
+        self.apply_control(lp, time)?;
+        let hardware_fault = self.sense(lp, time)?;
+        let mut ctx = TickContext {
+            tick: lp.tick,
+            time_s: time,
+            dt_s: self.dt,
+            state_time_s: time - lp.entered_at,
+            controllers_done: lp.controllers_done,
+            hardware_fault,
+        };
+        if lp.fresh {
+            enter(&mut self.states[lp.current], &ctx, &lp.budgets, &self.monitor)?;
+            lp.fresh = false;
+        }
+        self.transition(lp, &mut ctx)?;
+        self.control(lp, &ctx)?;
+        if self.monitor.taken_over.load(Ordering::Relaxed) {
+            return Err(End::TakenOver);
+        }
+        lp.drivers.command(lp.tick, &lp.commands, &lp.last, &self.actuators, &self.monitor)?;
+        lp.drivers.advance(lp.tick, self.dt, &self.monitor)?;
+        self.monitor.idle(0, lp.tick);
+        lp.tick += 1;
+        if lp.tick > lp.max_ticks {
+            return Err(End::TimeLimit);
+        }
+        Ok(())
+    }
 
-        // Sensors.
+    /// The drivers' samples into the frame, checked finite, watched; whether
+    /// the hardware is faulty (a channel stale).
+    fn sense(&mut self, lp: &mut Loop, time: f64) -> Result<bool, End> {
         lp.drivers.sense(lp.tick, time, &mut self.data, &mut self.stamps, &mut lp.times, &self.monitor)?;
         self.check_finite_samples().map_err(End::Fault)?;
         if let Some(j) = &mut self.joints {
@@ -472,88 +506,68 @@ impl Prepared {
         // the runtime's own work, never a plugin's to be blamed for).
         self.monitor.idle(0, lp.tick);
         let hardware_fault = self.stale(&lp.times, time, &mut lp.progress, lp.frozen_after);
-        self.record_samples(lp);
+        Observers::new(&self.monitor, &mut self.recording).sensed(&self.channels, &self.data, &self.stamps);
+        Ok(hardware_fault)
+    }
+
+    /// The current state's transitions: the first that holds is taken, and
+    /// the state it leads to entered (an end state ends the run).
+    fn transition(&mut self, lp: &mut Loop, ctx: &mut TickContext) -> Result<(), End> {
         let frame = SensorFrame::new(&self.data, &self.stamps);
-        let mut ctx = TickContext {
-            tick: lp.tick,
-            time_s: time,
-            dt_s: dt,
-            state_time_s: time - lp.entered_at,
-            controllers_done: lp.controllers_done,
-            hardware_fault,
+        let Some(i) = transition(&mut self.states[lp.current], &frame, ctx, &lp.budgets, &self.monitor)? else {
+            return Ok(());
         };
-        if lp.fresh {
-            enter(&mut self.states[lp.current], &ctx, &lp.budgets, &self.monitor)?;
-            lp.fresh = false;
+        self.monitor.idle(0, lp.tick);
+        let next = self.states[lp.current].transitions[i].destination;
+        Observers::new(&self.monitor, &mut self.recording).entered(next, Some((lp.current, i)), ctx.time_s);
+        lp.current = next;
+        lp.entered_at = ctx.time_s;
+        if let Some(end) = self.states[next].end {
+            return Err(End::Outcome(end));
         }
-
-        // Transitions.
-        if let Some(i) = transition(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor)? {
-            self.monitor.idle(0, lp.tick);
-            let next = self.states[lp.current].transitions[i].destination;
-            self.monitor.enter(Visit { state: next, via: Some((lp.current, i)), at: time });
-            if let Some(r) = &mut self.recorder {
-                let via = Some((lp.current as u16, i as u16));
-                r.push(Record::State { state: next as u16, via, time_s: time }, lp.wait_for_recorder);
-            }
-            lp.current = next;
-            lp.entered_at = time;
-            if let Some(end) = self.states[next].end {
-                return Err(End::Outcome(end));
-            }
-            ctx.state_time_s = 0.0;
-            ctx.controllers_done = false;
-            enter(&mut self.states[next], &ctx, &lp.budgets, &self.monitor)?;
-            if let Some(w) = &mut self.stall {
-                w.restart(time);
-            }
+        ctx.state_time_s = 0.0;
+        ctx.controllers_done = false;
+        enter(&mut self.states[next], ctx, &lp.budgets, &self.monitor)?;
+        if let Some(w) = &mut self.stall {
+            w.restart(ctx.time_s);
         }
+        Ok(())
+    }
 
-        // Controllers, the arbitrator; an arm no controller of this state
-        // claims holds still (drivers keep their last command, which may be
-        // the last state's motion).
-        lp.controllers_done =
-            step(&mut self.states[lp.current], &frame, &ctx, &lp.budgets, &self.monitor, &mut lp.commands)?;
+    /// The state's controllers, the arbitrator, the safety filter: the
+    /// tick's command of each actuator in `lp.commands`. An arm no
+    /// controller of this state claims holds still (drivers keep their last
+    /// command, which may be the last state's motion).
+    fn control(&mut self, lp: &mut Loop, ctx: &TickContext) -> Result<(), End> {
+        let frame = SensorFrame::new(&self.data, &self.stamps);
+        let state = &mut self.states[lp.current];
+        lp.controllers_done = step(state, &frame, ctx, &lp.budgets, &self.monitor, &mut lp.commands, self.arm)?;
         self.monitor.idle(0, lp.tick);
         if let Some(a) = self.arm
             && lp.commands[a].is_none()
         {
-            lp.commands[a] = Some((i64::MIN, ActuatorCommand::from_twist(Twist::ZERO)));
+            lp.commands[a] = Some((i64::MIN, Command::Twist(Twist::ZERO)));
         }
-
-        // The safety filter, then the drivers.
-        for (a, cmd) in lp.commands.iter().enumerate() {
-            let Some((_, mut cmd)) = *cmd else { continue };
+        let mut observers = Observers::new(&self.monitor, &mut self.recording);
+        for (a, cmd) in lp.commands.iter_mut().enumerate() {
+            let Some((_, cmd)) = cmd else { continue };
             if Some(a) == self.arm {
-                self.safety(&mut cmd, &frame);
+                safety(cmd, &frame, self.limits.as_ref(), self.pose_slot, self.dt);
                 if let Some(w) = &mut self.stall
-                    && w.tick(time, dt, &cmd.twist(), &frame)
+                    && w.tick(ctx.time_s, self.dt, cmd.twist().unwrap_or(&Twist::ZERO), &frame)
                 {
                     return Err(End::Stalled);
                 }
             }
-            lp.last[a] = cmd;
-            if let Some(r) = &mut self.recorder {
-                let (len, values) = (cmd.len.min(eima_plugin_api::COMMAND_CAPACITY as u32) as u16, cmd.values);
-                r.push(Record::Command { actuator: a as u16, time_s: time, len, values }, lp.wait_for_recorder);
-            }
-        }
-        if self.monitor.taken_over.load(Ordering::Relaxed) {
-            return Err(End::TakenOver);
-        }
-        lp.drivers.command(lp.tick, &lp.commands, &lp.last, &self.actuators, &self.monitor)?;
-        lp.drivers.advance(lp.tick, dt, &self.monitor)?;
-        self.monitor.idle(0, lp.tick);
-        lp.tick += 1;
-        if lp.tick > lp.max_ticks {
-            return Err(End::TimeLimit);
+            lp.last[a] = *cmd;
+            observers.commanded(a, ctx.time_s, cmd);
         }
         Ok(())
     }
 
     /// The slow interface and the watchers: an abort, attribute changes, the
     /// tick's progress. Atomics and a lock-free queue, nothing else.
-    fn observe_control(&mut self, lp: &Loop, time: f64) -> Result<(), End> {
+    fn apply_control(&mut self, lp: &Loop, time: f64) -> Result<(), End> {
         let m = &self.monitor;
         if m.taken_over.load(Ordering::Relaxed) {
             return Err(End::TakenOver);
@@ -579,25 +593,9 @@ impl Prepared {
                 tracing::warn!("attribute change refused: {f}");
             }
         }
-        m.progress(lp.tick, time, lp.lateness.as_ref().map_or(0, |l| l.overruns));
+        let overruns = lp.lateness.as_ref().map_or(0, |l| l.overruns);
+        Observers::new(&self.monitor, &mut self.recording).progressed(lp.tick, time, overruns);
         Ok(())
-    }
-
-    /// Each channel's new sample, to the recorder.
-    fn record_samples(&mut self, lp: &mut Loop) {
-        let Some(r) = &mut self.recorder else { return };
-        for (i, c) in self.channels.iter().enumerate() {
-            let stamp = self.stamps[c.slot.index as usize];
-            if stamp.is_nan() || stamp == lp.recorded_stamps[i] {
-                continue; // no new sample since the last one recorded
-            }
-            lp.recorded_stamps[i] = stamp;
-            let start = c.slot.offset as usize;
-            let len = (c.slot.len as usize).min(crate::record::MAX_VALUES);
-            let mut values = [0.0; crate::record::MAX_VALUES];
-            values[..len].copy_from_slice(&self.data[start..start + len]);
-            r.push(Record::Sample { channel: i as u16, time_s: stamp, len: len as u16, values }, lp.wait_for_recorder);
-        }
     }
 
     /// The end of a run: the safe stop first, before anything slow (the arm
@@ -650,7 +648,7 @@ impl Prepared {
             });
             outcome = Outcome::Fault;
         }
-        if let Some(r) = self.recorder.take() {
+        if let Some(r) = self.recording.take().map(|r| r.recorder) {
             let dropped = r.dropped;
             if let Err(e) = r.finish() {
                 report.recording_error = Some(e);

@@ -22,13 +22,50 @@ use std::{
 };
 
 use crossbeam_queue::ArrayQueue;
-use eima_plugin_api::{ActuatorCommand, COMMAND_CAPACITY, ChannelWriter, Twist};
+use eima_plugin_api::{ChannelWriter, Command, FingersCommand, GripperCommand, Twist};
 
 use super::{ExecDriver, budget::Budget, latest, monitor::Monitor};
 use crate::plugin::ComponentFault;
 
-/// Numbers per actuator in a command block: the length, then the values.
-const STRIDE: usize = 1 + COMMAND_CAPACITY;
+/// Numbers per actuator in a command block: the command's kind (0: none),
+/// then its numbers.
+const STRIDE: usize = 1 + 8;
+
+/// Writes `c` into one actuator's part of a command block.
+fn encode(c: &Command, out: &mut [f64]) {
+    let (kind, n) = match c {
+        Command::None => (0.0, 0),
+        Command::Twist(t) => {
+            out[1..4].copy_from_slice(&t.linear);
+            out[4..7].copy_from_slice(&t.angular);
+            (1.0, 6)
+        }
+        Command::Gripper(g) => {
+            out[1..4].copy_from_slice(&[g.width, g.speed, g.force]);
+            (2.0, 3)
+        }
+        Command::Fingers(f) => {
+            out[1] = f.spread;
+            out[2..5].copy_from_slice(&f.angles);
+            out[5] = f.speed;
+            out[6..9].copy_from_slice(&f.forces);
+            (3.0, 8)
+        }
+    };
+    out[0] = kind;
+    out[1 + n..STRIDE].fill(0.0);
+}
+
+/// Reads one actuator's part of a command block.
+fn decode(b: &[f64]) -> Command {
+    let v3 = |i: usize| [b[i], b[i + 1], b[i + 2]];
+    match b[0] as u8 {
+        1 => Command::Twist(Twist { linear: v3(1), angular: v3(4) }),
+        2 => Command::Gripper(GripperCommand { width: b[1], speed: b[2], force: b[3] }),
+        3 => Command::Fingers(FingersCommand { spread: b[1], angles: v3(2), speed: b[5], forces: v3(6) }),
+        _ => Command::None,
+    }
+}
 
 /// Tells one driver thread to stop safely; cloned for whoever may have to.
 #[derive(Clone)]
@@ -84,114 +121,144 @@ pub(super) struct Placement {
     pub slot: usize,
 }
 
+/// What runs on a driver's thread: the driver, its ends of the channels,
+/// its pace.
+struct DriverLoop {
+    driver: ExecDriver,
+    sensor_out: latest::Writer,
+    command_in: latest::Reader,
+    faults: Arc<ArrayQueue<ComponentFault>>,
+    stop: Arc<AtomicBool>,
+    safe: Arc<AtomicBool>,
+    ended: Arc<AtomicBool>,
+    data: Range<usize>,
+    stamps: Range<usize>,
+    id: String,
+    /// How many actuators the driver drives; which of them is the arm.
+    count: usize,
+    arm: Option<usize>,
+    at: Placement,
+}
+
+impl DriverLoop {
+    /// Ticks the driver at the control rate until told to stop, to stop
+    /// safely, or until a call fails; hands the driver back.
+    fn run(mut self) -> ExecDriver {
+        let mut frame = vec![0.0; self.at.frame_len.0];
+        let mut stamp = vec![f64::NAN; self.at.frame_len.1];
+        let period = Duration::from_secs_f64(self.at.dt);
+        let mut tick: u32 = 0;
+        let mut next = self.at.start;
+        while !self.stop.load(Ordering::Acquire) {
+            if self.safe.load(Ordering::Acquire) {
+                self.stop_safely(tick);
+                break;
+            }
+            let result = self.tick(tick, &mut frame, &mut stamp);
+            self.at.monitor.idle(self.at.slot, u64::from(tick));
+            if let Err(fault) = result {
+                let _ = self.faults.push(fault);
+                break;
+            }
+            tick += 1;
+            // Sleep only: the control thread spins for its own deadline,
+            // and two spinning threads would take both cores of a small
+            // machine. A thread the machine did not schedule for more than
+            // a period does not replay the ticks it missed in a burst (its
+            // device's time pauses instead): a burst would advance the
+            // device with no chance for a command to arrive, and its
+            // command watchdog would trip on the driver's own lateness.
+            // Staleness is judged in the driver's own time.
+            next += period;
+            let now = Instant::now();
+            if next + period < now {
+                next = now;
+            } else if next > now {
+                std::thread::sleep(next - now);
+            }
+        }
+        self.ended.store(true, Ordering::Release);
+        self.driver
+    }
+
+    /// The arm commanded a zero twist, the driver stopped.
+    fn stop_safely(&mut self, tick: u32) {
+        let (monitor, slot, calls, driver) = (&self.at.monitor, self.at.slot, self.driver.calls, &mut self.driver);
+        if let Some(a) = self.arm {
+            let zero = Command::Twist(Twist::ZERO);
+            let _ = monitor.call(slot, u64::from(tick), calls.command, || driver.driver.command(a as u32, &zero));
+        }
+        let _ = monitor.call(slot, u64::from(tick), calls.stop, || driver.driver.stop());
+        monitor.idle(slot, u64::from(tick));
+    }
+
+    /// One tick of the driver: the latest commands, a publish (handed to
+    /// the control thread), an advance; each call measured and watched.
+    fn tick(&mut self, tick: u32, frame: &mut [f64], stamp: &mut [f64]) -> Result<(), ComponentFault> {
+        let (monitor, slot, budget, calls) = (&self.at.monitor, self.at.slot, self.at.budget, self.driver.calls);
+        let (t, time) = (u64::from(tick), f64::from(tick) * self.at.dt);
+        let driver = &mut self.driver;
+        let (block, fresh) = self.command_in.latest();
+        if fresh {
+            for k in 0..self.count {
+                let cmd = decode(&block[k * STRIDE..(k + 1) * STRIDE]);
+                if cmd != Command::None {
+                    let measured = budget
+                        .measure(|| monitor.call(slot, t, calls.command, || driver.driver.command(k as u32, &cmd)));
+                    budget.check(measured, &self.id, "command")?;
+                }
+            }
+        }
+        let mut writer = ChannelWriter::new(frame, stamp, &driver.slots);
+        let measured =
+            budget.measure(|| monitor.call(slot, t, calls.publish, || driver.driver.publish(time, &mut writer)));
+        budget.check(measured, &self.id, "publish")?;
+        let (dr, sr) = (&self.data, &self.stamps);
+        let buf = self.sensor_out.buffer();
+        buf[..dr.len()].copy_from_slice(&frame[dr.clone()]);
+        buf[dr.len()..dr.len() + sr.len()].copy_from_slice(&stamp[sr.clone()]);
+        buf[dr.len() + sr.len()] = time;
+        self.sensor_out.publish();
+        let measured = budget.measure(|| monitor.call(slot, t, calls.advance, || driver.driver.advance(self.at.dt)));
+        budget.check(measured, &self.id, "advance")
+    }
+}
+
 /// Moves `driver` onto its own thread. `actuators` are the global indices
 /// of its actuators; `arm` is which of them (its own index) is the arm.
 pub(super) fn spawn(
-    mut driver: ExecDriver,
+    driver: ExecDriver,
     actuators: Vec<usize>,
     arm: Option<usize>,
     at: Placement,
 ) -> Result<DriverThread, String> {
     let (data, stamps) = ranges(&driver);
     // The block: the samples, their stamps, then the driver's own time.
-    let (mut sensor_out, sensors) = latest::channel(data.len() + stamps.len() + 1);
-    let (commands, mut command_in) = latest::channel(actuators.len() * STRIDE);
+    let (sensor_out, sensors) = latest::channel(data.len() + stamps.len() + 1);
+    let (commands, command_in) = latest::channel(actuators.len() * STRIDE);
     let faults = Arc::new(ArrayQueue::new(1));
     let stop = Arc::new(AtomicBool::new(false));
     let id = driver.driver.id().to_owned();
     let safe_stop =
         SafeStop { asked: Arc::new(AtomicBool::new(false)), ended: Arc::new(AtomicBool::new(false)), id: id.clone() };
-    let (f, s, safe, ended, dr, sr, tid) = (
-        faults.clone(),
-        stop.clone(),
-        safe_stop.asked.clone(),
-        safe_stop.ended.clone(),
-        data.clone(),
-        stamps.clone(),
-        id.clone(),
-    );
-    let count = actuators.len();
-    let Placement { start, dt, frame_len, budget, monitor, slot } = at;
+    let body = DriverLoop {
+        driver,
+        sensor_out,
+        command_in,
+        faults: faults.clone(),
+        stop: stop.clone(),
+        safe: safe_stop.asked.clone(),
+        ended: safe_stop.ended.clone(),
+        data: data.clone(),
+        stamps: stamps.clone(),
+        id: id.clone(),
+        count: actuators.len(),
+        arm,
+        at,
+    };
     let handle = std::thread::Builder::new()
         .name(format!("eima-driver-{id}"))
-        .spawn(move || {
-            let mut frame = vec![0.0; frame_len.0];
-            let mut stamp = vec![f64::NAN; frame_len.1];
-            let period = Duration::from_secs_f64(dt);
-            let calls = driver.calls;
-            let mut tick: u32 = 0;
-            let mut next = start;
-            while !s.load(Ordering::Acquire) {
-                if safe.load(Ordering::Acquire) {
-                    if let Some(a) = arm {
-                        let zero = ActuatorCommand::from_twist(Twist::ZERO);
-                        let _ = monitor
-                            .call(slot, u64::from(tick), calls.command, || driver.driver.command(a as u32, &zero));
-                    }
-                    let _ = monitor.call(slot, u64::from(tick), calls.stop, || driver.driver.stop());
-                    monitor.idle(slot, u64::from(tick));
-                    break;
-                }
-                let time = f64::from(tick) * dt;
-                let (block, fresh) = command_in.latest();
-                let mut result = Ok(());
-                if fresh {
-                    for k in 0..count {
-                        let len = block[k * STRIDE] as usize;
-                        if len > 0 && result.is_ok() {
-                            let mut cmd = ActuatorCommand::default();
-                            cmd.set(&block[k * STRIDE + 1..k * STRIDE + 1 + len.min(COMMAND_CAPACITY)]);
-                            let measured = budget.measure(|| {
-                                monitor.call(slot, u64::from(tick), calls.command, || {
-                                    driver.driver.command(k as u32, &cmd)
-                                })
-                            });
-                            result = budget.check(measured, &tid, "command");
-                        }
-                    }
-                }
-                if result.is_ok() {
-                    let mut writer = ChannelWriter::new(&mut frame, &mut stamp, &driver.slots);
-                    let measured = budget.measure(|| {
-                        monitor.call(slot, u64::from(tick), calls.publish, || driver.driver.publish(time, &mut writer))
-                    });
-                    result = budget.check(measured, &tid, "publish");
-                }
-                if result.is_ok() {
-                    let buf = sensor_out.buffer();
-                    buf[..dr.len()].copy_from_slice(&frame[dr.clone()]);
-                    buf[dr.len()..dr.len() + sr.len()].copy_from_slice(&stamp[sr.clone()]);
-                    buf[dr.len() + sr.len()] = time;
-                    sensor_out.publish();
-                    let measured = budget
-                        .measure(|| monitor.call(slot, u64::from(tick), calls.advance, || driver.driver.advance(dt)));
-                    result = budget.check(measured, &tid, "advance");
-                }
-                monitor.idle(slot, u64::from(tick));
-                if let Err(fault) = result {
-                    let _ = f.push(fault);
-                    break;
-                }
-                tick += 1;
-                // Sleep only: the control thread spins for its own deadline,
-                // and two spinning threads would take both cores of a small
-                // machine. A thread the machine did not schedule for more than
-                // a period does not replay the ticks it missed in a burst (its
-                // device's time pauses instead): a burst would advance the
-                // device with no chance for a command to arrive, and its
-                // command watchdog would trip on the driver's own lateness.
-                // Staleness is judged in the driver's own time.
-                next += period;
-                let now = Instant::now();
-                if next + period < now {
-                    next = now;
-                } else if next > now {
-                    std::thread::sleep(next - now);
-                }
-            }
-            ended.store(true, Ordering::Release);
-            driver
-        })
+        .spawn(move || body.run())
         .map_err(|e| format!("cannot start a thread for driver `{id}`: {e}"))?;
     Ok(DriverThread { sensors, commands, faults, stop, safe_stop, handle: Some(handle), data, stamps, actuators, id })
 }
@@ -218,17 +285,10 @@ impl DriverThread {
     /// Sends this tick's commands: `commands[k]` for the driver's `k`-th
     /// actuator, `None` to leave it as it is.
     #[inline]
-    pub fn send(&mut self, mut command: impl FnMut(usize) -> Option<ActuatorCommand>) {
+    pub fn send(&mut self, mut command: impl FnMut(usize) -> Option<Command>) {
         let buf = self.commands.buffer();
         for (k, &a) in self.actuators.iter().enumerate() {
-            match command(a) {
-                Some(c) => {
-                    let n = (c.len as usize).min(COMMAND_CAPACITY);
-                    buf[k * STRIDE] = n as f64;
-                    buf[k * STRIDE + 1..k * STRIDE + 1 + n].copy_from_slice(&c.values[..n]);
-                }
-                None => buf[k * STRIDE] = 0.0,
-            }
+            encode(&command(a).unwrap_or(Command::None), &mut buf[k * STRIDE..(k + 1) * STRIDE]);
         }
         self.commands.publish();
     }

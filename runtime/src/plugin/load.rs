@@ -283,7 +283,7 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
         }
     };
     // Absent from bundles built against plugin-api 0.1.0.
-    let description = root.description().map(|f| f().as_str().to_owned()).filter(|d| !d.is_empty());
+    let description = Some((root.description())().as_str().to_owned()).filter(|d| !d.is_empty());
     let bundle =
         LoadedBundle { name, version, api_version, rustc, path, found_in, description, components, allocations, root };
     check_descriptors(&bundle)?;

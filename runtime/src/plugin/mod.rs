@@ -18,9 +18,12 @@ pub use load::{LoadedBundle, load_bundle, sha256_file};
 pub use registry::{Condition, Controller, Driver, Registry};
 pub use search::{BundleRequest, BundleSource, FoundIn, SearchPath, absolute};
 
-/// The display-only channels: what a simulation driver publishes for
-/// recordings and live views (the arm's link frames, the simulated objects'
-/// true poses) and no real device has. A bundle whose controller or
-/// condition reads one is refused at load ([`LoadError::ReadsDisplayChannel`]):
-/// a condition that feels the simulator's truth works only in simulation.
-pub const DISPLAY_ONLY_CHANNELS: [&str; 2] = ["arm.link_poses", "sim.object_poses"];
+use eima_plugin_api::channels::{ARM_LINK_POSES, SIM_OBJECT_POSES};
+
+/// The well-known display-only channels: what a simulation driver publishes
+/// for recordings and live views (the arm's link frames, the simulated
+/// objects' true poses) and no real device has; a driver marks its own with
+/// `ChannelSpec::display_only`. A bundle whose controller or condition reads
+/// one is refused at load ([`LoadError::ReadsDisplayChannel`]): a condition
+/// that feels the simulator's truth works only in simulation.
+pub const DISPLAY_ONLY_CHANNELS: [&str; 2] = [ARM_LINK_POSES.name, SIM_OBJECT_POSES.name];

@@ -4,8 +4,8 @@
 use std::collections::HashMap;
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, ChannelWriter, ComponentDescriptor, ComponentKind,
-    ConditionBox, ControllerBox, DriverBox, DriverSetup, PluginError, SensorFrame, StepStatus, TickContext,
+    AttrValue, AttributeSet, ChannelSlot, ChannelWriter, Command, ComponentDescriptor, ComponentKind, ConditionBox,
+    ControllerBox, DriverBox, DriverSetup, PluginError, SensorFrame, StepStatus, TickContext,
     abi_stable::std_types::{RResult, RSlice, RStr},
 };
 
@@ -46,20 +46,38 @@ impl Registry {
                 Err(e) => errors.push(e),
             }
         }
+        errors.extend(registry.display_channel_readers());
         if errors.is_empty() { Ok(registry) } else { Err(LoadErrors(errors)) }
+    }
+
+    /// Every controller or condition that reads a display-only channel: a
+    /// well-known one ([`super::DISPLAY_ONLY_CHANNELS`]) or one a loaded
+    /// driver marks so.
+    fn display_channel_readers(&self) -> Vec<LoadError> {
+        let marked: Vec<&str> = (self.bundles.iter().flat_map(|b| &b.components).flat_map(|d| &d.provides))
+            .filter(|c| c.display_only)
+            .map(|c| c.name.as_str())
+            .collect();
+        let display = |name: &str| super::DISPLAY_ONLY_CHANNELS.contains(&name) || marked.contains(&name);
+        let mut errors = Vec::new();
+        for bundle in &self.bundles {
+            for d in &bundle.components {
+                if let Some(channel) = d.requires.iter().find(|c| display(c.name.as_str())) {
+                    errors.push(LoadError::ReadsDisplayChannel {
+                        path: bundle.path.clone(),
+                        component: d.id.to_string(),
+                        kind: d.kind.name(),
+                        channel: channel.name.to_string(),
+                    });
+                }
+            }
+        }
+        errors
     }
 
     fn add(&mut self, bundle: LoadedBundle) -> Result<(), LoadError> {
         // Check every id before indexing any: a refused bundle leaves no trace.
         for d in &bundle.components {
-            if let Some(channel) = d.requires.iter().find(|c| super::DISPLAY_ONLY_CHANNELS.contains(&c.as_str())) {
-                return Err(LoadError::ReadsDisplayChannel {
-                    path: bundle.path.clone(),
-                    component: d.id.to_string(),
-                    kind: d.kind.name(),
-                    channel: channel.to_string(),
-                });
-            }
             if let Some(&(ob, _)) = self.by_id.get(d.id.as_str()) {
                 return Err(LoadError::DuplicateComponent {
                     id: d.id.to_string(),
@@ -184,7 +202,7 @@ impl Controller {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, ComponentFault> {
         fault(self.inner.step(frame, ctx, out), &self.id, "step")
     }
@@ -243,7 +261,7 @@ impl Driver {
 
     /// Sends the `actuator`-th actuator's command.
     #[inline]
-    pub fn command(&mut self, actuator: u32, command: &ActuatorCommand) -> Result<(), ComponentFault> {
+    pub fn command(&mut self, actuator: u32, command: &Command) -> Result<(), ComponentFault> {
         fault(self.inner.command(actuator, command), &self.id, "command")
     }
 

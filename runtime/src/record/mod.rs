@@ -46,7 +46,7 @@ pub(crate) enum Record {
     /// A sensor sample.
     Sample { channel: u16, time_s: f64, len: u16, values: [f64; MAX_VALUES] },
     /// An arbitrated actuator command.
-    Command { actuator: u16, time_s: f64, len: u16, values: [f64; eima_plugin_api::COMMAND_CAPACITY] },
+    Command { actuator: u16, time_s: f64, command: eima_plugin_api::Command },
 }
 
 /// The names the recorder needs to turn records into messages.
@@ -110,6 +110,10 @@ impl RecorderEnd {
 }
 
 const STATE_SCHEMA: &str = r#"{"type":"object","title":"eima state entry","properties":{"state":{"type":"string"},"time_s":{"type":"number"},"via":{"type":"array","items":{"type":"string"}}},"required":["state","time_s"]}"#;
+/// A command: its kind and that kind's fields (a twist's `linear` and
+/// `angular`; a gripper's `width`, `speed`, `force`; a multi-finger hand's
+/// `spread`, `angles`, `speed`, `forces`).
+const COMMAND_SCHEMA: &str = r##"{"type":"object","title":"eima command","properties":{"time_s":{"type":"number"},"kind":{"enum":["twist","gripper","fingers"]},"linear":{"$ref":"#/$defs/v3"},"angular":{"$ref":"#/$defs/v3"},"width":{"type":"number"},"speed":{"type":"number"},"force":{"type":"number"},"spread":{"type":"number"},"angles":{"$ref":"#/$defs/v3"},"forces":{"$ref":"#/$defs/v3"}},"required":["time_s","kind"],"additionalProperties":false,"$defs":{"v3":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3}}}"##;
 const VALUES_SCHEMA: &str = r#"{"type":"object","title":"eima values","properties":{"time_s":{"type":"number"},"values":{"type":"array","items":{"type":"number"}}},"required":["time_s","values"]}"#;
 
 /// A temporary name beside `path` (same folder, so a rename is atomic):
@@ -184,6 +188,31 @@ impl Recorder {
     }
 }
 
+/// A command's message (see [`COMMAND_SCHEMA`]).
+fn command_json(time_s: f64, command: &eima_plugin_api::Command) -> serde_json::Value {
+    use eima_plugin_api::Command;
+    let mut m = json!({"time_s": time_s, "kind": command.kind()});
+    match command {
+        Command::Twist(t) => {
+            m["linear"] = json!(t.linear);
+            m["angular"] = json!(t.angular);
+        }
+        Command::Gripper(g) => {
+            m["width"] = json!(g.width);
+            m["speed"] = json!(g.speed);
+            m["force"] = json!(g.force);
+        }
+        Command::Fingers(f) => {
+            m["spread"] = json!(f.spread);
+            m["angles"] = json!(f.angles);
+            m["speed"] = json!(f.speed);
+            m["forces"] = json!(f.forces);
+        }
+        Command::None => {}
+    }
+    m
+}
+
 fn write(
     file: File,
     queue: &ArrayQueue<Record>,
@@ -210,9 +239,10 @@ fn write(
             BTreeMap::from([("unit".to_owned(), unit.clone()), ("max_values".to_owned(), MAX_VALUES.to_string())]);
         sensor_channels.push(w.add_channel(values_schema, &format!("/sensor/{name}"), "json", &meta).map_err(err)?);
     }
+    let command_schema = w.add_schema("eima.Command", "jsonschema", COMMAND_SCHEMA.as_bytes()).map_err(err)?;
     let mut command_channels = Vec::new();
     for a in &names.actuators {
-        command_channels.push(w.add_channel(values_schema, &format!("/command/{a}"), "json", &none).map_err(err)?);
+        command_channels.push(w.add_channel(command_schema, &format!("/command/{a}"), "json", &none).map_err(err)?);
     }
     let scene_channels = match &names.scene {
         Some(scene) => {
@@ -295,11 +325,9 @@ fn write(
                 let end = values.iter().position(|v| !v.is_finite()).unwrap_or(values.len());
                 (sensor_channels[channel as usize], time_s, json!({"time_s": time_s, "values": &values[..end]}))
             }
-            Record::Command { actuator, time_s, len, values } => (
-                command_channels[actuator as usize],
-                time_s,
-                json!({"time_s": time_s, "values": &values[..len as usize]}),
-            ),
+            Record::Command { actuator, time_s, command } => {
+                (command_channels[actuator as usize], time_s, command_json(time_s, &command))
+            }
         };
         message(&mut w, channel, time_s, &body)?;
     }

@@ -20,7 +20,7 @@
 
 use serde_json::{Value, json};
 
-use crate::scenario::{Shape, SimWorld};
+use crate::scenario::{Shape, WorldSpec};
 
 /// What the recorder needs to draw the scene.
 pub(crate) struct Scene {
@@ -29,13 +29,13 @@ pub(crate) struct Scene {
     /// The index of `sim.object_poses`.
     pub objects: Option<usize>,
     /// The run's world: obstacles, and each object's name, shape and size.
-    pub world: SimWorld,
+    pub world: WorldSpec,
 }
 
 /// The channel whose samples are the arm's frames.
-pub(crate) const LINK_POSES: &str = crate::plugin::DISPLAY_ONLY_CHANNELS[0];
+pub(crate) const LINK_POSES: &str = eima_plugin_api::channels::ARM_LINK_POSES.name;
 /// The channel whose samples are the simulated objects' poses.
-pub(crate) const OBJECT_POSES: &str = crate::plugin::DISPLAY_ONLY_CHANNELS[1];
+pub(crate) const OBJECT_POSES: &str = eima_plugin_api::channels::SIM_OBJECT_POSES.name;
 
 fn time(t: f64) -> Value {
     let ns = (t.max(0.0) * 1e9).round() as u64;

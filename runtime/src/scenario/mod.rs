@@ -1,7 +1,7 @@
 //! Scenarios (TOML): the true world of a simulated run (DESIGN.md,
 //! "Scenarios (TOML)"). The action holds only beliefs; `eima run --scenario
 //! S.toml` runs it in the world the scenario describes, and sim drivers
-//! receive that world as [`SimWorld`] JSON (`DriverSetup::world_json`).
+//! receive that world, typed ([`WorldSpec`], `DriverSetup::world`).
 //!
 //! ```toml
 //! seed = 1            # optional, default 1: the seed of every noise source
@@ -60,7 +60,8 @@ use std::{
 use toml::de::DeTable;
 
 pub use world::{
-    DEFAULT_SEED, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, Shape, SimObject, SimObstacle, SimWorld,
+    DEFAULT_SEED, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, ObjectSpec, ObstacleSpec, Shape, WorldSpec,
+    world_from_beliefs,
 };
 
 use crate::{
@@ -83,7 +84,7 @@ pub struct Scenario {
     /// Whether sensors add their noise.
     pub noise: bool,
     /// The world the drivers receive.
-    pub world: SimWorld,
+    pub world: WorldSpec,
 }
 
 /// One problem in a scenario, located by TOML path and line:column.
@@ -237,7 +238,7 @@ struct ObstacleEntry {
     size: Option<[f64; 3]>,
 }
 
-fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64, bool, SimWorld)> {
+fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64, bool, WorldSpec)> {
     w.allow(top, TOP_KEYS);
     let seed = match w.get(top, "seed", false) {
         None => Some(DEFAULT_SEED),
@@ -371,9 +372,9 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
     if !w.issues.is_empty() {
         return None;
     }
-    let resolve = |o: &ObjectEntry, belief: Option<&crate::translate::WorldObject>| -> Option<SimObject> {
-        Some(SimObject {
-            name: o.name.as_ref()?.0.clone(),
+    let resolve = |o: &ObjectEntry, belief: Option<&crate::translate::WorldObject>| -> Option<ObjectSpec> {
+        Some(ObjectSpec {
+            name: o.name.as_ref()?.0.as_str().into(),
             shape: o.shape?,
             position: o.position.or(belief.map(|b| b.position))?,
             orientation: o.orientation.or(belief.map(|b| b.orientation)).unwrap_or([0.0, 0.0, 0.0, 1.0]),
@@ -387,28 +388,28 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
     for (k, b) in beliefs.objects.iter().enumerate() {
         world_objects.push(match stand_in[k] {
             Some(i) => resolve(&objects[i], Some(b))?,
-            None => SimObject::from_belief(b),
+            None => world::object_from_belief(b),
         });
     }
     for &i in &extras {
         world_objects.push(resolve(&objects[i], None)?);
     }
     let world_obstacles = match obstacles {
-        None => beliefs.obstacles.iter().map(SimObstacle::from_belief).collect(),
+        None => beliefs.obstacles.iter().map(world::obstacle_from_belief).collect(),
         Some(list) => list
             .into_iter()
             .map(|o| {
-                Some(SimObstacle {
-                    name: o.name?.0,
+                Some(ObstacleSpec {
+                    name: o.name?.0.into(),
                     position: o.position?,
                     orientation: o.orientation.unwrap_or([0.0, 0.0, 0.0, 1.0]),
                     size: o.size?,
                 })
             })
-            .collect::<Option<Vec<_>>>()?,
+            .collect::<Option<_>>()?,
     };
     let (seed, noise) = (seed?, noise?);
-    Some((seed, noise, SimWorld { seed, noise, objects: world_objects, obstacles: world_obstacles }))
+    Some((seed, noise, WorldSpec { seed, noise, objects: world_objects.into(), obstacles: world_obstacles }))
 }
 
 fn read_name(w: &mut Walker<'_>, t: Table<'_, '_>, key: &str, required: bool) -> Option<(String, At)> {
@@ -594,8 +595,8 @@ mod tests {
 
     #[test]
     fn without_a_scenario_the_world_is_the_beliefs_with_nominal_friction() {
-        let w = SimWorld::from_beliefs(&beliefs());
-        let json: serde_json::Value = serde_json::from_str(&w.to_json()).unwrap();
+        let w = world_from_beliefs(&beliefs());
+        let json = serde_json::to_value(&w).unwrap();
         assert_eq!(
             json,
             serde_json::json!({
@@ -607,8 +608,8 @@ mod tests {
                     "orientation": [0.0, 0.0, 0.0, 1.0], "size": [0.8, 1.2, 0.02]}]
             })
         );
-        // What drivers parse (deny_unknown_fields) reads it back whole.
-        assert_eq!(serde_json::from_str::<SimWorld>(&w.to_json()).unwrap(), w);
+        // It reads back whole (deny_unknown_fields).
+        assert_eq!(serde_json::from_value::<WorldSpec>(json).unwrap(), w);
     }
 
     #[test]

@@ -210,7 +210,7 @@ impl Checker<'_> {
             };
             match attr_from_json(value) {
                 Ok(value) => {
-                    if let Err(e) = spec.check(&value) {
+                    if let Err(e) = spec.check(&spec.coerce(&value)) {
                         self.issue(&at, format!("`{id}`: {e}"), None);
                     }
                 }

@@ -99,7 +99,10 @@ struct Ctx<'a> {
 pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
     Ok(match v {
         Value::Bool(b) => AttrValue::Bool(*b),
-        Value::Number(n) => AttrValue::Number(n.as_f64().ok_or("not a number")?),
+        Value::Number(n) => match n.as_i64() {
+            Some(i) => AttrValue::Integer(i),
+            None => AttrValue::Number(n.as_f64().ok_or("not a number")?),
+        },
         Value::String(s) => AttrValue::Text(s.as_str().into()),
         Value::Array(xs) => AttrValue::Vector(
             xs.iter()
@@ -117,6 +120,7 @@ pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
 pub fn attr_json(v: &AttrValue) -> Value {
     match v {
         AttrValue::Number(x) => json!(x),
+        AttrValue::Integer(i) => json!(i),
         AttrValue::Bool(b) => json!(b),
         AttrValue::Text(s) => json!(s.as_str()),
         AttrValue::Vector(xs) => json!(xs.as_slice()),
