@@ -1,43 +1,39 @@
 //! Generic transition conditions.
 
-use eima_plugin_api::{
-    AttrSpec, AttrValue, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame,
-    TickContext, TransitionCondition,
-};
+use eima_plugin_api::{Attributes, Component, Inputs, PluginError, SensorFrame, TickContext, TransitionCondition};
 
-/// The abstract `timeout` property: holds once the state has lasted `seconds`.
+/// The attributes of [`Timeout`].
+#[derive(Attributes, Debug, Clone)]
+pub struct TimeoutAttributes {
+    /// How long the state may last.
+    #[attr(unit = "s", range = (1e-3, 1e6))]
+    pub seconds: f64,
+}
+
+/// The abstract `timeout` property: holds once the state has lasted
+/// `seconds`. `seconds` may change while the state runs.
 #[derive(Debug, Clone)]
 pub struct Timeout {
-    seconds: f64,
+    attributes: TimeoutAttributes,
 }
 
 impl Component for Timeout {
     const ID: &'static str = "common.timeout";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID)
-            .doc("Holds once the current state has lasted `seconds`.")
-            .attribute(AttrSpec::number("seconds", "s").doc("How long the state may last.").range(1e-3, 1e6))
-    }
+    const DOC: &'static str = "Holds once the current state has lasted `seconds`.";
+    type Attributes = TimeoutAttributes;
 }
 
 impl TransitionCondition for Timeout {
-    fn build(attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { seconds: attributes.number("seconds")? })
+    fn build(attributes: TimeoutAttributes, _inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { attributes })
     }
 
     fn check(&mut self, _frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {
-        Ok(ctx.state_time_s >= self.seconds)
+        Ok(ctx.state_time_s >= self.attributes.seconds)
     }
 
-    fn set_attribute(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
-        match (index, value) {
-            (0, AttrValue::Number(s)) => {
-                self.seconds = *s;
-                Ok(())
-            }
-            _ => Err(PluginError::new("common.timeout has one number attribute, `seconds`")),
-        }
+    fn attributes_mut(&mut self) -> Option<&mut TimeoutAttributes> {
+        Some(&mut self.attributes)
     }
 }
 
@@ -48,15 +44,12 @@ pub struct ControllersDone;
 
 impl Component for ControllersDone {
     const ID: &'static str = "common.controllers_done";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID)
-            .doc("Holds once every controller of the current state is done (the `success` property).")
-    }
+    const DOC: &'static str = "Holds once every controller of the current state is done (the `success` property).";
+    type Attributes = ();
 }
 
 impl TransitionCondition for ControllersDone {
-    fn build(_attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    fn build(_attributes: (), _inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self)
     }
 
@@ -72,16 +65,13 @@ pub struct HardwareFailure;
 
 impl Component for HardwareFailure {
     const ID: &'static str = "common.hardware_failure";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID).doc(
-            "Holds once a driver reported a fault or a sensor channel went stale (the `hardware_failure` property).",
-        )
-    }
+    const DOC: &'static str =
+        "Holds once a driver reported a fault or a sensor channel went stale (the `hardware_failure` property).";
+    type Attributes = ();
 }
 
 impl TransitionCondition for HardwareFailure {
-    fn build(_attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    fn build(_attributes: (), _inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self)
     }
 
@@ -92,17 +82,22 @@ impl TransitionCondition for HardwareFailure {
 
 #[cfg(test)]
 mod tests {
+    use eima_plugin_api::{AttrValue, AttributeSet, condition_box};
+
     use super::*;
 
     #[test]
     fn timeout_holds_from_its_duration_on() {
-        let attrs = AttributeSet::new().with("seconds", AttrValue::Number(2.0));
-        let mut t = Timeout::build(&attrs, &[]).unwrap();
+        let attrs = TimeoutAttributes::parse(&AttributeSet::new().with("seconds", AttrValue::Number(2.0))).unwrap();
+        let t = Timeout::build(attrs, &Inputs::new(Timeout::ID, Timeout::READS, &[])).unwrap();
+        // Through the ABI shim, as the runtime's slow interface changes it.
+        let mut t = condition_box(t);
         let frame = SensorFrame::new(&[], &[]);
         let at = |s| TickContext { state_time_s: s, ..Default::default() };
         assert!(!t.check(&frame, &at(1.999)).unwrap());
         assert!(t.check(&frame, &at(2.0)).unwrap());
-        t.set_attribute(0, &AttrValue::Number(5.0)).unwrap();
+        let seconds = Timeout::descriptor().attribute_index("seconds").unwrap() as u32;
+        t.set_attribute(seconds, &AttrValue::Number(5.0)).unwrap();
         assert!(!t.check(&frame, &at(4.0)).unwrap());
     }
 

@@ -1,22 +1,44 @@
 //! Cartesian arm controllers over the common velocity interface.
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, Pose,
-    PrimitiveController, SensorFrame, StepStatus, TickContext, Twist,
+    ARM, Attributes, ChannelId, Command, Component, Input, Inputs, PluginError, Pose, PrimitiveController, SensorFrame,
+    StepStatus, TickContext, Twist, channels::ARM_POSE,
 };
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-/// Index of each attribute in the schema (the order of [`CartesianMoveToPose::descriptor`]).
-mod attr {
-    pub const POSITIONS: usize = 0;
-    pub const ORIENTATIONS: usize = 1;
-    pub const MAX_LINEAR_SPEED: usize = 2;
-    pub const MAX_ANGULAR_SPEED: usize = 3;
-    pub const GAIN: usize = 4;
-    pub const POSITION_TOLERANCE: usize = 5;
-    pub const ORIENTATION_TOLERANCE: usize = 6;
-    pub const MAX_LINEAR_ACCELERATION: usize = 7;
-    pub const MAX_ANGULAR_ACCELERATION: usize = 8;
+/// The attributes of [`CartesianMoveToPose`]. Every one may change while
+/// the controller runs.
+#[derive(Attributes, Debug, Clone)]
+pub struct MoveToPoseAttributes {
+    /// Waypoint positions of the tool centre point, world frame, x y z each; empty: hold.
+    #[attr(unit = "m", tuple = 3, range = (-100, 100), default = [])]
+    pub positions: Vec<f64>,
+    /// Waypoint orientations (x y z w each, world frame), one per position, or empty to keep the current one;
+    /// [0, 0, 0, 0] for a waypoint keeps the orientation the tool has when it starts towards it (the last one
+    /// given, or the state's entry orientation).
+    #[attr(tuple = 4, range = (-1, 1), default = [])]
+    pub orientations: Vec<f64>,
+    /// Speed limit of the tool centre point.
+    #[attr(unit = "m/s", range = (1e-4, 5.5), default = 0.10)]
+    pub max_linear_speed: f64,
+    /// Angular speed limit of the tool.
+    #[attr(unit = "rad/s", range = (1e-4, 2.0 * std::f64::consts::PI), default = 0.5)]
+    pub max_angular_speed: f64,
+    /// Proportional gain of the approach to the last waypoint.
+    #[attr(unit = "1/s", range = (0.01, 1000.0), default = 4.0)]
+    pub gain: f64,
+    /// How close to a waypoint counts as reached.
+    #[attr(unit = "m", range = (1e-6, 0.1), default = 1e-3)]
+    pub position_tolerance: f64,
+    /// How close to a waypoint's orientation counts as reached.
+    #[attr(unit = "rad", range = (1e-6, 1.0), default = 0.01)]
+    pub orientation_tolerance: f64,
+    /// How fast the commanded linear velocity may change.
+    #[attr(unit = "m/s²", range = (1e-3, 100.0), default = 0.5)]
+    pub max_linear_acceleration: f64,
+    /// How fast the commanded angular velocity may change.
+    #[attr(unit = "rad/s²", range = (1e-3, 100.0), default = 2.0)]
+    pub max_angular_acceleration: f64,
 }
 
 /// Moves the arm's tool centre point through a list of waypoints in straight
@@ -31,20 +53,20 @@ mod attr {
 /// tool has when it starts towards it: the last orientation given before it,
 /// or the one the tool had when the state was entered.
 ///
+/// Every attribute may change while running (the waypoints are re-read;
+/// the run state is kept); a change that leaves `orientations` neither empty
+/// nor one per position is refused and undone.
+///
 /// Reads `arm.pose` (`x y z qx qy qz qw`, world frame); writes a world-frame twist.
 #[derive(Debug, Clone)]
 pub struct CartesianMoveToPose {
-    pose_slot: ChannelSlot,
+    attributes: MoveToPoseAttributes,
+    pose: Input<Pose>,
+    /// The waypoints of `attributes.positions`.
     positions: Vec<Vector3<f64>>,
-    /// One per position (`None`: keep the orientation), or empty (keep it throughout).
+    /// Of `attributes.orientations`: one per position (`None`: keep the
+    /// orientation), or empty (keep it throughout).
     orientations: Vec<Option<UnitQuaternion<f64>>>,
-    max_linear_speed: f64,
-    max_angular_speed: f64,
-    gain: f64,
-    position_tolerance: f64,
-    orientation_tolerance: f64,
-    max_linear_acceleration: f64,
-    max_angular_acceleration: f64,
     // Run state, reset by `enter`.
     next: usize,
     held_orientation: Option<UnitQuaternion<f64>>,
@@ -64,105 +86,11 @@ fn quaternion(q: [f64; 4]) -> Result<UnitQuaternion<f64>, PluginError> {
 
 impl Component for CartesianMoveToPose {
     const ID: &'static str = "common.cartesian_move_to_pose";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "arm")
-            .doc("Straight-line Cartesian moves through waypoints on the common arm velocity interface.")
-            .requires("arm.pose")
-            .attribute(
-                AttrSpec::vector_of("positions", "m", 3)
-                    .doc("Waypoint positions of the tool centre point, world frame, x y z each; empty: hold.")
-                    .range(-100.0, 100.0)
-                    .default_vector(&[]),
-            )
-            .attribute(
-                AttrSpec::vector_of("orientations", "", 4)
-                    .doc("Waypoint orientations (x y z w each, world frame), one per position, or empty to keep the current one; [0, 0, 0, 0] for a waypoint keeps the orientation the tool has when it starts towards it (the last one given, or the state's entry orientation).")
-                    .range(-1.0, 1.0)
-                    .default_vector(&[]),
-            )
-            .attribute(
-                AttrSpec::number("max_linear_speed", "m/s")
-                    .doc("Speed limit of the tool centre point.")
-                    .range(1e-4, 5.5)
-                    .default_number(0.10),
-            )
-            .attribute(
-                AttrSpec::number("max_angular_speed", "rad/s")
-                    .doc("Angular speed limit of the tool.")
-                    .range(1e-4, 2.0 * std::f64::consts::PI)
-                    .default_number(0.5),
-            )
-            .attribute(
-                AttrSpec::number("gain", "1/s")
-                    .doc("Proportional gain of the approach to the last waypoint.")
-                    .range(0.01, 1000.0)
-                    .default_number(4.0),
-            )
-            .attribute(
-                AttrSpec::number("position_tolerance", "m")
-                    .doc("How close to a waypoint counts as reached.")
-                    .range(1e-6, 0.1)
-                    .default_number(1e-3),
-            )
-            .attribute(
-                AttrSpec::number("orientation_tolerance", "rad")
-                    .doc("How close to a waypoint's orientation counts as reached.")
-                    .range(1e-6, 1.0)
-                    .default_number(0.01),
-            )
-            .attribute(
-                AttrSpec::number("max_linear_acceleration", "m/s²")
-                    .doc("How fast the commanded linear velocity may change.")
-                    .range(1e-3, 100.0)
-                    .default_number(0.5),
-            )
-            .attribute(
-                AttrSpec::number("max_angular_acceleration", "rad/s²")
-                    .doc("How fast the commanded angular velocity may change.")
-                    .range(1e-3, 100.0)
-                    .default_number(2.0),
-            )
-    }
+    const DOC: &'static str = "Straight-line Cartesian moves through waypoints on the common arm velocity interface.";
+    type Attributes = MoveToPoseAttributes;
 }
 
 impl CartesianMoveToPose {
-    fn apply(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
-        let number = || value.as_number().ok_or_else(|| PluginError::new("expected a number"));
-        match index {
-            attr::POSITIONS => {
-                let v = value.as_vector().ok_or_else(|| PluginError::new("`positions` must be a vector"))?;
-                self.positions = v.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
-            }
-            attr::ORIENTATIONS => {
-                let v = value.as_vector().ok_or_else(|| PluginError::new("`orientations` must be a vector"))?;
-                self.orientations = v
-                    .chunks_exact(4)
-                    .map(|q| match q {
-                        [0.0, 0.0, 0.0, 0.0] => Ok(None),
-                        _ => quaternion([q[0], q[1], q[2], q[3]]).map(Some),
-                    })
-                    .collect::<Result<_, _>>()?;
-            }
-            attr::MAX_LINEAR_SPEED => self.max_linear_speed = number()?,
-            attr::MAX_ANGULAR_SPEED => self.max_angular_speed = number()?,
-            attr::GAIN => self.gain = number()?,
-            attr::POSITION_TOLERANCE => self.position_tolerance = number()?,
-            attr::ORIENTATION_TOLERANCE => self.orientation_tolerance = number()?,
-            attr::MAX_LINEAR_ACCELERATION => self.max_linear_acceleration = number()?,
-            attr::MAX_ANGULAR_ACCELERATION => self.max_angular_acceleration = number()?,
-            _ => return Err(PluginError::new(format!("no attribute at index {index}"))),
-        }
-        if !self.orientations.is_empty() && self.orientations.len() != self.positions.len() {
-            return Err(PluginError::new(format!(
-                "{} orientations for {} positions: give one per position, or none",
-                self.orientations.len(),
-                self.positions.len()
-            )));
-        }
-        Ok(())
-    }
-
     /// The orientation to reach at waypoint `i`: its own, else the last one
     /// given before it, else the one the state was entered with.
     fn target_orientation(&self, i: usize) -> Option<UnitQuaternion<f64>> {
@@ -171,40 +99,21 @@ impl CartesianMoveToPose {
 }
 
 impl PrimitiveController for CartesianMoveToPose {
-    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        let pose_slot = *channels.first().ok_or_else(|| PluginError::new("needs the `arm.pose` channel slot"))?;
+    const ACTUATOR: &'static str = ARM;
+    const READS: &'static [ChannelId] = &[ARM_POSE.id()];
+
+    fn build(attributes: MoveToPoseAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         let mut c = Self {
-            pose_slot,
+            attributes,
+            pose: inputs.get(ARM_POSE)?,
             positions: Vec::new(),
             orientations: Vec::new(),
-            max_linear_speed: 0.0,
-            max_angular_speed: 0.0,
-            gain: 1.0,
-            position_tolerance: 1e-3,
-            orientation_tolerance: 1e-2,
-            max_linear_acceleration: 0.5,
-            max_angular_acceleration: 2.0,
             next: 0,
             held_orientation: None,
             last_linear: Vector3::zeros(),
             last_angular: Vector3::zeros(),
         };
-        let names = [
-            "positions",
-            "orientations",
-            "max_linear_speed",
-            "max_angular_speed",
-            "gain",
-            "position_tolerance",
-            "orientation_tolerance",
-            "max_linear_acceleration",
-            "max_angular_acceleration",
-        ];
-        // Positions first so the orientation count check sees them.
-        for (index, name) in names.iter().enumerate() {
-            let value = attributes.get(name).ok_or_else(|| PluginError::new(format!("missing attribute `{name}`")))?;
-            c.apply(index, value)?;
-        }
+        c.attributes_changed()?;
         Ok(c)
     }
 
@@ -220,28 +129,29 @@ impl PrimitiveController for CartesianMoveToPose {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError> {
-        let Some(pose) = Pose::from_slice(frame.read(self.pose_slot)) else {
+        let Some(pose) = frame.get(&self.pose) else {
             return Err(PluginError::new("the `arm.pose` channel has no sample"));
         };
         if !pose.to_array().iter().all(|v| v.is_finite()) {
             return Err(PluginError::new("the `arm.pose` channel holds a non-finite pose"));
         }
+        let a = &self.attributes;
         let position = Vector3::from(pose.position);
         let orientation = quaternion(pose.orientation)?;
         let held = *self.held_orientation.get_or_insert(orientation);
 
         if self.positions.is_empty() {
-            out.set_twist(Twist::ZERO);
+            *out = Command::Twist(Twist::ZERO);
             return Ok(StepStatus::Done);
         }
         // Pass intermediate waypoints once within reach of this tick's motion.
-        let pass_radius = self.position_tolerance.max(self.max_linear_speed * ctx.dt_s);
+        let pass_radius = a.position_tolerance.max(a.max_linear_speed * ctx.dt_s);
         while self.next + 1 < self.positions.len() {
             let reached_position = (self.positions[self.next] - position).norm() <= pass_radius;
             let reached_orientation = self.target_orientation(self.next).is_none_or(|q| {
-                q.angle_to(&orientation) <= self.orientation_tolerance.max(self.max_angular_speed * ctx.dt_s)
+                q.angle_to(&orientation) <= a.orientation_tolerance.max(a.max_angular_speed * ctx.dt_s)
             });
             if reached_position && reached_orientation {
                 self.next += 1;
@@ -266,18 +176,18 @@ impl PrimitiveController for CartesianMoveToPose {
         // (a waypoint on the way gets no slowing) and swung around its
         // target undamped while the position swung around its own: a
         // waypoint needing both at one tick could be missed for ever.
-        let settle = if last { 1.0 / self.gain } else { 0.0 };
-        let time_to_go = (distance / self.max_linear_speed).max(angle / self.max_angular_speed).max(settle);
+        let settle = if last { 1.0 / a.gain } else { 0.0 };
+        let time_to_go = (distance / a.max_linear_speed).max(angle / a.max_angular_speed).max(settle);
         let (linear, angular) = if time_to_go > 0.0 {
             (error / time_to_go, axis * (angle / time_to_go))
         } else {
             (Vector3::zeros(), Vector3::zeros())
         };
 
-        if last && distance <= self.position_tolerance && angle <= self.orientation_tolerance {
+        if last && distance <= a.position_tolerance && angle <= a.orientation_tolerance {
             self.last_linear = Vector3::zeros();
             self.last_angular = Vector3::zeros();
-            out.set_twist(Twist::ZERO);
+            *out = Command::Twist(Twist::ZERO);
             return Ok(StepStatus::Done);
         }
         // Limit the change of the commanded velocity.
@@ -286,16 +196,41 @@ impl PrimitiveController for CartesianMoveToPose {
             let n = change.norm();
             if n > max_change { last + change * (max_change / n) } else { desired }
         };
-        let linear = limit(linear, self.last_linear, self.max_linear_acceleration * ctx.dt_s);
-        let angular = limit(angular, self.last_angular, self.max_angular_acceleration * ctx.dt_s);
+        let linear = limit(linear, self.last_linear, a.max_linear_acceleration * ctx.dt_s);
+        let angular = limit(angular, self.last_angular, a.max_angular_acceleration * ctx.dt_s);
         self.last_linear = linear;
         self.last_angular = angular;
-        out.set_twist(Twist { linear: linear.into(), angular: angular.into() });
+        *out = Command::Twist(Twist { linear: linear.into(), angular: angular.into() });
         Ok(StepStatus::Running)
     }
 
-    fn set_attribute(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
-        self.apply(index, value)
+    fn attributes_mut(&mut self) -> Option<&mut MoveToPoseAttributes> {
+        Some(&mut self.attributes)
+    }
+
+    /// Re-reads the waypoints; refuses a count of orientations that is
+    /// neither zero nor one per position.
+    fn attributes_changed(&mut self) -> Result<(), PluginError> {
+        let a = &self.attributes;
+        self.positions = a.positions.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+        self.orientations = a
+            .orientations
+            .chunks_exact(4)
+            .map(|q| match q {
+                [0.0, 0.0, 0.0, 0.0] => Ok(None),
+                _ => quaternion([q[0], q[1], q[2], q[3]]).map(Some),
+            })
+            .collect::<Result<_, _>>()?;
+        if !self.orientations.is_empty() && self.orientations.len() != self.positions.len() {
+            return Err(PluginError::new(format!(
+                "{} orientations for {} positions: give one per position, or none",
+                self.orientations.len(),
+                self.positions.len()
+            )));
+        }
+        // A shorter list while running: head for its last waypoint.
+        self.next = self.next.min(self.positions.len().saturating_sub(1));
+        Ok(())
     }
 }
 
@@ -306,14 +241,14 @@ pub struct HoldPosition;
 
 impl Component for HoldPosition {
     const ID: &'static str = "common.hold_position";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "arm").doc("Holds the arm where it is (zero twist).")
-    }
+    const DOC: &'static str = "Holds the arm where it is (zero twist).";
+    type Attributes = ();
 }
 
 impl PrimitiveController for HoldPosition {
-    fn build(_attributes: &AttributeSet, _channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    const ACTUATOR: &'static str = ARM;
+
+    fn build(_attributes: (), _inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self)
     }
 
@@ -321,25 +256,32 @@ impl PrimitiveController for HoldPosition {
         &mut self,
         _frame: &SensorFrame<'_>,
         _ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError> {
-        out.set_twist(Twist::ZERO);
+        *out = Command::Twist(Twist::ZERO);
         Ok(StepStatus::Done)
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, controller_box};
+
     use super::*;
 
+    /// `arm.pose`, the one channel it reads, alone in the frame.
+    const SLOTS: [ChannelSlot; 1] = [ChannelSlot { index: 0, offset: 0, len: 7 }];
+
+    fn inputs() -> Inputs<'static> {
+        Inputs::new(CartesianMoveToPose::ID, CartesianMoveToPose::READS, &SLOTS)
+    }
+
     fn build(positions: &[f64], orientations: &[f64]) -> CartesianMoveToPose {
-        let schema = CartesianMoveToPose::descriptor().attributes;
         let given = AttributeSet::new()
             .with("positions", AttrValue::Vector(positions.to_vec().into()))
             .with("orientations", AttrValue::Vector(orientations.to_vec().into()))
             .with("max_linear_speed", AttrValue::Number(0.2));
-        let attrs = AttributeSet::resolve(&schema, &given).unwrap();
-        CartesianMoveToPose::build(&attrs, &[ChannelSlot { index: 0, offset: 0, len: 7 }]).unwrap()
+        CartesianMoveToPose::build(MoveToPoseAttributes::parse(&given).unwrap(), &inputs()).unwrap()
     }
 
     /// Integrates the commanded twist as a perfect arm would, so the test
@@ -367,12 +309,12 @@ mod tests {
             }
             let frame = SensorFrame::new(&published, &[0.0]);
             let ctx = TickContext { tick: tick as u64, dt_s: dt, ..Default::default() };
-            let mut out = ActuatorCommand::default();
+            let mut out = Command::None;
             let status = c.step(&frame, &ctx, &mut out).unwrap();
             if status == StepStatus::Done {
                 return (pose, tick, max_speed);
             }
-            let t = out.twist();
+            let t = *out.twist().expect("a twist");
             max_speed = max_speed.max(Vector3::from(t.linear).norm());
             for (p, v) in pose.iter_mut().zip(t.linear) {
                 *p += v * dt;
@@ -409,16 +351,16 @@ mod tests {
         for tick in 0..5000 {
             let frame = SensorFrame::new(&pose, &[0.0]);
             let ctx = TickContext { tick, dt_s: dt, ..Default::default() };
-            let mut out = ActuatorCommand::default();
+            let mut out = Command::None;
             if c.step(&frame, &ctx, &mut out).unwrap() == StepStatus::Done {
                 break;
             }
-            let v = Vector3::from(out.twist().linear);
+            let v = Vector3::from(out.twist().expect("a twist").linear);
             assert!((v - last).norm() <= 0.5 * dt + 1e-12, "tick {tick}: jump {}", (v - last).norm());
             last = v;
             ticks += 1;
             fastest = fastest.max(v.norm());
-            for (p, v) in pose.iter_mut().zip(out.twist().linear) {
+            for (p, v) in pose.iter_mut().zip(out.twist().expect("a twist").linear) {
                 *p += v * dt;
             }
         }
@@ -459,7 +401,7 @@ mod tests {
                     &[0.45, 0.0, 0.23, 0.45, 0.1, 0.23, 0.45, 0.2, 0.23],
                     &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, s, w, 0.0, 0.0, s, w],
                 );
-                c.max_linear_speed = 0.05;
+                c.attributes.max_linear_speed = 0.05;
                 let (pose, ticks, _) = run_sampled(&mut c, [0.45, 0.0, 0.23, 0.0, 0.0, 0.0, 1.0], 15_000, period);
                 assert!(ticks < 15_000, "{}°, pose every {period} ms: never done, at {pose:?}", yaw.to_degrees());
                 let q = quaternion([pose[3], pose[4], pose[5], pose[6]]).unwrap();
@@ -475,20 +417,48 @@ mod tests {
     fn refuses_a_pose_channel_without_sample() {
         let mut c = build(&[0.5, 0.0, 0.3], &[]);
         let frame = SensorFrame::new(&[], &[]);
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let e = c.step(&frame, &TickContext::default(), &mut out).unwrap_err();
         assert!(e.message.contains("arm.pose"));
     }
 
     #[test]
     fn refuses_mismatched_orientation_count() {
-        let schema = CartesianMoveToPose::descriptor().attributes;
         let given = AttributeSet::new()
             .with("positions", AttrValue::Vector(vec![0.5, 0.0, 0.3, 0.5, 0.0, 0.2].into()))
             .with("orientations", AttrValue::Vector(vec![0.0, 0.0, 0.0, 1.0].into()));
-        let attrs = AttributeSet::resolve(&schema, &given).unwrap();
-        let e = CartesianMoveToPose::build(&attrs, &[ChannelSlot::default()]).unwrap_err();
+        let attrs = MoveToPoseAttributes::parse(&given).unwrap();
+        let e = CartesianMoveToPose::build(attrs, &inputs()).unwrap_err();
         assert!(e.message.contains("1 orientations for 2 positions"), "{e}");
+    }
+
+    /// Every attribute may change while running, through the slow interface
+    /// (the ABI shim the runtime calls): the waypoints are re-read, and a
+    /// change that breaks the orientation count is refused and undone.
+    #[test]
+    fn attributes_change_while_running_and_a_bad_count_is_undone() {
+        let mut c = controller_box(build(&[0.5, 0.0, 0.3, 0.5, 0.1, 0.3], &[]));
+        let index = |name| CartesianMoveToPose::descriptor().attribute_index(name).unwrap() as u32;
+        let pose = [0.5, 0.1, 0.3, 0.0, 0.0, 0.0, 1.0]; // at the second waypoint
+        let frame = SensorFrame::new(&pose, &[0.0]);
+        let ctx = TickContext { dt_s: 0.001, ..Default::default() };
+        let mut out = Command::None;
+        c.enter(&ctx).unwrap();
+        assert_eq!(c.step(&frame, &ctx, &mut out).unwrap(), StepStatus::Running, "on its way to the first");
+
+        let e =
+            c.set_attribute(index("orientations"), &AttrValue::Vector(vec![0.0, 0.0, 0.0, 1.0].into())).unwrap_err();
+        assert!(e.message.contains("1 orientations for 2 positions"), "{e}");
+        // Undone: the two waypoints without orientation still hold.
+        assert_eq!(c.step(&frame, &ctx, &mut out).unwrap(), StepStatus::Running);
+
+        // One waypoint, where the tool is: done at once, and with its
+        // orientation (the one the tool has) too.
+        c.set_attribute(index("positions"), &AttrValue::Vector(vec![0.5, 0.1, 0.3].into())).unwrap();
+        assert_eq!(c.step(&frame, &ctx, &mut out).unwrap(), StepStatus::Done);
+        c.set_attribute(index("orientations"), &AttrValue::Vector(vec![0.0, 0.0, 0.0, 1.0].into())).unwrap();
+        assert_eq!(c.step(&frame, &ctx, &mut out).unwrap(), StepStatus::Done);
+        c.set_attribute(index("max_linear_speed"), &AttrValue::Number(0.05)).unwrap();
     }
 
     /// A waypoint without orientation (`[0, 0, 0, 0]`) between given ones
@@ -502,7 +472,7 @@ mod tests {
         let mut m = build(&positions, &[none, z20, none].concat());
         let entry = [0.45, 0.0, 0.30, 0.0, 0.0, 0.0, 1.0];
         m.enter(&TickContext::default()).unwrap();
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         m.step(&SensorFrame::new(&entry, &[0.0]), &TickContext { dt_s: 0.001, ..Default::default() }, &mut out)
             .unwrap();
         let identity = UnitQuaternion::identity();
