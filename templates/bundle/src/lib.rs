@@ -1,6 +1,6 @@
 //! # A template eima bundle
 //!
-//! Two components that work on any platform, because they use only the
+//! Three components that work on any platform, because they use only the
 //! common arm interface (`arm.pose` in, a Cartesian twist out):
 //!
 //! - `template.dwell` (primitive controller, arm): holds the pose the arm
@@ -17,16 +17,36 @@
 //!   `brake_deceleration`, then goes silent (its `arm.pose` goes stale, so
 //!   the runtime raises `hardware_failure`).
 //!
+//! Each is written the plugin-api 0.2 way, every thing declared once:
+//!
+//! - **attributes**: a struct with `#[derive(Attributes)]`, one field per
+//!   attribute, its doc comment the attribute's documentation and
+//!   `#[attr(…)]` its unit, range and default (without a default it is
+//!   required). The runtime checks a manifest's values against it before
+//!   anything runs; `build` receives the struct, typed and complete;
+//! - **channels**: typed constants, by name (the well-known ones in
+//!   `eima_plugin_api::channels`). A controller or condition lists what it
+//!   reads in `READS` and gets a typed handle for each in `build`
+//!   (`inputs.get(ARM_POSE)?`), which `frame.get(&handle)` reads each tick;
+//!   a driver lists what it provides in `PROVIDES`, with periods, and writes
+//!   through `outputs.get(ARM_POSE)?` handles;
+//! - **commands**: typed — a controller of the arm writes
+//!   `*out = Command::Twist(…)`, a driver matches on the `Command` it gets.
+//!
 //! Replace them with your own; the rules for `build`, `enter`, `step` and
 //! `check` are in docs/writing-plugins.md (no allocation, no blocking, no
 //! panics on the hot path; everything a component needs is prepared in `build`).
 //!
 //! ```
-//! use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, Component, SensorFrame, TickContext, TransitionCondition};
-//! use eima_template_bundle::ArmSettled;
+//! use eima_plugin_api::{Attributes, Inputs, SensorFrame, TickContext, TransitionCondition};
+//! use eima_plugin_api::{ChannelSlot, Component};
+//! use eima_template_bundle::{ArmSettled, ArmSettledAttributes};
 //!
-//! let attrs = AttributeSet::resolve(&ArmSettled::descriptor().attributes, &AttributeSet::new()).unwrap();
-//! let mut settled = ArmSettled::build(&attrs, &[ChannelSlot { index: 0, offset: 0, len: 7 }]).unwrap();
+//! // Every attribute at its default, checked as the runtime checks a manifest's.
+//! let attributes = ArmSettledAttributes::defaults().unwrap();
+//! // `arm.pose`, the one channel it reads, alone in a hand-made frame.
+//! let slots = [ChannelSlot { index: 0, offset: 0, len: 7 }];
+//! let mut settled = ArmSettled::build(attributes, &Inputs::new(ArmSettled::ID, ArmSettled::READS, &slots)).unwrap();
 //! let pose = [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
 //! let mut held = false;
 //! for k in 0..200 {
@@ -38,46 +58,54 @@
 //! ```
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttributeSet, ChannelSlot, ChannelWriter, Component, ComponentDescriptor,
-    DriverSetup, HardwareDriver, PluginError, Pose, PrimitiveController, SensorFrame, StepStatus, TickContext,
-    TransitionCondition, Twist,
+    ARM, Attributes, ChannelId, ChannelWriter, Command, Component, HardwareDriver, Input, Inputs, Output, Outputs,
+    PluginError, Pose, PrimitiveController, Provided, SensorFrame, StepStatus, TickContext, TransitionCondition, Twist,
+    channels::ARM_POSE,
 };
+
+/// The attributes of [`Dwell`]. Each field is one attribute, as manifests
+/// and actions write it (`attributes = { seconds = 1.0 }`); its doc comment
+/// is the attribute's documentation in `eima plugins`.
+#[derive(Attributes, Clone, Debug)]
+pub struct DwellAttributes {
+    /// How long to dwell.
+    #[attr(unit = "s", range = (0, 600), default = 0.5)]
+    pub seconds: f64,
+    /// Gain of the position hold.
+    #[attr(unit = "1/s", range = (0, 100), default = 2.0)]
+    pub gain: f64,
+}
 
 /// Holds the entry pose for `seconds`, then reports done (and keeps holding).
 pub struct Dwell {
-    seconds: f64,
-    gain: f64,
-    pose: ChannelSlot,
+    attributes: DwellAttributes,
+    /// The handle on `arm.pose`, bound by name when the controller is built.
+    pose: Input<Pose>,
+    /// The position to hold, taken from the first sample of each visit.
     hold: Option<[f64; 3]>,
 }
 
 impl Component for Dwell {
     const ID: &'static str = "template.dwell";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "arm")
-            .doc("Holds the pose the arm had on entry; done after `seconds`.")
-            .requires("arm.pose")
-            .attribute(
-                AttrSpec::number("seconds", "s").doc("How long to dwell.").range(0.0, 600.0).default_number(0.5),
-            )
-            .attribute(
-                AttrSpec::number("gain", "1/s").doc("Gain of the position hold.").range(0.0, 100.0).default_number(2.0),
-            )
-    }
+    const DOC: &'static str = "Holds the pose the arm had on entry; done after `seconds`.";
+    type Attributes = DwellAttributes;
 }
 
+// The controller: the actuator it claims, the channels it reads (checked
+// against what the platform's drivers provide before anything runs), and
+// the calls. Its attributes do not change while it runs; to accept changes,
+// return `Some(&mut self.attributes)` from `attributes_mut` (and recompute
+// what depends on them in `attributes_changed`).
 impl PrimitiveController for Dwell {
-    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        // `channels` holds one slot per `requires` entry, in order.
-        let [pose] = channels else {
-            return Err(PluginError::new("template.dwell needs exactly one channel, arm.pose"));
-        };
-        Ok(Self { seconds: attributes.number("seconds")?, gain: attributes.number("gain")?, pose: *pose, hold: None })
+    const ACTUATOR: &'static str = ARM;
+    const READS: &'static [ChannelId] = &[ARM_POSE.id()];
+
+    fn build(attributes: DwellAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { attributes, pose: inputs.get(ARM_POSE)?, hold: None })
     }
 
     fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
-        self.hold = None; // taken from the first sample of this visit
+        self.hold = None;
         Ok(())
     }
 
@@ -85,61 +113,50 @@ impl PrimitiveController for Dwell {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError> {
-        let Some(now) = Pose::from_slice(frame.read(self.pose)) else {
-            out.set_twist(Twist::ZERO);
+        // The latest sample, typed (a `Pose`); `None` until the channel first publishes.
+        let Some(now) = frame.get(&self.pose) else {
+            *out = Command::Twist(Twist::ZERO); // no sample yet: stand still
             return Ok(StepStatus::Running);
         };
         let hold = *self.hold.get_or_insert(now.position);
-        let linear = [0, 1, 2].map(|i| self.gain * (hold[i] - now.position[i]));
-        out.set_twist(Twist { linear, angular: [0.0; 3] });
-        Ok(if ctx.state_time_s >= self.seconds { StepStatus::Done } else { StepStatus::Running })
+        *out = Command::Twist(Twist::linear([0, 1, 2].map(|i| self.attributes.gain * (hold[i] - now.position[i]))));
+        Ok(StepStatus::done_if(ctx.state_time_s >= self.attributes.seconds))
     }
+}
+
+/// The attributes of [`ArmSettled`].
+#[derive(Attributes, Clone, Debug)]
+pub struct ArmSettledAttributes {
+    /// How far the arm may move and still be at rest.
+    #[attr(unit = "m", range = (1e-6, 0.1), default = 5e-4)]
+    pub tolerance: f64,
+    /// How long the arm must have been at rest.
+    #[attr(unit = "s", range = (0, 60), default = 0.1)]
+    pub window_s: f64,
 }
 
 /// Holds once the tool centre point has stayed within `tolerance` of where
 /// it was for `window_s`.
 pub struct ArmSettled {
-    tolerance: f64,
-    window_s: f64,
-    pose: ChannelSlot,
+    attributes: ArmSettledAttributes,
+    pose: Input<Pose>,
+    /// Where the arm came to rest, and when.
     anchor: Option<([f64; 3], f64)>,
 }
 
 impl Component for ArmSettled {
     const ID: &'static str = "template.arm_settled";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID)
-            .doc("Holds once the tool centre point has moved less than `tolerance` for `window_s`.")
-            .requires("arm.pose")
-            .attribute(
-                AttrSpec::number("tolerance", "m")
-                    .doc("How far the arm may move and still be at rest.")
-                    .range(1e-6, 0.1)
-                    .default_number(5e-4),
-            )
-            .attribute(
-                AttrSpec::number("window_s", "s")
-                    .doc("How long the arm must have been at rest.")
-                    .range(0.0, 60.0)
-                    .default_number(0.1),
-            )
-    }
+    const DOC: &'static str = "Holds once the tool centre point has moved less than `tolerance` for `window_s`.";
+    type Attributes = ArmSettledAttributes;
 }
 
 impl TransitionCondition for ArmSettled {
-    fn build(attributes: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        let [pose] = channels else {
-            return Err(PluginError::new("template.arm_settled needs exactly one channel, arm.pose"));
-        };
-        Ok(Self {
-            tolerance: attributes.number("tolerance")?,
-            window_s: attributes.number("window_s")?,
-            pose: *pose,
-            anchor: None,
-        })
+    const READS: &'static [ChannelId] = &[ARM_POSE.id()];
+
+    fn build(attributes: ArmSettledAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { attributes, pose: inputs.get(ARM_POSE)?, anchor: None })
     }
 
     fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
@@ -148,15 +165,31 @@ impl TransitionCondition for ArmSettled {
     }
 
     fn check(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {
-        let Some(now) = Pose::from_slice(frame.read(self.pose)) else { return Ok(false) };
+        let Some(now) = frame.get(&self.pose) else { return Ok(false) };
         let (at, since) = *self.anchor.get_or_insert((now.position, ctx.time_s));
         let moved = (0..3).map(|i| (now.position[i] - at[i]).powi(2)).sum::<f64>().sqrt();
-        if moved > self.tolerance {
+        if moved > self.attributes.tolerance {
             self.anchor = Some((now.position, ctx.time_s));
             return Ok(false);
         }
-        Ok(ctx.time_s - since >= self.window_s)
+        Ok(ctx.time_s - since >= self.attributes.window_s)
     }
+}
+
+/// The attributes of [`TemplateSim`]: the device's settings, the command
+/// watchdog's among them (so a person and a test can read them from
+/// `eima plugins --json`).
+#[derive(Attributes, Clone, Debug)]
+pub struct TemplateSimAttributes {
+    /// Where the tool centre point starts, world frame.
+    #[attr(unit = "m", default = [0.4, 0.0, 0.3])]
+    pub start_position: [f64; 3],
+    /// Command periods without a fresh arm command after which the arm brakes and goes silent.
+    #[attr(range = (1, 1000), default = 3.0)]
+    pub watchdog_cycles: f64,
+    /// How fast the tripped watchdog brakes the tool.
+    #[attr(unit = "m/s²", range = (0.1, 100), default = 5.0)]
+    pub brake_deceleration: f64,
 }
 
 /// A minimal simulated arm: its tool centre point follows the commanded
@@ -169,6 +202,8 @@ pub struct TemplateSim {
     period_s: f64,
     watchdog_cycles: f64,
     brake_deceleration: f64,
+    /// The handle `arm.pose` is written through.
+    pose: Output<Pose>,
     since_command_s: f64,
     /// Armed by the first command.
     armed: bool,
@@ -183,36 +218,27 @@ impl TemplateSim {
 
 impl Component for TemplateSim {
     const ID: &'static str = "template.sim";
-
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::driver(Self::ID, &["arm"])
-            .doc("A tool centre point that follows the commanded twist, with a command watchdog.")
-            .provides("arm.pose", 7, Self::PERIOD_S, "m, quaternion (tool centre point, world)")
-            .attribute(AttrSpec::vector("start_position", "m", 3).default_vector(&[0.4, 0.0, 0.3]))
-            .attribute(
-                AttrSpec::number("watchdog_cycles", "")
-                    .doc("Command periods without a fresh arm command after which the arm brakes and goes silent.")
-                    .range(1.0, 1000.0)
-                    .default_number(3.0),
-            )
-            .attribute(
-                AttrSpec::number("brake_deceleration", "m/s²")
-                    .doc("How fast the tripped watchdog brakes the tool.")
-                    .range(0.1, 100.0)
-                    .default_number(5.0),
-            )
-    }
+    const DOC: &'static str = "A tool centre point that follows the commanded twist, with a command watchdog.";
+    type Attributes = TemplateSimAttributes;
 }
 
+// The driver: the actuators it drives, the channels it provides with their
+// periods (`eima plugins` lists them; controllers' `READS` are checked
+// against them), a typed handle for each from `outputs.get` in `build`, and
+// the calls: `command` gets the arbitrated `Command` of each actuator, and
+// `publish` writes each channel through its handle.
 impl HardwareDriver for TemplateSim {
-    fn build(a: &AttributeSet) -> Result<Self, PluginError> {
-        let p = a.vector("start_position")?;
+    const ACTUATORS: &'static [&'static str] = &[ARM];
+    const PROVIDES: &'static [Provided] = &[ARM_POSE.every(Self::PERIOD_S)];
+
+    fn build(a: TemplateSimAttributes, outputs: &Outputs) -> Result<Self, PluginError> {
         Ok(Self {
-            position: [p[0], p[1], p[2]],
+            position: a.start_position,
             velocity: [0.0; 3],
             period_s: Self::PERIOD_S,
-            watchdog_cycles: a.number("watchdog_cycles")?,
-            brake_deceleration: a.number("brake_deceleration")?,
+            watchdog_cycles: a.watchdog_cycles,
+            brake_deceleration: a.brake_deceleration,
+            pose: outputs.get(ARM_POSE)?,
             since_command_s: 0.0,
             armed: false,
             tripped: false,
@@ -220,14 +246,21 @@ impl HardwareDriver for TemplateSim {
         })
     }
 
-    fn start(&mut self, _setup: &DriverSetup) -> Result<(), PluginError> {
-        Ok(())
-    }
-
-    fn command(&mut self, _actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+    fn command(&mut self, _actuator: usize, command: &Command) -> Result<(), PluginError> {
+        let velocity = match command {
+            Command::Twist(twist) => twist.linear,
+            // Nothing new: keep the last (a command all the same, for the watchdog).
+            Command::None => self.velocity,
+            other => {
+                let kind = other.kind();
+                return Err(PluginError::new(format!(
+                    "template.sim: the arm takes a twist command, not a {kind} command"
+                )));
+            }
+        };
         // Once tripped the arm ignores commands until the driver is started again.
         if !self.tripped {
-            self.velocity = command.twist().linear;
+            self.velocity = velocity;
             self.since_command_s = 0.0;
             self.armed = true;
         }
@@ -240,7 +273,8 @@ impl HardwareDriver for TemplateSim {
             self.tripped = true;
             // Brake: the speed falls by brake_deceleration·dt a step.
             let speed = self.velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let scale = if speed <= self.brake_deceleration * dt { 0.0 } else { 1.0 - self.brake_deceleration * dt / speed };
+            let scale =
+                if speed <= self.brake_deceleration * dt { 0.0 } else { 1.0 - self.brake_deceleration * dt / speed };
             self.velocity.iter_mut().for_each(|v| *v *= scale);
         }
         for (p, v) in self.position.iter_mut().zip(self.velocity) {
@@ -254,8 +288,7 @@ impl HardwareDriver for TemplateSim {
         let stopped = self.tripped && self.velocity == [0.0; 3];
         if !stopped && time_s + 1e-9 >= self.next_publish_s {
             self.next_publish_s += self.period_s;
-            let [x, y, z] = self.position;
-            out.write(0, &[x, y, z, 0.0, 0.0, 0.0, 1.0], time_s);
+            out.write(self.pose, Pose { position: self.position, ..Pose::IDENTITY }, time_s);
         }
         Ok(())
     }
@@ -276,31 +309,32 @@ eima_plugin_api::export_bundle! {
 
 #[cfg(test)]
 mod tests {
+    use eima_plugin_api::ChannelSlot;
+
     use super::*;
 
-    fn attrs<T: Component>() -> AttributeSet {
-        AttributeSet::resolve(&T::descriptor().attributes, &AttributeSet::new()).unwrap()
-    }
+    /// `arm.pose`, alone in a hand-made frame.
+    const POSE_SLOT: [ChannelSlot; 1] = [ChannelSlot { index: 0, offset: 0, len: 7 }];
 
     #[test]
     fn dwell_pulls_back_to_the_entry_pose_and_is_done_after_its_seconds() {
-        let slot = ChannelSlot { index: 0, offset: 0, len: 7 };
-        let mut d = Dwell::build(&attrs::<Dwell>(), &[slot]).unwrap();
+        let inputs = Inputs::new(Dwell::ID, Dwell::READS, &POSE_SLOT);
+        let mut d = Dwell::build(DwellAttributes::defaults().unwrap(), &inputs).unwrap();
         d.enter(&TickContext::default()).unwrap();
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let entry = [0.4, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
         let ctx = |t: f64| TickContext { state_time_s: t, ..TickContext::default() };
         assert_eq!(d.step(&SensorFrame::new(&entry, &[0.0]), &ctx(0.0), &mut out).unwrap(), StepStatus::Running);
         let drifted = [0.41, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
         d.step(&SensorFrame::new(&drifted, &[0.1]), &ctx(0.1), &mut out).unwrap();
-        assert!(out.twist().linear[0] < 0.0, "back towards the entry pose");
+        assert!(out.twist().unwrap().linear[0] < 0.0, "back towards the entry pose");
         assert_eq!(d.step(&SensorFrame::new(&entry, &[0.6]), &ctx(0.6), &mut out).unwrap(), StepStatus::Done);
     }
 
     #[test]
     fn a_moving_arm_has_not_settled() {
-        let slot = ChannelSlot { index: 0, offset: 0, len: 7 };
-        let mut s = ArmSettled::build(&attrs::<ArmSettled>(), &[slot]).unwrap();
+        let inputs = Inputs::new(ArmSettled::ID, ArmSettled::READS, &POSE_SLOT);
+        let mut s = ArmSettled::build(ArmSettledAttributes::defaults().unwrap(), &inputs).unwrap();
         for k in 0..1000 {
             let t = k as f64 * 0.001;
             let pose = [0.4 + 0.05 * t, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0];
@@ -313,10 +347,10 @@ mod tests {
     /// once they stop, it brakes within v·N·T + v²/(2a) and goes silent.
     #[test]
     fn the_sim_brakes_and_goes_silent_when_its_commands_stop() {
-        let mut sim = TemplateSim::build(&attrs::<TemplateSim>()).unwrap();
-        let go = ActuatorCommand::from_twist(Twist { linear: [0.2, 0.0, 0.0], angular: [0.0; 3] });
+        let outputs = Outputs::new(TemplateSim::ID, TemplateSim::PROVIDES);
+        let mut sim = TemplateSim::build(TemplateSimAttributes::defaults().unwrap(), &outputs).unwrap();
+        let go = Command::Twist(Twist::linear([0.2, 0.0, 0.0]));
         let (mut data, mut stamps) = ([0.0; 7], [f64::NAN]);
-        let slots = [ChannelSlot { index: 0, offset: 0, len: 7 }];
         let dt = 0.001;
         let mut t = 0.0;
         for _ in 0..100 {
@@ -329,7 +363,7 @@ mod tests {
         for _ in 0..2000 {
             sim.advance(dt).unwrap();
             t += dt;
-            sim.publish(t, &mut ChannelWriter::new(&mut data, &mut stamps, &slots)).unwrap();
+            sim.publish(t, &mut ChannelWriter::new(&mut data, &mut stamps, &POSE_SLOT)).unwrap();
         }
         let moved = sim.position[0] - at_stall;
         let bound = 0.2 * 3.0 * TemplateSim::PERIOD_S + 0.2 * 0.2 / (2.0 * 5.0);
