@@ -211,16 +211,17 @@ impl PrimitiveController for CartesianMoveToPose {
     /// Re-reads the waypoints; refuses a count of orientations that is
     /// neither zero nor one per position.
     fn attributes_changed(&mut self) -> Result<(), PluginError> {
+        // Into the buffers it has: a change of a number allocates nothing here.
         let a = &self.attributes;
-        self.positions = a.positions.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
-        self.orientations = a
-            .orientations
-            .chunks_exact(4)
-            .map(|q| match q {
-                [0.0, 0.0, 0.0, 0.0] => Ok(None),
-                _ => quaternion([q[0], q[1], q[2], q[3]]).map(Some),
-            })
-            .collect::<Result<_, _>>()?;
+        self.positions.clear();
+        self.positions.extend(a.positions.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])));
+        self.orientations.clear();
+        for q in a.orientations.chunks_exact(4) {
+            self.orientations.push(match q {
+                [0.0, 0.0, 0.0, 0.0] => None,
+                _ => Some(quaternion([q[0], q[1], q[2], q[3]])?),
+            });
+        }
         if !self.orientations.is_empty() && self.orientations.len() != self.positions.len() {
             return Err(PluginError::new(format!(
                 "{} orientations for {} positions: give one per position, or none",
