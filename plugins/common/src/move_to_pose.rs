@@ -167,7 +167,8 @@ impl PrimitiveController for CartesianMoveToPose {
         let distance = error.norm();
         // Rotation that takes the current orientation to the target, in the world frame.
         let rotation = target_q * orientation.inverse();
-        let (axis, angle) = rotation.axis_angle().map_or((Vector3::zeros(), 0.0), |(a, angle)| (a.into_inner(), angle));
+        let (axis, angle) =
+            rotation.axis_angle().map_or((Vector3::zeros(), 0.0), |(axis, angle)| (axis.into_inner(), angle));
         // One straight line in position and orientation: both cover the same
         // fraction of what is left each tick, so they arrive together, at the
         // pace of the slower at its speed limit (into the last waypoint no
