@@ -46,6 +46,9 @@ pub trait PrimitiveController: Component {
     fn build(attributes: Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError>;
 
     /// One control step: read the frame, write the actuator's command.
+    /// `out` holds the actuator's stop command when `step` is called — for
+    /// the arm a zero twist, for a hand [`Command::None`] (which keeps its
+    /// last command) — so a step that writes nothing stops the arm.
     fn step(
         &mut self,
         frame: &SensorFrame<'_>,

@@ -173,6 +173,10 @@ pub use info::{
 };
 pub use root::{BuildConditionFn, BuildControllerFn, BuildDriverFn, BundleRoot, BundleRootRef, ComponentsFn};
 
+/// The result of a plugin call: `Result<StepStatus>` is
+/// `Result<StepStatus, PluginError>`.
+pub type Result<T, E = PluginError> = std::result::Result<T, E>;
+
 /// The abi_stable crate this ABI is built on, for the runtime's loader.
 pub use abi_stable;
 

@@ -34,8 +34,8 @@ use std::{hint::black_box, path::PathBuf, time::Duration};
 use criterion::Criterion;
 use eima_common::CartesianMoveToPose;
 use eima_plugin_api::{
-    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, Component, PrimitiveController, SensorFrame, TickContext,
-    controller_box,
+    AttrValue, AttributeSet, Attributes, ChannelSlot, Command, Component, Inputs, PrimitiveController, SensorFrame,
+    TickContext, controller_box,
 };
 use eima_runtime::{BundleRequest, BundleSource, Registry, SearchPath};
 
@@ -49,7 +49,7 @@ fn attributes() -> AttributeSet {
     let given = AttributeSet::new()
         .with("positions", AttrValue::Vector(vec![0.45, -0.05, 0.25].into()))
         .with("orientations", AttrValue::Vector(vec![0.0, 0.0, 0.0, 1.0].into()));
-    AttributeSet::resolve(&CartesianMoveToPose::descriptor().attributes, &given).expect("valid attributes")
+    AttributeSet::resolve(&<CartesianMoveToPose as Component>::Attributes::schema(), &given).expect("valid attributes")
 }
 
 fn ctx() -> TickContext {
@@ -67,12 +67,7 @@ fn ctx() -> TickContext {
 /// measure one call of the controller rather than how far LLVM inlines it
 /// into the benchmark loop.
 #[inline(never)]
-fn static_step(
-    c: &mut CartesianMoveToPose,
-    frame: &SensorFrame<'_>,
-    ctx: &TickContext,
-    out: &mut ActuatorCommand,
-) -> bool {
+fn static_step(c: &mut CartesianMoveToPose, frame: &SensorFrame<'_>, ctx: &TickContext, out: &mut Command) -> bool {
     c.step(frame, ctx, out).is_ok()
 }
 
@@ -86,8 +81,13 @@ fn main() {
     let attrs = attributes();
     let ctx = ctx();
 
-    let mut plain = CartesianMoveToPose::build(&attrs, &SLOT).expect("build");
-    let mut shimmed = controller_box(CartesianMoveToPose::build(&attrs, &SLOT).expect("build"));
+    let build = || {
+        let typed = Attributes::from_set(&attrs).expect("typed attributes");
+        CartesianMoveToPose::build(typed, &Inputs::new(CartesianMoveToPose::ID, CartesianMoveToPose::READS, &SLOT))
+            .expect("build")
+    };
+    let mut plain = build();
+    let mut shimmed = controller_box(build());
 
     let deps = std::env::current_exe().expect("exe").parent().expect("deps").to_path_buf();
     let bundle = deps.join(SearchPath::file_name("eima_common"));
@@ -102,7 +102,7 @@ fn main() {
     if let (Ok(n), Ok(variant)) = (std::env::var("PLUGIN_CALL_COUNT"), std::env::var("PLUGIN_CALL_VARIANT")) {
         let n: u64 = n.parse().expect("PLUGIN_CALL_COUNT is a number");
         let frame = SensorFrame::new(&POSE, &STAMPS);
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         for _ in 0..n {
             let ok = match variant.as_str() {
                 "static" => static_step(&mut plain, black_box(&frame), black_box(&ctx), &mut out),
@@ -125,17 +125,17 @@ fn main() {
 
     let mut group = c.benchmark_group("controller_step");
     group.bench_function("static", |b| {
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let frame = SensorFrame::new(&POSE, &STAMPS);
         b.iter(|| black_box(static_step(&mut plain, black_box(&frame), black_box(&ctx), &mut out)))
     });
     group.bench_function("abi_shim", |b| {
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let frame = SensorFrame::new(&POSE, &STAMPS);
         b.iter(|| black_box(shimmed.step(black_box(&frame), black_box(&ctx), &mut out).is_ok()))
     });
     group.bench_function("dlopen", |b| {
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let frame = SensorFrame::new(&POSE, &STAMPS);
         b.iter(|| black_box(loaded.step(black_box(&frame), black_box(&ctx), &mut out).is_ok()))
     });

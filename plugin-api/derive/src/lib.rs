@@ -82,10 +82,14 @@ fn field(f: &syn::Field) -> syn::Result<Field> {
                 && let Expr::Lit(syn::ExprLit { lit: syn::Lit::Str(s), .. }) = &nv.value
             {
                 let line = s.value();
+                let line = line.trim();
+                if line.is_empty() {
+                    continue; // a paragraph break: one space, as between lines
+                }
                 if !out.doc.is_empty() {
                     out.doc.push(' ');
                 }
-                out.doc.push_str(line.trim());
+                out.doc.push_str(line);
             }
             continue;
         }

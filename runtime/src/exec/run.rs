@@ -130,6 +130,11 @@ struct Loop {
     /// A driver whose time stands still this long is stale, s (its
     /// watchdog deadline).
     frozen_after: f64,
+    /// Allocations made by attribute changes (the slow interface): the
+    /// runtime's, then each bundle's; and room to count them without
+    /// allocating.
+    slow_allocations: Vec<u64>,
+    counting: Vec<u64>,
     current: usize,
     entered_at: f64,
     controllers_done: bool,
@@ -201,7 +206,9 @@ fn step(
     commands.iter_mut().for_each(|c| *c = None);
     let mut all_done = true;
     for c in &mut state.controllers {
-        let mut out = Command::None;
+        // The actuator's stop command unless the controller writes another:
+        // a step that returns early stops the arm.
+        let mut out = if Some(c.actuator) == arm { Command::Twist(Twist::ZERO) } else { Command::None };
         let measured = budgets
             .controller
             .measure(|| monitor.call(0, ctx.tick, c.calls[1], || c.controller.step(frame, ctx, &mut out)));
@@ -359,8 +366,13 @@ impl Prepared {
             wall * 1e3,
             simulated / wall.max(1e-9)
         );
-        let runtime = eima_plugin_api::allocations() - runtime_count;
-        let bundles = self.counters.iter().zip(&bundle_counts).map(|((name, f), before)| (name.clone(), f() - before));
+        // The slow interface's attribute changes are not the tick's: they
+        // may allocate (a component keeps its old attributes to undo a
+        // refused change).
+        let slow = &lp.slow_allocations;
+        let runtime = eima_plugin_api::allocations() - runtime_count - slow[0];
+        let bundles = (self.counters.iter().zip(&bundle_counts).zip(&slow[1..]))
+            .map(|(((name, f), before), slow)| (name.clone(), f() - before - slow));
         report.tick_allocations = Some(report::TickAllocations { runtime, bundles: bundles.collect() });
         if let Some(l) = &lp.lateness {
             report.realtime = Some(l.figures(self.dt, lp.start.elapsed().as_secs_f64()));
@@ -407,6 +419,8 @@ impl Prepared {
             frozen_after: Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref())
                 .of(CallKind::Driver, "advance")
                 .as_secs_f64(),
+            slow_allocations: vec![0; 1 + self.counters.len()],
+            counting: vec![0; 1 + self.counters.len()],
             current: self.initial,
             entered_at: 0.0,
             controllers_done: false,
@@ -567,13 +581,22 @@ impl Prepared {
 
     /// The slow interface and the watchers: an abort, attribute changes, the
     /// tick's progress. Atomics and a lock-free queue, nothing else.
-    fn apply_control(&mut self, lp: &Loop, time: f64) -> Result<(), End> {
+    fn apply_control(&mut self, lp: &mut Loop, time: f64) -> Result<(), End> {
         let m = &self.monitor;
         if m.taken_over.load(Ordering::Relaxed) {
             return Err(End::TakenOver);
         }
         if m.abort.load(Ordering::Relaxed) {
             return Err(End::Aborted);
+        }
+        let counters = &self.counters;
+        let count = |into: &mut [u64]| {
+            into[0] = eima_plugin_api::allocations();
+            into[1..].iter_mut().zip(counters).for_each(|(n, (_, f))| *n = f());
+        };
+        let counted = !m.updates.is_empty();
+        if counted {
+            count(&mut lp.counting);
         }
         while let Some(u) = m.updates.pop() {
             let state = &mut self.states[u.state];
@@ -591,6 +614,13 @@ impl Prepared {
             m.idle(0, lp.tick);
             if let Some(Err(f)) = applied {
                 tracing::warn!("attribute change refused: {f}");
+            }
+        }
+        if counted {
+            // (no allocation: the counts go into room made at start-up)
+            let now = |i: usize| if i == 0 { eima_plugin_api::allocations() } else { (counters[i - 1].1)() };
+            for (i, (slow, before)) in lp.slow_allocations.iter_mut().zip(&lp.counting).enumerate() {
+                *slow += now(i) - before;
             }
         }
         let overruns = lp.lateness.as_ref().map_or(0, |l| l.overruns);

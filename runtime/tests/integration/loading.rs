@@ -1,6 +1,4 @@
-use eima_plugin_api::{
-    ActuatorCommand, AttrValue, AttributeSet, ChannelSlot, ErrorKind, SensorFrame, StepStatus, TickContext,
-};
+use eima_plugin_api::{AttrValue, AttributeSet, ChannelSlot, Command, ErrorKind, SensorFrame, StepStatus, TickContext};
 use eima_runtime::{BuildError, BundleRequest, BundleSource, Registry, SearchPath};
 
 use crate::support::*;
@@ -59,11 +57,12 @@ fn a_constructor_error_is_reported_as_the_plugin_said() {
 #[test]
 fn a_step_panic_is_a_fault_and_poisons_the_component() {
     let r = load(&["eima_fixture_misbehaving"]);
+    // `after` is an integer attribute; a whole number is one.
     let attrs = AttributeSet::new().with("after", AttrValue::Number(3.0));
     let mut c = r.build_controller("fixture.panic_in_step", &attrs, &[]).unwrap();
     let frame = SensorFrame::new(&[], &[]);
     let ctx = TickContext::default();
-    let mut out = ActuatorCommand::default();
+    let mut out = Command::None;
     c.enter(&ctx).unwrap();
     for _ in 0..3 {
         assert_eq!(c.step(&frame, &ctx, &mut out).unwrap(), StepStatus::Running);
@@ -140,14 +139,14 @@ fn the_common_move_controller_reaches_its_target_through_the_bundle() {
     c.enter(&TickContext::default()).unwrap();
     for tick in 0..10_000u64 {
         let ctx = TickContext { tick, dt_s: dt, time_s: tick as f64 * dt, ..Default::default() };
-        let mut out = ActuatorCommand::default();
+        let mut out = Command::None;
         let stamps = [ctx.time_s];
         let status = c.step(&SensorFrame::new(&pose, &stamps), &ctx, &mut out).unwrap();
         if status == StepStatus::Done {
             done_at = Some(tick);
             break;
         }
-        let v = out.twist().linear;
+        let v = out.twist().expect("an arm command is a twist").linear;
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         assert!(speed <= 0.25 + 1e-9, "speed {speed}");
         for (p, v) in pose.iter_mut().zip(v) {

@@ -59,8 +59,8 @@
 
 use eima_plugin_api::{
     ARM, Attributes, ChannelId, ChannelWriter, Command, Component, HardwareDriver, Input, Inputs, Output, Outputs,
-    PluginError, Pose, PrimitiveController, Provided, SensorFrame, StepStatus, TickContext, TransitionCondition, Twist,
-    channels::ARM_POSE,
+    PluginError, Pose, PrimitiveController, Provided, Result, SensorFrame, StepStatus, TickContext,
+    TransitionCondition, Twist, channels::ARM_POSE,
 };
 
 /// The attributes of [`Dwell`]. Each field is one attribute, as manifests
@@ -100,28 +100,21 @@ impl PrimitiveController for Dwell {
     const ACTUATOR: &'static str = ARM;
     const READS: &'static [ChannelId] = &[ARM_POSE.id()];
 
-    fn build(attributes: DwellAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+    fn build(attributes: DwellAttributes, inputs: &Inputs<'_>) -> Result<Self> {
         Ok(Self { attributes, pose: inputs.get(ARM_POSE)?, hold: None })
     }
 
-    fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
+    fn enter(&mut self, _ctx: &TickContext) -> Result<()> {
         self.hold = None;
         Ok(())
     }
 
-    fn step(
-        &mut self,
-        frame: &SensorFrame<'_>,
-        ctx: &TickContext,
-        out: &mut Command,
-    ) -> Result<StepStatus, PluginError> {
-        // The latest sample, typed (a `Pose`); `None` until the channel first publishes.
-        let Some(now) = frame.get(&self.pose) else {
-            *out = Command::Twist(Twist::ZERO); // no sample yet: stand still
-            return Ok(StepStatus::Running);
-        };
+    fn step(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext, out: &mut Command) -> Result<StepStatus> {
+        // The latest sample, typed (a `Pose`); `None` until the channel first
+        // publishes. `out` holds a zero twist until the step writes another.
+        let Some(now) = frame.get(&self.pose) else { return Ok(StepStatus::Running) };
         let hold = *self.hold.get_or_insert(now.position);
-        *out = Command::Twist(Twist::linear([0, 1, 2].map(|i| self.attributes.gain * (hold[i] - now.position[i]))));
+        *out = Twist::linear([0, 1, 2].map(|i| self.attributes.gain * (hold[i] - now.position[i]))).into();
         Ok(StepStatus::done_if(ctx.state_time_s >= self.attributes.seconds))
     }
 }
@@ -155,16 +148,16 @@ impl Component for ArmSettled {
 impl TransitionCondition for ArmSettled {
     const READS: &'static [ChannelId] = &[ARM_POSE.id()];
 
-    fn build(attributes: ArmSettledAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+    fn build(attributes: ArmSettledAttributes, inputs: &Inputs<'_>) -> Result<Self> {
         Ok(Self { attributes, pose: inputs.get(ARM_POSE)?, anchor: None })
     }
 
-    fn enter(&mut self, _ctx: &TickContext) -> Result<(), PluginError> {
+    fn enter(&mut self, _ctx: &TickContext) -> Result<()> {
         self.anchor = None;
         Ok(())
     }
 
-    fn check(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool, PluginError> {
+    fn check(&mut self, frame: &SensorFrame<'_>, ctx: &TickContext) -> Result<bool> {
         let Some(now) = frame.get(&self.pose) else { return Ok(false) };
         let (at, since) = *self.anchor.get_or_insert((now.position, ctx.time_s));
         let moved = (0..3).map(|i| (now.position[i] - at[i]).powi(2)).sum::<f64>().sqrt();
@@ -231,7 +224,7 @@ impl HardwareDriver for TemplateSim {
     const ACTUATORS: &'static [&'static str] = &[ARM];
     const PROVIDES: &'static [Provided] = &[ARM_POSE.every(Self::PERIOD_S)];
 
-    fn build(a: TemplateSimAttributes, outputs: &Outputs) -> Result<Self, PluginError> {
+    fn build(a: TemplateSimAttributes, outputs: &Outputs) -> Result<Self> {
         Ok(Self {
             position: a.start_position,
             velocity: [0.0; 3],
@@ -246,7 +239,7 @@ impl HardwareDriver for TemplateSim {
         })
     }
 
-    fn command(&mut self, _actuator: usize, command: &Command) -> Result<(), PluginError> {
+    fn command(&mut self, _actuator: usize, command: &Command) -> Result<()> {
         let velocity = match command {
             Command::Twist(twist) => twist.linear,
             // Nothing new: keep the last (a command all the same, for the watchdog).
@@ -267,7 +260,7 @@ impl HardwareDriver for TemplateSim {
         Ok(())
     }
 
-    fn advance(&mut self, dt: f64) -> Result<(), PluginError> {
+    fn advance(&mut self, dt: f64) -> Result<()> {
         self.since_command_s += dt;
         if self.armed && self.since_command_s > self.watchdog_cycles * self.period_s + 1e-9 {
             self.tripped = true;
@@ -283,7 +276,7 @@ impl HardwareDriver for TemplateSim {
         Ok(())
     }
 
-    fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<(), PluginError> {
+    fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<()> {
         // Tripped and at rest: silent, so the channel goes stale.
         let stopped = self.tripped && self.velocity == [0.0; 3];
         if !stopped && time_s + 1e-9 >= self.next_publish_s {
@@ -293,7 +286,7 @@ impl HardwareDriver for TemplateSim {
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), PluginError> {
+    fn stop(&mut self) -> Result<()> {
         self.velocity = [0.0; 3];
         Ok(())
     }
