@@ -4,96 +4,73 @@
 //! consecutive samples against the sensors' noise.
 
 use eima_plugin_api::{
-    AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
-    TransitionCondition,
+    Attributes, ChannelId, Component, Input, Inputs, PluginError, SensorFrame, TickContext, TransitionCondition,
+    channels::ARM_WRENCH,
 };
 
 use eima_sensing::{Debounce, PadReading, PatternReference, WrenchWatch};
 
-use crate::spec::{WEISS_CELLS, WEISS_PAD};
+use crate::{
+    Flattened,
+    spec::{WEISS_CELLS, WEISS_LEFT, WEISS_PAD, WEISS_RIGHT},
+};
 
-/// The two pads' channel slots and the last frame stamp seen.
+/// A pad's image: [`WEISS_CELLS`] counts.
+type Image = [f64; WEISS_CELLS];
+
+/// What the pad conditions read.
+const PAD_READS: &[ChannelId] = &[WEISS_LEFT.id(), WEISS_RIGHT.id()];
+
+/// The two pads' inputs and the stamp of the last frame read.
 #[derive(Debug, Clone, Copy)]
-struct Pads {
-    slots: [ChannelSlot; 2],
-    last: f64,
+pub(crate) struct Pads {
+    inputs: [Input<Image>; 2],
+    /// The left pad's stamp when [`fresh`](Self::fresh) last read them
+    /// (NaN: never).
+    pub(crate) last: f64,
 }
 
 impl Pads {
-    fn new(channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { slots: pad_slots(channels)?, last: f64::NAN })
+    /// The pads' inputs of a component that reads `weiss.left` and `weiss.right`.
+    pub(crate) fn new(inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { inputs: [inputs.get(WEISS_LEFT)?, inputs.get(WEISS_RIGHT)?], last: f64::NAN })
     }
 
-    /// Both pads' readings if a new frame arrived since the last call.
-    fn fresh(&mut self, frame: &SensorFrame<'_>, threshold: f64) -> Option<[PadReading; 2]> {
-        let stamp = frame.stamp(self.slots[0]);
+    /// Both pads' readings and images if a new frame arrived since the last call.
+    pub(crate) fn fresh<'a>(
+        &mut self,
+        frame: &SensorFrame<'a>,
+        threshold: f64,
+    ) -> Option<([PadReading; 2], [&'a Image; 2])> {
+        let stamp = frame.stamp_of(&self.inputs[0]);
         if !stamp.is_finite() || stamp == self.last {
             return None;
         }
+        let images = [frame.get(&self.inputs[0])?, frame.get(&self.inputs[1])?];
         self.last = stamp;
-        Some(self.slots.map(|s| WEISS_PAD.read(frame.read(s), threshold)))
+        Some((images.map(|cells| WEISS_PAD.read(cells, threshold)), images))
     }
 }
 
-/// The two pad channels, checked to be Weiss images (84 cells each), so
-/// nothing on the hot path can index past them.
-pub(crate) fn pad_slots(channels: &[ChannelSlot]) -> Result<[ChannelSlot; 2], PluginError> {
-    match channels {
-        [l, r, ..] if l.len as usize == WEISS_CELLS && r.len as usize == WEISS_CELLS => Ok([*l, *r]),
-        _ => Err(PluginError::new(format!(
-            "the pad channels must hold {WEISS_CELLS} cells each (6 × 14 Weiss images); got {:?}",
-            channels.iter().map(|c| c.len).collect::<Vec<_>>()
-        ))),
-    }
+/// When a pad touches, and for how long it must: the attributes every pad
+/// condition has.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct PadAttributes {
+    /// A cell above this reading is loaded (the pads' noise is about 3 counts).
+    #[attr(unit = "counts", range = (0, 4095), default = 30.0)]
+    pub threshold: f64,
+    /// Pad force that counts as contact.
+    #[attr(unit = "N", range = (0, 100), default = 0.3)]
+    pub min_force: f64,
+    /// Loaded cells that count as contact.
+    #[attr(range = (1, WEISS_CELLS), default = 2)]
+    pub min_cells: usize,
+    /// Consecutive frames that must agree.
+    #[attr(range = (1, 1000), default = 3)]
+    pub frames: u32,
 }
 
-fn pad_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
-    ComponentDescriptor::condition(id)
-        .doc(doc)
-        .requires("weiss.left")
-        .requires("weiss.right")
-        .attribute(
-            AttrSpec::number("threshold", "counts")
-                .doc("A cell above this reading is loaded (the pads' noise is about 3 counts).")
-                .range(0.0, 4095.0)
-                .default_number(30.0),
-        )
-        .attribute(
-            AttrSpec::number("min_force", "N")
-                .doc("Pad force that counts as contact.")
-                .range(0.0, 100.0)
-                .default_number(0.3),
-        )
-        .attribute(
-            AttrSpec::number("min_cells", "")
-                .doc("Loaded cells that count as contact.")
-                .range(1.0, 84.0)
-                .default_number(2.0),
-        )
-        .attribute(
-            AttrSpec::number("frames", "")
-                .doc("Consecutive frames that must agree.")
-                .range(1.0, 1000.0)
-                .default_number(3.0),
-        )
-}
-
-struct PadSettings {
-    threshold: f64,
-    min_force: f64,
-    min_cells: usize,
-    frames: u32,
-}
-
-impl PadSettings {
-    fn new(a: &AttributeSet) -> Result<Self, PluginError> {
-        Ok(Self {
-            threshold: a.number("threshold")?,
-            min_force: a.number("min_force")?,
-            min_cells: a.number("min_cells")? as usize,
-            frames: a.number("frames")? as u32,
-        })
-    }
+impl PadAttributes {
     fn touches(&self, r: &PadReading) -> bool {
         r.touches(self.min_force, self.min_cells)
     }
@@ -104,7 +81,7 @@ impl PadSettings {
 /// `finger_contact_lost` (neither does).
 pub struct PadContact<const LOST: bool> {
     pads: Pads,
-    s: PadSettings,
+    a: PadAttributes,
     debounce: Debounce,
     holds: bool,
 }
@@ -116,24 +93,24 @@ pub type FingerContactLost = PadContact<true>;
 
 impl Component for PadContact<false> {
     const ID: &'static str = "weiss.finger_contact";
-    fn descriptor() -> ComponentDescriptor {
-        pad_descriptor(Self::ID, "Holds once either pad has been touching something for `frames` frames.")
-    }
+    const DOC: &'static str = "Holds once either pad has been touching something for `frames` frames.";
+    type Attributes = PadAttributes;
 }
 
 impl Component for PadContact<true> {
     const ID: &'static str = "weiss.finger_contact_lost";
-    fn descriptor() -> ComponentDescriptor {
-        pad_descriptor(Self::ID, "Holds once neither pad has touched anything for `frames` frames.")
-    }
+    const DOC: &'static str = "Holds once neither pad has touched anything for `frames` frames.";
+    type Attributes = PadAttributes;
 }
 
 impl<const LOST: bool> TransitionCondition for PadContact<LOST>
 where
-    PadContact<LOST>: Component,
+    PadContact<LOST>: Component<Attributes = PadAttributes>,
 {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self { pads: Pads::new(channels)?, s: PadSettings::new(a)?, debounce: Debounce::default(), holds: false })
+    const READS: &'static [ChannelId] = PAD_READS;
+
+    fn build(a: PadAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { pads: Pads::new(inputs)?, a, debounce: Debounce::default(), holds: false })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
         self.debounce = Debounce::default();
@@ -141,13 +118,33 @@ where
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        if let Some([l, r]) = self.pads.fresh(frame, self.s.threshold) {
-            let touching = self.s.touches(&l) || self.s.touches(&r);
-            self.holds = self.debounce.update(touching != LOST, self.s.frames);
+        if let Some(([l, r], _)) = self.pads.fresh(frame, self.a.threshold) {
+            let touching = self.a.touches(&l) || self.a.touches(&r);
+            self.holds = self.debounce.update(touching != LOST, self.a.frames);
         }
         Ok(self.holds)
     }
 }
+
+/// How long and how steady a grasp must be for `weiss.grasp_stable`.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct StableWindow {
+    /// How long the grasp must have been steady.
+    #[attr(unit = "s", range = (0.005, 5), default = 0.05)]
+    pub window_s: f64,
+    /// Largest centre-of-pressure motion in the window.
+    #[attr(unit = "m", range = (1e-5, 0.02), default = 5e-4)]
+    pub max_cop_motion: f64,
+    /// Largest relative force change in the window.
+    #[attr(range = (0.001, 1), default = 0.15)]
+    pub max_force_change: f64,
+    /// Largest change of a pad's normalised image in the window (see grasp_lost).
+    #[attr(range = (0.005, 1), default = 0.03)]
+    pub max_pattern_change: f64,
+}
+
+/// `weiss.grasp_stable`'s attributes.
+pub type GraspStableAttributes = Flattened<PadAttributes, StableWindow>;
 
 /// `grasp_stable`: both pads in contact with at least `min_force` and
 /// `min_cells`, and for the last `window_s` steady against the images at the
@@ -157,11 +154,7 @@ where
 /// the window.
 pub struct GraspStable {
     pads: Pads,
-    s: PadSettings,
-    window_s: f64,
-    max_cop_motion: f64,
-    max_force_change: f64,
-    max_pattern_change: f64,
+    a: GraspStableAttributes,
     /// When the window started, and the pads then.
     since: Option<(f64, [PadReading; 2])>,
     images: [PatternReference; 2],
@@ -170,51 +163,15 @@ pub struct GraspStable {
 
 impl Component for GraspStable {
     const ID: &'static str = "weiss.grasp_stable";
-    fn descriptor() -> ComponentDescriptor {
-        pad_descriptor(
-            Self::ID,
-            "Holds while both pads touch and their centres of pressure, forces and patterns have been steady for `window_s`.",
-        )
-        .attribute(
-            AttrSpec::number("window_s", "s")
-                .doc("How long the grasp must have been steady.")
-                .range(0.005, 5.0)
-                .default_number(0.05),
-        )
-        .attribute(
-            AttrSpec::number("max_cop_motion", "m")
-                .doc("Largest centre-of-pressure motion in the window.")
-                .range(1e-5, 0.02)
-                .default_number(5e-4),
-        )
-        .attribute(
-            AttrSpec::number("max_force_change", "")
-                .doc("Largest relative force change in the window.")
-                .range(0.001, 1.0)
-                .default_number(0.15),
-        )
-        .attribute(
-            AttrSpec::number("max_pattern_change", "")
-                .doc("Largest change of a pad's normalised image in the window (see grasp_lost).")
-                .range(0.005, 1.0)
-                .default_number(0.03),
-        )
-    }
+    const DOC: &'static str = "Holds while both pads touch and their centres of pressure, forces and patterns have been steady for `window_s`.";
+    type Attributes = GraspStableAttributes;
 }
 
 impl TransitionCondition for GraspStable {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self {
-            pads: Pads::new(channels)?,
-            s: PadSettings::new(a)?,
-            window_s: a.number("window_s")?,
-            max_cop_motion: a.number("max_cop_motion")?,
-            max_force_change: a.number("max_force_change")?,
-            max_pattern_change: a.number("max_pattern_change")?,
-            since: None,
-            images: [PatternReference::default(); 2],
-            holds: false,
-        })
+    const READS: &'static [ChannelId] = PAD_READS;
+
+    fn build(a: GraspStableAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { pads: Pads::new(inputs)?, a, since: None, images: [PatternReference::default(); 2], holds: false })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
         self.since = None;
@@ -222,34 +179,52 @@ impl TransitionCondition for GraspStable {
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        let stamp = frame.stamp(self.pads.slots[0]);
-        let Some(now) = self.pads.fresh(frame, self.s.threshold) else {
+        let Flattened { shared: pad, own: window } = &self.a;
+        let Some((now, images)) = self.pads.fresh(frame, pad.threshold) else {
             return Ok(self.holds);
         };
-        if !now.iter().all(|r| self.s.touches(r)) {
+        let stamp = self.pads.last;
+        if !now.iter().all(|r| pad.touches(r)) {
             self.since = None;
             self.holds = false;
             return Ok(false);
         }
         let steady = self.since.is_some_and(|(_, then)| {
-            then.iter().zip(&now).zip(&self.images).zip(self.pads.slots).all(|(((p, n), image), slot)| {
+            then.iter().zip(&now).zip(&self.images).zip(images).all(|(((p, n), image), cells)| {
                 let motion = ((p.cop[0] - n.cop[0]).powi(2) + (p.cop[1] - n.cop[1]).powi(2)).sqrt();
                 let change = (p.force - n.force).abs() / n.force.max(1e-9);
-                let pattern = image.change_read(frame.read(slot), n);
-                motion <= self.max_cop_motion && change <= self.max_force_change && pattern <= self.max_pattern_change
+                let pattern = image.change_read(cells, n);
+                motion <= window.max_cop_motion
+                    && change <= window.max_force_change
+                    && pattern <= window.max_pattern_change
             })
         });
         if !steady {
             // (Re)start the window here.
             self.since = Some((stamp, now));
-            for (img, slot) in self.images.iter_mut().zip(self.pads.slots) {
-                *img = PatternReference::new(&frame.read(slot)[..WEISS_CELLS], self.s.threshold);
+            for (img, cells) in self.images.iter_mut().zip(images) {
+                *img = PatternReference::new(cells, pad.threshold);
             }
         }
-        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
+        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= window.window_s - 1e-9);
         Ok(self.holds)
     }
 }
+
+/// How far a held object may slip before `weiss.grasp_lost` holds.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct SlipLimits {
+    /// Largest centre-of-pressure drift of a held object.
+    #[attr(unit = "m", range = (1e-4, 0.05), default = 1.5e-3)]
+    pub max_drift: f64,
+    /// Largest change of a pad's normalised image (0 same, 1 disjoint); a
+    /// held bottle stays below 0.015, one sliding 3 mm exceeds 0.06.
+    #[attr(range = (0.01, 1), default = 0.05)]
+    pub max_pattern_change: f64,
+}
+
+/// `weiss.grasp_lost`'s attributes.
+pub type GraspLostAttributes = Flattened<PadAttributes, SlipLimits>;
 
 /// `grasp_lost`: the slip signal. Against the pads' images when the state
 /// was entered (or when both pads first touched after it): either pad's
@@ -258,9 +233,7 @@ impl TransitionCondition for GraspStable {
 /// over the cells), or either pad lost contact — for `frames` consecutive frames.
 pub struct GraspLost {
     pads: Pads,
-    s: PadSettings,
-    max_drift: f64,
-    max_pattern_change: f64,
+    a: GraspLostAttributes,
     reference: Option<[PadReading; 2]>,
     images: [PatternReference; 2],
     debounce: Debounce,
@@ -269,25 +242,17 @@ pub struct GraspLost {
 
 impl Component for GraspLost {
     const ID: &'static str = "weiss.grasp_lost";
-    fn descriptor() -> ComponentDescriptor {
-        pad_descriptor(Self::ID, "Holds when, for `frames` frames, a pad's centre of pressure drifts or its pattern changes against the state's first grasp image, or a pad loses contact.")
-            .attribute(AttrSpec::number("max_drift", "m").doc("Largest centre-of-pressure drift of a held object.").range(1e-4, 0.05).default_number(1.5e-3))
-            .attribute(
-                AttrSpec::number("max_pattern_change", "")
-                    .doc("Largest change of a pad's normalised image (0 same, 1 disjoint); a held bottle stays below 0.015, one sliding 3 mm exceeds 0.06.")
-                    .range(0.01, 1.0)
-                    .default_number(0.05),
-            )
-    }
+    const DOC: &'static str = "Holds when, for `frames` frames, a pad's centre of pressure drifts or its pattern changes against the state's first grasp image, or a pad loses contact.";
+    type Attributes = GraspLostAttributes;
 }
 
 impl TransitionCondition for GraspLost {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    const READS: &'static [ChannelId] = PAD_READS;
+
+    fn build(a: GraspLostAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self {
-            pads: Pads::new(channels)?,
-            s: PadSettings::new(a)?,
-            max_drift: a.number("max_drift")?,
-            max_pattern_change: a.number("max_pattern_change")?,
+            pads: Pads::new(inputs)?,
+            a,
             reference: None,
             images: [PatternReference::default(); 2],
             debounce: Debounce::default(),
@@ -301,15 +266,16 @@ impl TransitionCondition for GraspLost {
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        let Some(now) = self.pads.fresh(frame, self.s.threshold) else {
+        let Flattened { shared: pad, own: slip } = &self.a;
+        let Some((now, images)) = self.pads.fresh(frame, pad.threshold) else {
             return Ok(self.holds);
         };
-        let touching = now.iter().all(|r| self.s.touches(r));
+        let touching = now.iter().all(|r| pad.touches(r));
         let Some(reference) = self.reference else {
             if touching {
                 self.reference = Some(now);
-                for (img, slot) in self.images.iter_mut().zip(self.pads.slots) {
-                    *img = PatternReference::new(&frame.read(slot)[..WEISS_CELLS], self.s.threshold);
+                for (img, cells) in self.images.iter_mut().zip(images) {
+                    *img = PatternReference::new(cells, pad.threshold);
                 }
             }
             return Ok(false);
@@ -317,12 +283,30 @@ impl TransitionCondition for GraspLost {
         let mut lost = !touching;
         for (i, (r, n)) in reference.iter().zip(&now).enumerate() {
             let drift = ((r.cop[0] - n.cop[0]).powi(2) + (r.cop[1] - n.cop[1]).powi(2)).sqrt();
-            let change = self.images[i].change_read(frame.read(self.pads.slots[i]), n);
-            lost |= drift > self.max_drift || change > self.max_pattern_change;
+            let change = self.images[i].change_read(images[i], n);
+            lost |= drift > slip.max_drift || change > slip.max_pattern_change;
         }
-        self.holds = self.debounce.update(lost, self.s.frames);
+        self.holds = self.debounce.update(lost, pad.frames);
         Ok(self.holds)
     }
+}
+
+/// `melfa.collision`'s attributes.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct CollisionAttributes {
+    /// Force beyond the tare that is a collision.
+    #[attr(unit = "N", range = (1, 500), default = 25.0)]
+    pub force: f64,
+    /// Torque beyond the tare that is a collision.
+    #[attr(unit = "N·m", range = (0.1, 100), default = 5.0)]
+    pub torque: f64,
+    /// Consecutive samples that must agree.
+    #[attr(range = (1, 100), default = 3)]
+    pub samples: u32,
+    /// Downward load taken as a carried object: the RV-3SB's 3 kg payload
+    /// (assumed) at g plus 2 m/s².
+    #[attr(unit = "N", range = (0, 500), default = 3.0 * 11.81)]
+    pub payload_allowance: f64,
 }
 
 /// `collision`: an unexpected external wrench. The arm's current-residual
@@ -332,42 +316,23 @@ impl TransitionCondition for GraspLost {
 /// `force`, or a torque beyond `torque`, for `samples` consecutive samples
 /// is a collision.
 pub struct Collision {
-    slot: ChannelSlot,
+    wrench: Input<[f64; 6]>,
     watch: WrenchWatch,
 }
 
 impl Component for Collision {
     const ID: &'static str = "melfa.collision";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID)
-            .doc("Holds when the wrench estimate, tared at the state's entry, exceeds `force` or `torque` for `samples` samples.")
-            .requires("arm.wrench")
-            .attribute(AttrSpec::number("force", "N").doc("Force beyond the tare that is a collision.").range(1.0, 500.0).default_number(25.0))
-            .attribute(AttrSpec::number("torque", "N·m").doc("Torque beyond the tare that is a collision.").range(0.1, 100.0).default_number(5.0))
-            .attribute(AttrSpec::number("samples", "").doc("Consecutive samples that must agree.").range(1.0, 100.0).default_number(3.0))
-            .attribute(
-                AttrSpec::number("payload_allowance", "N")
-                    .doc("Downward load taken as a carried object: the RV-3SB's 3 kg payload (assumed) at g plus 2 m/s².")
-                    .range(0.0, 500.0)
-                    .default_number(3.0 * 11.81),
-            )
-    }
+    const DOC: &'static str = "Holds when the wrench estimate, tared at the state's entry, exceeds `force` or `torque` for `samples` samples.";
+    type Attributes = CollisionAttributes;
 }
 
 impl TransitionCondition for Collision {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        let slot = match channels {
-            [s, ..] if s.len == 6 => *s,
-            _ => return Err(PluginError::new("melfa.collision reads arm.wrench, which must have 6 values")),
-        };
+    const READS: &'static [ChannelId] = &[ARM_WRENCH.id()];
+
+    fn build(a: CollisionAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self {
-            slot,
-            watch: WrenchWatch::new(
-                a.number("force")?,
-                a.number("torque")?,
-                a.number("samples")? as u32,
-                a.number("payload_allowance")?,
-            ),
+            wrench: inputs.get(ARM_WRENCH)?,
+            watch: WrenchWatch::new(a.force, a.torque, a.samples, a.payload_allowance),
         })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
@@ -375,7 +340,10 @@ impl TransitionCondition for Collision {
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        Ok(self.watch.observe(frame.stamp(self.slot), frame.read(self.slot)))
+        Ok(match frame.get(&self.wrench) {
+            Some(w) => self.watch.observe(frame.stamp_of(&self.wrench), w),
+            None => self.watch.holds(),
+        })
     }
 }
 
@@ -384,7 +352,7 @@ mod tests {
     //! The conditions fed synthetic frames: noise alone, steady patches,
     //! moving ones, lost ones.
 
-    use eima_plugin_api::{AttrValue, ComponentKind};
+    use eima_plugin_api::ChannelSlot;
     use eima_sim_world::Rng;
 
     use super::*;
@@ -393,13 +361,9 @@ mod tests {
     const LEFT: ChannelSlot = ChannelSlot { index: 0, offset: 0, len: WEISS_CELLS as u32 };
     const RIGHT: ChannelSlot = ChannelSlot { index: 1, offset: WEISS_CELLS as u32, len: WEISS_CELLS as u32 };
 
-    fn build<T: TransitionCondition>(given: &[(&str, f64)], channels: &[ChannelSlot]) -> T {
-        let d = eima_plugin_api::__private::describe::<T>(ComponentKind::Condition);
-        let mut set = AttributeSet::new();
-        for (k, v) in given {
-            set.set(k, AttrValue::Number(*v));
-        }
-        T::build(&AttributeSet::resolve(&d.attributes, &set).unwrap(), channels).unwrap()
+    /// The condition at its default attributes, reading `channels`.
+    fn build<T: TransitionCondition>(channels: &[ChannelSlot]) -> T {
+        T::build(T::Attributes::defaults().unwrap(), &Inputs::new(T::ID, T::READS, channels)).unwrap()
     }
 
     /// A pad image: rows `rows` of the middle three columns pressed at
@@ -447,7 +411,7 @@ mod tests {
     #[test]
     fn noise_alone_is_no_contact_and_a_touch_is_after_three_frames() {
         let mut rng = Rng::new(5);
-        let mut contact = build::<FingerContact>(&[], &[LEFT, RIGHT]);
+        let mut contact = build::<FingerContact>(&[LEFT, RIGHT]);
         assert_eq!(
             first_hold(&mut contact, 2000, |_| (image(0..0, 0.0, 0.0, &mut rng), image(0..0, 0.0, 0.0, &mut rng))),
             None
@@ -457,7 +421,7 @@ mod tests {
             (image(rows, 300.0, 0.0, &mut rng), image(0..0, 0.0, 0.0, &mut rng))
         });
         assert_eq!(touched, Some(12), "three frames of contact, the first at frame 10");
-        let mut lost = build::<FingerContactLost>(&[], &[LEFT, RIGHT]);
+        let mut lost = build::<FingerContactLost>(&[LEFT, RIGHT]);
         let gone = first_hold(&mut lost, 100, |k| {
             let rows = if k >= 20 { 0..0 } else { 5..9 };
             (image(rows.clone(), 300.0, 0.0, &mut rng), image(rows, 300.0, 0.0, &mut rng))
@@ -468,7 +432,7 @@ mod tests {
     #[test]
     fn a_steady_grasp_is_stable_and_a_sliding_one_is_not() {
         let mut rng = Rng::new(6);
-        let mut stable = build::<GraspStable>(&[], &[LEFT, RIGHT]);
+        let mut stable = build::<GraspStable>(&[LEFT, RIGHT]);
         let at =
             first_hold(&mut stable, 200, |_| (image(2..12, 280.0, 0.0, &mut rng), image(2..12, 280.0, 0.0, &mut rng)))
                 .expect("a steady grasp becomes stable");
@@ -489,7 +453,7 @@ mod tests {
     #[test]
     fn grasp_lost_sees_slip_and_release_but_not_noise_or_a_firmer_grip() {
         let mut rng = Rng::new(7);
-        let mut lost = build::<GraspLost>(&[], &[LEFT, RIGHT]);
+        let mut lost = build::<GraspLost>(&[LEFT, RIGHT]);
         // Held with noise, the force wandering ±10 %: never lost.
         let held = first_hold(&mut lost, 3000, |k| {
             let f = 280.0 * (1.0 + 0.1 * (k as f64 * 0.01).sin());
@@ -517,7 +481,7 @@ mod tests {
     fn a_collision_is_a_sustained_wrench_beyond_the_tare() {
         let mut rng = Rng::new(8);
         let slot = ChannelSlot { index: 0, offset: 0, len: 6 };
-        let mut c = build::<Collision>(&[], &[slot]);
+        let mut c = build::<Collision>(&[slot]);
         c.enter(&TickContext::default()).unwrap();
         let mut fired = None;
         for k in 0..3000 {

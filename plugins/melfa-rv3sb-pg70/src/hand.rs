@@ -1,125 +1,138 @@
-//! The PG70's primitive controllers. The hand command is
-//! `[opening m, force N, speed m/s]`: the jaws move towards `opening` at
-//! `speed` and push with at most `force` when something stops them.
+//! The PG70's primitive controllers. Each writes the gripper's command
+//! ([`GripperCommand`]): the jaws move towards `width` at `speed` and push
+//! with at most `force` when something stops them.
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError,
-    PrimitiveController, SensorFrame, StepStatus, TickContext,
+    AttrSpec, AttrValue, AttributeSet, Attributes, ChannelId, Command, Component, GripperCommand, HAND, Input, Inputs,
+    PluginError, PrimitiveController, SensorFrame, StepStatus, TickContext,
 };
 
 use eima_sensing::PadReading;
 
-use crate::spec::{PG70_MAX_FORCE, PG70_MAX_OPENING, PG70_MAX_SPEED, WEISS_PAD};
+use crate::{
+    Flattened,
+    conditions::Pads,
+    spec::{PG70_MAX_FORCE, PG70_MAX_OPENING, PG70_MAX_SPEED, PG70_OPENING, WEISS_LEFT, WEISS_RIGHT},
+};
 
 /// Cells at or below this many counts are taken as unloaded by the hand
 /// controllers (ten times the pads' noise).
 pub const CONTROL_THRESHOLD_COUNTS: f64 = 30.0;
 
-fn opening_attr() -> AttrSpec {
-    AttrSpec::number("opening", "m").doc("Jaw opening to move to.").range(0.0, PG70_MAX_OPENING)
+/// Where the jaws go and how fast: the first attributes of
+/// `pg70.move_to_opening`, and those of `pg70.release`, which opens fully
+/// unless told ([`ReleaseAttributes`]).
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct JawMove {
+    /// Jaw opening to move to.
+    #[attr(unit = "m", range = (0, PG70_MAX_OPENING))]
+    pub opening: f64,
+    /// Jaw speed.
+    #[attr(unit = "m/s", range = (1e-4, PG70_MAX_SPEED), default = PG70_MAX_SPEED)]
+    pub speed: f64,
 }
 
-fn speed_attr(default: f64) -> AttrSpec {
-    AttrSpec::number("speed", "m/s").doc("Jaw speed.").range(1e-4, PG70_MAX_SPEED).default_number(default)
+/// How `pg70.move_to_opening` pushes, and when it is there.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct MoveSettings {
+    /// Largest jaw force while moving.
+    #[attr(unit = "N", range = (0, PG70_MAX_FORCE), default = 30.0)]
+    pub force: f64,
+    /// How near the opening counts as there (`done`).
+    #[attr(unit = "m", range = (1e-5, 0.01), default = 1e-3)]
+    pub tolerance: f64,
 }
 
-/// Moves the jaws to an opening (a preshape, or open); done within `tolerance`.
+/// `pg70.move_to_opening`'s attributes.
+pub type MoveToOpeningAttributes = Flattened<JawMove, MoveSettings>;
+
+/// Moves the jaws to an opening (a preshape, or open); done within
+/// `tolerance`. Every attribute may change while it runs.
 #[derive(Debug, Clone)]
 pub struct MoveToOpening {
-    command: [f64; 3],
-    tolerance: f64,
-    slot: ChannelSlot,
+    a: MoveToOpeningAttributes,
+    opening: Input<f64>,
 }
 
 impl Component for MoveToOpening {
     const ID: &'static str = "pg70.move_to_opening";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "hand")
-            .doc("Moves the jaws to `opening` at `speed`, pushing with at most `force`; done within `tolerance`.")
-            .requires("pg70.opening")
-            .attribute(opening_attr())
-            .attribute(speed_attr(PG70_MAX_SPEED))
-            .attribute(
-                AttrSpec::number("force", "N")
-                    .doc("Largest jaw force while moving.")
-                    .range(0.0, PG70_MAX_FORCE)
-                    .default_number(30.0),
-            )
-            .attribute(AttrSpec::number("tolerance", "m").range(1e-5, 0.01).default_number(1e-3))
-    }
+    const DOC: &'static str =
+        "Moves the jaws to `opening` at `speed`, pushing with at most `force`; done within `tolerance`.";
+    type Attributes = MoveToOpeningAttributes;
 }
 
 impl PrimitiveController for MoveToOpening {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self {
-            command: [a.number("opening")?, a.number("force")?, a.number("speed")?],
-            tolerance: a.number("tolerance")?,
-            slot: channels[0],
-        })
+    const ACTUATOR: &'static str = HAND;
+    const READS: &'static [ChannelId] = &[PG70_OPENING.id()];
+
+    fn build(a: MoveToOpeningAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { a, opening: inputs.get(PG70_OPENING)? })
     }
 
-    fn step(
-        &mut self,
-        frame: &SensorFrame<'_>,
-        _: &TickContext,
-        out: &mut ActuatorCommand,
-    ) -> Result<StepStatus, PluginError> {
-        out.set(&self.command);
-        let now = frame.read(self.slot).first().copied().unwrap_or(f64::NAN);
-        Ok(if (now - self.command[0]).abs() <= self.tolerance { StepStatus::Done } else { StepStatus::Running })
+    fn step(&mut self, frame: &SensorFrame<'_>, _: &TickContext, out: &mut Command) -> Result<StepStatus, PluginError> {
+        let Flattened { shared: jaws, own } = &self.a;
+        *out = GripperCommand { width: jaws.opening, speed: jaws.speed, force: own.force }.into();
+        let now = frame.get(&self.opening).unwrap_or(f64::NAN);
+        Ok(StepStatus::done_if((now - jaws.opening).abs() <= own.tolerance))
     }
 
-    fn set_attribute(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
-        let v = value.as_number().ok_or_else(|| PluginError::new("a number was expected"))?;
-        match index {
-            0 => self.command[0] = v,
-            1 => self.command[2] = v,
-            2 => self.command[1] = v,
-            3 => self.tolerance = v,
-            _ => return Err(PluginError::new("pg70.move_to_opening has four attributes")),
-        }
-        Ok(())
+    fn attributes_mut(&mut self) -> Option<&mut MoveToOpeningAttributes> {
+        Some(&mut self.a)
     }
 }
 
-/// Opens the jaws to release the object; done when open and both pads are free.
+/// `pg70.release`'s attributes: a [`JawMove`] whose opening is the full
+/// one unless told.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReleaseAttributes(pub JawMove);
+
+impl Attributes for ReleaseAttributes {
+    fn schema() -> Vec<AttrSpec> {
+        let mut schema = JawMove::schema();
+        // `opening`, the first: fully open by default.
+        schema[0] = schema[0].clone().default_number(PG70_MAX_OPENING);
+        schema
+    }
+
+    fn from_set(set: &AttributeSet) -> Result<Self, PluginError> {
+        JawMove::from_set(set).map(Self)
+    }
+
+    fn set(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
+        self.0.set(index, value)
+    }
+}
+
+/// Opens the jaws to release the object (as `pg70.move_to_opening` with
+/// its default force and tolerance); done when open and both pads are free.
 #[derive(Debug, Clone)]
 pub struct Release {
     inner: MoveToOpening,
-    pads: [ChannelSlot; 2],
-    last_stamp: f64,
+    pads: Pads,
     free: bool,
 }
 
 impl Component for Release {
     const ID: &'static str = "pg70.release";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "hand")
-            .doc("Opens the jaws to `opening`; done when there and neither pad feels the object.")
-            .requires("pg70.opening")
-            .requires("weiss.left")
-            .requires("weiss.right")
-            .attribute(opening_attr().default_number(PG70_MAX_OPENING))
-            .attribute(speed_attr(PG70_MAX_SPEED))
-    }
+    const DOC: &'static str = "Opens the jaws to `opening`; done when there and neither pad feels the object.";
+    type Attributes = ReleaseAttributes;
 }
 
 impl PrimitiveController for Release {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    const ACTUATOR: &'static str = HAND;
+    const READS: &'static [ChannelId] = &[PG70_OPENING.id(), WEISS_LEFT.id(), WEISS_RIGHT.id()];
+
+    fn build(a: ReleaseAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        let settings = MoveSettings::defaults()?;
         Ok(Self {
-            inner: MoveToOpening {
-                command: [a.number("opening")?, 30.0, a.number("speed")?],
-                tolerance: 1e-3,
-                slot: channels[0],
-            },
-            pads: crate::conditions::pad_slots(&channels[1..])?,
-            last_stamp: f64::NAN,
+            inner: MoveToOpening::build(Flattened { shared: a.0, own: settings }, inputs)?,
+            pads: Pads::new(inputs)?,
             free: false,
         })
     }
 
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
-        self.last_stamp = f64::NAN;
+        self.pads.last = f64::NAN;
         self.free = false;
         Ok(())
     }
@@ -128,17 +141,61 @@ impl PrimitiveController for Release {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError> {
         let open = self.inner.step(frame, ctx, out)?;
         // The pads' images change only with a new frame.
-        let stamp = frame.stamp(self.pads[0]);
-        if stamp != self.last_stamp {
-            self.last_stamp = stamp;
-            self.free = self.pads.iter().all(|p| WEISS_PAD.read(frame.read(*p), CONTROL_THRESHOLD_COUNTS).active == 0);
+        if let Some((readings, _)) = self.pads.fresh(frame, CONTROL_THRESHOLD_COUNTS) {
+            self.free = readings.iter().all(|r| r.active == 0);
         }
-        let free = self.free;
-        Ok(if open == StepStatus::Done && free { StepStatus::Done } else { StepStatus::Running })
+        Ok(StepStatus::done_if(open == StepStatus::Done && self.free))
+    }
+}
+
+/// `pg70.tactile_grasp`'s attributes.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct TactileGraspAttributes {
+    /// The object's believed mass (from the action).
+    #[attr(unit = "kg", range = (0, 20))]
+    pub object_mass: f64,
+    /// The friction coefficient assumed between pads and object (an
+    /// estimate, below the usual).
+    #[attr(range = (0.05, 2), default = 0.5)]
+    pub friction: f64,
+    /// The margin over the force that would just hold the believed mass.
+    #[attr(range = (1, 10), default = 2.0)]
+    pub safety_factor: f64,
+    /// Relative force tolerance of `done`.
+    #[attr(range = (0.01, 0.5), default = 0.1)]
+    pub tolerance: f64,
+    /// How long the force must stay within tolerance.
+    #[attr(unit = "s", range = (0, 5), default = 0.1)]
+    pub hold_s: f64,
+    /// Jaw speed while closing.
+    #[attr(unit = "m/s", range = (1e-4, PG70_MAX_SPEED), default = 0.04)]
+    pub close_speed: f64,
+    /// Largest jaw force ever commanded.
+    #[attr(unit = "N", range = (1, PG70_MAX_FORCE), default = 100.0)]
+    pub max_force: f64,
+    /// Integral gain of the force loop.
+    #[attr(unit = "1/s", range = (0, 1000), default = 20.0)]
+    pub gain: f64,
+    /// Pad force that counts as contact.
+    #[attr(unit = "N", range = (0.01, 20), default = 0.3)]
+    pub contact_force: f64,
+}
+
+impl TactileGraspAttributes {
+    /// The pad force to hold, N; an error if it is above `max_force`.
+    fn target(&self) -> Result<f64, PluginError> {
+        let target = self.object_mass * 9.81 * self.safety_factor / (2.0 * self.friction);
+        if target > self.max_force {
+            return Err(PluginError::new(format!(
+                "the grasp needs {target:.1} N per jaw for the believed mass, above max_force {} N",
+                self.max_force
+            )));
+        }
+        Ok(target)
     }
 }
 
@@ -152,75 +209,41 @@ impl PrimitiveController for Release {
 /// the Weiss pads measure). Done once the force has stayed within
 /// `tolerance` (relative) of the target for `hold_s`. Entered while already
 /// holding (a transport state), it regulates from its first step.
+///
+/// Every attribute may change while it runs: the target is recomputed (a
+/// new one restarts the `hold_s` wait, and one above `max_force` is
+/// refused, as at build), and the current limit never exceeds `max_force`.
 #[derive(Debug, Clone)]
 pub struct TactileGrasp {
+    a: TactileGraspAttributes,
     target: f64,
-    tolerance: f64,
-    hold_s: f64,
-    close_speed: f64,
-    max_force: f64,
-    gain: f64,
-    contact_force: f64,
-    pads: [ChannelSlot; 2],
+    pads: Pads,
     // Run state.
     limit: f64,
     in_contact: bool,
     within_since: Option<f64>,
-    last_stamp: f64,
     readings: [PadReading; 2],
 }
 
 impl Component for TactileGrasp {
     const ID: &'static str = "pg70.tactile_grasp";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::controller(Self::ID, "hand")
-            .doc("Closes until both Weiss pads touch, then holds the pad force at mass·g·safety/(2μ) (PI on the jaw current limit).")
-            .requires("weiss.left")
-            .requires("weiss.right")
-            .attribute(AttrSpec::number("object_mass", "kg").doc("The object's believed mass (from the action).").range(0.0, 20.0))
-            .attribute(
-                AttrSpec::number("friction", "")
-                    .doc("The friction coefficient assumed between pads and object (an estimate, below the usual).")
-                    .range(0.05, 2.0)
-                    .default_number(0.5),
-            )
-            .attribute(AttrSpec::number("safety_factor", "").range(1.0, 10.0).default_number(2.0))
-            .attribute(AttrSpec::number("tolerance", "").doc("Relative force tolerance of `done`.").range(0.01, 0.5).default_number(0.1))
-            .attribute(AttrSpec::number("hold_s", "s").doc("How long the force must stay within tolerance.").range(0.0, 5.0).default_number(0.1))
-            .attribute(AttrSpec::number("close_speed", "m/s").doc("Jaw speed while closing.").range(1e-4, PG70_MAX_SPEED).default_number(0.04))
-            .attribute(AttrSpec::number("max_force", "N").doc("Largest jaw force ever commanded.").range(1.0, PG70_MAX_FORCE).default_number(100.0))
-            .attribute(AttrSpec::number("gain", "1/s").doc("Integral gain of the force loop.").range(0.0, 1000.0).default_number(20.0))
-            .attribute(
-                AttrSpec::number("contact_force", "N")
-                    .doc("Pad force that counts as contact.")
-                    .range(0.01, 20.0)
-                    .default_number(0.3),
-            )
-    }
+    const DOC: &'static str = "Closes until both Weiss pads touch, then holds the pad force at mass·g·safety/(2μ) (PI on the jaw current limit).";
+    type Attributes = TactileGraspAttributes;
 }
 
 impl PrimitiveController for TactileGrasp {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        let target = a.number("object_mass")? * 9.81 * a.number("safety_factor")? / (2.0 * a.number("friction")?);
-        let max_force = a.number("max_force")?;
-        if target > max_force {
-            return Err(PluginError::new(format!(
-                "the grasp needs {target:.1} N per jaw for the believed mass, above max_force {max_force} N"
-            )));
-        }
+    const ACTUATOR: &'static str = HAND;
+    const READS: &'static [ChannelId] = &[WEISS_LEFT.id(), WEISS_RIGHT.id()];
+
+    fn build(a: TactileGraspAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        let target = a.target()?;
         Ok(Self {
+            a,
             target,
-            tolerance: a.number("tolerance")?,
-            hold_s: a.number("hold_s")?,
-            close_speed: a.number("close_speed")?,
-            max_force,
-            gain: a.number("gain")?,
-            contact_force: a.number("contact_force")?,
-            pads: crate::conditions::pad_slots(channels)?,
+            pads: Pads::new(inputs)?,
             limit: target,
             in_contact: false,
             within_since: None,
-            last_stamp: f64::NAN,
             readings: [PadReading::default(); 2],
         })
     }
@@ -229,7 +252,7 @@ impl PrimitiveController for TactileGrasp {
         self.limit = self.target;
         self.in_contact = false;
         self.within_since = None;
-        self.last_stamp = f64::NAN;
+        self.pads.last = f64::NAN;
         self.readings = [PadReading::default(); 2];
         Ok(())
     }
@@ -238,27 +261,29 @@ impl PrimitiveController for TactileGrasp {
         &mut self,
         frame: &SensorFrame<'_>,
         ctx: &TickContext,
-        out: &mut ActuatorCommand,
+        out: &mut Command,
     ) -> Result<StepStatus, PluginError> {
-        let stamp = frame.stamp(self.pads[0]);
-        let fresh = stamp != self.last_stamp && stamp.is_finite();
-        let dt = if self.last_stamp.is_finite() && fresh { stamp - self.last_stamp } else { 0.0 };
-        if fresh {
-            self.last_stamp = stamp;
-            self.readings = self.pads.map(|p| WEISS_PAD.read(frame.read(p), CONTROL_THRESHOLD_COUNTS));
+        let a = &self.a;
+        let last = self.pads.last;
+        let mut dt = 0.0;
+        if let Some((readings, _)) = self.pads.fresh(frame, CONTROL_THRESHOLD_COUNTS) {
+            if last.is_finite() {
+                dt = self.pads.last - last;
+            }
+            self.readings = readings;
         }
         let [left, right] = self.readings;
-        let both = left.force >= self.contact_force && right.force >= self.contact_force;
+        let both = left.force >= a.contact_force && right.force >= a.contact_force;
         self.in_contact = both;
         let mut status = StepStatus::Running;
         if both {
             // Integral action on the current limit, on each new tactile frame.
             let measured = 0.5 * (left.force + right.force);
             let error = self.target - measured;
-            self.limit = (self.limit + self.gain * error * dt).clamp(0.0, self.max_force);
-            if error.abs() <= self.tolerance * self.target {
+            self.limit = (self.limit + a.gain * error * dt).clamp(0.0, a.max_force);
+            if error.abs() <= a.tolerance * self.target {
                 let since = *self.within_since.get_or_insert(ctx.time_s);
-                if ctx.time_s - since >= self.hold_s {
+                if ctx.time_s - since >= a.hold_s {
                     status = StepStatus::Done;
                 }
             } else {
@@ -268,22 +293,21 @@ impl PrimitiveController for TactileGrasp {
             self.within_since = None;
         }
         // Close fully: the object stops the jaws, the current limit sets the force.
-        out.set(&[0.0, self.limit, self.close_speed]);
+        *out = GripperCommand { width: 0.0, speed: a.close_speed, force: self.limit }.into();
         Ok(status)
     }
 
-    fn set_attribute(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
-        let v = value.as_number().ok_or_else(|| PluginError::new("a number was expected"))?;
-        match index {
-            3 => self.tolerance = v,
-            4 => self.hold_s = v,
-            7 => self.gain = v,
-            _ => {
-                return Err(PluginError::new(
-                    "while running, pg70.tactile_grasp accepts changes of tolerance, hold_s and gain only",
-                ));
-            }
+    fn attributes_mut(&mut self) -> Option<&mut TactileGraspAttributes> {
+        Some(&mut self.a)
+    }
+
+    fn attributes_changed(&mut self) -> Result<(), PluginError> {
+        let target = self.a.target()?;
+        if target != self.target {
+            self.target = target;
+            self.within_since = None;
         }
+        self.limit = self.limit.min(self.a.max_force);
         Ok(())
     }
 }

@@ -34,14 +34,54 @@
 //! assert!((r.force - 12.0 * 1000.0 / 3500.0 * 250e3 * 0.0034 * 0.0034).abs() < 1e-9);
 //! ```
 
+use eima_plugin_api::{AttrSpec, AttrValue, AttributeSet, Attributes, PluginError};
+
 mod conditions;
 mod hand;
 mod sim;
 pub mod spec;
 
-pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable, PadContact};
-pub use hand::{CONTROL_THRESHOLD_COUNTS, MoveToOpening, Release, TactileGrasp};
-pub use sim::{MelfaSim, tool};
+pub use conditions::{
+    Collision, CollisionAttributes, FingerContact, FingerContactLost, GraspLost, GraspLostAttributes, GraspStable,
+    GraspStableAttributes, PadAttributes, PadContact,
+};
+pub use hand::{
+    CONTROL_THRESHOLD_COUNTS, JawMove, MoveSettings, MoveToOpening, MoveToOpeningAttributes, Release,
+    ReleaseAttributes, TactileGrasp, TactileGraspAttributes,
+};
+pub use sim::{MelfaSim, MelfaSimAttributes, tool};
+
+/// Two sets of attributes as one component's: the `shared` ones (declared
+/// once, for several components), then its `own`, in that order
+/// (`#[derive(Attributes)]` has no flattening). The pad conditions share
+/// [`PadAttributes`]; `pg70.move_to_opening` shares [`JawMove`] with
+/// `pg70.release`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flattened<S, O> {
+    /// The shared attributes.
+    pub shared: S,
+    /// The component's own.
+    pub own: O,
+}
+
+impl<S: Attributes, O: Attributes> Attributes for Flattened<S, O> {
+    fn schema() -> Vec<AttrSpec> {
+        let mut schema = S::schema();
+        schema.extend(O::schema());
+        schema
+    }
+
+    fn from_set(set: &AttributeSet) -> Result<Self, PluginError> {
+        Ok(Self { shared: S::from_set(set)?, own: O::from_set(set)? })
+    }
+
+    fn set(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
+        match index.checked_sub(S::schema().len()) {
+            None => self.shared.set(index, value),
+            Some(own) => self.own.set(own, value),
+        }
+    }
+}
 
 eima_plugin_api::export_bundle! {
     controllers: [MoveToOpening, TactileGrasp, Release],

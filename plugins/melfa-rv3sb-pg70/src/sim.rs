@@ -10,16 +10,17 @@
 //! - **RV-3SB**: DH kinematics of PLATFORMS.md, joint position and speed
 //!   limits (the `joint_*` attributes), the common Cartesian velocity
 //!   interface by damped least squares (it slows near singularities and
-//!   limits). Publishes the tool centre point's pose (`arm.pose`, world),
-//!   the joints (`arm.joints`), the flange in the base frame
-//!   (`arm.flange_pose`) and the current-residual estimate of the external
-//!   wrench at the flange (`arm.wrench`: force N, torque N·m, world axes,
-//!   quantised to 5 N / 0.5 N·m with noise; it includes a held object's
-//!   load), all at the Mxt cycle of 7.1 ms.
+//!   limits); it takes [`Command::Twist`]. Publishes the tool centre
+//!   point's pose (`arm.pose`, world), the joints (`arm.joints`), the flange
+//!   in the base frame (`arm.flange_pose`) and the current-residual
+//!   estimate of the external wrench at the flange (`arm.wrench`: force N,
+//!   torque N·m, world axes, quantised to 5 N / 0.5 N·m with noise; it
+//!   includes a held object's load), all at the Mxt cycle of 7.1 ms.
 //! - **PG70**: opening 0–68 mm at ≤ 83 mm/s; current-controlled: closing on
 //!   an object the jaws push with at most the commanded force (≤ 200 N,
-//!   assumed). Command `[opening m, force N, speed m/s]`. Publishes
-//!   `pg70.opening` (m) and `pg70.force` (N, from the motor current) at 100 Hz.
+//!   assumed). It takes [`Command::Gripper`] (the jaws' width, speed and
+//!   force). Publishes `pg70.opening` (m) and `pg70.force` (N, from the
+//!   motor current) at 100 Hz.
 //! - **Weiss pads**: 6 × 14 cells of 3.4 mm on each finger, 12-bit counts
 //!   (≈ 3500 at 250 kPa), 230 Hz, each cell the contact patch's pressure
 //!   over its area, modulated by the object's surface texture so a sliding
@@ -38,20 +39,58 @@
 //! Mxt cycles (3, assumed), it brakes the tool to a stop at
 //! `brake_deceleration` (assumed) and stops answering: its channels
 //! (`arm.*`) go stale and the runtime raises `hardware_failure`. The
-//! gripper holds its last command. Later arm commands are ignored.
+//! gripper holds its last command. Later arm commands are ignored. Every
+//! arm command feeds the watchdog, `Command::None` too (which keeps the
+//! last twist, as it keeps the gripper's last command); a command of another
+//! kind than its actuator takes is an error.
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
-    HardwareDriver, PluginError,
+    ARM, Attributes, Channel, ChannelWriter, Command, Component, DriverSetup, GripperCommand, HAND, HardwareDriver,
+    Output, Outputs, PluginError, Pose, Provided,
+    channels::{
+        ARM_FLANGE_POSE, ARM_JOINTS, ARM_LINK_POSES, ARM_POSE, ARM_WRENCH, OBJECT_POSE_VALUES, SIM_OBJECT_POSES,
+        link_pose_values,
+    },
 };
 use eima_sim_world::{
-    Arm, CellNoise, CommandWatchdog, DISPLAY_PERIOD, GripContact, LINK_POSES_UNIT, OBJECT_POSE_VALUES,
-    OBJECT_POSES_UNIT, Obb, PadGeometry, ParallelGrip, Rng, WatchdogState, World, due, link_pose_values, link_poses,
-    object_poses, place_arm, pose_array, rv3sb, tool_along_flange, world_from_json,
+    Arm, CellNoise, CommandWatchdog, DISPLAY_PERIOD, GripContact, Obb, PadGeometry, ParallelGrip, Rng, WatchdogState,
+    World, due, link_poses, object_poses, place_arm, pose_array, rv3sb, tool_along_flange,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::spec::*;
+
+/// `arm.joints` of the RV-3SB: six joints.
+const JOINTS: Channel<[f64; 6]> = ARM_JOINTS.with_len::<6>();
+/// `arm.link_poses` of the RV-3SB.
+const LINKS: Channel<[f64; link_pose_values(6)]> = ARM_LINK_POSES.with_len::<{ link_pose_values(6) }>();
+
+/// `melfa.sim`'s attributes.
+#[derive(Attributes, Debug, Clone, PartialEq)]
+pub struct MelfaSimAttributes {
+    /// `sim`: this simulation (the only backend of this build).
+    #[attr(choices = ["sim"], default = "sim")]
+    pub backend: String,
+    /// Lower joint limits (RV-3SB specification).
+    #[attr(unit = "rad", range = (-7, 7), default = default_limits()[0])]
+    pub joint_min: [f64; 6],
+    /// Upper joint limits (RV-3SB specification).
+    #[attr(unit = "rad", range = (-7, 7), default = default_limits()[1])]
+    pub joint_max: [f64; 6],
+    /// Joint speed limits (RV-3SB specification).
+    #[attr(unit = "rad/s", range = (0, 20), default = default_limits()[2])]
+    pub joint_max_speed: [f64; 6],
+    /// Simulated link failure: the devices stop answering at this time (0: never).
+    #[attr(unit = "s", range = (0, 1e6), default = 0.0)]
+    pub fail_at_s: f64,
+    /// Command watchdog: missed 7.1 ms Mxt cycles (the arm channels' period)
+    /// after which the arm brakes and goes silent (assumed: 3).
+    #[attr(range = (1, 1000), default = WATCHDOG_CYCLES)]
+    pub watchdog_cycles: u32,
+    /// How fast the tripped watchdog brakes the tool (assumed).
+    #[attr(unit = "m/s²", range = (0.1, 100), default = BRAKE_DECELERATION)]
+    pub brake_deceleration: f64,
+}
 
 /// The simulated RV-3SB, PG70 and Weiss pads (see the module docs).
 pub struct MelfaSim {
@@ -59,9 +98,10 @@ pub struct MelfaSim {
     fail_at: f64,
     q: [f64; 6],
     twist: Vector6<f64>,
-    hand: [f64; 3],
+    hand: GripperCommand,
     time: f64,
     watchdog: CommandWatchdog,
+    out: Published,
     running: Option<Running>,
 }
 
@@ -79,18 +119,17 @@ struct Running {
     next: [f64; 4],
 }
 
-/// Channel indices, in the order of `provides`.
-mod ch {
-    pub const POSE: usize = 0;
-    pub const JOINTS: usize = 1;
-    pub const FLANGE: usize = 2;
-    pub const WRENCH: usize = 3;
-    pub const OPENING: usize = 4;
-    pub const FORCE: usize = 5;
-    pub const LEFT: usize = 6;
-    pub const RIGHT: usize = 7;
-    pub const LINKS: usize = 8;
-    pub const OBJECTS: usize = 9;
+/// The handles of the channels it publishes.
+struct Published {
+    pose: Output<Pose>,
+    joints: Output<[f64; 6]>,
+    flange: Output<Pose>,
+    wrench: Output<[f64; 6]>,
+    opening: Output<f64>,
+    force: Output<f64>,
+    pads: [Output<[f64; WEISS_CELLS]>; 2],
+    links: Output<[f64; link_pose_values(6)]>,
+    objects: Output<[f64; OBJECT_POSE_VALUES]>,
 }
 
 fn default_limits() -> [[f64; 6]; 3] {
@@ -106,107 +145,68 @@ fn quantise(v: f64, step: f64) -> f64 {
     (v / step).round() * step
 }
 
+/// A pose as a pose channel's sample.
+fn pose(p: &Isometry3<f64>) -> Pose {
+    let [x, y, z, qx, qy, qz, qw] = pose_array(p);
+    Pose { position: [x, y, z], orientation: [qx, qy, qz, qw] }
+}
+
+/// The error for a command of another kind than `actuator` takes.
+fn wrong_kind(actuator: &str, takes: &str, command: &Command) -> PluginError {
+    PluginError::new(format!("melfa.sim: the {actuator} takes {takes} commands, not {}", command.kind()))
+}
+
 impl Component for MelfaSim {
     const ID: &'static str = "melfa.sim";
-
-    fn descriptor() -> ComponentDescriptor {
-        let [min, max, speed] = default_limits();
-        ComponentDescriptor::driver(Self::ID, &["arm", "hand"])
-            .doc("Simulated Melfa RV-3SB arm, Schunk PG70 gripper and Weiss tactile pads in the shared world.")
-            .provides("arm.pose", 7, MXT_PERIOD, "m, quaternion (tool centre point, world)")
-            .provides("arm.joints", 6, MXT_PERIOD, "rad")
-            .provides("arm.flange_pose", 7, MXT_PERIOD, "m, quaternion (flange, base frame)")
-            .provides("arm.wrench", 6, MXT_PERIOD, "N, N·m (external, at the flange, world axes)")
-            .provides("pg70.opening", 1, PG70_STATE_PERIOD, "m")
-            .provides("pg70.force", 1, PG70_STATE_PERIOD, "N")
-            .provides(
-                "weiss.left",
-                WEISS_CELLS as u32,
-                WEISS_FRAME_PERIOD,
-                "counts (6 × 14, row-major, row 0 at the tip)",
-            )
-            .provides(
-                "weiss.right",
-                WEISS_CELLS as u32,
-                WEISS_FRAME_PERIOD,
-                "counts (6 × 14, row-major, row 0 at the tip)",
-            )
-            // For display only (recordings draw the scene from them); no
-            // condition reads them.
-            .provides("arm.link_poses", link_pose_values(6) as u32, DISPLAY_PERIOD, LINK_POSES_UNIT)
-            .provides("sim.object_poses", OBJECT_POSE_VALUES as u32, DISPLAY_PERIOD, OBJECT_POSES_UNIT)
-            .attribute(
-                AttrSpec::text("backend")
-                    .doc("`sim`: this simulation (the only backend of this build).")
-                    .default_value(eima_plugin_api::AttrValue::Text("sim".into())),
-            )
-            .attribute(
-                AttrSpec::vector("joint_min", "rad", 6)
-                    .doc("Lower joint limits (RV-3SB specification).")
-                    .range(-7.0, 7.0)
-                    .default_vector(&min),
-            )
-            .attribute(
-                AttrSpec::vector("joint_max", "rad", 6)
-                    .doc("Upper joint limits (RV-3SB specification).")
-                    .range(-7.0, 7.0)
-                    .default_vector(&max),
-            )
-            .attribute(
-                AttrSpec::vector("joint_max_speed", "rad/s", 6)
-                    .doc("Joint speed limits (RV-3SB specification).")
-                    .range(0.0, 20.0)
-                    .default_vector(&speed),
-            )
-            .attribute(
-                AttrSpec::number("fail_at_s", "s")
-                    .doc("Simulated link failure: the devices stop answering at this time (0: never).")
-                    .range(0.0, 1e6)
-                    .default_number(0.0),
-            )
-            .attribute(
-                AttrSpec::number("watchdog_cycles", "")
-                    .doc("Command watchdog: missed 7.1 ms Mxt cycles (the arm channels' period) after which the arm brakes and goes silent (assumed: 3).")
-                    .range(1.0, 1000.0)
-                    .default_number(WATCHDOG_CYCLES),
-            )
-            .attribute(
-                AttrSpec::number("brake_deceleration", "m/s²")
-                    .doc("How fast the tripped watchdog brakes the tool (assumed).")
-                    .range(0.1, 100.0)
-                    .default_number(BRAKE_DECELERATION),
-            )
-    }
+    const DOC: &'static str =
+        "Simulated Melfa RV-3SB arm, Schunk PG70 gripper and Weiss tactile pads in the shared world.";
+    type Attributes = MelfaSimAttributes;
 }
 
 impl HardwareDriver for MelfaSim {
-    fn build(a: &AttributeSet) -> Result<Self, PluginError> {
-        let backend = a.text("backend")?;
-        if backend != "sim" {
-            return Err(PluginError::new(format!(
-                "backend `{backend}` is not in this build of melfa.sim; only `sim` is (the hardware drivers are separate)"
-            )));
-        }
-        let mut limits = [[0.0; 6]; 3];
-        for (row, name) in limits.iter_mut().zip(["joint_min", "joint_max", "joint_max_speed"]) {
-            row.copy_from_slice(a.vector(name)?);
-        }
-        if (0..6).any(|i| limits[0][i] >= limits[1][i]) {
+    const ACTUATORS: &'static [&'static str] = &[ARM, HAND];
+    const PROVIDES: &'static [Provided] = &[
+        ARM_POSE.every(MXT_PERIOD),
+        JOINTS.every(MXT_PERIOD),
+        ARM_FLANGE_POSE.every(MXT_PERIOD),
+        ARM_WRENCH.every(MXT_PERIOD),
+        PG70_OPENING.every(PG70_STATE_PERIOD),
+        PG70_FORCE.every(PG70_STATE_PERIOD),
+        WEISS_LEFT.every(WEISS_FRAME_PERIOD),
+        WEISS_RIGHT.every(WEISS_FRAME_PERIOD),
+        // For display only (recordings draw the scene from them).
+        LINKS.every(DISPLAY_PERIOD),
+        SIM_OBJECT_POSES.every(DISPLAY_PERIOD),
+    ];
+
+    fn build(a: MelfaSimAttributes, outputs: &Outputs) -> Result<Self, PluginError> {
+        if (0..6).any(|i| a.joint_min[i] >= a.joint_max[i]) {
             return Err(PluginError::new("every joint_min must be below its joint_max"));
         }
         Ok(Self {
-            limits,
-            fail_at: a.number("fail_at_s")?,
+            limits: [a.joint_min, a.joint_max, a.joint_max_speed],
+            fail_at: a.fail_at_s,
             q: [0.0; 6],
             twist: Vector6::zeros(),
-            hand: [PG70_MAX_OPENING, 0.0, PG70_MAX_SPEED],
+            hand: GripperCommand { width: PG70_MAX_OPENING, speed: PG70_MAX_SPEED, force: 0.0 },
             time: 0.0,
             watchdog: CommandWatchdog::new(
                 MXT_PERIOD,
-                a.number("watchdog_cycles")?,
-                a.number("brake_deceleration")?,
+                f64::from(a.watchdog_cycles),
+                a.brake_deceleration,
                 BRAKE_ANGULAR_DECELERATION,
             ),
+            out: Published {
+                pose: outputs.get(ARM_POSE)?,
+                joints: outputs.get(JOINTS)?,
+                flange: outputs.get(ARM_FLANGE_POSE)?,
+                wrench: outputs.get(ARM_WRENCH)?,
+                opening: outputs.get(PG70_OPENING)?,
+                force: outputs.get(PG70_FORCE)?,
+                pads: [outputs.get(WEISS_LEFT)?, outputs.get(WEISS_RIGHT)?],
+                links: outputs.get(LINKS)?,
+                objects: outputs.get(SIM_OBJECT_POSES)?,
+            },
             running: None,
         })
     }
@@ -216,7 +216,7 @@ impl HardwareDriver for MelfaSim {
         let (arm, q) = place_arm(rv3sb, "RV-3SB", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
             .map_err(PluginError::new)?;
         self.q = q;
-        let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
+        let mut world = World::from_spec(&setup.world).map_err(PluginError::new)?;
         let pad = PadGeometry {
             width: WEISS_COLS as f64 * WEISS_PITCH,
             height: WEISS_ROWS as f64 * WEISS_PITCH,
@@ -238,30 +238,31 @@ impl HardwareDriver for MelfaSim {
         Ok(())
     }
 
-    fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+    fn command(&mut self, actuator: usize, command: &Command) -> Result<(), PluginError> {
         if !command.is_finite() {
             return Err(PluginError::new(format!("melfa.sim: a non-finite command for actuator {actuator}")));
         }
-        match actuator {
-            0 => {
+        match (actuator, command) {
+            // Any arm command feeds the watchdog; `none` keeps the last twist.
+            (0, Command::Twist(t)) => {
                 if self.watchdog.fed() {
-                    let t = command.twist();
                     self.twist =
                         Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
                 }
             }
-            1 => {
-                let v = command.as_slice();
-                if let Some(&o) = v.first() {
-                    self.hand[0] = o.clamp(0.0, PG70_MAX_OPENING);
-                }
-                if let Some(&f) = v.get(1) {
-                    self.hand[1] = f.clamp(0.0, PG70_MAX_FORCE);
-                }
-                if let Some(&s) = v.get(2) {
-                    self.hand[2] = s.clamp(0.0, PG70_MAX_SPEED);
-                }
+            (0, Command::None) => {
+                self.watchdog.fed();
             }
+            (0, other) => return Err(wrong_kind(ARM, "twist", other)),
+            (1, Command::Gripper(g)) => {
+                self.hand = GripperCommand {
+                    width: g.width.clamp(0.0, PG70_MAX_OPENING),
+                    speed: g.speed.clamp(0.0, PG70_MAX_SPEED),
+                    force: g.force.clamp(0.0, PG70_MAX_FORCE),
+                };
+            }
+            (1, Command::None) => {}
+            (1, other) => return Err(wrong_kind(HAND, "gripper", other)),
             _ => {
                 return Err(PluginError::new(format!(
                     "melfa.sim drives actuators 0 (arm) and 1 (hand), not {actuator}"
@@ -280,7 +281,8 @@ impl HardwareDriver for MelfaSim {
             r.arm.velocity_step(&mut self.q, &self.twist, dt);
         }
         let (grasp, origins) = r.arm.tool_and_origins(&self.q);
-        let (step, held) = r.grip.step(&mut r.world, &grasp, dt, self.hand[0], self.hand[2], self.hand[1]);
+        let h = self.hand;
+        let (step, held) = r.grip.step(&mut r.world, &grasp, dt, h.width, h.speed, h.force);
         r.world.step_free(dt, held);
         r.contact = step.contact;
         r.held = held;
@@ -323,42 +325,44 @@ impl HardwareDriver for MelfaSim {
         let Some(r) = &mut self.running else {
             return Err(PluginError::new("melfa.sim published before it was started"));
         };
+        let c = &self.out;
         let due = |next: &mut f64, period: f64| due(next, period, time_s);
         let noisy = r.world.noise;
         // Braked and stopped after its commands stopped: the arm is silent.
         let arm = !self.watchdog.silent();
         if due(&mut r.next[0], MXT_PERIOD) && arm {
             let grasp = r.arm.tool_in_world(&self.q);
-            out.write(ch::POSE, &pose_array(&grasp), time_s);
-            out.write(ch::JOINTS, &self.q, time_s);
-            out.write(ch::FLANGE, &pose_array(&r.arm.flange_in_base(&self.q)), time_s);
+            out.write(c.pose, pose(&grasp), time_s);
+            out.write(c.joints, &self.q, time_s);
+            out.write(c.flange, pose(&r.arm.flange_in_base(&self.q)), time_s);
             let mut w = r.wrench;
             for (i, v) in w.iter_mut().enumerate() {
                 let k = usize::from(i >= 3);
                 let noise = if noisy { r.wrench_noise.noise() * WRENCH_NOISE[k] } else { 0.0 };
                 *v = quantise(*v + noise, WRENCH_RESOLUTION[k]);
             }
-            out.write(ch::WRENCH, &w, time_s);
+            out.write(c.wrench, &w, time_s);
         }
         if due(&mut r.next[1], PG70_STATE_PERIOD) {
             let force = r.contact.map_or(0.0, |c| c.normal_force);
             let noise = if noisy { r.force_noise.noise() * PG70_FORCE_NOISE } else { 0.0 };
-            out.write(ch::OPENING, &[r.grip.opening()], time_s);
-            out.write(ch::FORCE, &[(force + noise).max(0.0)], time_s);
+            out.write(c.opening, r.grip.opening(), time_s);
+            out.write(c.force, (force + noise).max(0.0), time_s);
         }
         if due(&mut r.next[2], WEISS_FRAME_PERIOD) {
-            out.write(ch::LEFT, &r.tactile[0], time_s);
-            out.write(ch::RIGHT, &r.tactile[1], time_s);
+            for (pad, image) in c.pads.iter().zip(&r.tactile) {
+                out.write(*pad, image, time_s);
+            }
         }
         if due(&mut r.next[3], DISPLAY_PERIOD) {
             if arm {
                 let mut links = [0.0; link_pose_values(6)];
                 link_poses(&r.arm, &self.q, &mut links);
-                out.write(ch::LINKS, &links, time_s);
+                out.write(c.links, &links, time_s);
             }
             let mut objects = [0.0; OBJECT_POSE_VALUES];
             object_poses(&r.world, &mut objects);
-            out.write(ch::OBJECTS, &objects, time_s);
+            out.write(c.objects, &objects, time_s);
         }
         Ok(())
     }

@@ -1,6 +1,10 @@
 //! Every figure of the platform, in one place, with its source
 //! (`PLATFORMS.md`) or marked **assumed** where no public figure was found,
-//! so a person with the datasheet can correct it here.
+//! so a person with the datasheet can correct it here; and the platform's
+//! own sensor channels (the arm's are the well-known
+//! [`eima_plugin_api::channels`]).
+
+use eima_plugin_api::Channel;
 
 /// PG70 total opening, m (0–68 mm; schunk_description, RobWork MAXPOS).
 pub const PG70_MAX_OPENING: f64 = 0.068;
@@ -17,6 +21,10 @@ pub const PG70_MAX_FORCE: f64 = 200.0;
 pub const PG70_STATE_PERIOD: f64 = 0.01;
 /// Standard deviation of the force read from the motor current, N (**assumed**).
 pub const PG70_FORCE_NOISE: f64 = 0.5;
+/// The PG70's opening between the jaws, every [`PG70_STATE_PERIOD`].
+pub const PG70_OPENING: Channel<f64> = Channel::new("pg70.opening", "m");
+/// The PG70's grip force, from the motor current, every [`PG70_STATE_PERIOD`].
+pub const PG70_FORCE: Channel<f64> = Channel::new("pg70.force", "N");
 
 /// Finger length below the gripper housing, m (**assumed**: 0.12 m).
 pub const FINGER_LENGTH: f64 = 0.12;
@@ -47,6 +55,12 @@ pub const WEISS_MAX_COUNT: f64 = 4095.0;
 pub const WEISS_FRAME_PERIOD: f64 = 1.0 / 230.0;
 /// Per-cell noise, counts standard deviation (**assumed**).
 pub const WEISS_NOISE_COUNTS: f64 = 3.0;
+/// The left pad's image (at +y), every [`WEISS_FRAME_PERIOD`].
+pub const WEISS_LEFT: Channel<[f64; WEISS_CELLS]> = Channel::new("weiss.left", WEISS_UNIT);
+/// The right pad's image (at −y), every [`WEISS_FRAME_PERIOD`].
+pub const WEISS_RIGHT: Channel<[f64; WEISS_CELLS]> = Channel::new("weiss.right", WEISS_UNIT);
+/// The unit and layout of a pad's image.
+const WEISS_UNIT: &str = "counts (6 × 14, row-major, row 0 at the tip)";
 /// Pad stiffness: grip force per metre of squeeze, N/m (**assumed**: the
 /// elastomer gives 0.5 mm at 10 N).
 pub const PAD_STIFFNESS: f64 = 2.0e4;
@@ -75,7 +89,7 @@ pub fn cell_center(index: usize) -> [f64; 2] {
 /// (**assumed**: 3, as the PA-10's servo; Mitsubishi's real-time external
 /// control stops the robot when its packets stop, after a timeout the
 /// documentation available here does not give).
-pub const WATCHDOG_CYCLES: f64 = 3.0;
+pub const WATCHDOG_CYCLES: u32 = 3;
 /// How fast the braking arm slows the tool, m/s² (**assumed**).
 pub const BRAKE_DECELERATION: f64 = 5.0;
 /// How fast the braking arm slows the tool's rotation, rad/s² (**assumed**).
