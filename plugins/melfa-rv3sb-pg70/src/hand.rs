@@ -311,3 +311,61 @@ impl PrimitiveController for TactileGrasp {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use eima_plugin_api::{ChannelSlot, controller_box};
+
+    use super::*;
+    use crate::spec::WEISS_CELLS;
+
+    const PADS: [ChannelSlot; 2] = [
+        ChannelSlot { index: 0, offset: 0, len: WEISS_CELLS as u32 },
+        ChannelSlot { index: 1, offset: WEISS_CELLS as u32, len: WEISS_CELLS as u32 },
+    ];
+
+    #[test]
+    fn release_opens_fully_unless_told_and_move_to_opening_must_be_told() {
+        let (moving, releasing) = (MoveToOpeningAttributes::schema(), ReleaseAttributes::schema());
+        assert!(moving[0].default.is_none(), "pg70.move_to_opening needs an opening");
+        assert_eq!(releasing[0].default.as_ref().into_option(), Some(&AttrValue::Number(PG70_MAX_OPENING)));
+        assert_eq!((releasing[0].name.as_str(), &releasing[0].range), (moving[0].name.as_str(), &moving[0].range));
+        assert_eq!(releasing[1], moving[1], "the same speed");
+    }
+
+    #[test]
+    fn move_to_opening_takes_changes_of_its_shared_and_own_attributes() {
+        let a = MoveToOpeningAttributes::parse(&AttributeSet::new().with("opening", AttrValue::Number(0.05))).unwrap();
+        let slot = [ChannelSlot { index: 0, offset: 0, len: 1 }];
+        let mut jaws = controller_box(
+            MoveToOpening::build(a, &Inputs::new(MoveToOpening::ID, MoveToOpening::READS, &slot)).unwrap(),
+        );
+        assert!(jaws.set_attribute(0, &AttrValue::Number(0.02)).is_ok(), "opening");
+        assert!(jaws.set_attribute(2, &AttrValue::Number(10.0)).is_ok(), "force");
+        let mut out = Command::None;
+        let status = jaws.step(&SensorFrame::new(&[0.0205], &[0.0]), &TickContext::default(), &mut out).unwrap();
+        assert_eq!(out, Command::Gripper(GripperCommand { width: 0.02, speed: PG70_MAX_SPEED, force: 10.0 }));
+        assert_eq!(status, StepStatus::Done, "within the 1 mm tolerance");
+    }
+
+    #[test]
+    fn the_grasp_takes_any_change_while_running_but_a_target_above_max_force() {
+        let a =
+            TactileGraspAttributes::parse(&AttributeSet::new().with("object_mass", AttrValue::Number(0.5))).unwrap();
+        let inputs = Inputs::new(TactileGrasp::ID, TactileGrasp::READS, &PADS);
+        let mut grasp = controller_box(TactileGrasp::build(a, &inputs).unwrap());
+        // gain, then object_mass: 0.5 → 2 kg needs 39 N per jaw, within max_force.
+        assert!(grasp.set_attribute(7, &AttrValue::Number(25.0)).is_ok());
+        assert!(grasp.set_attribute(0, &AttrValue::Number(2.0)).is_ok());
+        // 20 kg needs 392 N: refused, as at build.
+        let e = grasp.set_attribute(0, &AttrValue::Number(20.0)).unwrap_err();
+        assert!(e.message.contains("needs 392.4 N per jaw for the believed mass, above max_force 100 N"), "{e}");
+        // The 2 kg target is kept: entered, the jaws squeeze with it.
+        let (data, stamps) = ([0.0; 2 * WEISS_CELLS], [0.0; 2]);
+        let mut out = Command::None;
+        grasp.enter(&TickContext::default()).unwrap();
+        grasp.step(&SensorFrame::new(&data, &stamps), &TickContext::default(), &mut out).unwrap();
+        let force = 2.0 * 9.81 * 2.0 / (2.0 * 0.5);
+        assert_eq!(out, Command::Gripper(GripperCommand { width: 0.0, speed: 0.04, force }));
+    }
+}

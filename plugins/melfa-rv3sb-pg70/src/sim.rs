@@ -422,3 +422,39 @@ fn render_pads(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use eima_plugin_api::{FingersCommand, Twist};
+
+    use super::*;
+
+    fn sim() -> MelfaSim {
+        MelfaSim::build(MelfaSimAttributes::defaults().unwrap(), &Outputs::new(MelfaSim::ID, MelfaSim::PROVIDES))
+            .unwrap()
+    }
+
+    #[test]
+    fn the_joint_limits_default_to_the_arms_and_the_watchdog_counts_cycles() {
+        let a = MelfaSimAttributes::defaults().unwrap();
+        assert_eq!([a.joint_min, a.joint_max, a.joint_max_speed], default_limits());
+        assert_eq!(a.watchdog_cycles, 3);
+    }
+
+    #[test]
+    fn each_actuator_takes_its_kind_and_none_keeps_the_last() {
+        let mut s = sim();
+        let grip = GripperCommand { width: 0.03, speed: 0.05, force: 250.0 };
+        s.command(1, &grip.into()).unwrap();
+        s.command(1, &Command::None).unwrap();
+        assert_eq!(s.hand, GripperCommand { force: PG70_MAX_FORCE, ..grip }, "clamped, and kept");
+        s.command(0, &Twist::linear([0.1, 0.0, 0.0]).into()).unwrap();
+        s.command(0, &Command::None).unwrap();
+        assert_eq!(s.twist, Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
+        let e = s.command(1, &Twist::ZERO.into()).unwrap_err();
+        assert_eq!(e.message.as_str(), "melfa.sim: the hand takes gripper commands, not twist");
+        let e = s.command(0, &FingersCommand::default().into()).unwrap_err();
+        assert_eq!(e.message.as_str(), "melfa.sim: the arm takes twist commands, not fingers");
+        assert!(s.command(1, &GripperCommand { width: f64::NAN, ..grip }.into()).is_err());
+    }
+}
