@@ -3,69 +3,56 @@
 //! new samples only and is debounced over consecutive samples.
 
 use eima_plugin_api::{
-    AttrSpec, AttributeSet, ChannelSlot, Component, ComponentDescriptor, PluginError, SensorFrame, TickContext,
-    TransitionCondition,
+    Attributes, ChannelId, Component, Input, Inputs, PluginError, SensorFrame, TickContext, TransitionCondition,
 };
 use eima_sensing::{Debounce, PadReading, PatternReference, WEISS_6X13, WrenchWatch};
 
 use crate::{
-    hand::finger_forces,
-    spec::{STRAIN_COUNTS_PER_NM, STRAIN_LEVER, STRAIN_ZERO, TACTILE_NOISE},
+    Both,
+    hand::{ContactAttributes, finger_forces},
+    spec::{
+        BARRETT_STRAIN, JR3_WRENCH, STRAIN_COUNTS_PER_NM, STRAIN_LEVER, STRAIN_ZERO, TACTILE_NOISE, TIP_CELLS,
+        WEISS_F1, WEISS_F2, WEISS_F3,
+    },
 };
 
-const CELLS: usize = WEISS_6X13.cells();
 /// Cells at or below this many counts are unloaded (ten times the arrays' noise).
 const THRESHOLD: f64 = 30.0;
 /// How many times the arrays' own pattern noise a pattern change must exceed
 /// beyond its limit (a light touch's pattern wavers with the noise alone).
 const NOISE_MARGIN: f64 = 3.0;
 
-fn checked(channels: &[ChannelSlot], i: usize, len: u32, name: &str) -> Result<ChannelSlot, PluginError> {
-    match channels.get(i) {
-        Some(s) if s.len == len => Ok(*s),
-        _ => Err(PluginError::new(format!("{name} must have {len} values"))),
-    }
-}
-
-/// The strain gauges' slot and the last stamp seen.
+/// The strain gauges, the last stamp seen and the contact threshold.
 #[derive(Debug, Clone, Copy)]
 struct Strain {
-    slot: ChannelSlot,
+    input: Input<[f64; 3]>,
     last: f64,
     contact_torque: f64,
 }
 
 impl Strain {
+    fn new(inputs: &Inputs<'_>, contact: &ContactAttributes) -> Result<Self, PluginError> {
+        Ok(Self { input: inputs.get(BARRETT_STRAIN)?, last: f64::NAN, contact_torque: contact.contact_torque })
+    }
+
     /// Which fingers feel contact, if a new sample arrived.
     fn fresh(&mut self, frame: &SensorFrame<'_>) -> Option<[bool; 3]> {
-        let stamp = frame.stamp(self.slot);
+        let stamp = frame.stamp_of(&self.input);
         if !stamp.is_finite() || stamp == self.last {
             return None;
         }
         self.last = stamp;
-        let s = frame.read(self.slot);
-        Some(
-            [0, 1, 2].map(|i| s.get(i).is_some_and(|c| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM > self.contact_torque)),
-        )
+        let touch = |c: f64| (c - STRAIN_ZERO) / STRAIN_COUNTS_PER_NM > self.contact_torque;
+        Some(frame.get(&self.input).map_or([false; 3], |s| s.map(touch)))
     }
 }
 
-fn strain_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
-    ComponentDescriptor::condition(id)
-        .doc(doc)
-        .requires("barrett.strain")
-        .attribute(
-            AttrSpec::number("contact_torque", "N·m")
-                .doc("Strain that counts as contact (the gauges' noise is about 0.002 N·m).")
-                .range(0.001, 1.0)
-                .default_number(0.03),
-        )
-        .attribute(
-            AttrSpec::number("samples", "")
-                .doc("Consecutive samples that must agree.")
-                .range(1.0, 100.0)
-                .default_number(3.0),
-        )
+/// How many consecutive samples must agree (`barrett.finger_contact`, `barrett.finger_contact_lost`).
+#[derive(Attributes, Clone, Debug)]
+pub struct SamplesAttributes {
+    /// Consecutive samples that must agree.
+    #[attr(range = (1, 100), default = 3)]
+    pub samples: u32,
 }
 
 /// `finger_contact`: a finger's strain gauge feels something.
@@ -88,22 +75,14 @@ macro_rules! strain_condition {
     ($t:ty, $id:literal, $doc:literal, $test:expr) => {
         impl Component for $t {
             const ID: &'static str = $id;
-            fn descriptor() -> ComponentDescriptor {
-                strain_descriptor(Self::ID, $doc)
-            }
+            const DOC: &'static str = $doc;
+            type Attributes = Both<ContactAttributes, SamplesAttributes>;
         }
         impl TransitionCondition for $t {
-            fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-                Ok(Self {
-                    strain: Strain {
-                        slot: checked(channels, 0, 3, "barrett.strain")?,
-                        last: f64::NAN,
-                        contact_torque: a.number("contact_torque")?,
-                    },
-                    samples: a.number("samples")? as u32,
-                    debounce: Debounce::default(),
-                    holds: false,
-                })
+            const READS: &'static [ChannelId] = &[BARRETT_STRAIN.id()];
+            fn build(Both(contact, a): Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+                let strain = Strain::new(inputs, &contact)?;
+                Ok(Self { strain, samples: a.samples, debounce: Debounce::default(), holds: false })
             }
             fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
                 self.debounce = Debounce::default();
@@ -140,41 +119,55 @@ fn opposing(touch: &[bool; 3]) -> bool {
     touch[2] && (touch[0] || touch[1])
 }
 
+/// What the grasp conditions read: the strain gauges, then the three fingertip arrays.
+const GRASP_READS: &[ChannelId] = &[BARRETT_STRAIN.id(), WEISS_F1.id(), WEISS_F2.id(), WEISS_F3.id()];
+
 /// The three fingertip arrays.
 #[derive(Debug, Clone, Copy)]
 struct Tips {
-    slots: [ChannelSlot; 3],
+    inputs: [Input<[f64; TIP_CELLS]>; 3],
     last: f64,
 }
 
 impl Tips {
-    fn new(channels: &[ChannelSlot], first: usize) -> Result<Self, PluginError> {
-        let s = |k: usize| checked(channels, first + k, CELLS as u32, "a Barrett fingertip array (6 × 13)");
-        Ok(Self { slots: [s(0)?, s(1)?, s(2)?], last: f64::NAN })
+    fn new(inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        Ok(Self { inputs: [inputs.get(WEISS_F1)?, inputs.get(WEISS_F2)?, inputs.get(WEISS_F3)?], last: f64::NAN })
+    }
+    /// Fingertip `k`'s image (unloaded if it never published).
+    fn image<'a>(&self, frame: &SensorFrame<'a>, k: usize) -> &'a [f64; TIP_CELLS] {
+        frame.get(&self.inputs[k]).unwrap_or(&[0.0; TIP_CELLS])
+    }
+    fn stamp(&self, frame: &SensorFrame<'_>) -> f64 {
+        frame.stamp_of(&self.inputs[0])
     }
     fn fresh(&mut self, frame: &SensorFrame<'_>) -> Option<[PadReading; 3]> {
-        let stamp = frame.stamp(self.slots[0]);
+        let stamp = self.stamp(frame);
         if !stamp.is_finite() || stamp == self.last {
             return None;
         }
         self.last = stamp;
-        Some(self.slots.map(|s| WEISS_6X13.read(frame.read(s), THRESHOLD)))
+        Some([0, 1, 2].map(|k| WEISS_6X13.read(self.image(frame, k), THRESHOLD)))
+    }
+    /// The present images as the references of pattern changes.
+    fn references(&self, frame: &SensorFrame<'_>, images: &mut [PatternReference; 3]) {
+        for (k, img) in images.iter_mut().enumerate() {
+            *img = PatternReference::new(self.image(frame, k), THRESHOLD);
+        }
     }
 }
 
-fn grasp_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
-    ComponentDescriptor::condition(id)
-        .doc(doc)
-        .requires("barrett.strain")
-        .requires("weiss.f1")
-        .requires("weiss.f2")
-        .requires("weiss.f3")
-        .attribute(
-            AttrSpec::number("contact_torque", "N·m")
-                .doc("Strain that counts as contact.")
-                .range(0.001, 1.0)
-                .default_number(0.03),
-        )
+/// The attributes of `barrett.grasp_stable` (besides [`ContactAttributes`]).
+#[derive(Attributes, Clone, Debug)]
+pub struct GraspStableAttributes {
+    /// How long the forces and fingertip patterns must stay steady.
+    #[attr(unit = "s", range = (0.005, 5.0), default = 0.05)]
+    pub window_s: f64,
+    /// The largest relative change of a finger's force within the window.
+    #[attr(range = (0.001, 1.0), default = 0.15)]
+    pub max_force_change: f64,
+    /// The largest change of a fingertip's pattern within the window (beyond its noise).
+    #[attr(range = (0.005, 1.0), default = 0.03)]
+    pub max_pattern_change: f64,
 }
 
 /// `grasp_stable`: fingers in contact that oppose each other (F3 and F1 or
@@ -182,11 +175,9 @@ fn grasp_descriptor(id: &str, doc: &str) -> ComponentDescriptor {
 /// window's start (a relative force change beyond `max_force_change`, or a
 /// pattern change beyond `max_pattern_change`, restarts the window).
 pub struct GraspStable {
+    a: GraspStableAttributes,
     strain: Strain,
     tips: Tips,
-    window_s: f64,
-    max_force_change: f64,
-    max_pattern_change: f64,
     since: Option<(f64, [f64; 3])>,
     images: [PatternReference; 3],
     touch: [bool; 3],
@@ -195,29 +186,19 @@ pub struct GraspStable {
 
 impl Component for GraspStable {
     const ID: &'static str = "barrett.grasp_stable";
-    fn descriptor() -> ComponentDescriptor {
-        grasp_descriptor(
-            Self::ID,
-            "Holds while opposing fingers touch with steady forces and no fingertip slip for `window_s`.",
-        )
-        .attribute(AttrSpec::number("window_s", "s").range(0.005, 5.0).default_number(0.05))
-        .attribute(AttrSpec::number("max_force_change", "").range(0.001, 1.0).default_number(0.15))
-        .attribute(AttrSpec::number("max_pattern_change", "").range(0.005, 1.0).default_number(0.03))
-    }
+    const DOC: &'static str =
+        "Holds while opposing fingers touch with steady forces and no fingertip slip for `window_s`.";
+    type Attributes = Both<ContactAttributes, GraspStableAttributes>;
 }
 
 impl TransitionCondition for GraspStable {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    const READS: &'static [ChannelId] = GRASP_READS;
+
+    fn build(Both(contact, a): Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self {
-            strain: Strain {
-                slot: checked(channels, 0, 3, "barrett.strain")?,
-                last: f64::NAN,
-                contact_torque: a.number("contact_torque")?,
-            },
-            tips: Tips::new(channels, 1)?,
-            window_s: a.number("window_s")?,
-            max_force_change: a.number("max_force_change")?,
-            max_pattern_change: a.number("max_pattern_change")?,
+            a,
+            strain: Strain::new(inputs, &contact)?,
+            tips: Tips::new(inputs)?,
             since: None,
             images: [PatternReference::default(); 3],
             touch: [false; 3],
@@ -234,7 +215,7 @@ impl TransitionCondition for GraspStable {
         if let Some(t) = self.strain.fresh(frame) {
             self.touch = t;
         }
-        let stamp = frame.stamp(self.tips.slots[0]);
+        let stamp = self.tips.stamp(frame);
         let Some(now) = self.tips.fresh(frame) else {
             return Ok(self.holds);
         };
@@ -243,24 +224,37 @@ impl TransitionCondition for GraspStable {
             self.holds = false;
             return Ok(false);
         }
-        let forces = finger_forces(frame.read(self.strain.slot), STRAIN_LEVER);
+        let forces = frame.get(&self.strain.input).map_or([0.0; 3], |s| finger_forces(s, STRAIN_LEVER));
+        let a = &self.a;
         let steady = self.since.is_some_and(|(_, then)| {
             (0..3).filter(|k| self.touch[*k]).all(|k| {
                 let change = (then[k] - forces[k]).abs() / forces[k].abs().max(1e-9);
-                let pattern = self.images[k].change_read(frame.read(self.tips.slots[k]), &now[k]);
-                let allowed = self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE);
-                change <= self.max_force_change && pattern <= allowed
+                let pattern = self.images[k].change_read(self.tips.image(frame, k), &now[k]);
+                let allowed = a.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE);
+                change <= a.max_force_change && pattern <= allowed
             })
         });
         if !steady {
             self.since = Some((stamp, forces));
-            for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
-                *img = PatternReference::new(&frame.read(slot)[..CELLS], THRESHOLD);
-            }
+            self.tips.references(frame, &mut self.images);
         }
-        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.window_s - 1e-9);
+        self.holds = self.since.is_some_and(|(t, _)| stamp - t >= self.a.window_s - 1e-9);
         Ok(self.holds)
     }
+}
+
+/// The attributes of `barrett.grasp_lost` (besides [`ContactAttributes`]).
+#[derive(Attributes, Clone, Debug)]
+pub struct GraspLostAttributes {
+    /// How far a fingertip's centre of pressure may drift from the grasp's.
+    #[attr(unit = "m", range = (1e-4, 0.05), default = 1.5e-3)]
+    pub max_drift: f64,
+    /// The largest change of a fingertip's pattern from the grasp's (beyond its noise).
+    #[attr(range = (0.01, 1.0), default = 0.05)]
+    pub max_pattern_change: f64,
+    /// Consecutive fingertip frames that must agree.
+    #[attr(range = (1, 1000), default = 3)]
+    pub frames: u32,
 }
 
 /// `grasp_lost`: against the first grasp of the state (opposing fingers in
@@ -271,11 +265,9 @@ impl TransitionCondition for GraspStable {
 /// not used: it drops when the object is set down while the fingers keep
 /// their contact, and a light object is not a lost one.
 pub struct GraspLost {
+    a: GraspLostAttributes,
     strain: Strain,
     tips: Tips,
-    max_drift: f64,
-    max_pattern_change: f64,
-    frames: u32,
     reference: Option<([bool; 3], [PadReading; 3])>,
     images: [PatternReference; 3],
     touch: [bool; 3],
@@ -285,29 +277,19 @@ pub struct GraspLost {
 
 impl Component for GraspLost {
     const ID: &'static str = "barrett.grasp_lost";
-    fn descriptor() -> ComponentDescriptor {
-        grasp_descriptor(
-            Self::ID,
-            "Holds when a finger that held loses contact, or its fingertip image drifts or changes, for `frames` frames.",
-        )
-        .attribute(AttrSpec::number("max_drift", "m").range(1e-4, 0.05).default_number(1.5e-3))
-        .attribute(AttrSpec::number("max_pattern_change", "").range(0.01, 1.0).default_number(0.05))
-        .attribute(AttrSpec::number("frames", "").range(1.0, 1000.0).default_number(3.0))
-    }
+    const DOC: &'static str =
+        "Holds when a finger that held loses contact, or its fingertip image drifts or changes, for `frames` frames.";
+    type Attributes = Both<ContactAttributes, GraspLostAttributes>;
 }
 
 impl TransitionCondition for GraspLost {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
+    const READS: &'static [ChannelId] = GRASP_READS;
+
+    fn build(Both(contact, a): Self::Attributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
         Ok(Self {
-            strain: Strain {
-                slot: checked(channels, 0, 3, "barrett.strain")?,
-                last: f64::NAN,
-                contact_torque: a.number("contact_torque")?,
-            },
-            tips: Tips::new(channels, 1)?,
-            max_drift: a.number("max_drift")?,
-            max_pattern_change: a.number("max_pattern_change")?,
-            frames: a.number("frames")? as u32,
+            a,
+            strain: Strain::new(inputs, &contact)?,
+            tips: Tips::new(inputs)?,
             reference: None,
             images: [PatternReference::default(); 3],
             touch: [false; 3],
@@ -330,21 +312,37 @@ impl TransitionCondition for GraspLost {
         let Some((touched, then)) = self.reference else {
             if opposing(&self.touch) && (0..3).all(|k| !self.touch[k] || now[k].active > 0) {
                 self.reference = Some((self.touch, now));
-                for (img, slot) in self.images.iter_mut().zip(self.tips.slots) {
-                    *img = PatternReference::new(&frame.read(slot)[..CELLS], THRESHOLD);
-                }
+                self.tips.references(frame, &mut self.images);
             }
             return Ok(false);
         };
+        let a = &self.a;
         let lost = (0..3).filter(|k| touched[*k]).any(|k| {
             !self.touch[k]
-                || now[k].cop_distance(&then[k]) > self.max_drift
-                || self.images[k].change_read(frame.read(self.tips.slots[k]), &now[k])
-                    > self.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE)
+                || now[k].cop_distance(&then[k]) > a.max_drift
+                || self.images[k].change_read(self.tips.image(frame, k), &now[k])
+                    > a.max_pattern_change + NOISE_MARGIN * now[k].pattern_noise(TACTILE_NOISE)
         });
-        self.holds = self.debounce.update(lost, self.frames);
+        self.holds = self.debounce.update(lost, a.frames);
         Ok(self.holds)
     }
+}
+
+/// The attributes of `jr3.collision`.
+#[derive(Attributes, Clone, Debug)]
+pub struct CollisionAttributes {
+    /// Force beyond the tare (and the carried load) that is a collision.
+    #[attr(unit = "N", range = (1, 200), default = 25.0)]
+    pub force: f64,
+    /// Torque beyond the tare that is a collision.
+    #[attr(unit = "N·m", range = (0.1, 12.0), default = 3.0)]
+    pub torque: f64,
+    /// Consecutive samples that must agree.
+    #[attr(range = (1, 1000), default = 5)]
+    pub samples: u32,
+    /// Pull along the approach taken as a carried object (3 kg at g + 2 m/s², assumed).
+    #[attr(unit = "N", range = (0, 200), default = 3.0 * 11.81)]
+    pub payload_allowance: f64,
 }
 
 /// `collision`: an unexpected wrench at the JR3, tared at the state's entry;
@@ -352,46 +350,31 @@ impl TransitionCondition for GraspLost {
 /// (the sensor's −z: a carried object) is expected. Any other force beyond
 /// `force`, or torque beyond `torque`, for `samples` consecutive samples.
 pub struct Collision {
-    slot: ChannelSlot,
+    wrench: Input<[f64; 6]>,
     watch: WrenchWatch,
 }
 
 impl Component for Collision {
     const ID: &'static str = "jr3.collision";
-    fn descriptor() -> ComponentDescriptor {
-        ComponentDescriptor::condition(Self::ID)
-            .doc("Holds when the JR3's wrench, tared at the state's entry, exceeds `force` or `torque` for `samples` samples.")
-            .requires("jr3.wrench")
-            .attribute(AttrSpec::number("force", "N").range(1.0, 200.0).default_number(25.0))
-            .attribute(AttrSpec::number("torque", "N·m").range(0.1, 12.0).default_number(3.0))
-            .attribute(AttrSpec::number("samples", "").range(1.0, 1000.0).default_number(5.0))
-            .attribute(
-                AttrSpec::number("payload_allowance", "N")
-                    .doc("Pull along the approach taken as a carried object (3 kg at g + 2 m/s², assumed).")
-                    .range(0.0, 200.0)
-                    .default_number(3.0 * 11.81),
-            )
-    }
+    const DOC: &'static str =
+        "Holds when the JR3's wrench, tared at the state's entry, exceeds `force` or `torque` for `samples` samples.";
+    type Attributes = CollisionAttributes;
 }
 
 impl TransitionCondition for Collision {
-    fn build(a: &AttributeSet, channels: &[ChannelSlot]) -> Result<Self, PluginError> {
-        Ok(Self {
-            slot: checked(channels, 0, 6, "jr3.wrench")?,
-            watch: WrenchWatch::new(
-                a.number("force")?,
-                a.number("torque")?,
-                a.number("samples")? as u32,
-                a.number("payload_allowance")?,
-            ),
-        })
+    const READS: &'static [ChannelId] = &[JR3_WRENCH.id()];
+
+    fn build(a: CollisionAttributes, inputs: &Inputs<'_>) -> Result<Self, PluginError> {
+        let watch = WrenchWatch::new(a.force, a.torque, a.samples, a.payload_allowance);
+        Ok(Self { wrench: inputs.get(JR3_WRENCH)?, watch })
     }
     fn enter(&mut self, _: &TickContext) -> Result<(), PluginError> {
         self.watch.reset();
         Ok(())
     }
     fn check(&mut self, frame: &SensorFrame<'_>, _: &TickContext) -> Result<bool, PluginError> {
-        Ok(self.watch.observe(frame.stamp(self.slot), frame.read(self.slot)))
+        let stamp = frame.stamp_of(&self.wrench);
+        Ok(frame.get(&self.wrench).map_or(self.watch.holds(), |w| self.watch.observe(stamp, w)))
     }
 }
 
@@ -400,12 +383,13 @@ mod tests {
     //! The conditions fed synthetic frames: noise alone, fingers touching
     //! and letting go, a fingertip image sliding, a JR3 push.
 
-    use eima_plugin_api::{AttrValue, ComponentKind};
+    use eima_plugin_api::ChannelSlot;
     use eima_sim_world::Rng;
 
     use super::*;
     use crate::spec::{STRAIN_NOISE, TACTILE_NOISE, TACTILE_PERIOD};
 
+    const CELLS: usize = TIP_CELLS;
     const STRAIN: ChannelSlot = ChannelSlot { index: 0, offset: 0, len: 3 };
     const TIPS: [ChannelSlot; 3] = [
         ChannelSlot { index: 1, offset: 3, len: CELLS as u32 },
@@ -413,13 +397,9 @@ mod tests {
         ChannelSlot { index: 3, offset: 3 + 2 * CELLS as u32, len: CELLS as u32 },
     ];
 
-    fn build<T: TransitionCondition>(given: &[(&str, f64)], channels: &[ChannelSlot]) -> T {
-        let d = eima_plugin_api::__private::describe::<T>(ComponentKind::Condition);
-        let mut set = AttributeSet::new();
-        for (k, v) in given {
-            set.set(k, AttrValue::Number(*v));
-        }
-        T::build(&AttributeSet::resolve(&d.attributes, &set).unwrap(), channels).unwrap()
+    /// The condition at its defaults, reading `channels` (one slot per READS).
+    fn build<T: TransitionCondition>(channels: &[ChannelSlot]) -> T {
+        T::build(T::Attributes::defaults().unwrap(), &Inputs::new(T::ID, T::READS, channels)).unwrap()
     }
 
     /// One frame: the fingers' forces (N at the pad) and each fingertip's
@@ -467,12 +447,12 @@ mod tests {
     #[test]
     fn finger_contact_is_the_strain_gauges_above_their_noise() {
         let mut rng = Rng::new(1);
-        let mut contact = build::<FingerContact>(&[], &[STRAIN]);
+        let mut contact = build::<FingerContact>(&[STRAIN]);
         assert_eq!(first_hold(&mut contact, 2000, |_| frame([0.0; 3], 0.0, &mut rng)), None, "noise is no contact");
         let touched =
             first_hold(&mut contact, 100, |k| frame([if k >= 20 { 1.5 } else { 0.0 }, 0.0, 0.0], 0.0, &mut rng));
         assert_eq!(touched, Some(22));
-        let mut lost = build::<FingerContactLost>(&[], &[STRAIN]);
+        let mut lost = build::<FingerContactLost>(&[STRAIN]);
         let gone = first_hold(&mut lost, 100, |k| frame(if k >= 30 { [0.0; 3] } else { [2.0; 3] }, 0.0, &mut rng));
         assert_eq!(gone, Some(32));
     }
@@ -481,7 +461,7 @@ mod tests {
     fn a_grasp_is_stable_with_opposing_fingers_and_steady_tips_only() {
         let mut rng = Rng::new(2);
         let channels = [STRAIN, TIPS[0], TIPS[1], TIPS[2]];
-        let mut stable = build::<GraspStable>(&[], &channels);
+        let mut stable = build::<GraspStable>(&channels);
         let at = first_hold(&mut stable, 200, |_| frame([5.0, 5.0, 9.0], 0.0, &mut rng)).expect("steady and opposing");
         let window = (0.05 / TACTILE_PERIOD) as usize;
         assert!((window..window + 3).contains(&at), "after its window: {at}");
@@ -497,7 +477,7 @@ mod tests {
     fn grasp_lost_is_a_finger_letting_go_or_a_fingertip_slip() {
         let mut rng = Rng::new(3);
         let channels = [STRAIN, TIPS[0], TIPS[1], TIPS[2]];
-        let mut lost = build::<GraspLost>(&[], &channels);
+        let mut lost = build::<GraspLost>(&channels);
         // Held with noise and the force wandering ±10 %: never lost.
         let held = first_hold(&mut lost, 3000, |k| {
             let s = 1.0 + 0.1 * (k as f64 * 0.01).sin();
@@ -520,7 +500,7 @@ mod tests {
     fn a_jr3_collision_is_a_sustained_push_not_a_carried_load() {
         let mut rng = Rng::new(4);
         let slot = ChannelSlot { index: 0, offset: 0, len: 6 };
-        let mut c = build::<Collision>(&[], &[slot]);
+        let mut c = build::<Collision>(&[slot]);
         c.enter(&TickContext::default()).unwrap();
         let mut fired = None;
         for k in 0..4000 {

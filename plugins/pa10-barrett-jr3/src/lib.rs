@@ -37,9 +37,42 @@ mod hand;
 mod sim;
 pub mod spec;
 
-pub use conditions::{Collision, FingerContact, FingerContactLost, GraspLost, GraspStable};
-pub use hand::{Preshape, Release, StrainGrasp, finger_forces, force_targets};
-pub use sim::{Pa10Sim, tool};
+use eima_plugin_api::{AttrSpec, AttrValue, AttributeSet, Attributes, PluginError};
+
+pub use conditions::{
+    Collision, CollisionAttributes, FingerContact, FingerContactLost, GraspLost, GraspLostAttributes, GraspStable,
+    GraspStableAttributes, SamplesAttributes,
+};
+pub use hand::{
+    ContactAttributes, Preshape, PreshapeAttributes, Release, ReleaseAttributes, StrainGrasp, StrainGraspAttributes,
+    finger_forces, force_targets,
+};
+pub use sim::{Pa10Sim, Pa10SimAttributes, tool};
+
+/// Two attribute structs as one component's: the first's attributes, then
+/// the second's. So an attribute several components share
+/// ([`ContactAttributes`]) is declared once.
+#[derive(Clone, Debug)]
+pub struct Both<A, B>(pub A, pub B);
+
+impl<A: Attributes, B: Attributes> Attributes for Both<A, B> {
+    fn schema() -> Vec<AttrSpec> {
+        let mut schema = A::schema();
+        schema.extend(B::schema());
+        schema
+    }
+
+    fn from_set(set: &AttributeSet) -> Result<Self, PluginError> {
+        Ok(Both(A::from_set(set)?, B::from_set(set)?))
+    }
+
+    fn set(&mut self, index: usize, value: &AttrValue) -> Result<(), PluginError> {
+        match index.checked_sub(A::schema().len()) {
+            None => self.0.set(index, value),
+            Some(i) => self.1.set(i, value),
+        }
+    }
+}
 
 eima_plugin_api::export_bundle! {
     controllers: [Preshape, StrainGrasp, Release],

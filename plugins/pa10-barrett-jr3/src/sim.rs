@@ -22,44 +22,97 @@
 //!   scale and published at the control rate in the sensor's frame (the
 //!   tool's axes) as `jr3.wrench`; its accelerometer as `jr3.acceleration`.
 //! - **BH8-280**: spread and three fingers with coupled joints and the
-//!   breakaway (`eima_sim_world::BarrettHand`). Command `[spread, θ₁, θ₂, θ₃,
-//!   speed rad/s, f₁, f₂, f₃ N]`: each finger moves towards its proximal
-//!   target and pushes with at most its force. Publishes `barrett.position`
+//!   breakaway (`eima_sim_world::BarrettHand`). It takes
+//!   `Command::Fingers`: each finger moves towards its proximal target at
+//!   the command's speed (at most 2 rad/s) and pushes with at most its force
+//!   (at most 20 N). Publishes `barrett.position`
 //!   (three proximal angles, then the spread) and `barrett.strain` (counts:
 //!   ≈ 2000 at no load, ±2000 per N·m about the distal joint) at 250 Hz,
 //!   and each fingertip's 6 × 13 Weiss array (`weiss.f1`, `weiss.f2`,
 //!   `weiss.f3`) at 230 Hz.
 //!
+//! `Command::None` changes nothing (the arm keeps its last twist, the hand
+//! its last command) and does not feed the watchdog: it is no fresh command.
 //! Attribute `fail_at_s` (> 0): from that time the arm's commands no longer
 //! reach the servo (a cut link), so its watchdog brakes it.
 
 use eima_plugin_api::{
-    ActuatorCommand, AttrSpec, AttrValue, AttributeSet, ChannelWriter, Component, ComponentDescriptor, DriverSetup,
-    HardwareDriver, PluginError,
+    ARM, Attributes, ChannelWriter, Command, Component, DriverSetup, HAND, HardwareDriver, Output, Outputs,
+    PluginError, Pose, Provided,
+    channels::{
+        ARM_FLANGE_POSE, ARM_JOINTS, ARM_LINK_POSES, ARM_POSE, OBJECT_POSE_VALUES, SIM_OBJECT_POSES, link_pose_values,
+    },
 };
 use eima_sensing::WEISS_6X13;
 use eima_sim_world::{
-    Arm, BarrettHand, CellNoise, CommandWatchdog, DISPLAY_PERIOD, HandCommand, HandStep, LINK_POSES_UNIT,
-    OBJECT_POSE_VALUES, OBJECT_POSES_UNIT, Obb, Rng, WatchdogState, World, due, link_pose_values, link_poses,
-    object_poses, pa10, place_arm, pose_array, tool_along_flange, world_from_json,
+    Arm, BarrettHand, CellNoise, CommandWatchdog, DISPLAY_PERIOD, HandCommand, HandStep, Obb, Rng, WatchdogState,
+    World, due, link_poses, object_poses, pa10, place_arm, pose_array, tool_along_flange,
 };
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::spec::*;
 
-const CELLS: usize = WEISS_6X13.cells();
+/// The values of `arm.link_poses` for the PA-10's 7 joints.
+const LINK_POSE_VALUES: usize = link_pose_values(7);
+
+/// The PA-10's limit table: lower limits, upper limits, speed limits.
+fn limit_table() -> [[f64; 7]; 3] {
+    pa10(Isometry3::identity(), Isometry3::identity()).limit_table()
+}
+
+/// The attributes of `pa10.sim`.
+#[derive(Attributes, Clone, Debug)]
+pub struct Pa10SimAttributes {
+    /// `sim`: this simulation (the only backend of this build).
+    #[attr(choices = ["sim"], default = "sim")]
+    pub backend: String,
+    /// Lower joint limits (OpenHRP3 PA10).
+    #[attr(unit = "rad", range = (-7, 7), default = limit_table()[0])]
+    pub joint_min: [f64; 7],
+    /// Upper joint limits (OpenHRP3 PA10).
+    #[attr(unit = "rad", range = (-7, 7), default = limit_table()[1])]
+    pub joint_max: [f64; 7],
+    /// Joint speed limits (assumed, PLATFORMS.md).
+    #[attr(unit = "rad/s", range = (0, 20), default = limit_table()[2])]
+    pub joint_max_speed: [f64; 7],
+    /// The JR3 low-pass cut-off: one of 500, 125, 31.25, 7.813, 1.953, 0.4883.
+    #[attr(unit = "Hz", range = (0.4, 501.0), default = 31.25)]
+    pub jr3_filter_hz: f64,
+    /// Simulated link failure: from this time the arm's commands no longer arrive (0: never).
+    #[attr(unit = "s", range = (0, 1e6), default = 0.0)]
+    pub fail_at_s: f64,
+    /// Command watchdog: missed 2 ms servo cycles (the arm channels' period) after which the servo brakes the arm and goes silent (3, the real servo's).
+    #[attr(range = (1, 1000), default = WATCHDOG_CYCLES)]
+    pub watchdog_cycles: u32,
+    /// How fast the tripped watchdog brakes the tool (assumed).
+    #[attr(unit = "m/s²", range = (0.1, 100.0), default = BRAKE_DECELERATION)]
+    pub brake_deceleration: f64,
+}
 
 /// The simulated PA-10, JR3 and Barrett hand (see the module docs).
 pub struct Pa10Sim {
-    limits: [[f64; 7]; 3],
-    fail_at: f64,
-    filter_hz: f64,
+    a: Pa10SimAttributes,
+    out: Channels,
     q: [f64; 7],
     twist: Vector6<f64>,
     hand_command: HandCommand,
     time: f64,
     watchdog: CommandWatchdog,
     running: Option<Running>,
+}
+
+/// Where `publish` writes each channel.
+struct Channels {
+    pose: Output<Pose>,
+    joints: Output<[f64; 7]>,
+    flange: Output<Pose>,
+    wrench: Output<[f64; 6]>,
+    acceleration: Output<[f64; 3]>,
+    position: Output<[f64; 4]>,
+    strain: Output<[f64; 3]>,
+    tips: [Output<[f64; TIP_CELLS]>; 3],
+    links: Output<[f64; LINK_POSE_VALUES]>,
+    objects: Output<[f64; OBJECT_POSE_VALUES]>,
 }
 
 struct Running {
@@ -73,7 +126,7 @@ struct Running {
     acceleration: Vector3<f64>,
     last_velocity: Option<Vector3<f64>>,
     last_position: Option<Vector3<f64>>,
-    tactile: [[f64; CELLS]; 3],
+    tactile: [[f64; TIP_CELLS]; 3],
     tactile_noise: CellNoise,
     jr3_noise: Rng,
     strain_noise: Rng,
@@ -83,114 +136,73 @@ struct Running {
     jr3_tick: (f64, f64, f64),
 }
 
-mod ch {
-    pub const POSE: usize = 0;
-    pub const JOINTS: usize = 1;
-    pub const FLANGE: usize = 2;
-    pub const WRENCH: usize = 3;
-    pub const ACCELERATION: usize = 4;
-    pub const POSITION: usize = 5;
-    pub const STRAIN: usize = 6;
-    pub const TIPS: usize = 7;
-    pub const LINKS: usize = 10;
-    pub const OBJECTS: usize = 11;
-}
-
-fn default_limits() -> [[f64; 7]; 3] {
-    pa10(Isometry3::identity(), Isometry3::identity()).limit_table()
-}
-
 /// The tool centre point (between the fingertips) in the flange frame.
 pub fn tool() -> Isometry3<f64> {
     tool_along_flange(TOOL_OFFSET)
 }
 
+/// A pose as a pose channel's sample.
+fn sample(p: &Isometry3<f64>) -> Pose {
+    let [x, y, z, qx, qy, qz, qw] = pose_array(p);
+    Pose { position: [x, y, z], orientation: [qx, qy, qz, qw] }
+}
+
 impl Component for Pa10Sim {
     const ID: &'static str = "pa10.sim";
-
-    fn descriptor() -> ComponentDescriptor {
-        let [min, max, speed] = default_limits();
-        ComponentDescriptor::driver(Self::ID, &["arm", "hand"])
-            .doc("Simulated Mitsubishi PA-10 arm, JR3 wrist force/torque sensor and Barrett BH8-280 hand in the shared world.")
-            .provides("arm.pose", 7, SERVO_PERIOD, "m, quaternion (tool centre point, world)")
-            .provides("arm.joints", 7, SERVO_PERIOD, "rad")
-            .provides("arm.flange_pose", 7, SERVO_PERIOD, "m, quaternion (flange, base frame)")
-            .provides("jr3.wrench", 6, 0.001, "N, N·m (on the sensor, its axes: the tool's)")
-            .provides("jr3.acceleration", 3, 0.001, "m/s² (the sensor's, world axes)")
-            .provides("barrett.position", 4, HAND_PERIOD, "rad (F1, F2, F3 proximal, spread)")
-            .provides("barrett.strain", 3, HAND_PERIOD, "counts (F1, F2, F3; ≈ 2000 at no load)")
-            .provides("weiss.f1", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
-            .provides("weiss.f2", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
-            .provides("weiss.f3", CELLS as u32, TACTILE_PERIOD, "counts (6 × 13, row-major, row 0 at the tip)")
-            // For display only (recordings draw the scene from them); no
-            // condition reads them.
-            .provides("arm.link_poses", link_pose_values(7) as u32, DISPLAY_PERIOD, LINK_POSES_UNIT)
-            .provides("sim.object_poses", OBJECT_POSE_VALUES as u32, DISPLAY_PERIOD, OBJECT_POSES_UNIT)
-            .attribute(
-                AttrSpec::text("backend")
-                    .doc("`sim`: this simulation (the only backend of this build).")
-                    .default_value(AttrValue::Text("sim".into())),
-            )
-            .attribute(AttrSpec::vector("joint_min", "rad", 7).doc("Lower joint limits (OpenHRP3 PA10).").range(-7.0, 7.0).default_vector(&min))
-            .attribute(AttrSpec::vector("joint_max", "rad", 7).doc("Upper joint limits (OpenHRP3 PA10).").range(-7.0, 7.0).default_vector(&max))
-            .attribute(
-                AttrSpec::vector("joint_max_speed", "rad/s", 7)
-                    .doc("Joint speed limits (assumed, PLATFORMS.md).")
-                    .range(0.0, 20.0)
-                    .default_vector(&speed),
-            )
-            .attribute(
-                AttrSpec::number("jr3_filter_hz", "Hz")
-                    .doc("The JR3 low-pass cut-off: one of 500, 125, 31.25, 7.813, 1.953, 0.4883.")
-                    .range(0.4, 501.0)
-                    .default_number(31.25),
-            )
-            .attribute(
-                AttrSpec::number("fail_at_s", "s")
-                    .doc("Simulated link failure: from this time the arm's commands no longer arrive (0: never).")
-                    .range(0.0, 1e6)
-                    .default_number(0.0),
-            )
-            .attribute(
-                AttrSpec::number("watchdog_cycles", "")
-                    .doc("Command watchdog: missed 2 ms servo cycles (the arm channels' period) after which the servo brakes the arm and goes silent (3, the real servo's).")
-                    .range(1.0, 1000.0)
-                    .default_number(WATCHDOG_CYCLES),
-            )
-            .attribute(
-                AttrSpec::number("brake_deceleration", "m/s²")
-                    .doc("How fast the tripped watchdog brakes the tool (assumed).")
-                    .range(0.1, 100.0)
-                    .default_number(BRAKE_DECELERATION),
-            )
-    }
+    const DOC: &'static str =
+        "Simulated Mitsubishi PA-10 arm, JR3 wrist force/torque sensor and Barrett BH8-280 hand in the shared world.";
+    type Attributes = Pa10SimAttributes;
 }
 
 impl HardwareDriver for Pa10Sim {
-    fn build(a: &AttributeSet) -> Result<Self, PluginError> {
-        let backend = a.text("backend")?;
-        if backend != "sim" {
-            return Err(PluginError::new(format!(
-                "backend `{backend}` is not in this build of pa10.sim; only `sim` is"
-            )));
-        }
-        let mut limits = [[0.0; 7]; 3];
-        for (row, name) in limits.iter_mut().zip(["joint_min", "joint_max", "joint_max_speed"]) {
-            row.copy_from_slice(a.vector(name)?);
-        }
-        if (0..7).any(|i| limits[0][i] >= limits[1][i]) {
+    const ACTUATORS: &'static [&'static str] = &[ARM, HAND];
+    const PROVIDES: &'static [Provided] = &[
+        ARM_POSE.every(SERVO_PERIOD),
+        ARM_JOINTS.with_len::<7>().every(SERVO_PERIOD),
+        ARM_FLANGE_POSE.every(SERVO_PERIOD),
+        JR3_WRENCH.every(JR3_PERIOD),
+        JR3_ACCELERATION.every(JR3_PERIOD),
+        BARRETT_POSITION.every(HAND_PERIOD),
+        BARRETT_STRAIN.every(HAND_PERIOD),
+        WEISS_F1.every(TACTILE_PERIOD),
+        WEISS_F2.every(TACTILE_PERIOD),
+        WEISS_F3.every(TACTILE_PERIOD),
+        // For display only (recordings draw the scene from them).
+        ARM_LINK_POSES.with_len::<LINK_POSE_VALUES>().every(DISPLAY_PERIOD),
+        SIM_OBJECT_POSES.every(DISPLAY_PERIOD),
+    ];
+
+    fn build(a: Pa10SimAttributes, outputs: &Outputs) -> Result<Self, PluginError> {
+        if (0..7).any(|i| a.joint_min[i] >= a.joint_max[i]) {
             return Err(PluginError::new("every joint_min must be below its joint_max"));
         }
-        let filter_hz = a.number("jr3_filter_hz")?;
+        let filter_hz = a.jr3_filter_hz;
         if !JR3_FILTERS.iter().any(|f| (f - filter_hz).abs() < 1e-3) {
             return Err(PluginError::new(format!(
                 "jr3_filter_hz {filter_hz} is not one of the JR3's cut-offs {JR3_FILTERS:?}"
             )));
         }
+        let out = Channels {
+            pose: outputs.get(ARM_POSE)?,
+            joints: outputs.get(ARM_JOINTS.with_len())?,
+            flange: outputs.get(ARM_FLANGE_POSE)?,
+            wrench: outputs.get(JR3_WRENCH)?,
+            acceleration: outputs.get(JR3_ACCELERATION)?,
+            position: outputs.get(BARRETT_POSITION)?,
+            strain: outputs.get(BARRETT_STRAIN)?,
+            tips: [outputs.get(WEISS_F1)?, outputs.get(WEISS_F2)?, outputs.get(WEISS_F3)?],
+            links: outputs.get(ARM_LINK_POSES.with_len())?,
+            objects: outputs.get(SIM_OBJECT_POSES)?,
+        };
+        let watchdog = CommandWatchdog::new(
+            SERVO_PERIOD,
+            f64::from(a.watchdog_cycles),
+            a.brake_deceleration,
+            BRAKE_ANGULAR_DECELERATION,
+        );
         Ok(Self {
-            limits,
-            fail_at: a.number("fail_at_s")?,
-            filter_hz,
+            a,
+            out,
             q: [0.0; 7],
             twist: Vector6::zeros(),
             hand_command: HandCommand {
@@ -200,22 +212,17 @@ impl HardwareDriver for Pa10Sim {
                 force_limits: [FINGER_MAX_FORCE; 3],
             },
             time: 0.0,
-            watchdog: CommandWatchdog::new(
-                SERVO_PERIOD,
-                a.number("watchdog_cycles")?,
-                a.number("brake_deceleration")?,
-                BRAKE_ANGULAR_DECELERATION,
-            ),
+            watchdog,
             running: None,
         })
     }
 
     fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
         let b = setup.base_pose;
-        let (arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
-            .map_err(PluginError::new)?;
+        let limits = [self.a.joint_min, self.a.joint_max, self.a.joint_max_speed];
+        let (arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &limits, &setup.home_joints)?;
         self.q = q;
-        let mut world = world_from_json(setup.world_json.as_str()).map_err(PluginError::new)?;
+        let mut world = World::from_spec(&setup.world)?;
         self.running = Some(Running {
             tool: arm.tool_in_world(&self.q),
             arm,
@@ -226,7 +233,7 @@ impl HardwareDriver for Pa10Sim {
             acceleration: Vector3::zeros(),
             last_velocity: None,
             last_position: None,
-            tactile: [[0.0; CELLS]; 3],
+            tactile: [[0.0; TIP_CELLS]; 3],
             tactile_noise: CellNoise::new(&mut world.noise_source(), TACTILE_NOISE, TACTILE_MAX_COUNT),
             jr3_noise: world.noise_source(),
             strain_noise: world.noise_source(),
@@ -237,29 +244,35 @@ impl HardwareDriver for Pa10Sim {
         Ok(())
     }
 
-    fn command(&mut self, actuator: usize, command: &ActuatorCommand) -> Result<(), PluginError> {
+    fn command(&mut self, actuator: usize, command: &Command) -> Result<(), PluginError> {
         if !command.is_finite() {
             return Err(PluginError::new(format!("pa10.sim: a non-finite command for actuator {actuator}")));
         }
-        match actuator {
-            0 => {
-                if self.fail_at > 0.0 && self.time >= self.fail_at {
+        match (actuator, command) {
+            (0 | 1, Command::None) => {}
+            (0, Command::Twist(t)) => {
+                if self.a.fail_at_s > 0.0 && self.time >= self.a.fail_at_s {
                     return Ok(()); // the link is cut: the servo never hears it
                 }
                 if self.watchdog.fed() {
-                    let t = command.twist();
                     self.twist =
                         Vector6::new(t.linear[0], t.linear[1], t.linear[2], t.angular[0], t.angular[1], t.angular[2]);
                 }
             }
-            1 => {
-                let v = command.as_slice();
-                let get = |i: usize, d: f64| v.get(i).copied().unwrap_or(d);
-                let c = &mut self.hand_command;
-                c.spread = get(0, c.spread);
-                c.targets = [get(1, c.targets[0]), get(2, c.targets[1]), get(3, c.targets[2])];
-                c.speed = get(4, c.speed).clamp(0.0, FINGER_SPEED);
-                c.force_limits = [5, 6, 7].map(|i| get(i, FINGER_MAX_FORCE).clamp(0.0, FINGER_MAX_FORCE));
+            (1, Command::Fingers(f)) => {
+                self.hand_command = HandCommand {
+                    spread: f.spread,
+                    targets: f.angles,
+                    speed: f.speed.clamp(0.0, FINGER_SPEED),
+                    force_limits: f.forces.map(|f| f.clamp(0.0, FINGER_MAX_FORCE)),
+                };
+            }
+            (0 | 1, other) => {
+                let (name, takes) = [(ARM, "twist"), (HAND, "fingers")][actuator];
+                return Err(PluginError::new(format!(
+                    "pa10.sim: the {name} takes {takes} commands, not {} commands",
+                    other.kind()
+                )));
             }
             _ => {
                 return Err(PluginError::new(format!(
@@ -326,7 +339,7 @@ impl HardwareDriver for Pa10Sim {
         // (Computed once for the tick length: a lockstep run keeps it.)
         if r.jr3_tick.0 != dt {
             let samples = (JR3_RAW_RATE * dt).round().max(1.0);
-            let alpha = 1.0 - (-std::f64::consts::TAU * self.filter_hz / JR3_RAW_RATE).exp();
+            let alpha = 1.0 - (-std::f64::consts::TAU * self.a.jr3_filter_hz / JR3_RAW_RATE).exp();
             let keep = (1.0 - alpha).powf(samples);
             let gain = alpha * ((1.0 - keep * keep) / (1.0 - (1.0 - alpha) * (1.0 - alpha))).sqrt();
             r.jr3_tick = (dt, keep, gain);
@@ -349,10 +362,11 @@ impl HardwareDriver for Pa10Sim {
         };
         let due = |next: &mut f64, period: f64| due(next, period, time_s);
         // A braked servo no longer answers: the arm's channels go stale.
+        let c = &self.out;
         if !self.watchdog.silent() && due(&mut r.next[0], SERVO_PERIOD) {
-            out.write(ch::POSE, &pose_array(&r.tool), time_s);
-            out.write(ch::JOINTS, &self.q, time_s);
-            out.write(ch::FLANGE, &pose_array(&r.arm.flange_in_base(&self.q)), time_s);
+            out.write(c.pose, sample(&r.tool), time_s);
+            out.write(c.joints, &self.q, time_s);
+            out.write(c.flange, sample(&r.arm.flange_in_base(&self.q)), time_s);
         }
         // The JR3 at the control rate, quantised to its counts.
         let mut w = r.filtered;
@@ -362,12 +376,12 @@ impl HardwareDriver for Pa10Sim {
             let counts = (*v / lsb).clamp(-JR3_COUNTS, JR3_COUNTS);
             *v = ((counts + 0.5 * counts.signum()) as i32) as f64 * lsb;
         }
-        out.write(ch::WRENCH, &w, time_s);
+        out.write(c.wrench, &w, time_s);
         let a = r.acceleration;
-        out.write(ch::ACCELERATION, &[a.x, a.y, a.z], time_s);
+        out.write(c.acceleration, &[a.x, a.y, a.z], time_s);
         if due(&mut r.next[1], HAND_PERIOD) {
             let f = &r.hand.fingers;
-            out.write(ch::POSITION, &[f[0].proximal, f[1].proximal, f[2].proximal, r.hand.spread], time_s);
+            out.write(c.position, &[f[0].proximal, f[1].proximal, f[2].proximal, r.hand.spread], time_s);
             let noisy = r.world.noise;
             let mut strain = [0.0; 3];
             for (s, finger) in strain.iter_mut().zip(f) {
@@ -375,23 +389,23 @@ impl HardwareDriver for Pa10Sim {
                 let counts = STRAIN_ZERO + finger.force * STRAIN_LEVER * STRAIN_COUNTS_PER_NM + noise;
                 *s = ((counts.clamp(0.0, 4095.0) + 0.5) as u32) as f64;
             }
-            out.write(ch::STRAIN, &strain, time_s);
+            out.write(c.strain, &strain, time_s);
         }
         if due(&mut r.next[2], TACTILE_PERIOD) {
-            for k in 0..3 {
-                out.write(ch::TIPS + k, &r.tactile[k], time_s);
+            for (tip, cells) in c.tips.iter().zip(&r.tactile) {
+                out.write(*tip, cells, time_s);
             }
         }
         if due(&mut r.next[3], DISPLAY_PERIOD) {
             // The arm's frames come from the servo's joints: braked, it is silent.
             if !self.watchdog.silent() {
-                let mut links = [0.0; link_pose_values(7)];
+                let mut links = [0.0; LINK_POSE_VALUES];
                 link_poses(&r.arm, &self.q, &mut links);
-                out.write(ch::LINKS, &links, time_s);
+                out.write(c.links, &links, time_s);
             }
             let mut objects = [0.0; OBJECT_POSE_VALUES];
             object_poses(&r.world, &mut objects);
-            out.write(ch::OBJECTS, &objects, time_s);
+            out.write(c.objects, &objects, time_s);
         }
         Ok(())
     }
@@ -411,7 +425,7 @@ const TIP_SURFACE_OFFSET: [f64; 3] = [0.0, 0.017, 0.031];
 /// pad's width on a box face; along the pad, where the object's side
 /// overlaps it), modulated by the surface texture under each row.
 fn render_tips(
-    out: &mut [[f64; CELLS]; 3],
+    out: &mut [[f64; TIP_CELLS]; 3],
     hand: &BarrettHand,
     step: &HandStep,
     world: &World,

@@ -1,13 +1,17 @@
 //! Every figure of the platform, in one place, with its source
-//! (`PLATFORMS.md`) or marked **assumed** where no public figure was found.
+//! (`PLATFORMS.md`) or marked **assumed** where no public figure was found,
+//! and the platform's own sensor channels (the arm's are the well-known ones
+//! of `eima_plugin_api::channels`).
 
+use eima_plugin_api::Channel;
+use eima_sensing::WEISS_6X13;
 use eima_sim_world::BarrettGeometry;
 use nalgebra::Vector2;
 
 /// The PA-10's servo command cycle, s (2 ms; orca-robotics MhiPA10Arcnet docs).
 pub const SERVO_PERIOD: f64 = 0.002;
 /// Missed command cycles after which the servo brakes (3; same source).
-pub const WATCHDOG_CYCLES: f64 = 3.0;
+pub const WATCHDOG_CYCLES: u32 = 3;
 /// How fast the braked arm slows the tool, m/s² (**assumed**).
 pub const BRAKE_DECELERATION: f64 = 5.0;
 /// How fast the braked arm slows the tool's rotation, rad/s² (**assumed**).
@@ -61,10 +65,7 @@ pub fn barrett_geometry() -> BarrettGeometry {
         max_spread: std::f64::consts::PI,
         breakaway_torque: BREAKAWAY_TORQUE,
         stiffness: 2.0e4,
-        pad: [
-            eima_sensing::WEISS_6X13.cols as f64 * eima_sensing::WEISS_6X13.pitch,
-            eima_sensing::WEISS_6X13.rows as f64 * eima_sensing::WEISS_6X13.pitch,
-        ],
+        pad: [WEISS_6X13.cols as f64 * WEISS_6X13.pitch, WEISS_6X13.rows as f64 * WEISS_6X13.pitch],
         hold_force: FINGER_HOLD_FORCE,
     }
 }
@@ -75,6 +76,8 @@ pub fn centre_spread() -> f64 {
     (0.025f64 / KNUCKLE_Y).atan()
 }
 
+/// The cells of a fingertip array (6 × 13 Weiss cells).
+pub const TIP_CELLS: usize = WEISS_6X13.cells();
 /// Fingertip arrays' frame period, s (**assumed**: 230 Hz, as the PG70's pads).
 pub const TACTILE_PERIOD: f64 = 1.0 / 230.0;
 /// Fingertip arrays' noise, counts standard deviation (**assumed**).
@@ -86,6 +89,8 @@ pub const TACTILE_MAX_COUNT: f64 = 4095.0;
 pub const JR3_FULL_SCALE: [f64; 2] = [200.0, 12.0];
 /// JR3 counts at full scale (±16384; jr3_pci.h).
 pub const JR3_COUNTS: f64 = 16384.0;
+/// How often the JR3's wrench and acceleration are published, s (the control rate).
+pub const JR3_PERIOD: f64 = 0.001;
 /// JR3 raw sample rate, Hz (8 kHz; jr3_pci.h).
 pub const JR3_RAW_RATE: f64 = 8000.0;
 /// The JR3's cascaded low-pass cut-offs, Hz (jr3_pci.h).
@@ -96,3 +101,20 @@ pub const JR3_NOISE: [f64; 2] = [0.3, 0.02];
 pub const HAND_MASS: f64 = 1.2;
 /// Stiffness of a contact between the robot and the world, N/m (**assumed**).
 pub const CONTACT_STIFFNESS: f64 = 5000.0;
+
+/// The JR3's wrench: force N, torque N·m, on the sensor in its axes (the tool's).
+pub const JR3_WRENCH: Channel<[f64; 6]> = Channel::new("jr3.wrench", "N, N·m (on the sensor, its axes: the tool's)");
+/// The JR3's accelerometer, world axes.
+pub const JR3_ACCELERATION: Channel<[f64; 3]> = Channel::new("jr3.acceleration", "m/s² (the sensor's, world axes)");
+/// The Barrett's three proximal angles, then its spread.
+pub const BARRETT_POSITION: Channel<[f64; 4]> = Channel::new("barrett.position", "rad (F1, F2, F3 proximal, spread)");
+/// The Barrett's strain gauges ([`STRAIN_ZERO`] at no load, [`STRAIN_COUNTS_PER_NM`]).
+pub const BARRETT_STRAIN: Channel<[f64; 3]> = Channel::new("barrett.strain", "counts (F1, F2, F3; ≈ 2000 at no load)");
+/// The fingertip arrays' layout.
+const TIP_UNIT: &str = "counts (6 × 13, row-major, row 0 at the tip)";
+/// F1's fingertip array.
+pub const WEISS_F1: Channel<[f64; TIP_CELLS]> = Channel::new("weiss.f1", TIP_UNIT);
+/// F2's fingertip array.
+pub const WEISS_F2: Channel<[f64; TIP_CELLS]> = Channel::new("weiss.f2", TIP_UNIT);
+/// F3's fingertip array.
+pub const WEISS_F3: Channel<[f64; TIP_CELLS]> = Channel::new("weiss.f3", TIP_UNIT);
