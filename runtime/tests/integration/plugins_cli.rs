@@ -44,7 +44,7 @@ fn seed_manifests_list_their_components_as_json() {
                 assert_eq!(c["kind"], d.kind.name());
                 let actuators: Vec<&str> = d.actuators.iter().map(|a| a.as_str()).collect();
                 assert_eq!(c["actuators"], serde_json::json!(actuators));
-                let requires: Vec<&str> = d.requires.iter().map(|a| a.as_str()).collect();
+                let requires: Vec<&str> = d.requires.iter().map(|a| a.name.as_str()).collect();
                 assert_eq!(c["requires"], serde_json::json!(requires));
                 let names: Vec<&str> = d.attributes.iter().map(|a| a.name.as_str()).collect();
                 let json_names: Vec<&str> =
