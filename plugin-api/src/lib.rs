@@ -128,6 +128,7 @@ extern crate self as eima_plugin_api;
 
 mod alloc;
 mod attr;
+mod attr_serde;
 mod channel;
 mod command;
 mod component;

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use eima_plugin_api::{API_VERSION, AttrSpec, ComponentDescriptor, abi_stable::std_types::ROption};
-use eima_runtime::{LoadedBundle, Manifest, ManifestError, Registry, SearchPath, exit, translate::attr_json};
+use eima_runtime::{LoadedBundle, Manifest, ManifestError, Registry, SearchPath, exit};
 use serde_json::{Value, json};
 
 use super::{Failure, print_json, print_text};
@@ -47,7 +47,7 @@ fn attribute_json(a: &AttrSpec) -> Value {
         "unit": a.unit.as_str(),
         "doc": a.doc.as_str(),
         "required": a.default.is_none(),
-        "default": match &a.default { ROption::RSome(v) => attr_json(v), ROption::RNone => Value::Null },
+        "default": match &a.default { ROption::RSome(v) => serde_json::json!(v), ROption::RNone => Value::Null },
         "range": match a.range { ROption::RSome(r) => json!([r.min, r.max]), ROption::RNone => Value::Null },
         "len": if a.len == 0 { Value::Null } else { json!(a.len) },
         "len_is_multiple": a.len_is_multiple,

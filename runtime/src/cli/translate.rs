@@ -89,8 +89,8 @@ fn text(m: &EmbodiedMachine) -> String {
         let _ = writeln!(s, "\nstate {} ({}){}", st.name, st.ty.name(), if st.implicit { " [implicit]" } else { "" });
         for c in &st.controllers {
             let _ = writeln!(s, "  controller {} → {}, priority {}", c.id, c.actuator, c.priority);
-            for (k, v) in &c.attributes {
-                let _ = writeln!(s, "    {k} = {}", value(v));
+            for a in c.attributes.entries.iter() {
+                let _ = writeln!(s, "    {} = {}", a.name, value(&serde_json::json!(a.value)));
             }
         }
         for t in &st.transitions {
@@ -107,7 +107,12 @@ fn text(m: &EmbodiedMachine) -> String {
                 if t.implicit { " [implicit]" } else { "" }
             );
             for c in &t.conditions {
-                let attrs: Vec<String> = c.attributes.iter().map(|(k, v)| format!("{k} = {}", value(v))).collect();
+                let attrs: Vec<String> = c
+                    .attributes
+                    .entries
+                    .iter()
+                    .map(|a| format!("{} = {}", a.name, value(&serde_json::json!(a.value))))
+                    .collect();
                 let _ = writeln!(
                     s,
                     "    condition {} ({}){}",

@@ -16,16 +16,8 @@ use crate::{
     action::{Property, StateType},
     manifest::Manifest,
     plugin::{BuildError, Registry},
-    translate::{Attributes, EmbodiedMachine, EmbodiedState},
+    translate::{EmbodiedMachine, EmbodiedState},
 };
-
-fn attributes_from_json(map: &Attributes) -> Result<AttributeSet, String> {
-    let mut set = AttributeSet::new();
-    for (k, v) in map {
-        set.set(k, crate::translate::attr_from_json(v).map_err(|e| format!("`{k}`: {e}"))?);
-    }
-    Ok(set)
-}
 
 /// What the manifest's drivers give a run.
 struct Devices {
@@ -176,13 +168,11 @@ impl StateBuilder<'_> {
     }
 
     fn state(&mut self, s: &EmbodiedState) -> Result<ExecState, StartError> {
-        let inconsistent = |id: &str, e: String| StartError::Inconsistent(format!("state `{}`, `{id}`: {e}", s.name));
         let build = |error| StartError::Build { state: s.name.clone(), error };
         let mut controllers = Vec::new();
         for c in &s.controllers {
-            let attrs = attributes_from_json(&c.attributes).map_err(|e| inconsistent(&c.id, e))?;
             let slots = self.slots(&s.name, &c.id)?;
-            let controller = self.registry.build_controller(&c.id, &attrs, &slots).map_err(build)?;
+            let controller = self.registry.build_controller(&c.id, &c.attributes, &slots).map_err(build)?;
             let actuator = self.actuators.iter().position(|a| a.name == c.actuator).ok_or_else(|| {
                 StartError::MissingActuator {
                     state: s.name.clone(),
@@ -204,9 +194,8 @@ impl StateBuilder<'_> {
             let mut conditions = Vec::new();
             let mut properties: Vec<Property> = Vec::new();
             for c in &t.conditions {
-                let attrs = attributes_from_json(&c.attributes).map_err(|e| inconsistent(&c.id, e))?;
                 let slots = self.slots(&s.name, &c.id)?;
-                let condition = self.registry.build_condition(&c.id, &attrs, &slots).map_err(build)?;
+                let condition = self.registry.build_condition(&c.id, &c.attributes, &slots).map_err(build)?;
                 let calls = self.call_ids(&c.id, CallKind::Condition, ["enter", "check", "set_attribute"]);
                 conditions.push(ExecCondition { condition, calls });
                 if !properties.contains(&c.property) {

@@ -77,7 +77,7 @@ pub enum LoadError {
     },
     /// Built against another plugin-api release line.
     #[error(
-        "{}: bundle `{}` {} was built against plugin-api {} ({}); this runtime speaks plugin-api {}: rebuild the bundle against plugin-api {}",
+        "{}: bundle `{}` {} was built against plugin-api {} ({}); this runtime speaks plugin-api {}: rebuild the bundle against plugin-api {}\n  help: docs/writing-plugins.md says what changed between release lines and how to port a bundle",
         .0.path.display(), .0.bundle, .0.bundle_version, .0.bundle_api, .0.rustc, .0.runtime_api, .0.runtime_api
     )]
     ApiMismatch(Box<ApiMismatch>),

@@ -252,7 +252,7 @@ pub fn load_bundle(path: &Path, found_in: FoundIn, sha256: Option<&str>) -> Resu
             path,
             bundle: name,
             bundle_version: version,
-            bundle_api: api_version.line(),
+            bundle_api: api_version.to_string(),
             rustc,
             runtime_api: runtime.line(),
         })));

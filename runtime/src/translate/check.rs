@@ -252,6 +252,31 @@ impl Checker<'_> {
     }
 }
 
+/// The states' names, types and objects, read before their bodies so that
+/// transitions can be resolved.
+struct StateHeads<'v> {
+    names: Vec<Option<&'v str>>,
+    types: Vec<Option<StateType>>,
+    maps: Vec<Option<&'v Map<String, Value>>>,
+}
+
+impl<'v> StateHeads<'v> {
+    fn index_of(&self, n: &str) -> Option<usize> {
+        self.names.iter().position(|m| *m == Some(n))
+    }
+
+    fn known_names(&self) -> Vec<&'v str> {
+        self.names.iter().flatten().copied().collect()
+    }
+}
+
+/// What the state bodies tell about the graph.
+struct Graph {
+    successors: Vec<Vec<usize>>,
+    /// Whether every transition's destination is a state.
+    all_resolved: bool,
+}
+
 /// Checks the embodied machine `value` (a parsed file) against the
 /// manifest and the loaded bundles; the typed machine, or every problem.
 pub fn check_embodied(
@@ -265,113 +290,139 @@ pub fn check_embodied(
     let Some(top) = cx.object(value, &root, "an embodied machine", &TOP_KEYS, &required) else {
         return Err(cx.issues);
     };
-    if let Some(p) = cx.string(top, &root, "platform")
-        && p != manifest.platform
-    {
-        let help = Some(format!("translate the action with this platform's manifest ({})", manifest.file.display()));
-        let message = format!("the machine is for platform `{p}`, the manifest is `{}`", manifest.platform);
-        cx.issue(&root.key("platform"), message, help);
-    }
-    if top.get("action").is_some_and(|a| !a.is_string()) {
-        cx.issue(&root.key("action"), "`action` must be a string", None);
-    }
-    if let Some(r) = top.get("control_rate_hz")
-        && !r.as_f64().is_some_and(|r| r.is_finite() && r > 0.0)
-    {
-        cx.issue(&root.key("control_rate_hz"), "`control_rate_hz` must be a positive number of Hz", None);
-    }
+    cx.header(top, &root, manifest);
     let obstacles = top.get("world").map(|w| cx.world(w, &root.key("world"))).unwrap_or_default();
-
-    // The states: names first, so transitions can be resolved.
     let states_at = root.key("states");
-    let states: &[Value] = match top.get("states").map(|s| s.as_array()) {
-        Some(Some(s)) => s,
-        Some(None) => {
-            cx.issue(&states_at, "`states` must be an array", None);
-            &[]
+    let states = cx.array(top, &root, "states");
+    let heads = cx.state_heads(states, &states_at);
+    let initial = cx.string(top, &root, "initial").and_then(|n| {
+        let i = heads.index_of(n);
+        if i.is_none() {
+            let help = did_you_mean(n, heads.known_names());
+            cx.issue(&root.key("initial"), format!("the initial state `{n}` is no state of the machine"), help);
         }
-        None => &[],
-    };
-    let mut names: Vec<Option<&str>> = Vec::new();
-    let mut types: Vec<Option<StateType>> = Vec::new();
-    let mut maps = Vec::new();
-    for (i, s) in states.iter().enumerate() {
-        let at = states_at.index(i);
-        let map = cx.object(s, &at, "a state", &STATE_KEYS, &["name", "type", "controllers", "transitions"]);
-        let name = map.and_then(|m| cx.string(m, &at, "name"));
-        if let Some(n) = name {
-            if n.is_empty() {
-                cx.issue(&at.key("name"), "a state's name must not be empty", None);
-            } else if let Some(first) = names.iter().position(|m| *m == Some(n)) {
-                cx.issue(&at.key("name"), format!("a second state named `{n}` (the first is /states/{first})"), None);
-            }
+        i
+    });
+    let mut graph = Graph { successors: vec![Vec::new(); states.len()], all_resolved: true };
+    for (i, map) in heads.maps.iter().enumerate() {
+        if let Some(map) = map {
+            cx.state_body(map, i, &heads, &mut graph, (manifest, &obstacles), &states_at);
         }
-        let ty = map.and_then(|m| cx.string(m, &at, "type")).and_then(|t| {
-            let ty = StateType::from_name(t);
-            if ty.is_none() {
-                let help = did_you_mean(t, StateType::ALL.map(StateType::name))
-                    .or_else(|| Some(format!("the types: {}", StateType::ALL.map(StateType::name).join(", "))));
-                cx.issue(&at.key("type"), format!("unknown state type `{t}`"), help);
-            }
-            ty
-        });
-        if let Some(m) = map {
-            cx.boolean(m, &at, "implicit");
-        }
-        names.push(name);
-        types.push(ty);
-        maps.push(map);
     }
-    let index_of = |n: &str| names.iter().position(|m| *m == Some(n));
-    let state_names: Vec<&str> = names.iter().flatten().copied().collect();
-    let initial = match cx.string(top, &root, "initial") {
-        Some(n) => {
-            let i = index_of(n);
-            if i.is_none() {
-                let help = did_you_mean(n, &state_names);
-                cx.issue(&root.key("initial"), format!("the initial state `{n}` is no state of the machine"), help);
-            }
-            i
-        }
-        None => None,
-    };
+    if let Some(initial) = initial
+        && graph.all_resolved
+        && heads.names.iter().all(Option::is_some)
+    {
+        cx.reachability(initial, &heads, &graph, &states_at);
+    }
+    if !cx.issues.is_empty() {
+        return Err(cx.issues);
+    }
+    serde_json::from_value(value.clone())
+        .map_err(|e| vec![EmbodiedIssue { pointer: String::new(), message: e.to_string(), help: None }])
+}
 
-    // Each state's controllers and transitions.
-    let mut successors: Vec<Vec<usize>> = vec![Vec::new(); states.len()];
-    let mut all_resolved = true;
-    for (i, map) in maps.iter().enumerate() {
-        let Some(map) = map else { continue };
-        let at = states_at.index(i);
-        let end = types[i].is_some_and(StateType::is_end);
-        let name = names[i].unwrap_or("?");
-        let list = |cx: &mut Checker<'_>, key: &str| -> &[Value] {
-            match map.get(key).map(|v| v.as_array()) {
-                Some(Some(a)) => a,
-                Some(None) => {
-                    cx.issue(&at.key(key), format!("`{key}` must be an array"), None);
-                    &[]
-                }
-                None => &[],
+impl<'a> Checker<'a> {
+    /// `map[key]` as an array (absent: empty).
+    fn array<'v>(&mut self, map: &'v Map<String, Value>, at: &Ptr, key: &str) -> &'v [Value] {
+        match map.get(key).map(|v| v.as_array()) {
+            Some(Some(a)) => a,
+            Some(None) => {
+                self.issue(&at.key(key), format!("`{key}` must be an array"), None);
+                &[]
             }
-        };
-        let controllers = list(&mut cx, "controllers");
-        let transitions = list(&mut cx, "transitions");
+            None => &[],
+        }
+    }
+
+    /// The platform, the action's name and the rate.
+    fn header(&mut self, top: &Map<String, Value>, root: &Ptr, manifest: &Manifest) {
+        if let Some(p) = self.string(top, root, "platform")
+            && p != manifest.platform
+        {
+            let help =
+                Some(format!("translate the action with this platform's manifest ({})", manifest.file.display()));
+            let message = format!("the machine is for platform `{p}`, the manifest is `{}`", manifest.platform);
+            self.issue(&root.key("platform"), message, help);
+        }
+        if top.get("action").is_some_and(|a| !a.is_string()) {
+            self.issue(&root.key("action"), "`action` must be a string", None);
+        }
+        if let Some(r) = top.get("control_rate_hz")
+            && !r.as_f64().is_some_and(|r| r.is_finite() && r > 0.0)
+        {
+            self.issue(&root.key("control_rate_hz"), "`control_rate_hz` must be a positive number of Hz", None);
+        }
+    }
+
+    /// Each state's name (unique, not empty) and type.
+    fn state_heads<'v>(&mut self, states: &'v [Value], states_at: &Ptr) -> StateHeads<'v> {
+        let mut heads = StateHeads { names: Vec::new(), types: Vec::new(), maps: Vec::new() };
+        for (i, s) in states.iter().enumerate() {
+            let at = states_at.index(i);
+            let map = self.object(s, &at, "a state", &STATE_KEYS, &["name", "type", "controllers", "transitions"]);
+            let name = map.and_then(|m| self.string(m, &at, "name"));
+            if let Some(n) = name {
+                if n.is_empty() {
+                    self.issue(&at.key("name"), "a state's name must not be empty", None);
+                } else if let Some(first) = heads.index_of(n) {
+                    self.issue(
+                        &at.key("name"),
+                        format!("a second state named `{n}` (the first is /states/{first})"),
+                        None,
+                    );
+                }
+            }
+            let ty = map.and_then(|m| self.string(m, &at, "type")).and_then(|t| {
+                let ty = StateType::from_name(t);
+                if ty.is_none() {
+                    let help = did_you_mean(t, StateType::ALL.map(StateType::name))
+                        .or_else(|| Some(format!("the types: {}", StateType::ALL.map(StateType::name).join(", "))));
+                    self.issue(&at.key("type"), format!("unknown state type `{t}`"), help);
+                }
+                ty
+            });
+            if let Some(m) = map {
+                self.boolean(m, &at, "implicit");
+            }
+            heads.names.push(name);
+            heads.types.push(ty);
+            heads.maps.push(map);
+        }
+        heads
+    }
+
+    /// State `i`'s controllers and transitions.
+    fn state_body(
+        &mut self,
+        map: &Map<String, Value>,
+        i: usize,
+        heads: &StateHeads<'_>,
+        graph: &mut Graph,
+        (manifest, obstacles): (&Manifest, &[ObstacleBox]),
+        states_at: &Ptr,
+    ) {
+        let at = states_at.index(i);
+        let end = heads.types[i].is_some_and(StateType::is_end);
+        let name = heads.names[i].unwrap_or("?");
+        let controllers = self.array(map, &at, "controllers");
+        let transitions = self.array(map, &at, "transitions");
         if end && !controllers.is_empty() {
-            cx.issue(
+            self.issue(
                 &at.key("controllers"),
                 format!("end state `{name}` runs controllers"),
                 Some("an end state ends the machine: it runs nothing; remove them".to_owned()),
             );
         }
         if end && !transitions.is_empty() {
-            cx.issue(
+            self.issue(
                 &at.key("transitions"),
                 format!("end state `{name}` has outgoing transitions"),
                 Some("an end state ends the machine; remove them".to_owned()),
             );
         }
-        if !end && types[i].is_some() && transitions.is_empty() {
-            cx.issue(
+        if !end && heads.types[i].is_some() && transitions.is_empty() {
+            self.issue(
                 &at.key("transitions"),
                 format!("state `{name}` has no outgoing transition"),
                 Some("the machine would stop here: add a transition from it".to_owned()),
@@ -380,134 +431,129 @@ pub fn check_embodied(
         let mut claimed: Vec<(String, i64, usize)> = Vec::new();
         for (j, c) in controllers.iter().enumerate() {
             let at = at.key("controllers").index(j);
-            let Some(c) = cx.object(c, &at, "a controller", &CONTROLLER_KEYS, &CONTROLLER_KEYS) else { continue };
-            let actuator = cx.string(c, &at, "actuator");
-            let priority = c.get("priority").and_then(Value::as_i64);
-            if c.get("priority").is_some() && priority.is_none() {
-                cx.issue(&at.key("priority"), "`priority` must be an integer", None);
-            }
-            let Some(id) = cx.string(c, &at, "id") else { continue };
-            let Some(d) = cx.component(id, &at, ComponentKind::Controller) else { continue };
-            let own = d.actuators.first().map(|a| a.as_str()).unwrap_or_default();
-            if let Some(a) = actuator
-                && a != own
-            {
-                cx.issue(&at.key("actuator"), format!("`{id}` commands the `{own}`, not the `{a}`"), None);
-            }
-            if let Some(p) = priority {
-                if let Some((other, _, k)) = claimed.iter().find(|(a, q, _)| a == own && *q == p) {
-                    cx.issue(
-                        &at.key("priority"),
-                        format!("`{other}` (controllers/{k}) and `{id}` both claim the {own} at priority {p}"),
-                        Some(
-                            "give them different priorities: the arbitrator picks one command per actuator by priority"
-                                .to_owned(),
-                        ),
-                    );
-                }
-                claimed.push((id.to_owned(), p, j));
-            }
-            cx.attributes(c.get("attributes"), &at, id, &d.attributes);
+            let waypoints = self.controller(c, &at, &mut claimed, j);
             // The waypoints it follows, in the world frame.
-            if let Some(xs) = c.get("attributes").and_then(|a| a.get("positions")).and_then(Value::as_array) {
-                let xs: Vec<f64> = xs.iter().filter_map(Value::as_f64).collect();
-                for (k, p) in xs.chunks_exact(3).enumerate() {
-                    for problem in waypoint_problems(manifest, &obstacles, name, [p[0], p[1], p[2]]) {
-                        let at = at.key("attributes").key("positions");
-                        cx.issue(&at, format!("waypoint {k}: {}", problem.message), problem.help);
-                    }
+            for (k, p) in waypoints.chunks_exact(3).enumerate() {
+                for problem in waypoint_problems(manifest, obstacles, name, [p[0], p[1], p[2]]) {
+                    let at = at.key("attributes").key("positions");
+                    self.issue(&at, format!("waypoint {k}: {}", problem.message), problem.help);
                 }
             }
         }
         for (j, t) in transitions.iter().enumerate() {
             let at = at.key("transitions").index(j);
-            let Some(t) = cx.object(t, &at, "a transition", &TRANSITION_KEYS, &["destination", "conditions"]) else {
-                all_resolved = false;
-                continue;
-            };
-            cx.boolean(t, &at, "implicit");
-            match cx.string(t, &at, "destination") {
-                Some(d) => match index_of(d) {
-                    Some(k) => successors[i].push(k),
-                    None => {
-                        all_resolved = false;
-                        let help = did_you_mean(d, &state_names);
-                        cx.issue(&at.key("destination"), format!("a transition to `{d}`, which is no state"), help);
-                    }
-                },
-                None => all_resolved = false,
-            }
-            let conditions: &[Value] = match t.get("conditions").map(|c| c.as_array()) {
-                Some(Some(c)) => c,
-                Some(None) => {
-                    cx.issue(&at.key("conditions"), "`conditions` must be an array", None);
-                    &[]
-                }
-                None => &[],
-            };
-            if t.get("conditions").is_some_and(Value::is_array) && conditions.is_empty() {
-                cx.issue(
-                    &at.key("conditions"),
-                    "a transition without conditions would fire at once",
-                    Some("give it the conditions of its properties".to_owned()),
-                );
-            }
-            for (k, c) in conditions.iter().enumerate() {
-                let at = at.key("conditions").index(k);
-                let Some(c) = cx.object(c, &at, "a condition", &CONDITION_KEYS, &CONDITION_KEYS) else { continue };
-                if let Some(p) = cx.string(c, &at, "property")
-                    && Property::from_name(p).is_none()
-                {
-                    let help = did_you_mean(p, Property::ALL.map(Property::name))
-                        .or_else(|| Some(format!("the properties: {}", Property::ALL.map(Property::name).join(", "))));
-                    cx.issue(&at.key("property"), format!("unknown transition property `{p}`"), help);
-                }
-                let Some(id) = cx.string(c, &at, "id") else { continue };
-                if let Some(d) = cx.component(id, &at, ComponentKind::Condition) {
-                    cx.attributes(c.get("attributes"), &at, id, &d.attributes);
-                }
+            match self.transition(t, &at, heads) {
+                Some(k) => graph.successors[i].push(k),
+                None => graph.all_resolved = false,
             }
         }
     }
 
-    // Reachability, as `validate` checks it for actions.
-    if let Some(initial) = initial
-        && all_resolved
-        && names.iter().all(Option::is_some)
-    {
-        let mut seen = vec![false; states.len()];
+    /// A controller instance; the waypoints it follows (its `positions`).
+    fn controller(&mut self, c: &Value, at: &Ptr, claimed: &mut Vec<(String, i64, usize)>, j: usize) -> Vec<f64> {
+        let Some(c) = self.object(c, at, "a controller", &CONTROLLER_KEYS, &CONTROLLER_KEYS) else { return Vec::new() };
+        let actuator = self.string(c, at, "actuator");
+        let priority = c.get("priority").and_then(Value::as_i64);
+        if c.get("priority").is_some() && priority.is_none() {
+            self.issue(&at.key("priority"), "`priority` must be an integer", None);
+        }
+        let Some(id) = self.string(c, at, "id") else { return Vec::new() };
+        let Some(d) = self.component(id, at, ComponentKind::Controller) else { return Vec::new() };
+        let own = d.actuators.first().map(|a| a.as_str()).unwrap_or_default();
+        if let Some(a) = actuator
+            && a != own
+        {
+            self.issue(&at.key("actuator"), format!("`{id}` commands the `{own}`, not the `{a}`"), None);
+        }
+        if let Some(p) = priority {
+            if let Some((other, _, k)) = claimed.iter().find(|(a, q, _)| a == own && *q == p) {
+                self.issue(
+                    &at.key("priority"),
+                    format!("`{other}` (controllers/{k}) and `{id}` both claim the {own} at priority {p}"),
+                    Some(
+                        "give them different priorities: the arbitrator picks one command per actuator by priority"
+                            .to_owned(),
+                    ),
+                );
+            }
+            claimed.push((id.to_owned(), p, j));
+        }
+        self.attributes(c.get("attributes"), at, id, &d.attributes);
+        let positions = c.get("attributes").and_then(|a| a.get("positions")).and_then(Value::as_array);
+        positions.into_iter().flatten().filter_map(Value::as_f64).collect()
+    }
+
+    /// A transition and its conditions; its destination's index, if it is a state.
+    fn transition(&mut self, t: &Value, at: &Ptr, heads: &StateHeads<'_>) -> Option<usize> {
+        let t = self.object(t, at, "a transition", &TRANSITION_KEYS, &["destination", "conditions"])?;
+        self.boolean(t, at, "implicit");
+        let destination = self.string(t, at, "destination").and_then(|d| {
+            let k = heads.index_of(d);
+            if k.is_none() {
+                let help = did_you_mean(d, heads.known_names());
+                self.issue(&at.key("destination"), format!("a transition to `{d}`, which is no state"), help);
+            }
+            k
+        });
+        let conditions = self.array(t, at, "conditions");
+        if t.get("conditions").is_some_and(Value::is_array) && conditions.is_empty() {
+            self.issue(
+                &at.key("conditions"),
+                "a transition without conditions would fire at once",
+                Some("give it the conditions of its properties".to_owned()),
+            );
+        }
+        for (k, c) in conditions.iter().enumerate() {
+            self.condition(c, &at.key("conditions").index(k));
+        }
+        destination
+    }
+
+    fn condition(&mut self, c: &Value, at: &Ptr) {
+        let Some(c) = self.object(c, at, "a condition", &CONDITION_KEYS, &CONDITION_KEYS) else { return };
+        if let Some(p) = self.string(c, at, "property")
+            && Property::from_name(p).is_none()
+        {
+            let help = did_you_mean(p, Property::ALL.map(Property::name))
+                .or_else(|| Some(format!("the properties: {}", Property::ALL.map(Property::name).join(", "))));
+            self.issue(&at.key("property"), format!("unknown transition property `{p}`"), help);
+        }
+        let Some(id) = self.string(c, at, "id") else { return };
+        if let Some(d) = self.component(id, at, ComponentKind::Condition) {
+            self.attributes(c.get("attributes"), at, id, &d.attributes);
+        }
+    }
+
+    /// Every state reachable from the initial one, and a success end state
+    /// among them, as `validate` checks it for actions.
+    fn reachability(&mut self, initial: usize, heads: &StateHeads<'_>, graph: &Graph, states_at: &Ptr) {
+        let mut seen = vec![false; heads.names.len()];
         let mut queue = VecDeque::from([initial]);
         seen[initial] = true;
         while let Some(s) = queue.pop_front() {
-            for &d in &successors[s] {
+            for &d in &graph.successors[s] {
                 if !seen[d] {
                     seen[d] = true;
                     queue.push_back(d);
                 }
             }
         }
-        let initial_name = names[initial].unwrap_or_default();
+        let initial_name = heads.names[initial].unwrap_or_default();
         for (i, reached) in seen.iter().enumerate() {
             if !reached {
                 let message = format!(
                     "state `{}` cannot be reached from the initial state `{initial_name}`",
-                    names[i].unwrap_or_default()
+                    heads.names[i].unwrap_or_default()
                 );
-                cx.issue(&states_at.index(i), message, Some("add a transition into it, or remove it".to_owned()));
+                self.issue(&states_at.index(i), message, Some("add a transition into it, or remove it".to_owned()));
             }
         }
-        if types.iter().all(Option::is_some) && !types.contains(&Some(StateType::Success)) {
-            cx.issue(
-                &states_at,
+        if heads.types.iter().all(Option::is_some) && !heads.types.contains(&Some(StateType::Success)) {
+            self.issue(
+                states_at,
                 "the machine has no success end state",
                 Some("add a state of type `success`".to_owned()),
             );
         }
     }
-
-    if !cx.issues.is_empty() {
-        return Err(cx.issues);
-    }
-    serde_json::from_value(value.clone())
-        .map_err(|e| vec![EmbodiedIssue { pointer: String::new(), message: e.to_string(), help: None }])
 }

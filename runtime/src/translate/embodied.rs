@@ -2,6 +2,7 @@
 //! as the documented, versioned JSON format of DESIGN.md (`eima translate
 //! --json` writes it; `eima run --embodied` reads it).
 
+use eima_plugin_api::AttributeSet;
 use serde::{Deserialize, Serialize};
 
 use crate::action::{Property, StateType};
@@ -10,9 +11,6 @@ use crate::action::{Property, StateType};
 pub const EMBODIED_FORMAT: &str = "eima.embodied_machine";
 /// The version of the embodied-machine format this runtime writes and reads.
 pub const EMBODIED_FORMAT_VERSION: u32 = 1;
-
-/// An attribute value in JSON: a number, a boolean, a string or an array of numbers.
-pub type Attributes = serde_json::Map<String, serde_json::Value>;
 
 /// The embodiment-specific state machine of one action on one platform.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,7 +104,7 @@ pub struct ControllerInstance {
     /// Its arbitration priority (higher wins).
     pub priority: i64,
     /// Every attribute of its schema, typed and checked.
-    pub attributes: Attributes,
+    pub attributes: AttributeSet,
 }
 
 /// A transition of the embodied machine: a conjunction of condition instances.
@@ -131,5 +129,5 @@ pub struct ConditionInstance {
     /// The abstract property it stands for.
     pub property: Property,
     /// Every attribute of its schema, typed and checked.
-    pub attributes: Attributes,
+    pub attributes: AttributeSet,
 }

@@ -24,18 +24,19 @@ mod embodied;
 
 use std::fmt;
 
-use eima_plugin_api::{AttrValue, AttributeSet, ComponentKind};
-use serde_json::{Value, json};
+use eima_plugin_api::{AttrValue, AttributeSet, ComponentDescriptor, ComponentKind, HAND};
+use serde::Deserialize;
+use serde_json::Value;
 
 pub use check::{EmbodiedIssue, check_embodied};
 pub use embodied::{
-    Attributes, ConditionInstance, ControllerInstance, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine,
-    EmbodiedState, EmbodiedTransition, World, WorldObject, WorldObstacle,
+    ConditionInstance, ControllerInstance, EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, EmbodiedState,
+    EmbodiedTransition, World, WorldObject, WorldObstacle,
 };
 
 use crate::{
-    action::{AbstractMachine, Frame, Property, Source, Span, State, StateType, Waypoint},
-    manifest::{ComponentUse, Located, Manifest},
+    action::{AbstractMachine, Frame, Property, Source, Span, State, StateType, Transition, Waypoint},
+    manifest::{ComponentUse, HandShape, Located, Manifest, StateRule},
     plugin::Registry,
 };
 
@@ -86,6 +87,13 @@ pub use crate::action::IMPLICIT_FAILURE;
 /// manifest must map both.
 const IMPLICIT_PROPERTIES: [Property; 2] = [Property::HardwareFailure, Property::Timeout];
 
+/// A state's trajectory in world coordinates, as the arm controller's attributes.
+struct WorldTrajectory {
+    positions: Vec<f64>,
+    orientations: Vec<f64>,
+    any_orientation: bool,
+}
+
 struct Ctx<'a> {
     machine: &'a AbstractMachine,
     source: &'a Source,
@@ -94,41 +102,10 @@ struct Ctx<'a> {
     errors: Vec<TranslateError>,
 }
 
-/// An attribute value from JSON (the inverse of [`attr_json`]); the error
-/// says what kind of value is expected.
+/// An attribute value from JSON (a number, a boolean, a string or an array
+/// of numbers); the error says what kind of value is expected.
 pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
-    Ok(match v {
-        Value::Bool(b) => AttrValue::Bool(*b),
-        Value::Number(n) => match n.as_i64() {
-            Some(i) => AttrValue::Integer(i),
-            None => AttrValue::Number(n.as_f64().ok_or("not a number")?),
-        },
-        Value::String(s) => AttrValue::Text(s.as_str().into()),
-        Value::Array(xs) => AttrValue::Vector(
-            xs.iter()
-                .map(|x| x.as_f64().ok_or("an array of numbers is expected"))
-                .collect::<Result<Vec<_>, _>>()?
-                .into(),
-        ),
-        Value::Null | Value::Object(_) => {
-            return Err("a number, a boolean, a string or an array of numbers is expected".to_owned());
-        }
-    })
-}
-
-/// An attribute value as JSON: a number, a boolean, a string or an array of numbers.
-pub fn attr_json(v: &AttrValue) -> Value {
-    match v {
-        AttrValue::Number(x) => json!(x),
-        AttrValue::Integer(i) => json!(i),
-        AttrValue::Bool(b) => json!(b),
-        AttrValue::Text(s) => json!(s.as_str()),
-        AttrValue::Vector(xs) => json!(xs.as_slice()),
-    }
-}
-
-fn attrs_json(set: &AttributeSet) -> Attributes {
-    set.entries.iter().map(|a| (a.name.to_string(), attr_json(&a.value))).collect()
+    AttrValue::deserialize(v).map_err(|e| e.to_string())
 }
 
 /// Rotates `v` by the unit quaternion `q = [x, y, z, w]`.
@@ -238,7 +215,7 @@ pub(crate) fn waypoint_problems(
     out
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
     fn at_action(&self, span: Span) -> String {
         let (l, c) = self.source.line_col(span.start);
         format!("{}:{l}:{c}", self.source.name())
@@ -360,14 +337,13 @@ impl Ctx<'_> {
         }
     }
 
-    fn state_controllers(&mut self, state: &State) -> Vec<ControllerInstance> {
+    /// The most specific `[[state]]` rule of the mapping that matches `state`.
+    fn mapping_rule(&mut self, state: &State) -> Option<&'a StateRule> {
         let manifest = self.manifest;
-        let matching: Vec<_> = manifest
-            .states
-            .iter()
-            .filter(|r| r.matches(state.ty, state.movement, state.hand_shape.as_deref()))
-            .collect();
-        let Some(rule) = matching.iter().max_by_key(|r| r.specificity()).copied() else {
+        let matching =
+            manifest.states.iter().filter(|r| r.matches(state.ty, state.movement, state.hand_shape.as_deref()));
+        let rule = matching.max_by_key(|r| r.specificity());
+        if rule.is_none() {
             let pattern = format!(
                 "type = \"{}\", movement = \"{}\", hand_shape = \"{}\"",
                 state.ty.name(),
@@ -381,95 +357,63 @@ impl Ctx<'_> {
                 None,
                 Some(format!("add a [[state]] rule matching it to {}", manifest.file.display())),
             );
-            return Vec::new();
-        };
-        let hand = match &state.hand_shape {
-            Some(h) => match manifest.hand_shapes.get(h) {
-                Some(config) => Some(config),
-                None => {
-                    let known: Vec<&str> = manifest.hand_shapes.keys().map(String::as_str).collect();
-                    self.error(
-                        Blame::Action,
-                        format!(
-                            "hand shape `{h}` of state `{}` is unknown to platform `{}`",
-                            state.name, manifest.platform
-                        ),
-                        Some(state.span),
-                        Some(&rule.at),
-                        Some(
-                            crate::suggest::did_you_mean(h, &known)
-                                .unwrap_or_else(|| format!("the platform maps: {}", known.join(", "))),
-                        ),
-                    );
-                    None
-                }
-            },
-            None => None,
-        };
-
-        // The state's own properties, in world coordinates.
-        // A waypoint without orientation among some with one is `[0, 0, 0,
-        // 0]`: the arm controller keeps the orientation the tool has when it
-        // starts towards that waypoint (actions/README.md).
-        let mut positions = Vec::new();
-        let mut orientations = Vec::new();
-        let mut with_orientation = 0;
-        if let Some(t) = &state.trajectory {
-            for w in &t.waypoints {
-                let (p, q) = self.world_waypoint(t.frame, w);
-                self.check_waypoint(state, w, p);
-                positions.extend(p);
-                with_orientation += usize::from(q.is_some());
-                orientations.extend(q.unwrap_or([0.0; 4]));
-            }
         }
+        rule
+    }
 
+    /// The platform's configuration of the state's hand shape. `Err` when
+    /// the state names a hand shape the platform does not map (reported).
+    fn hand_shape(&mut self, state: &State, rule: &StateRule) -> Result<Option<&'a HandShape>, ()> {
+        let Some(h) = &state.hand_shape else { return Ok(None) };
+        if let Some(config) = self.manifest.hand_shapes.get(h) {
+            return Ok(Some(config));
+        }
+        let known: Vec<&str> = self.manifest.hand_shapes.keys().map(String::as_str).collect();
+        let help = crate::suggest::did_you_mean(h, &known)
+            .unwrap_or_else(|| format!("the platform maps: {}", known.join(", ")));
+        self.error(
+            Blame::Action,
+            format!("hand shape `{h}` of state `{}` is unknown to platform `{}`", state.name, self.manifest.platform),
+            Some(state.span),
+            Some(&rule.at),
+            Some(help),
+        );
+        Err(())
+    }
+
+    /// The state's trajectory in world coordinates, each waypoint checked.
+    /// A waypoint without orientation among some with one is `[0, 0, 0, 0]`:
+    /// the arm controller keeps the orientation the tool has when it starts
+    /// towards that waypoint (actions/README.md).
+    fn trajectory(&mut self, state: &State) -> Option<WorldTrajectory> {
+        let t = state.trajectory.as_ref()?;
+        let mut out = WorldTrajectory { positions: Vec::new(), orientations: Vec::new(), any_orientation: false };
+        for w in &t.waypoints {
+            let (p, q) = self.world_waypoint(t.frame, w);
+            self.check_waypoint(state, w, p);
+            out.positions.extend(p);
+            out.any_orientation |= q.is_some();
+            out.orientations.extend(q.unwrap_or([0.0; 4]));
+        }
+        Some(out)
+    }
+
+    fn state_controllers(&mut self, state: &State) -> Vec<ControllerInstance> {
+        let Some(rule) = self.mapping_rule(state) else { return Vec::new() };
         // An unknown hand shape is reported once, not again as each hand
         // controller's missing attributes.
-        let hand_unknown = state.hand_shape.is_some() && hand.is_none();
+        let hand = self.hand_shape(state, rule);
+        let trajectory = self.trajectory(state);
         let mut out: Vec<ControllerInstance> = Vec::new();
         for u in &rule.controllers {
             let Some(d) = self.component(u, ComponentKind::Controller) else { continue };
             let actuator = d.actuators.first().map(|a| a.to_string()).unwrap_or_default();
-            if actuator == "hand" && hand_unknown {
-                continue;
-            }
-            let mut given = u.attributes.clone();
-            let mut from_action: Vec<&str> = Vec::new();
-            let has = |name: &str| d.attribute_index(name).is_some();
-            let offer =
-                |given: &mut AttributeSet, name: &'static str, value: AttrValue, from_action: &mut Vec<&str>| {
-                    if has(name) && given.get(name).is_none() {
-                        given.set(name, value);
-                        from_action.push(name);
-                    }
-                };
-            let mut from_hand_shape = Vec::new();
-            if actuator == "hand"
-                && let Some(config) = hand
-            {
-                for a in config.attributes.entries.iter() {
-                    if has(&a.name) && given.get(&a.name).is_none() {
-                        given.set(&a.name, a.value.clone());
-                        from_hand_shape
-                            .extend(config.attribute_at.iter().filter(|(n, _)| *n == a.name.as_str()).cloned());
-                    }
-                }
-            }
-            if state.trajectory.is_some() {
-                offer(&mut given, "positions", AttrValue::Vector(positions.clone().into()), &mut from_action);
-                if with_orientation > 0 {
-                    offer(&mut given, "orientations", AttrValue::Vector(orientations.clone().into()), &mut from_action);
-                }
-            }
-            if let Some(m) = state.movement {
-                offer(&mut given, "guarded", AttrValue::Bool(m == crate::action::Movement::Guarded), &mut from_action);
-            }
-            if let Some(o) = &self.machine.object {
-                offer(&mut given, "object_mass", AttrValue::Number(o.mass), &mut from_action);
-                offer(&mut given, "object_size", AttrValue::Vector(o.size.to_vec().into()), &mut from_action);
-            }
-            let Some(attributes) = self.resolve(u, &d, &given, &from_action, &from_hand_shape, state.span) else {
+            let hand = match hand {
+                Err(()) if actuator == HAND => continue,
+                Ok(Some(config)) if actuator == HAND => Some(config),
+                _ => None,
+            };
+            let Some(attributes) = self.controller_attributes(state, u, &d, hand, trajectory.as_ref()) else {
                 continue;
             };
             if let Some(other) = out.iter().find(|c| c.actuator == actuator && c.priority == u.priority) {
@@ -477,49 +421,80 @@ impl Ctx<'_> {
                     "state `{}`: `{}` and `{}` both claim the {actuator} at priority {}",
                     state.name, other.id, u.id, u.priority
                 );
-                self.error(
-                    Blame::Configuration,
-                    msg,
-                    Some(state.span),
-                    Some(&u.at),
-                    Some(
-                        "give them different priorities: the arbitrator picks one command per actuator by priority"
-                            .to_owned(),
-                    ),
-                );
+                let help = "give them different priorities: the arbitrator picks one command per actuator by priority";
+                self.error(Blame::Configuration, msg, Some(state.span), Some(&u.at), Some(help.to_owned()));
                 continue;
             }
-            out.push(ControllerInstance {
-                id: u.id.clone(),
-                actuator,
-                priority: u.priority,
-                attributes: attrs_json(&attributes),
-            });
+            out.push(ControllerInstance { id: u.id.clone(), actuator, priority: u.priority, attributes });
         }
-        // A trajectory no controller of the rule follows would be dropped in silence.
-        if let Some(t) = &state.trajectory
-            && !rule.controllers.is_empty()
-            && !out.iter().any(|c| c.attributes.contains_key("positions"))
-            && out.len() == rule.controllers.len()
-        {
-            let ids: Vec<&str> = out.iter().map(|c| c.id.as_str()).collect();
-            let at = rule.at.clone();
-            self.error(
-                Blame::Action,
-                format!(
-                    "state `{}` has a trajectory, but none of the controllers its mapping runs ({}) follows one",
-                    state.name,
-                    ids.join(", ")
-                ),
-                Some(t.span),
-                Some(&at),
-                Some(
-                    "map this kind of state to an arm controller that takes `positions`, or drop the trajectory"
-                        .to_owned(),
-                ),
-            );
+        if out.len() == rule.controllers.len() {
+            self.check_trajectory_followed(state, rule, &out);
         }
         out
+    }
+
+    /// A controller's attributes: the rule's, then the hand shape's, then
+    /// the state's and the object's, then the schema's defaults.
+    fn controller_attributes(
+        &mut self,
+        state: &State,
+        u: &ComponentUse,
+        d: &ComponentDescriptor,
+        hand: Option<&HandShape>,
+        trajectory: Option<&WorldTrajectory>,
+    ) -> Option<AttributeSet> {
+        let mut given = u.attributes.clone();
+        let mut from_hand_shape = Vec::new();
+        for a in hand.iter().flat_map(|config| config.attributes.entries.iter()) {
+            if d.attribute_index(&a.name).is_some() && given.get(&a.name).is_none() {
+                given.set(&a.name, a.value.clone());
+                let at = hand.iter().flat_map(|config| &config.attribute_at);
+                from_hand_shape.extend(at.filter(|(n, _)| *n == a.name.as_str()).cloned());
+            }
+        }
+        let mut from_action: Vec<&str> = Vec::new();
+        let mut offer = |name: &'static str, value: AttrValue| {
+            if d.attribute_index(name).is_some() && given.get(name).is_none() {
+                given.set(name, value);
+                from_action.push(name);
+            }
+        };
+        if let Some(t) = trajectory {
+            offer("positions", AttrValue::Vector(t.positions.clone().into()));
+            if t.any_orientation {
+                offer("orientations", AttrValue::Vector(t.orientations.clone().into()));
+            }
+        }
+        if let Some(m) = state.movement {
+            offer("guarded", AttrValue::Bool(m == crate::action::Movement::Guarded));
+        }
+        if let Some(o) = &self.machine.object {
+            offer("object_mass", AttrValue::Number(o.mass));
+            offer("object_size", AttrValue::Vector(o.size.to_vec().into()));
+        }
+        self.resolve(u, d, &given, &from_action, &from_hand_shape, state.span)
+    }
+
+    /// A trajectory that no controller of the rule follows would be dropped in silence.
+    fn check_trajectory_followed(&mut self, state: &State, rule: &StateRule, controllers: &[ControllerInstance]) {
+        let Some(t) = &state.trajectory else { return };
+        if rule.controllers.is_empty() || controllers.iter().any(|c| c.attributes.get("positions").is_some()) {
+            return;
+        }
+        let ids: Vec<&str> = controllers.iter().map(|c| c.id.as_str()).collect();
+        self.error(
+            Blame::Action,
+            format!(
+                "state `{}` has a trajectory, but none of the controllers its mapping runs ({}) follows one",
+                state.name,
+                ids.join(", ")
+            ),
+            Some(t.span),
+            Some(&rule.at),
+            Some(
+                "map this kind of state to an arm controller that takes `positions`, or drop the trajectory".to_owned(),
+            ),
+        );
     }
 
     /// The conditions of one abstract property.
@@ -555,9 +530,7 @@ impl Ctx<'_> {
                 }
             }
             match self.resolve(u, &d, &given, &from_action, &[], span) {
-                Some(attributes) => {
-                    out.push(ConditionInstance { id: u.id.clone(), property, attributes: attrs_json(&attributes) })
-                }
+                Some(attributes) => out.push(ConditionInstance { id: u.id.clone(), property, attributes }),
                 None => ok = false,
             }
         }
@@ -574,127 +547,134 @@ pub fn translate(
     registry: &Registry,
 ) -> Result<EmbodiedMachine, Vec<TranslateError>> {
     let mut cx = Ctx { machine, source, manifest, registry, errors: Vec::new() };
-    if manifest.limits.is_none() {
-        cx.error(
-            Blame::Configuration,
-            "the manifest has no [limits] (speeds and workspace box)".to_owned(),
-            None,
-            Some(&manifest.at),
-            None,
-        );
-    }
-    if manifest.robot.is_none() {
-        cx.error(
-            Blame::Configuration,
-            "the manifest has no [robot] (base pose, home joints, reach)".to_owned(),
-            None,
-            Some(&manifest.at),
-            None,
-        );
-    }
-    for p in IMPLICIT_PROPERTIES {
-        if !manifest.properties.contains_key(&p) {
-            cx.error(
-                Blame::Configuration,
-                format!(
-                    "platform `{}` maps no condition to the property `{}`, which the implicit transition of every working state needs",
-                    manifest.platform,
-                    p.name()
-                ),
-                None,
-                Some(&manifest.at),
-                Some(format!("add [[property.{}.condition]] to {}", p.name(), manifest.file.display())),
-            );
-        }
-    }
-
+    cx.check_manifest_complete();
     let failure = machine.implicit_failure_end();
-    let failure_name = failure.name.clone();
-
     let outgoing = machine.outgoing_by_state();
-    let mut states = Vec::new();
-    for (state, explicit) in machine.states.iter().zip(&outgoing) {
-        if state.ty.is_end() {
-            states.push(EmbodiedState {
-                name: state.name.clone(),
-                ty: state.ty,
-                implicit: false,
-                controllers: Vec::new(),
-                transitions: Vec::new(),
-            });
-            continue;
-        }
-        let controllers = cx.state_controllers(state);
-        let mut transitions = Vec::new();
-        if crate::action::gets_implicit_from(state, explicit, Property::HardwareFailure)
-            && let Some(conditions) = cx.conditions(Property::HardwareFailure, None, state.span)
-        {
-            transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
-        }
-        for t in explicit {
-            let mut conditions = Vec::new();
-            let mut ok = true;
-            for u in &t.properties {
-                match cx.conditions(u.property, u.seconds, u.span) {
-                    Some(c) => conditions.extend(c),
-                    None => ok = false,
-                }
-            }
-            if ok {
-                transitions.push(EmbodiedTransition {
-                    destination: machine.states[t.destination].name.clone(),
-                    implicit: false,
-                    conditions,
-                });
-            }
-        }
-        if crate::action::gets_implicit_from(state, explicit, Property::Timeout)
-            && let Some(conditions) = cx.conditions(Property::Timeout, None, state.span)
-        {
-            transitions.push(EmbodiedTransition { destination: failure_name.clone(), implicit: true, conditions });
-        }
-        states.push(EmbodiedState {
-            name: state.name.clone(),
-            ty: state.ty,
-            implicit: false,
-            controllers,
-            transitions,
-        });
-    }
+    let mut states: Vec<EmbodiedState> = machine
+        .states
+        .iter()
+        .zip(&outgoing)
+        .map(|(s, explicit)| cx.embodied_state(s, explicit, &failure.name))
+        .collect();
     if failure.added {
         states.push(EmbodiedState {
-            name: failure_name,
+            name: failure.name.clone(),
             ty: StateType::Failure,
             implicit: true,
             controllers: Vec::new(),
             transitions: Vec::new(),
         });
     }
+    cx.check_hand_shape_attributes();
+    if !cx.errors.is_empty() {
+        return Err(cx.errors);
+    }
+    Ok(EmbodiedMachine {
+        format: EMBODIED_FORMAT.to_owned(),
+        format_version: EMBODIED_FORMAT_VERSION,
+        platform: manifest.platform.clone(),
+        action: machine.name.clone(),
+        initial: machine.states[machine.initial].name.clone(),
+        control_rate_hz: manifest.control_rate_hz,
+        world: believed_world(machine),
+        states,
+    })
+}
 
-    // A hand-shape attribute that no hand controller of the mapping accepts is a typo.
-    for (name, config) in &manifest.hand_shapes {
-        for (attr, at) in &config.attribute_at {
-            let accepted = manifest.states.iter().flat_map(|r| &r.controllers).any(|u| {
-                registry.component(&u.id).is_some_and(|(_, d)| {
-                    d.actuators.first().is_some_and(|a| a == "hand") && d.attribute_index(attr).is_some()
-                })
-            });
-            if !accepted {
-                cx.error(
+impl Ctx<'_> {
+    /// What every translation needs of the manifest, whatever the action.
+    fn check_manifest_complete(&mut self) {
+        let manifest = self.manifest;
+        if manifest.limits.is_none() {
+            let msg = "the manifest has no [limits] (speeds and workspace box)".to_owned();
+            self.error(Blame::Configuration, msg, None, Some(&manifest.at), None);
+        }
+        if manifest.robot.is_none() {
+            let msg = "the manifest has no [robot] (base pose, home joints, reach)".to_owned();
+            self.error(Blame::Configuration, msg, None, Some(&manifest.at), None);
+        }
+        for p in IMPLICIT_PROPERTIES {
+            if !manifest.properties.contains_key(&p) {
+                self.error(
                     Blame::Configuration,
-                    format!("hand shape `{name}` sets `{attr}`, which no hand controller of the mapping accepts"),
+                    format!(
+                        "platform `{}` maps no condition to the property `{}`, which the implicit transition of every working state needs",
+                        manifest.platform,
+                        p.name()
+                    ),
                     None,
-                    Some(at),
-                    None,
+                    Some(&manifest.at),
+                    Some(format!("add [[property.{}.condition]] to {}", p.name(), manifest.file.display())),
                 );
             }
         }
     }
 
-    if !cx.errors.is_empty() {
-        return Err(cx.errors);
+    /// One state of the embodied machine; `failure` is where the implicit
+    /// transitions lead.
+    fn embodied_state(&mut self, state: &State, explicit: &[&Transition], failure: &str) -> EmbodiedState {
+        let mut out = EmbodiedState {
+            name: state.name.clone(),
+            ty: state.ty,
+            implicit: false,
+            controllers: Vec::new(),
+            transitions: Vec::new(),
+        };
+        if state.ty.is_end() {
+            return out;
+        }
+        out.controllers = self.state_controllers(state);
+        let implicit = |conditions| EmbodiedTransition { destination: failure.to_owned(), implicit: true, conditions };
+        if crate::action::gets_implicit_from(state, explicit, Property::HardwareFailure)
+            && let Some(conditions) = self.conditions(Property::HardwareFailure, None, state.span)
+        {
+            out.transitions.push(implicit(conditions));
+        }
+        for t in explicit {
+            let mut conditions = Vec::new();
+            let mut ok = true;
+            for u in &t.properties {
+                match self.conditions(u.property, u.seconds, u.span) {
+                    Some(c) => conditions.extend(c),
+                    None => ok = false,
+                }
+            }
+            if ok {
+                let destination = self.machine.states[t.destination].name.clone();
+                out.transitions.push(EmbodiedTransition { destination, implicit: false, conditions });
+            }
+        }
+        if crate::action::gets_implicit_from(state, explicit, Property::Timeout)
+            && let Some(conditions) = self.conditions(Property::Timeout, None, state.span)
+        {
+            out.transitions.push(implicit(conditions));
+        }
+        out
     }
-    let world = World {
+
+    /// A hand-shape attribute that no hand controller of the mapping accepts is a typo.
+    fn check_hand_shape_attributes(&mut self) {
+        let (manifest, registry) = (self.manifest, self.registry);
+        for (name, config) in &manifest.hand_shapes {
+            for (attr, at) in &config.attribute_at {
+                let accepted = manifest.states.iter().flat_map(|r| &r.controllers).any(|u| {
+                    registry.component(&u.id).is_some_and(|(_, d)| {
+                        d.actuators.first().is_some_and(|a| a == HAND) && d.attribute_index(attr).is_some()
+                    })
+                });
+                if !accepted {
+                    let msg =
+                        format!("hand shape `{name}` sets `{attr}`, which no hand controller of the mapping accepts");
+                    self.error(Blame::Configuration, msg, None, Some(at), None);
+                }
+            }
+        }
+    }
+}
+
+/// The action's beliefs about the world, as the embodied machine carries them.
+fn believed_world(machine: &AbstractMachine) -> World {
+    World {
         objects: machine
             .object
             .iter()
@@ -716,17 +696,7 @@ pub fn translate(
                 size: o.size,
             })
             .collect(),
-    };
-    Ok(EmbodiedMachine {
-        format: EMBODIED_FORMAT.to_owned(),
-        format_version: EMBODIED_FORMAT_VERSION,
-        platform: manifest.platform.clone(),
-        action: machine.name.clone(),
-        initial: machine.states[machine.initial].name.clone(),
-        control_rate_hz: manifest.control_rate_hz,
-        world,
-        states,
-    })
+    }
 }
 
 #[cfg(test)]

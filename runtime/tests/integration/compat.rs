@@ -55,7 +55,7 @@ fn build_fixture(dir: &Path, name: &str, source: &str, api: Api) -> PathBuf {
         }
         Api::Newer(version) => {
             let dependencies = format!(
-                "abi_stable = \"0.11.3\"\neima-plugin-api-derive = {{ path = {} }}\neima-world = {{ path = {} }}\n",
+                "abi_stable = \"0.11.3\"\nserde = \"1\"\neima-plugin-api-derive = {{ path = {} }}\neima-world = {{ path = {} }}\n",
                 quoted(&plugin_api.join("derive")),
                 quoted(&repo().join("world"))
             );

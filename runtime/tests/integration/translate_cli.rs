@@ -98,8 +98,7 @@ fn seed_actions_translate_to_the_embodied_format() {
             assert_eq!((arm.len(), hand.len()), (1, 1), "{}", st.name);
             // The trajectory, resolved from the object frame to the world.
             if let Some(t) = &a.trajectory {
-                let positions: Vec<f64> =
-                    arm[0].attributes["positions"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+                let positions: Vec<f64> = arm[0].attributes.vector("positions").unwrap().to_vec();
                 assert_eq!(positions.len(), 3 * t.waypoints.len());
                 for (i, w) in t.waypoints.iter().enumerate() {
                     for k in 0..3 {
@@ -110,14 +109,14 @@ fn seed_actions_translate_to_the_embodied_format() {
             }
             // The believed mass reaches the grip controller.
             if hand[0].id == "testhand.grip" {
-                assert_eq!(hand[0].attributes["object_mass"], object.mass);
+                assert_eq!(hand[0].attributes.number("object_mass").unwrap(), object.mass);
             }
             // Implicit hardware_failure first, implicit timeout last, both to the failure end.
             let first = st.transitions.first().unwrap();
             let last = st.transitions.last().unwrap();
             assert!(first.implicit && first.conditions[0].property == Property::HardwareFailure, "{}", st.name);
             assert!(last.implicit && last.conditions[0].property == Property::Timeout, "{}", st.name);
-            assert_eq!(last.conditions[0].attributes["seconds"], 12.0);
+            assert_eq!(last.conditions[0].attributes.number("seconds").unwrap(), 12.0);
             assert_eq!(
                 (first.destination.as_str(), last.destination.as_str()),
                 (failure.name.as_str(), failure.name.as_str())
@@ -149,10 +148,10 @@ fn hand_shapes_and_rule_attributes_reach_the_controllers() {
     let m: EmbodiedMachine = serde_json::from_str(&run.stdout).unwrap();
     let preshape = m.states.iter().find(|s| s.name == "preshape_hand").unwrap();
     let hand = preshape.controllers.iter().find(|c| c.actuator == "hand").unwrap();
-    assert_eq!(hand.attributes["opening"], 0.0425);
+    assert_eq!(hand.attributes.number("opening").unwrap(), 0.0425);
     let arm = preshape.controllers.iter().find(|c| c.actuator == "arm").unwrap();
     // preshape_hand is guarded: the guarded rule's speed.
-    assert_eq!(arm.attributes["max_linear_speed"], 0.05);
+    assert_eq!(arm.attributes.number("max_linear_speed").unwrap(), 0.05);
 }
 
 /// An explicit timeout's seconds reach the timeout condition, and no implicit one is added.
@@ -172,7 +171,7 @@ fn an_explicit_timeout_keeps_its_seconds() {
         approach.transitions.iter().filter(|t| t.conditions.iter().any(|c| c.property == Property::Timeout)).collect();
     assert_eq!(timeouts.len(), 1);
     assert!(!timeouts[0].implicit);
-    assert_eq!(timeouts[0].conditions[0].attributes["seconds"], 4.5);
+    assert_eq!(timeouts[0].conditions[0].attributes.number("seconds").unwrap(), 4.5);
 }
 
 /// An action without a failure end state gets an implicit one for its implicit transitions.
