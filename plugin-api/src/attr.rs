@@ -29,6 +29,7 @@ pub enum AttrType {
 
 impl AttrType {
     /// The lower-case name used in manifests and listings.
+    #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             AttrType::Number => "number",
@@ -64,6 +65,7 @@ pub enum AttrValue {
 
 impl AttrValue {
     /// The type of this value.
+    #[must_use]
     pub fn ty(&self) -> AttrType {
         match self {
             AttrValue::Number(_) => AttrType::Number,
@@ -75,6 +77,7 @@ impl AttrValue {
     }
 
     /// The number, if this is one.
+    #[must_use]
     pub fn as_number(&self) -> Option<f64> {
         match self {
             AttrValue::Number(v) => Some(*v),
@@ -83,6 +86,7 @@ impl AttrValue {
     }
 
     /// The whole number, if this is one.
+    #[must_use]
     pub fn as_integer(&self) -> Option<i64> {
         match self {
             AttrValue::Integer(v) => Some(*v),
@@ -91,6 +95,7 @@ impl AttrValue {
     }
 
     /// The boolean, if this is one.
+    #[must_use]
     pub fn as_bool(&self) -> Option<bool> {
         match self {
             AttrValue::Bool(v) => Some(*v),
@@ -99,6 +104,7 @@ impl AttrValue {
     }
 
     /// The string, if this is one.
+    #[must_use]
     pub fn as_text(&self) -> Option<&str> {
         match self {
             AttrValue::Text(v) => Some(v.as_str()),
@@ -107,6 +113,7 @@ impl AttrValue {
     }
 
     /// The numbers, if this is a vector.
+    #[must_use]
     pub fn as_vector(&self) -> Option<&[f64]> {
         match self {
             AttrValue::Vector(v) => Some(v.as_slice()),
@@ -148,6 +155,7 @@ pub struct AttrRange {
 
 impl AttrRange {
     /// Whether `v` lies in the range. NaN never does.
+    #[must_use]
     pub fn contains(&self, v: f64) -> bool {
         v >= self.min && v <= self.max
     }
@@ -196,6 +204,7 @@ impl AttrSpec {
 
     /// The attribute `name` of the Rust type `T` (what
     /// `#[derive(Attributes)]` writes for each field).
+    #[must_use]
     pub fn of<T: AttrField>(name: &str, unit: &str) -> Self {
         let mut s = Self::new(name, T::TYPE, unit);
         s.len = T::LEN;
@@ -203,12 +212,14 @@ impl AttrSpec {
     }
 
     /// An integer attribute.
+    #[must_use]
     pub fn integer(name: &str, unit: &str) -> Self {
         Self::new(name, AttrType::Integer, unit)
     }
 
     /// Makes a vector attribute a list of `tuple`-sized groups (positions:
     /// 3, quaternions: 4), possibly empty.
+    #[must_use]
     pub fn tuple(mut self, tuple: u32) -> Self {
         self.len = tuple;
         self.len_is_multiple = true;
@@ -216,27 +227,32 @@ impl AttrSpec {
     }
 
     /// Restricts a text attribute to `choices`.
+    #[must_use]
     pub fn choices(mut self, choices: &[&str]) -> Self {
         self.choices = choices.iter().map(|c| RString::from(*c)).collect();
         self
     }
 
     /// A number attribute.
+    #[must_use]
     pub fn number(name: &str, unit: &str) -> Self {
         Self::new(name, AttrType::Number, unit)
     }
 
     /// A boolean attribute.
+    #[must_use]
     pub fn boolean(name: &str) -> Self {
         Self::new(name, AttrType::Bool, "")
     }
 
     /// A text attribute.
+    #[must_use]
     pub fn text(name: &str) -> Self {
         Self::new(name, AttrType::Text, "")
     }
 
     /// A vector attribute with exactly `len` elements (0 = any).
+    #[must_use]
     pub fn vector(name: &str, unit: &str, len: u32) -> Self {
         let mut s = Self::new(name, AttrType::Vector, unit);
         s.len = len;
@@ -245,6 +261,7 @@ impl AttrSpec {
 
     /// A vector attribute whose length is a multiple of `tuple` (e.g. 3 for a
     /// list of positions), possibly empty.
+    #[must_use]
     pub fn vector_of(name: &str, unit: &str, tuple: u32) -> Self {
         let mut s = Self::vector(name, unit, tuple);
         s.len_is_multiple = true;
@@ -252,33 +269,39 @@ impl AttrSpec {
     }
 
     /// Sets the documentation sentence.
+    #[must_use]
     pub fn doc(mut self, doc: &str) -> Self {
         self.doc = doc.into();
         self
     }
 
     /// Sets the default value (making the attribute optional).
+    #[must_use]
     pub fn default_value(mut self, value: AttrValue) -> Self {
         self.default = ROption::RSome(value);
         self
     }
 
     /// Sets a number default.
+    #[must_use]
     pub fn default_number(self, value: f64) -> Self {
         self.default_value(AttrValue::Number(value))
     }
 
     /// Sets a vector default.
+    #[must_use]
     pub fn default_vector(self, value: &[f64]) -> Self {
         self.default_value(AttrValue::Vector(value.iter().copied().collect()))
     }
 
     /// Sets a boolean default.
+    #[must_use]
     pub fn default_bool(self, value: bool) -> Self {
         self.default_value(AttrValue::Bool(value))
     }
 
     /// Sets the inclusive range.
+    #[must_use]
     pub fn range(mut self, min: f64, max: f64) -> Self {
         self.range = ROption::RSome(AttrRange { min, max });
         self
@@ -288,6 +311,7 @@ impl AttrSpec {
     /// other one: an integer for a number attribute; a whole number for an
     /// integer attribute (a manifest's `8.0`, a JSON `8`). Anything else
     /// is returned as it is, for [`check`](Self::check) to judge.
+    #[must_use]
     pub fn coerce(&self, value: &AttrValue) -> AttrValue {
         match (self.ty, value) {
             (AttrType::Number, AttrValue::Integer(i)) => AttrValue::Number(*i as f64),
@@ -375,11 +399,13 @@ pub struct AttributeSet {
 
 impl AttributeSet {
     /// An empty set.
+    #[must_use]
     pub fn new() -> Self {
         Self::default()
     }
 
     /// Adds (or replaces) an attribute.
+    #[must_use]
     pub fn with(mut self, name: &str, value: AttrValue) -> Self {
         self.set(name, value);
         self
@@ -395,6 +421,7 @@ impl AttributeSet {
     }
 
     /// The value of `name`, if present.
+    #[must_use]
     pub fn get(&self, name: &str) -> Option<&AttrValue> {
         self.entries.iter().find(|a| a.name == name).map(|a| &a.value)
     }
@@ -520,6 +547,7 @@ pub trait AttrField: Sized {
     /// integer out of this type's range).
     fn from_value(value: &AttrValue) -> Option<Self>;
     /// For an enumerated text attribute: the names it may take.
+    #[must_use]
     fn choices() -> Vec<&'static str> {
         Vec::new()
     }

@@ -111,23 +111,27 @@ impl<T: Sample> std::fmt::Debug for Channel<T> {
 
 impl<T: Sample> Channel<T> {
     /// A channel named `name` whose values are in `unit`.
+    #[must_use]
     pub const fn new(name: &'static str, unit: &'static str) -> Self {
         Self { name, unit, display_only: false, sample: PhantomData }
     }
 
     /// The same channel, for display only (see [`Channel::display_only`]).
+    #[must_use]
     pub const fn for_display(mut self) -> Self {
         self.display_only = true;
         self
     }
 
     /// The channel as a reader lists it (`READS`).
+    #[must_use]
     pub const fn id(self) -> ChannelId {
         ChannelId { name: self.name, len: T::LEN as u32 }
     }
 
     /// The channel as a driver provides it, a sample every `period_s`
     /// (`PROVIDES`).
+    #[must_use]
     pub const fn every(self, period_s: f64) -> Provided {
         Provided { name: self.name, len: T::LEN as u32, period_s, unit: self.unit, display_only: self.display_only }
     }
@@ -193,11 +197,13 @@ impl<T: Sample> std::fmt::Debug for Input<T> {
 impl<T: Sample> Input<T> {
     /// A handle on `slot` (tests; the runtime's slots come through [`Inputs`]).
     /// `None` if the slot's length is not the sample's.
+    #[must_use]
     pub fn at(slot: ChannelSlot) -> Option<Self> {
         (T::LEN == 0 || slot.len as usize == T::LEN).then_some(Self { slot, sample: PhantomData })
     }
 
     /// Its slot in the frame.
+    #[must_use]
     pub fn slot(&self) -> ChannelSlot {
         self.slot
     }
@@ -234,6 +240,7 @@ pub struct Inputs<'a> {
 impl<'a> Inputs<'a> {
     /// The inputs of `component`, one slot per entry of `reads`, in order
     /// (built by the registration shims; in tests, by hand).
+    #[must_use]
     pub fn new(component: &'static str, reads: &'static [ChannelId], slots: &'a [ChannelSlot]) -> Self {
         Self { component, reads, slots }
     }
@@ -274,6 +281,7 @@ pub struct Outputs {
 impl Outputs {
     /// The outputs of `component` (built by the registration shims; in
     /// tests, by hand).
+    #[must_use]
     pub fn new(component: &'static str, provides: &'static [Provided]) -> Self {
         Self { component, provides }
     }
@@ -300,6 +308,7 @@ impl Outputs {
 impl Channel<Values> {
     /// This channel with `N` values per sample, as one platform provides it
     /// (`ARM_JOINTS.with_len::<6>()`).
+    #[must_use]
     pub const fn with_len<const N: usize>(self) -> Channel<[f64; N]> {
         Channel { name: self.name, unit: self.unit, display_only: self.display_only, sample: PhantomData }
     }
@@ -354,6 +363,7 @@ pub mod channels {
     .for_display();
 
     /// The length of [`ARM_LINK_POSES`] for an arm of `joints` joints.
+    #[must_use]
     pub const fn link_pose_values(joints: usize) -> usize {
         7 * (joints + 2)
     }

@@ -28,6 +28,7 @@ impl Twist {
     pub const ZERO: Twist = Twist { linear: [0.0; 3], angular: [0.0; 3] };
 
     /// A translation only.
+    #[must_use]
     pub const fn linear(linear: [f64; 3]) -> Twist {
         Twist { linear, angular: [0.0; 3] }
     }
@@ -82,6 +83,7 @@ pub enum Command {
 impl Command {
     /// The twist, if this is one.
     #[inline]
+    #[must_use]
     pub fn twist(&self) -> Option<&Twist> {
         match self {
             Command::Twist(t) => Some(t),
@@ -91,6 +93,7 @@ impl Command {
 
     /// The gripper command, if this is one.
     #[inline]
+    #[must_use]
     pub fn gripper(&self) -> Option<&GripperCommand> {
         match self {
             Command::Gripper(g) => Some(g),
@@ -100,6 +103,7 @@ impl Command {
 
     /// The fingers' command, if this is one.
     #[inline]
+    #[must_use]
     pub fn fingers(&self) -> Option<&FingersCommand> {
         match self {
             Command::Fingers(f) => Some(f),
@@ -108,6 +112,7 @@ impl Command {
     }
 
     /// The variant's name, for messages.
+    #[must_use]
     pub fn kind(&self) -> &'static str {
         match self {
             Command::None => "none",
@@ -118,6 +123,7 @@ impl Command {
     }
 
     /// Whether every number in it is finite.
+    #[must_use]
     pub fn is_finite(&self) -> bool {
         let all = |v: &[f64]| v.iter().all(|x| x.is_finite());
         match self {

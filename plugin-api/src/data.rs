@@ -24,12 +24,14 @@ impl Pose {
 
     /// Reads a pose from the seven numbers of a pose channel
     /// (`x y z qx qy qz qw`); `None` if the slice is shorter.
+    #[must_use]
     pub fn from_slice(values: &[f64]) -> Option<Pose> {
         let v: &[f64; 7] = values.get(..7)?.try_into().ok()?;
         Some(Pose { position: [v[0], v[1], v[2]], orientation: [v[3], v[4], v[5], v[6]] })
     }
 
     /// The seven numbers of a pose channel (`x y z qx qy qz qw`).
+    #[must_use]
     pub fn to_array(&self) -> [f64; 7] {
         let [x, y, z] = self.position;
         let [qx, qy, qz, qw] = self.orientation;
@@ -49,12 +51,14 @@ pub struct SensorFrame<'a> {
 impl<'a> SensorFrame<'a> {
     /// A frame over `data` (all channels' values, back to back) and `stamps`
     /// (the time, s, of each channel's latest sample).
+    #[must_use]
     pub fn new(data: &'a [f64], stamps: &'a [f64]) -> Self {
         Self { data: RSlice::from_slice(data), stamps: RSlice::from_slice(stamps) }
     }
 
     /// The values of a channel; empty if the slot lies outside this frame.
     #[inline]
+    #[must_use]
     pub fn read(&self, slot: ChannelSlot) -> &'a [f64] {
         let start = slot.offset as usize;
         let end = start + slot.len as usize;
@@ -63,6 +67,7 @@ impl<'a> SensorFrame<'a> {
 
     /// The time, s, of a channel's latest sample; NaN if it never published.
     #[inline]
+    #[must_use]
     pub fn stamp(&self, slot: ChannelSlot) -> f64 {
         self.stamps.as_slice().get(slot.index as usize).copied().unwrap_or(f64::NAN)
     }
@@ -70,6 +75,7 @@ impl<'a> SensorFrame<'a> {
     /// The latest sample of an input; `None` if the channel has never
     /// published (or, in a test's hand-made frame, lies outside it).
     #[inline]
+    #[must_use]
     pub fn get<T: Sample>(&self, input: &Input<T>) -> Option<T::Ref<'a>> {
         let values = self.read(input.slot);
         let whole = values.len() == input.slot.len as usize;
@@ -78,6 +84,7 @@ impl<'a> SensorFrame<'a> {
 
     /// The time, s, of an input's latest sample; NaN if it never published.
     #[inline]
+    #[must_use]
     pub fn stamp_of<T: Sample>(&self, input: &Input<T>) -> f64 {
         self.stamp(input.slot)
     }
@@ -159,6 +166,7 @@ pub enum StepStatus {
 impl StepStatus {
     /// `Done` if `done`, else `Running`.
     #[inline]
+    #[must_use]
     pub fn done_if(done: bool) -> Self {
         if done { StepStatus::Done } else { StepStatus::Running }
     }

@@ -27,6 +27,7 @@ pub enum ComponentKind {
 
 impl ComponentKind {
     /// The lower-case name used in listings.
+    #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             ComponentKind::Controller => "controller",
@@ -111,6 +112,7 @@ pub struct ComponentDescriptor {
 
 impl ComponentDescriptor {
     /// A descriptor of `kind` with nothing declared yet.
+    #[must_use]
     pub fn new(id: &str, kind: ComponentKind, doc: &str) -> Self {
         Self {
             id: id.into(),
@@ -124,6 +126,7 @@ impl ComponentDescriptor {
     }
 
     /// The index of the attribute `name` in the schema.
+    #[must_use]
     pub fn attribute_index(&self, name: &str) -> Option<usize> {
         self.attributes.iter().position(|a| a.name == name)
     }

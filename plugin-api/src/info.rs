@@ -91,12 +91,14 @@ impl ApiVersion {
     /// The release line within which versions are ABI-compatible, as text:
     /// `0.y` for 0.y.z (cargo's rule: y acts as the major version), `x` for
     /// x.y.z with x ≥ 1.
+    #[must_use]
     pub fn line(&self) -> String {
         if self.major == 0 { format!("0.{}", self.minor) } else { format!("{}", self.major) }
     }
 
     /// Whether a bundle built against `self` belongs to the same release line
     /// as a runtime built against `runtime`.
+    #[must_use]
     pub fn same_line(&self, runtime: &ApiVersion) -> bool {
         if self.major == 0 || runtime.major == 0 {
             self.major == runtime.major && self.minor == runtime.minor
@@ -112,6 +114,7 @@ impl ApiVersion {
     /// and not newer than the runtime — a runtime reads every root-module
     /// field an older bundle of its line has, and treats the ones appended
     /// since as absent; it cannot know what a newer bundle added.
+    #[must_use]
     pub fn loads_in(&self, runtime: &ApiVersion) -> bool {
         self.same_line(runtime) && self <= runtime
     }
@@ -127,6 +130,7 @@ impl std::fmt::Display for ApiVersion {
 ///
 /// # Safety
 /// `p` must be null or point at a nul-terminated string that outlives `'a`.
+#[must_use]
 pub unsafe fn info_str<'a>(p: *const c_char) -> Option<&'a str> {
     if p.is_null() {
         return None;

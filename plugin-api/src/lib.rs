@@ -121,6 +121,9 @@
 //! ```
 
 #![deny(missing_docs)]
+// Ignoring what a pure function returns, or the changed value a builder
+// method returns, is always a bug in the caller.
+#![warn(clippy::must_use_candidate, clippy::return_self_not_must_use)]
 
 // The derive names this crate by its absolute path, from inside it too.
 #[cfg(test)]
@@ -139,6 +142,8 @@ mod error;
 #[allow(non_local_definitions)]
 mod ffi;
 mod info;
+// abi_stable generates accessors for the root module's prefix fields.
+#[allow(clippy::must_use_candidate)]
 mod root;
 
 pub use alloc::{BUNDLE_ALLOCATIONS_SYMBOL, BundleAllocationsFn, CountingAllocator, allocations};
@@ -295,6 +300,7 @@ pub mod __private {
     }
 
     /// The error for an id this bundle does not provide.
+    #[must_use]
     pub fn unknown(id: &str, kind: &str) -> PluginError {
         PluginError::with_kind(ErrorKind::Unknown, format!("this bundle provides no {kind} `{id}`"))
     }

@@ -18,6 +18,7 @@
 //! assert_eq!(world.problems()[0].0, "objects[0].mass");
 //! ```
 
+#![warn(clippy::must_use_candidate, clippy::return_self_not_must_use)]
 use abi_stable::{
     StableAbi,
     std_types::{RString, RVec},
@@ -56,6 +57,7 @@ impl Shape {
     pub const ALL: [Shape; 2] = [Shape::Box, Shape::Cylinder];
 
     /// Its name in scenarios and in JSON.
+    #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             Shape::Box => "box",
@@ -64,6 +66,7 @@ impl Shape {
     }
 
     /// The shape named `name`.
+    #[must_use]
     pub fn from_name(name: &str) -> Option<Shape> {
         Self::ALL.into_iter().find(|s| s.name() == name)
     }
@@ -150,6 +153,7 @@ fn yes() -> bool {
 
 impl ObjectSpec {
     /// An object as an action believes it: a box with nominal friction.
+    #[must_use]
     pub fn believed(name: &str, position: [f64; 3], orientation: [f64; 4], size: [f64; 3], mass: f64) -> Self {
         Self {
             name: name.into(),
@@ -166,6 +170,7 @@ impl ObjectSpec {
 
 impl WorldSpec {
     /// A world with nothing in it, noise on.
+    #[must_use]
     pub fn empty(seed: u64) -> Self {
         Self { seed, noise: true, objects: RVec::new(), obstacles: RVec::new() }
     }
@@ -174,6 +179,7 @@ impl WorldSpec {
     /// of the field (`objects[1].mass`) and a sentence: non-finite numbers,
     /// sizes and masses that are not positive, a quaternion that is not a
     /// rotation, kinetic friction above static.
+    #[must_use]
     pub fn problems(&self) -> Vec<(String, String)> {
         let mut out = Problems(Vec::new());
         for (i, o) in self.objects.iter().enumerate() {
