@@ -111,12 +111,36 @@ struct Running {
     grip: ParallelGrip,
     contact: Option<GripContact>,
     held: Option<usize>,
-    wrench: [f64; 6],
+    /// What the current residual is computed from, as the last step left
+    /// it; computed only when `arm.wrench` is published (every 7.1 ms), not
+    /// every tick (`None`: no step yet, no wrench).
+    wrench: Option<WrenchInputs>,
     tactile: [[f64; WEISS_CELLS]; 2],
     tactile_noise: CellNoise,
     wrench_noise: Rng,
     force_noise: Rng,
     next: [f64; 4],
+}
+
+/// The hand's and arm's boxes and joint origins, and the held load, after a step.
+#[derive(Debug, Clone, Copy)]
+struct WrenchInputs {
+    boxes: [Obb; 3],
+    origins: [Point3<f64>; 4],
+    flange: Point3<f64>,
+    grasp: Vector3<f64>,
+    load: Vector3<f64>,
+}
+
+impl WrenchInputs {
+    /// The wrench at the flange: the contacts with `world` and the load.
+    fn wrench(&self, world: &World, held: Option<usize>) -> [f64; 6] {
+        let (mut force, mut torque) =
+            world.contact_wrench(&self.boxes, &self.origins, held, CONTACT_STIFFNESS, &self.flange);
+        force += self.load;
+        torque += (self.grasp - self.flange.coords).cross(&self.load);
+        [force.x, force.y, force.z, torque.x, torque.y, torque.z]
+    }
 }
 
 /// The handles of the channels it publishes.
@@ -227,7 +251,7 @@ impl HardwareDriver for MelfaSim {
             grip: ParallelGrip::new(pad, PG70_MAX_OPENING, PG70_MAX_ACCELERATION),
             contact: None,
             held: None,
-            wrench: [0.0; 6],
+            wrench: None,
             tactile: [[0.0; WEISS_CELLS]; 2],
             tactile_noise: CellNoise::new(&mut world.noise_source(), WEISS_NOISE_COUNTS, WEISS_MAX_COUNT),
             wrench_noise: world.noise_source(),
@@ -306,10 +330,8 @@ impl HardwareDriver for MelfaSim {
             in_grasp(0.0, -finger_y, finger_z, finger_half),
         ];
         let flange = Point3::from(origins[5].coords);
-        let (mut force, mut torque) = r.world.contact_wrench(&boxes, &origins[1..5], held, CONTACT_STIFFNESS, &flange);
-        force += step.load;
-        torque += (grasp.translation.vector - flange.coords).cross(&step.load);
-        r.wrench = [force.x, force.y, force.z, torque.x, torque.y, torque.z];
+        let origins = [origins[1], origins[2], origins[3], origins[4]];
+        r.wrench = Some(WrenchInputs { boxes, origins, flange, grasp: grasp.translation.vector, load: step.load });
 
         // The pads' images, at their frame rate.
         if self.time + 1e-9 >= r.next[2] {
@@ -335,7 +357,7 @@ impl HardwareDriver for MelfaSim {
             out.write(c.pose, pose(&grasp), time_s);
             out.write(c.joints, &self.q, time_s);
             out.write(c.flange, pose(&r.arm.flange_in_base(&self.q)), time_s);
-            let mut w = r.wrench;
+            let mut w = r.wrench.map_or([0.0; 6], |inputs| inputs.wrench(&r.world, r.held));
             for (i, v) in w.iter_mut().enumerate() {
                 let k = usize::from(i >= 3);
                 let noise = if noisy { r.wrench_noise.noise() * WRENCH_NOISE[k] } else { 0.0 };
