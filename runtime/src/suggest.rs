@@ -6,28 +6,9 @@ const MAX_WORD: usize = 64;
 
 /// The edit distance between two strings, by characters: insertions,
 /// deletions, substitutions and transpositions of neighbours each count one
-/// (optimal string alignment), so `dnoe` is one edit from `done`. Three rows
-/// of memory, whatever the lengths.
+/// (optimal string alignment, `strsim`'s), so `dnoe` is one edit from `done`.
 pub fn distance(a: &str, b: &str) -> usize {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    let mut before: Vec<usize> = vec![0; b.len() + 1];
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut row: Vec<usize> = vec![0; b.len() + 1];
-    for i in 1..=a.len() {
-        row[0] = i;
-        for j in 1..=b.len() {
-            let cost = usize::from(a[i - 1] != b[j - 1]);
-            let mut best = (prev[j] + 1).min(row[j - 1] + 1).min(prev[j - 1] + cost);
-            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
-                best = best.min(before[j - 2] + 1);
-            }
-            row[j] = best;
-        }
-        std::mem::swap(&mut before, &mut prev);
-        std::mem::swap(&mut prev, &mut row);
-    }
-    prev[b.len()]
+    strsim::osa_distance(a, b)
 }
 
 /// `did you mean `…`?` for the candidate closest to `word`, if one is close
