@@ -9,16 +9,17 @@
 //! (`:INDEX`), e.g. `--signal jr3.wrench:2` for the JR3's force along the
 //! tool's z, or `--signal pg70.force`.
 //!
-//! The figure's extension picks its format. An SVG is written here by hand,
-//! its text as SVG text (no font files). A PNG is drawn with `plotters` on its
-//! bitmap backend, its text in DejaVu Sans compiled into the binary
-//! (`runtime/assets/`), so no system font is needed. Both are drawn from the
-//! same [`Series`], read once by [`load`], and both are written whole: to a
-//! temporary file beside the figure, then renamed.
+//! The figure's extension picks its format. Both are drawn by one function
+//! with `plotters`, on its SVG backend or on its bitmap backend: the same
+//! layout, ticks, colours and labels. Text is laid out with DejaVu Sans
+//! compiled into the binary (`runtime/assets/`), so no system font is needed:
+//! the PNG's glyphs are that font's, the SVG's are SVG text in the viewer's
+//! `sans-serif`. Both are drawn from the same [`Series`], read once by
+//! [`load`], and both are written whole: to a temporary file beside the
+//! figure, then renamed.
 
 use std::{
     collections::BTreeMap,
-    fmt::Write as _,
     path::{Path, PathBuf},
 };
 
@@ -134,94 +135,6 @@ fn read(bytes: &[u8], signal: Option<&str>) -> Result<Series, String> {
     Ok(Series { points, states, label })
 }
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
-
-/// A "nice" tick step for a range.
-fn tick_step(span: f64) -> f64 {
-    let raw = span / 6.0;
-    let p = 10f64.powf(raw.log10().floor());
-    [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * p).find(|s| *s >= raw).unwrap_or(10.0 * p)
-}
-
-fn svg(series: &Series, title: &str) -> String {
-    let (w, h, left, right, top, bottom) = (960.0, 420.0, 70.0, 20.0, 40.0, 50.0);
-    let t_end =
-        series.points.iter().map(|p| p.0).chain(series.states.iter().map(|s| s.0)).fold(0.0, f64::max).max(1e-3);
-    let v_max = series.points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
-    let v_min = series.points.iter().map(|p| p.1).fold(0.0, f64::min).min(0.0);
-    let x = |t: f64| left + (w - left - right) * t / t_end;
-    let y = |v: f64| h - bottom - (h - top - bottom) * (v - v_min) / (v_max - v_min);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-         <rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>\n<text x=\"{left}\" y=\"22\" font-size=\"14\">{}</text>\n",
-        escape(title)
-    );
-    // Axes and ticks.
-    let _ = writeln!(
-        s,
-        "<line x1=\"{left}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/><line x1=\"{left}\" y1=\"{top}\" x2=\"{left}\" y2=\"{}\" stroke=\"black\"/>",
-        h - bottom,
-        w - right,
-        h - bottom,
-        h - bottom
-    );
-    let dt = tick_step(t_end);
-    let mut t = 0.0;
-    while t <= t_end + 1e-9 {
-        let _ = writeln!(s, "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{t:.1}</text>", x(t), h - bottom + 16.0);
-        t += dt;
-    }
-    let dv = tick_step(v_max - v_min);
-    let mut v = (v_min / dv).ceil() * dv;
-    while v <= v_max + 1e-9 {
-        let _ = writeln!(s, "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{v}</text>", left - 6.0, y(v) + 4.0);
-        v += dv;
-    }
-    let _ = writeln!(
-        s,
-        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">time (s)</text>",
-        (left + w - right) / 2.0,
-        h - 12.0
-    );
-    let _ = writeln!(
-        s,
-        "<text x=\"16\" y=\"{:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {:.1})\">{}</text>",
-        (top + h - bottom) / 2.0,
-        (top + h - bottom) / 2.0,
-        escape(&series.label)
-    );
-    // State changes (every entry after the initial state's).
-    for (t, name) in series.states.iter().skip(1) {
-        let _ = writeln!(
-            s,
-            "<line class=\"state-change\" x1=\"{0:.1}\" y1=\"{top}\" x2=\"{0:.1}\" y2=\"{1}\" stroke=\"#888\" stroke-dasharray=\"4 3\"/>\
-             <text x=\"{2:.1}\" y=\"{3}\" transform=\"rotate(-90 {2:.1} {3})\" text-anchor=\"end\" font-size=\"11\" fill=\"#444\">{4}</text>",
-            x(*t),
-            h - bottom,
-            x(*t) + 11.0,
-            top + 4.0,
-            escape(name)
-        );
-    }
-    // The signal, thinned to at most ~3000 points.
-    let stride = (series.points.len() / 3000).max(1);
-    let mut path = String::new();
-    for (i, (t, v)) in series.points.iter().enumerate() {
-        if i % stride == 0 || i + 1 == series.points.len() {
-            let _ = write!(path, "{:.1},{:.1} ", x(*t), y(*v));
-        }
-    }
-    let _ = writeln!(
-        s,
-        "<polyline class=\"signal\" fill=\"none\" stroke=\"#1f5fbf\" stroke-width=\"1.5\" points=\"{}\"/>",
-        path.trim_end()
-    );
-    s.push_str("</svg>\n");
-    s
-}
-
 /// The formats `eima plot` writes, named by the figure's extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Format {
@@ -265,15 +178,15 @@ pub fn plot_file(recording: &Path, out: &Path, signal: Option<&str>) -> Result<(
     let format = Format::of(out)?;
     let (series, title) = load(recording, signal)?;
     let bytes = match format {
-        Format::Svg => svg(&series, &title).into_bytes(),
-        Format::Png => bitmap::figure(&series, &title)
-            .map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: cannot draw the figure: {e}", out.display())))?,
-    };
+        Format::Svg => figure::svg(&series, &title).map(String::into_bytes),
+        Format::Png => figure::png(&series, &title),
+    }
+    .map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: cannot draw the figure: {e}", out.display())))?;
     write_whole(out, &bytes)
 }
 
-/// The PNG figure: the SVG's layout, drawn with `plotters`.
-mod bitmap {
+/// The figure, drawn with `plotters`: one drawing for both formats.
+mod figure {
     use plotters::{
         coord::Shift,
         element::DashedPathElement,
@@ -286,17 +199,19 @@ mod bitmap {
 
     use super::Series;
 
-    /// The figure's size in pixels, the SVG's.
+    /// The figure's size in pixels.
     const SIZE: (u32, u32) = (960, 420);
-    /// The plot's margins (left, right, top, bottom), the SVG's.
+    /// The plot's margins (left, right, top, bottom).
     const MARGIN: (u32, u32, u32, u32) = (70, 20, 40, 50);
-    /// The colours of the signal, of a state-change line and of its label, the SVG's.
+    /// The colours of the signal, of a state-change line and of its label.
     const SIGNAL: RGBColor = RGBColor(0x1f, 0x5f, 0xbf);
     const STATE_CHANGE: RGBColor = RGBColor(0x88, 0x88, 0x88);
     const STATE_LABEL: RGBColor = RGBColor(0x44, 0x44, 0x44);
-    /// DejaVu Sans, the PNG's only font (its licence: `runtime/assets/`).
+    /// DejaVu Sans, the font every text is laid out in and the PNG's glyphs
+    /// are drawn from (its licence: `runtime/assets/`).
     static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-    /// The family every text of the figure is set in.
+    /// The family every text of the figure is set in (the name the SVG's
+    /// text asks its viewer for).
     const FAMILY: &str = "sans-serif";
 
     /// Registers [`FONT`] as [`FAMILY`] with plotters, once per process.
@@ -306,8 +221,20 @@ mod bitmap {
         if ok { Ok(()) } else { Err("the bundled font cannot be read".to_owned()) }
     }
 
+    /// `series` drawn as an SVG document.
+    pub fn svg(series: &Series, title: &str) -> Result<String, String> {
+        register_font()?;
+        let mut text = String::new();
+        {
+            let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
+            draw(&root, series, title).map_err(|e| e.to_string())?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        Ok(text)
+    }
+
     /// `series` drawn as a PNG file's bytes.
-    pub fn figure(series: &Series, title: &str) -> Result<Vec<u8>, String> {
+    pub fn png(series: &Series, title: &str) -> Result<Vec<u8>, String> {
         register_font()?;
         let (w, h) = SIZE;
         let mut rgb = vec![0u8; w as usize * h as usize * 3];
@@ -332,7 +259,8 @@ mod bitmap {
         title: &str,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let (left, right, top, bottom) = MARGIN;
-        // The axes' ranges, as the SVG's.
+        // The axes' ranges: all of time, the value from 0 (or below) to a
+        // tenth above its maximum.
         let t_end =
             series.points.iter().map(|p| p.0).chain(series.states.iter().map(|s| s.0)).fold(0.0, f64::max).max(1e-3);
         let v_max = series.points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;

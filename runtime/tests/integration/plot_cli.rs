@@ -4,10 +4,65 @@ use serde_json::Value;
 
 use crate::support::*;
 
+/// The colours the figure is drawn in (its `plot.rs`): the signal, the
+/// dashed state-change lines.
+const SIGNAL: [u8; 3] = [0x1f, 0x5f, 0xbf];
+const STATE_CHANGE: [u8; 3] = [0x88, 0x88, 0x88];
+
+/// Whether an SVG colour attribute (`#rrggbb`, either case) is `rgb`.
+fn is_colour(attribute: Option<&str>, rgb: [u8; 3]) -> bool {
+    attribute.is_some_and(|a| a.eq_ignore_ascii_case(&format!("#{:02x}{:02x}{:02x}", rgb[0], rgb[1], rgb[2])))
+}
+
+/// The points of every `<polyline>` of the SVG stroked in `rgb`.
+fn polylines(doc: &roxmltree::Document<'_>, rgb: [u8; 3]) -> Vec<Vec<(f64, f64)>> {
+    doc.descendants()
+        .filter(|n| n.has_tag_name("polyline") && is_colour(n.attribute("stroke"), rgb))
+        .map(|n| {
+            n.attribute("points")
+                .unwrap()
+                .split_whitespace()
+                .map(|p| {
+                    let (x, y) = p.split_once(',').unwrap();
+                    (x.parse().unwrap(), y.parse().unwrap())
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The x of each dashed state-change line of the SVG, left to right: its
+/// dashes are vertical polylines in the state-change grey.
+fn state_change_xs(doc: &roxmltree::Document<'_>) -> Vec<f64> {
+    let mut xs: Vec<f64> = polylines(doc, STATE_CHANGE)
+        .into_iter()
+        .map(|dash| {
+            assert!(dash.iter().all(|p| p.0 == dash[0].0), "a state-change dash is vertical: {dash:?}");
+            dash[0].0
+        })
+        .collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    xs
+}
+
+/// How many messages of the recording are on a `/sensor/weiss.*` topic: the
+/// samples of the default signal, each one point of the plotted line.
+fn weiss_samples(mcap: &std::path::Path) -> usize {
+    let bytes = fs::read(mcap).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic.starts_with("/sensor/weiss."))
+        .count()
+}
+
 /// A recorded heavy-bottle run on the Melfa, plotted: a valid SVG with one
 /// dashed line per state change (as many as the report's states less the
-/// initial one), and the tactile load rising at the grasp — low before it,
-/// high once the pads squeeze (the paper's Fig. 7).
+/// initial one), each labelled with the state entered; the signal one line
+/// through every tactile sample of the recording; and the tactile load rising
+/// at the grasp — low before it, high once the pads squeeze (the paper's
+/// Fig. 7).
 #[test]
 fn a_recording_is_plotted_with_a_line_per_state_change_and_the_grasp_force_rising() {
     let dir = tempfile::tempdir().unwrap();
@@ -18,33 +73,30 @@ fn a_recording_is_plotted_with_a_line_per_state_change_and_the_grasp_force_risin
     let text = fs::read_to_string(&svg).unwrap();
     let doc = roxmltree::Document::parse(&text).expect("valid SVG (XML)");
     assert_eq!(doc.root_element().tag_name().name(), "svg");
-    let lines = doc.descendants().filter(|n| n.attribute("class") == Some("state-change")).count();
     let states = report["states"].as_array().unwrap();
-    assert_eq!(lines, states.len() - 1);
-    // The signal, back in data units: map the polyline's y through the axis.
-    let points: Vec<(f64, f64)> = doc
-        .descendants()
-        .find(|n| n.attribute("class") == Some("signal"))
-        .unwrap()
-        .attribute("points")
-        .unwrap()
-        .split_whitespace()
-        .map(|p| {
-            let (x, y) = p.split_once(',').unwrap();
-            (x.parse().unwrap(), y.parse().unwrap())
-        })
-        .collect();
+    let lines = state_change_xs(&doc);
+    assert_eq!(lines.len(), states.len() - 1, "state-change lines at x = {lines:?}");
+    // Each state entered is named beside its line, the text turned upright.
+    let texts: Vec<(&str, roxmltree::Node<'_, '_>)> =
+        doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| Some((n.text()?.trim(), n))).collect();
+    for state in &states[1..] {
+        let name = state["name"].as_str().unwrap();
+        let label = texts.iter().find(|(t, _)| *t == name).map(|(_, n)| *n);
+        let label = label.unwrap_or_else(|| panic!("no label `{name}` in the SVG"));
+        assert!(label.attribute("transform").is_some_and(|t| t.starts_with("rotate(")), "`{name}` is drawn upright");
+    }
+    assert!(texts.iter().any(|(t, _)| *t == "time (s)"), "the time axis is described");
+    assert!(texts.iter().any(|(t, _)| t.starts_with("total tactile load")), "the value axis is described");
+    assert!(texts.iter().any(|(t, _)| *t == "heavy"), "the title: the recording's name");
+
+    // The signal: one polyline through every sample.
+    let signal = polylines(&doc, SIGNAL);
+    assert_eq!(signal.len(), 1, "one line for the signal");
+    let points = &signal[0];
+    assert_eq!(points.len(), weiss_samples(&mcap));
     assert!(points.len() > 100);
-    // x of the grasp line, from the SVG itself.
-    let grasp_x: f64 = doc
-        .descendants()
-        .filter(|n| n.attribute("class") == Some("state-change"))
-        .nth(1)
-        .unwrap()
-        .attribute("x1")
-        .unwrap()
-        .parse()
-        .unwrap();
+    // x of the grasp line (the second state change), from the SVG itself.
+    let grasp_x = lines[1];
     let height = |pred: &dyn Fn(f64) -> bool| {
         let ys: Vec<f64> = points.iter().filter(|p| pred(p.0)).map(|p| p.1).collect();
         ys.iter().sum::<f64>() / ys.len() as f64
@@ -155,12 +207,13 @@ impl Rgb {
     }
 }
 
-/// The same recording plotted as a PNG (drawn with plotters, its text in the
-/// bundled font): a valid 8-bit RGB PNG of the SVG's size; the y axis a black
-/// line; one column in the state-change grey (the SVG's `#888`) over most of
-/// the plot's height for each state change of the run's report (its states
-/// less the initial one, as many as the SVG's dashed lines); the signal in the
-/// SVG's blue; text (tick labels, axis descriptions) left of the axis.
+/// The same recording plotted as a PNG (the SVG's drawing, on plotters'
+/// bitmap backend, its text in the bundled font): a valid 8-bit RGB PNG of
+/// the SVG's size; the y axis a black line; one column in the state-change
+/// grey over most of the plot's height for each state change of the run's
+/// report (its states less the initial one), at the SVG's dashed lines'
+/// columns; the signal in its blue; text (tick labels, axis descriptions)
+/// left of the axis.
 #[test]
 fn a_recording_is_plotted_as_a_png_with_a_line_per_state_change() {
     let dir = tempfile::tempdir().unwrap();
@@ -184,15 +237,15 @@ fn a_recording_is_plotted_as_a_png_with_a_line_per_state_change() {
 
     let transitions = report["states"].as_array().unwrap().len() - 1;
     assert!(transitions >= 3, "the heavy bottle goes through several states: {report}");
-    let grey = [0x88, 0x88, 0x88];
     let state_lines: Vec<usize> = (axis_x + 1..image.width)
-        .filter(|&x| (top..=bottom).filter(|&y| image.at(x, y) == grey).count() * 2 > plot_height)
+        .filter(|&x| (top..=bottom).filter(|&y| image.at(x, y) == STATE_CHANGE).count() * 2 > plot_height)
         .collect();
     assert_eq!(state_lines.len(), transitions, "state-change columns: {state_lines:?}");
-    let svg_lines = svg.descendants().filter(|n| n.attribute("class") == Some("state-change")).count();
-    assert_eq!(state_lines.len(), svg_lines);
+    // Drawn as the SVG's: the same columns.
+    let svg_lines: Vec<usize> = state_change_xs(&svg).iter().map(|x| *x as usize).collect();
+    assert_eq!(state_lines, svg_lines);
 
-    let blue = image.pixels.chunks(3).filter(|p| *p == [0x1f, 0x5f, 0xbf]).count();
+    let blue = image.pixels.chunks(3).filter(|p| *p == SIGNAL).count();
     assert!(blue > 1000, "the signal is drawn ({blue} pixels of its blue)");
     let dark_left_of_axis = (0..axis_x)
         .flat_map(|x| (0..image.height).map(move |y| (x, y)))
