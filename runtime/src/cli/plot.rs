@@ -177,9 +177,11 @@ fn load(recording: &Path, signal: Option<&str>) -> Result<(Series, String), Fail
 pub fn plot_file(recording: &Path, out: &Path, signal: Option<&str>) -> Result<(), Failure> {
     let format = Format::of(out)?;
     let (series, title) = load(recording, signal)?;
+    let ranges = figure::Ranges::of(&series)
+        .map_err(|e| Failure::new(exit::DATA_ERROR, format!("{}: {e}", recording.display())))?;
     let bytes = match format {
-        Format::Svg => figure::svg(&series, &title).map(String::into_bytes),
-        Format::Png => figure::png(&series, &title),
+        Format::Svg => figure::svg(&series, &ranges, &title).map(String::into_bytes),
+        Format::Png => figure::png(&series, &ranges, &title),
     }
     .map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: cannot draw the figure: {e}", out.display())))?;
     write_whole(out, &bytes)
@@ -222,25 +224,25 @@ mod figure {
     }
 
     /// `series` drawn as an SVG document.
-    pub fn svg(series: &Series, title: &str) -> Result<String, String> {
+    pub fn svg(series: &Series, ranges: &Ranges, title: &str) -> Result<String, String> {
         register_font()?;
         let mut text = String::new();
         {
             let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
-            draw(&root, series, title).map_err(|e| e.to_string())?;
+            draw(&root, series, ranges, title).map_err(|e| e.to_string())?;
             root.present().map_err(|e| e.to_string())?;
         }
         Ok(text)
     }
 
     /// `series` drawn as a PNG file's bytes.
-    pub fn png(series: &Series, title: &str) -> Result<Vec<u8>, String> {
+    pub fn png(series: &Series, ranges: &Ranges, title: &str) -> Result<Vec<u8>, String> {
         register_font()?;
         let (w, h) = SIZE;
         let mut rgb = vec![0u8; w as usize * h as usize * 3];
         {
             let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-            draw(&root, series, title).map_err(|e| e.to_string())?;
+            draw(&root, series, ranges, title).map_err(|e| e.to_string())?;
             root.present().map_err(|e| e.to_string())?;
         }
         let mut bytes = Vec::new();
@@ -253,18 +255,47 @@ mod figure {
         Ok(bytes)
     }
 
+    /// The axes' ranges: all of time, the value from 0 (or below) to a
+    /// tenth above its maximum.
+    pub struct Ranges {
+        t_end: f64,
+        v_min: f64,
+        v_max: f64,
+    }
+
+    impl Ranges {
+        /// The ranges of `series`, if it can be drawn: plotters' axes loop
+        /// forever over an infinite span (a sum of huge recorded values can
+        /// overflow), so such a signal is refused.
+        pub fn of(series: &Series) -> Result<Ranges, String> {
+            let t_end = series
+                .points
+                .iter()
+                .map(|p| p.0)
+                .chain(series.states.iter().map(|s| s.0))
+                .fold(0.0, f64::max)
+                .max(1e-3);
+            let v_max = series.points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
+            let v_min = series.points.iter().map(|p| p.1).fold(0.0, f64::min).min(0.0);
+            if !t_end.is_finite() {
+                return Err("its times are too large to plot".to_owned());
+            }
+            if !(v_max - v_min).is_finite() {
+                return Err(format!("its signal ({}) is too large to plot: its values overflow", series.label));
+            }
+            Ok(Ranges { t_end, v_min, v_max })
+        }
+    }
+
+    /// The figure, on any of plotters' backends.
     fn draw<DB: DrawingBackend>(
         root: &DrawingArea<DB, Shift>,
         series: &Series,
+        ranges: &Ranges,
         title: &str,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let (left, right, top, bottom) = MARGIN;
-        // The axes' ranges: all of time, the value from 0 (or below) to a
-        // tenth above its maximum.
-        let t_end =
-            series.points.iter().map(|p| p.0).chain(series.states.iter().map(|s| s.0)).fold(0.0, f64::max).max(1e-3);
-        let v_max = series.points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
-        let v_min = series.points.iter().map(|p| p.1).fold(0.0, f64::min).min(0.0);
+        let Ranges { t_end, v_min, v_max } = *ranges;
 
         root.fill(&WHITE)?;
         root.draw(&Text::new(title, (left as i32, 10), (FAMILY, 14).into_font().color(&BLACK)))?;
@@ -309,5 +340,37 @@ mod figure {
                 DashedPathElement::new([(*t, v_max), (*t, v_min)], 4, 3, STATE_CHANGE.stroke_width(1))
             }))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A signal whose values overflow (a sum of huge recorded values) is
+    /// refused as the recording's fault, before plotters could loop over an
+    /// infinite axis; huge but finite values are drawn.
+    #[test]
+    fn a_signal_too_large_to_plot_is_refused_not_drawn() {
+        let series = |points: Vec<(f64, f64)>| Series {
+            points,
+            states: vec![(0.0, "approach".to_owned()), (0.5, "grasp".to_owned())],
+            label: "weiss.left".to_owned(),
+        };
+        for points in [
+            vec![(0.0, 1.0), (1.0, f64::INFINITY)],
+            vec![(0.0, 1.0), (1.0, f64::MAX)],
+            vec![(0.0, -f64::MAX), (1.0, 0.9 * f64::MAX)],
+            vec![(0.0, 1.0), (f64::INFINITY, 1.0)],
+        ] {
+            let e = figure::Ranges::of(&series(points.clone())).err();
+            assert!(e.is_some_and(|e| e.contains("too large to plot")), "{points:?}");
+        }
+        for points in [vec![(0.0, 1.0), (1.0, 1e300)], vec![(0.0, -1e300), (1e300, 1.0)], vec![(0.0, 1e-300)]] {
+            let s = series(points.clone());
+            let ranges = figure::Ranges::of(&s).unwrap_or_else(|e| panic!("{points:?}: {e}"));
+            assert!(figure::svg(&s, &ranges, "t").is_ok_and(|svg| svg.contains("grasp")), "{points:?}");
+            assert!(figure::png(&s, &ranges, "t").is_ok_and(|png| png.starts_with(b"\x89PNG")), "{points:?}");
+        }
     }
 }
