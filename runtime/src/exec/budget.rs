@@ -12,47 +12,26 @@ use eima_plugin_api::PluginError;
 
 use crate::plugin::ComponentFault;
 
-#[cfg(all(target_pointer_width = "64", any(target_os = "linux", target_os = "android", target_vendor = "apple")))]
+#[cfg(any(target_os = "linux", target_os = "android", target_vendor = "apple"))]
 mod clock {
-    use std::ffi::{c_int, c_long};
-
-    /// `struct timespec` where `time_t` and `long` are both 64 bits.
-    #[repr(C)]
-    struct Timespec {
-        tv_sec: c_long,
-        tv_nsec: c_long,
-    }
-
-    #[cfg(any(target_os = "linux", target_os = "android"))]
-    const CLOCK_THREAD_CPUTIME_ID: c_int = 3;
-    #[cfg(target_vendor = "apple")]
-    const CLOCK_THREAD_CPUTIME_ID: c_int = 16;
-
-    unsafe extern "C" {
-        fn clock_gettime(clock: c_int, tp: *mut Timespec) -> c_int;
-    }
-
     /// The calling thread's CPU time, ns (0 if the clock cannot be read).
     #[inline]
     pub fn thread_cpu_ns() -> u64 {
-        let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
-        // SAFETY: `clock_gettime` is the POSIX function of that signature in
-        // the C library every Rust program on these targets links; `ts` is a
-        // valid, writable `struct timespec` (two 64-bit longs on these 64-bit
-        // targets) that lives across the call, and the function writes
-        // nothing else.
-        let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: `libc::clock_gettime` is the C library's own declaration
+        // of the POSIX function and `libc::timespec` its `struct timespec`
+        // on this target; `ts` is valid and writable for the whole call, and
+        // the function writes nothing else.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
         if rc != 0 {
             return 0;
         }
-        (ts.tv_sec as u64).saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec as u64)
+        let (s, ns) = (u64::try_from(ts.tv_sec).unwrap_or(0), u64::try_from(ts.tv_nsec).unwrap_or(0));
+        s.saturating_mul(1_000_000_000).saturating_add(ns)
     }
 }
 
-#[cfg(not(all(
-    target_pointer_width = "64",
-    any(target_os = "linux", target_os = "android", target_vendor = "apple")
-)))]
+#[cfg(not(any(target_os = "linux", target_os = "android", target_vendor = "apple")))]
 mod clock {
     /// No thread CPU clock is read on this target: budgets never trip.
     #[inline]
