@@ -74,38 +74,50 @@ impl Case {
 }
 
 /// The `grasp_lost` attributes that leave contact loss as the only sign of
-/// a lost grasp, as a TOML inline table: a pattern change of 1 (the images
-/// disjoint) and a drift of 50 mm (more than any two cell centres of either
-/// platform's pads are apart: 47.4 mm on the PG70's 6 × 14, 44.2 mm on the
-/// Barrett's 6 × 13) are their schemas' maxima on both platforms.
-const CONTACT_LOSS_ONLY: &str = "attributes = { max_pattern_change = 1.0, max_drift = 0.05 }";
+/// a lost grasp: a pattern change of 1 (the images disjoint) and a drift of
+/// 50 mm (more than any two cell centres of either platform's pads are apart:
+/// 47.4 mm on the PG70's 6 × 14, 44.2 mm on the Barrett's 6 × 13) are their
+/// schemas' maxima on both platforms.
+const CONTACT_LOSS_ONLY: [(&str, f64); 2] = [("max_pattern_change", 1.0), ("max_drift", 0.05)];
 
-/// The manifest `text` with the paper's detection: the condition of each
-/// `[[property.grasp_lost.condition]]` entry (which must be a platform's
-/// `*.grasp_lost`, with no attributes of its own) given
-/// [`CONTACT_LOSS_ONLY`]. Written as text, so that the variant is validated
-/// like any manifest, attached to the recording and written beside it,
-/// and `eima run --manifest` reproduces the run. `None` if `text` has no
-/// such entry.
+/// The manifest `text` with the paper's detection: each
+/// `[[property.grasp_lost.condition]]` entry whose condition is a platform's
+/// `*.grasp_lost` given [`CONTACT_LOSS_ONLY`] in its `attributes` (added, as
+/// an inline table, if it has none; its other attributes kept). An edit of
+/// the TOML document, which keeps every comment and the layout, so that the
+/// variant reads as the manifest it came from, is validated like any
+/// manifest, attached to the recording and written beside it, and `eima run
+/// --manifest` reproduces the run. Text that is not TOML is handed back as
+/// it is, for the manifest's own reading to say where it is wrong. `None` if
+/// `text` has no such entry.
 fn contact_loss_variant(text: &str) -> Option<String> {
-    let mut out = String::with_capacity(text.len() + 200);
-    let mut changed = 0;
-    let mut lines = text.lines().peekable();
-    while let Some(line) = lines.next() {
-        out.push_str(line);
-        out.push('\n');
-        if line.trim() == "[[property.grasp_lost.condition]]"
-            && let Some(id) =
-                lines.next_if(|l| l.trim_start().starts_with("id =") && l.trim_end().ends_with(".grasp_lost\""))
-        {
-            out.push_str(id);
-            out.push('\n');
-            out.push_str(CONTACT_LOSS_ONLY);
-            out.push('\n');
-            changed += 1;
+    let Ok(mut doc) = text.parse::<toml_edit::DocumentMut>() else { return Some(text.to_owned()) };
+    let conditions = doc.get_mut("property")?.get_mut("grasp_lost")?.get_mut("condition")?;
+    // `[[property.grasp_lost.condition]]` tables, or an array of inline tables.
+    let entries: Vec<&mut dyn toml_edit::TableLike> = match conditions {
+        toml_edit::Item::ArrayOfTables(tables) => {
+            tables.iter_mut().map(|t| t as &mut dyn toml_edit::TableLike).collect()
         }
+        toml_edit::Item::Value(toml_edit::Value::Array(array)) => array
+            .iter_mut()
+            .filter_map(|v| v.as_inline_table_mut())
+            .map(|t| t as &mut dyn toml_edit::TableLike)
+            .collect(),
+        _ => return None,
+    };
+    let mut changed = 0;
+    for entry in entries {
+        if !entry.get("id").and_then(toml_edit::Item::as_str).is_some_and(|id| id.ends_with(".grasp_lost")) {
+            continue;
+        }
+        let attributes = entry.entry("attributes").or_insert_with(|| toml_edit::value(toml_edit::InlineTable::new()));
+        let Some(attributes) = attributes.as_table_like_mut() else { continue };
+        for (key, limit) in CONTACT_LOSS_ONLY {
+            attributes.insert(key, toml_edit::value(limit));
+        }
+        changed += 1;
     }
-    (changed > 0).then_some(out)
+    (changed > 0).then(|| doc.to_string())
 }
 
 const ACTION: &str = "actions/pick_and_place.xml";
@@ -251,4 +263,58 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     );
     print_text(&text)?;
     Ok(if all_expected { exit::SUCCESS } else { exit::FAILURE })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The variant of each seed manifest is the manifest with one line
+    /// more: the contact-loss attributes after the `grasp_lost` condition's
+    /// id; every comment and blank line kept.
+    #[test]
+    fn the_contact_loss_variant_adds_one_line_and_keeps_the_rest() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        for manifest in [MELFA, PA10] {
+            let text = std::fs::read_to_string(root.join(manifest)).unwrap();
+            let variant = contact_loss_variant(&text).unwrap();
+            let (before, after): (Vec<&str>, Vec<&str>) = (text.lines().collect(), variant.lines().collect());
+            assert_eq!(after.len(), before.len() + 1, "{manifest}:\n{variant}");
+            let at = before.iter().zip(&after).position(|(b, a)| b != a).unwrap();
+            assert!(before[at - 1].trim_start().starts_with("id =") && before[at - 1].contains(".grasp_lost\""));
+            assert_eq!(after[at], "attributes = { max_pattern_change = 1.0, max_drift = 0.05 }", "{manifest}");
+            assert_eq!(&after[at + 1..], &before[at..], "{manifest}");
+            assert_eq!(&after[..at], &before[..at], "{manifest}");
+        }
+    }
+
+    /// Attributes of its own are kept (the two limits set among them), in
+    /// either form of TOML table; only `*.grasp_lost` conditions change.
+    #[test]
+    fn the_contact_loss_variant_keeps_an_entrys_own_attributes() {
+        let text = "# the map\n[[property.grasp_lost.condition]]\nid = \"weiss.grasp_lost\" # ours\nattributes = { min_contact = 3, max_drift = 0.01 }\n\n[[property.grasp_lost.condition]]\nid = \"x.other\"\n";
+        let variant: toml::Table = toml::from_str(&contact_loss_variant(text).unwrap()).unwrap();
+        let entries = variant["property"]["grasp_lost"]["condition"].as_array().unwrap();
+        let attributes = entries[0]["attributes"].as_table().unwrap();
+        assert_eq!(attributes["min_contact"].as_integer(), Some(3));
+        assert_eq!(attributes["max_drift"].as_float(), Some(0.05));
+        assert_eq!(attributes["max_pattern_change"].as_float(), Some(1.0));
+        assert!(entries[1].get("attributes").is_none());
+        let kept = contact_loss_variant(text).unwrap();
+        assert!(kept.starts_with("# the map\n") && kept.contains("\"weiss.grasp_lost\" # ours\n"), "{kept}");
+
+        let inline = "[property.grasp_lost]\ncondition = [{ id = \"weiss.grasp_lost\" }]\n";
+        let variant: toml::Table = toml::from_str(&contact_loss_variant(inline).unwrap()).unwrap();
+        assert_eq!(variant["property"]["grasp_lost"]["condition"][0]["attributes"]["max_drift"].as_float(), Some(0.05));
+    }
+
+    /// No `*.grasp_lost` condition mapped: no variant; text that is not TOML
+    /// is handed back unchanged, for the manifest's reading to report.
+    #[test]
+    fn no_variant_without_a_grasp_lost_condition() {
+        assert_eq!(contact_loss_variant("[[property.grasp_lost.condition]]\nid = \"x.slip\"\n"), None);
+        assert_eq!(contact_loss_variant("[property.success]\n"), None);
+        assert_eq!(contact_loss_variant("property = 3\n"), None);
+        assert_eq!(contact_loss_variant("[property\n").as_deref(), Some("[property\n"));
+    }
 }
