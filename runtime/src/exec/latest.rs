@@ -1,67 +1,35 @@
 //! A lock-free "latest sample wins" channel for a fixed-size block of
-//! numbers between two threads: a triple buffer. The writer fills its own
-//! buffer and swaps it into the middle; the reader swaps the middle out when
-//! it is fresh. Neither blocks, neither allocates after creation, and the
-//! reader always sees one whole sample.
-
-use std::{
-    cell::UnsafeCell,
-    sync::{
-        Arc,
-        atomic::{AtomicU8, Ordering},
-    },
-};
-
-const FRESH: u8 = 4;
-const INDEX: u8 = 3;
-
-struct Shared {
-    buffers: [UnsafeCell<Box<[f64]>>; 3],
-    /// The middle buffer's index, and `FRESH` once the writer has swapped a
-    /// new sample in that the reader has not taken.
-    middle: AtomicU8,
-}
-
-// SAFETY: the three buffers are partitioned between the writer (its index),
-// the reader (its index) and the middle (the atomic); each buffer is only
-// touched by the one side that holds its index, and indices change hands
-// only through the atomic swap (AcqRel), which orders the buffer's contents.
-unsafe impl Sync for Shared {}
-// SAFETY: as above; the buffers themselves are plain `f64`s.
-unsafe impl Send for Shared {}
+//! numbers between two threads: `triple_buffer`'s triple buffer of boxed
+//! blocks. The writer fills its own buffer and swaps it into the middle; the
+//! reader swaps the middle out when it is fresh. Neither blocks, neither
+//! allocates after creation (the blocks are allocated by `channel`), and
+//! the reader always sees one whole sample. Before any sample, the reader
+//! sees a block of NaNs.
 
 /// The writing end.
-pub struct Writer {
-    shared: Arc<Shared>,
-    index: u8,
-}
+pub struct Writer(triple_buffer::Input<Box<[f64]>>);
 
 /// The reading end.
-pub struct Reader {
-    shared: Arc<Shared>,
-    index: u8,
-}
+pub struct Reader(triple_buffer::Output<Box<[f64]>>);
 
 /// A channel of blocks of `len` numbers.
 pub fn channel(len: usize) -> (Writer, Reader) {
-    let block = || UnsafeCell::new(vec![f64::NAN; len].into_boxed_slice());
-    let shared = Arc::new(Shared { buffers: [block(), block(), block()], middle: AtomicU8::new(1) });
-    (Writer { shared: shared.clone(), index: 0 }, Reader { shared, index: 2 })
+    let (input, output) = triple_buffer::triple_buffer(&vec![f64::NAN; len].into_boxed_slice());
+    (Writer(input), Reader(output))
 }
 
 impl Writer {
     /// The buffer to fill with the next sample.
     #[inline]
     pub fn buffer(&mut self) -> &mut [f64] {
-        // SAFETY: `self.index` is the writer's own buffer (see `Shared`).
-        unsafe { &mut *self.shared.buffers[self.index as usize].get() }
+        self.0.input_buffer_mut()
     }
 
     /// Makes the filled buffer the latest sample.
     #[inline]
     pub fn publish(&mut self) {
-        let old = self.shared.middle.swap(self.index | FRESH, Ordering::AcqRel);
-        self.index = old & INDEX;
+        // (It says whether the reader missed the previous sample: latest wins.)
+        self.0.publish();
     }
 }
 
@@ -70,13 +38,8 @@ impl Reader {
     /// whether it is new.
     #[inline]
     pub fn latest(&mut self) -> (&[f64], bool) {
-        let fresh = self.shared.middle.load(Ordering::Acquire) & FRESH != 0;
-        if fresh {
-            let old = self.shared.middle.swap(self.index, Ordering::AcqRel);
-            self.index = old & INDEX;
-        }
-        // SAFETY: `self.index` is the reader's own buffer (see `Shared`).
-        (unsafe { &*self.shared.buffers[self.index as usize].get() }, fresh)
+        let fresh = self.0.update();
+        (self.0.output_buffer(), fresh)
     }
 }
 
@@ -87,7 +50,8 @@ mod tests {
     #[test]
     fn the_reader_sees_the_latest_whole_sample() {
         let (mut w, mut r) = channel(3);
-        assert!(!r.latest().1);
+        let (first, fresh) = r.latest();
+        assert!(!fresh && first.len() == 3 && first.iter().all(|x| x.is_nan()), "{first:?}");
         w.buffer().copy_from_slice(&[1.0, 1.0, 1.0]);
         w.publish();
         w.buffer().copy_from_slice(&[2.0, 2.0, 2.0]);
