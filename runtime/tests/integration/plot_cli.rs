@@ -144,6 +144,56 @@ fn plot_refuses_what_it_cannot_plot() {
     assert!(fs::read_to_string(&out).unwrap().contains("jr3.wrench:2"));
 }
 
+/// A recording whose tactile arrays sum past the largest finite number (each
+/// value huge, the sum infinite) is refused as bad data, promptly, and no
+/// figure of either format is left behind; the same recording with values a
+/// little smaller is drawn.
+#[test]
+fn a_signal_that_overflows_is_refused_not_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let record = |name: &str, value: f64| {
+        let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+        let none = Default::default();
+        let state = w.add_channel(0, "/state", "json", &none).unwrap();
+        let pads = w.add_channel(0, "/sensor/weiss.left", "json", &none).unwrap();
+        let mut sequence = 0;
+        let mut write = |w: &mut mcap::Writer<_>, channel_id, t: f64, body: Value| {
+            sequence += 1;
+            let ns = (t * 1e9) as u64;
+            let header = mcap::records::MessageHeader { channel_id, sequence, log_time: ns, publish_time: ns };
+            w.write_to_known_channel(&header, body.to_string().as_bytes()).unwrap();
+        };
+        write(&mut w, state, 0.0, serde_json::json!({ "time_s": 0.0, "state": "approach" }));
+        for i in 0..10 {
+            let t = f64::from(i) * 0.01;
+            write(&mut w, pads, t, serde_json::json!({ "time_s": t, "values": [value, value, value] }));
+        }
+        write(&mut w, state, 0.05, serde_json::json!({ "time_s": 0.05, "state": "grasp" }));
+        w.finish().unwrap();
+        let path = dir.path().join(name);
+        fs::write(&path, w.into_inner().into_inner()).unwrap();
+        path
+    };
+    let huge = record("huge.mcap", 0.5 * f64::MAX);
+    for figure in ["huge.svg", "huge.png"] {
+        let out = dir.path().join(figure);
+        let started = std::time::Instant::now();
+        let r: Run = eima().arg("plot").arg(&huge).arg("-o").arg(&out).output().unwrap().into();
+        assert_eq!(r.code, 65, "{figure}: {}", r.stderr);
+        assert!(r.stderr.contains("too large to plot"), "{}", r.stderr);
+        assert!(started.elapsed() < std::time::Duration::from_secs(20), "refused at once");
+        assert!(!out.exists(), "{figure}");
+    }
+    let large = record("large.mcap", 0.1 * f64::MAX);
+    let out = dir.path().join("large.svg");
+    let r: Run = eima().arg("plot").arg(&large).arg("-o").arg(&out).output().unwrap().into();
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let text = fs::read_to_string(&out).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("valid SVG (XML)");
+    assert_eq!(polylines(&doc, SIGNAL).iter().map(Vec::len).sum::<usize>(), 10, "the ten samples");
+    assert_eq!(state_change_xs(&doc).len(), 1);
+}
+
 /// The heavy bottle's recording on the Melfa, run for `dir`: the recording
 /// and the run's JSON report.
 fn heavy_bottle_recording(dir: &std::path::Path) -> (std::path::PathBuf, Value) {
