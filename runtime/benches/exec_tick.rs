@@ -58,7 +58,7 @@ fn main() {
     println!("lockstep tick (pick_and_place, {ticks} ticks, 15 runs incl. start-up): median {tick_ns:.0} ns per tick");
 
     // Channel publish + read, one thread.
-    let (mut w, mut r) = latest::channel(7);
+    let (mut w, mut r) = latest::channel(7, f64::NAN);
     let n = 2_000_000u32;
     let mut samples = Vec::new();
     for _ in 0..7 {
@@ -75,7 +75,7 @@ fn main() {
 
     // Across threads: the writer publishes its clock; the reader measures
     // how long after publication it sees each new sample.
-    let (mut w, mut r) = latest::channel(7);
+    let (mut w, mut r) = latest::channel(7, f64::NAN);
     let epoch = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
     let published = Arc::new(AtomicU64::new(0));

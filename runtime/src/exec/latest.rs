@@ -1,27 +1,28 @@
 //! A lock-free "latest sample wins" channel for a fixed-size block of
-//! numbers between two threads: `triple_buffer`'s triple buffer of boxed
-//! blocks. The writer fills its own buffer and swaps it into the middle; the
-//! reader swaps the middle out when it is fresh. Neither blocks, neither
-//! allocates after creation (the blocks are allocated by `channel`), and
-//! the reader always sees one whole sample. Before any sample, the reader
-//! sees a block of NaNs.
+//! values between two threads (sensor samples one way, the actuators'
+//! commands the other): `triple_buffer`'s triple buffer of boxed blocks.
+//! The writer fills its own buffer and swaps it into the middle; the reader
+//! swaps the middle out when it is fresh. Neither blocks, neither allocates
+//! after creation (the blocks are allocated by `channel`), and the reader
+//! always sees one whole sample. Before any sample, the reader sees a block
+//! of the `channel`'s `empty` value.
 
 /// The writing end.
-pub struct Writer(triple_buffer::Input<Box<[f64]>>);
+pub struct Writer<T: Send = f64>(triple_buffer::Input<Box<[T]>>);
 
 /// The reading end.
-pub struct Reader(triple_buffer::Output<Box<[f64]>>);
+pub struct Reader<T: Send = f64>(triple_buffer::Output<Box<[T]>>);
 
-/// A channel of blocks of `len` numbers.
-pub fn channel(len: usize) -> (Writer, Reader) {
-    let (input, output) = triple_buffer::triple_buffer(&vec![f64::NAN; len].into_boxed_slice());
+/// A channel of blocks of `len` values, each `empty` before the first sample.
+pub fn channel<T: Clone + Send>(len: usize, empty: T) -> (Writer<T>, Reader<T>) {
+    let (input, output) = triple_buffer::triple_buffer(&vec![empty; len].into_boxed_slice());
     (Writer(input), Reader(output))
 }
 
-impl Writer {
+impl<T: Send> Writer<T> {
     /// The buffer to fill with the next sample.
     #[inline]
-    pub fn buffer(&mut self) -> &mut [f64] {
+    pub fn buffer(&mut self) -> &mut [T] {
         self.0.input_buffer_mut()
     }
 
@@ -33,11 +34,11 @@ impl Writer {
     }
 }
 
-impl Reader {
+impl<T: Send> Reader<T> {
     /// The latest sample (the same as last time if none came since), and
     /// whether it is new.
     #[inline]
-    pub fn latest(&mut self) -> (&[f64], bool) {
+    pub fn latest(&mut self) -> (&[T], bool) {
         let fresh = self.0.update();
         (self.0.output_buffer(), fresh)
     }
@@ -49,7 +50,7 @@ mod tests {
 
     #[test]
     fn the_reader_sees_the_latest_whole_sample() {
-        let (mut w, mut r) = channel(3);
+        let (mut w, mut r) = channel(3, f64::NAN);
         let (first, fresh) = r.latest();
         assert!(!fresh && first.len() == 3 && first.iter().all(|x| x.is_nan()), "{first:?}");
         w.buffer().copy_from_slice(&[1.0, 1.0, 1.0]);
@@ -66,7 +67,7 @@ mod tests {
     /// and samples never go back in time.
     #[test]
     fn no_torn_or_stale_reads_across_threads() {
-        let (mut w, mut r) = channel(64);
+        let (mut w, mut r) = channel(64, f64::NAN);
         let writer = std::thread::spawn(move || {
             for i in 1..=200_000u32 {
                 w.buffer().iter_mut().for_each(|x| *x = f64::from(i));

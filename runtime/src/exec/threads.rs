@@ -22,50 +22,10 @@ use std::{
 };
 
 use crossbeam_queue::ArrayQueue;
-use eima_plugin_api::{ChannelWriter, Command, FingersCommand, GripperCommand, Twist};
+use eima_plugin_api::{ChannelWriter, Command, Twist};
 
 use super::{ExecDriver, budget::Budget, latest, monitor::Monitor};
 use crate::plugin::ComponentFault;
-
-/// Numbers per actuator in a command block: the command's kind (0: none),
-/// then its numbers.
-const STRIDE: usize = 1 + 8;
-
-/// Writes `c` into one actuator's part of a command block.
-fn encode(c: &Command, out: &mut [f64]) {
-    let (kind, n) = match c {
-        Command::None => (0.0, 0),
-        Command::Twist(t) => {
-            out[1..4].copy_from_slice(&t.linear);
-            out[4..7].copy_from_slice(&t.angular);
-            (1.0, 6)
-        }
-        Command::Gripper(g) => {
-            out[1..4].copy_from_slice(&[g.width, g.speed, g.force]);
-            (2.0, 3)
-        }
-        Command::Fingers(f) => {
-            out[1] = f.spread;
-            out[2..5].copy_from_slice(&f.angles);
-            out[5] = f.speed;
-            out[6..9].copy_from_slice(&f.forces);
-            (3.0, 8)
-        }
-    };
-    out[0] = kind;
-    out[1 + n..STRIDE].fill(0.0);
-}
-
-/// Reads one actuator's part of a command block.
-fn decode(b: &[f64]) -> Command {
-    let v3 = |i: usize| [b[i], b[i + 1], b[i + 2]];
-    match b[0] as u8 {
-        1 => Command::Twist(Twist { linear: v3(1), angular: v3(4) }),
-        2 => Command::Gripper(GripperCommand { width: b[1], speed: b[2], force: b[3] }),
-        3 => Command::Fingers(FingersCommand { spread: b[1], angles: v3(2), speed: b[5], forces: v3(6) }),
-        _ => Command::None,
-    }
-}
 
 /// Tells one driver thread to stop safely; cloned for whoever may have to.
 #[derive(Clone)]
@@ -91,7 +51,7 @@ impl SafeStop {
 /// The control thread's end of one driver thread.
 pub(super) struct DriverThread {
     sensors: latest::Reader,
-    commands: latest::Writer,
+    commands: latest::Writer<Command>,
     faults: Arc<ArrayQueue<ComponentFault>>,
     stop: Arc<AtomicBool>,
     safe_stop: SafeStop,
@@ -126,7 +86,7 @@ pub(super) struct Placement {
 struct DriverLoop {
     driver: ExecDriver,
     sensor_out: latest::Writer,
-    command_in: latest::Reader,
+    command_in: latest::Reader<Command>,
     faults: Arc<ArrayQueue<ComponentFault>>,
     stop: Arc<AtomicBool>,
     safe: Arc<AtomicBool>,
@@ -134,8 +94,7 @@ struct DriverLoop {
     data: Range<usize>,
     stamps: Range<usize>,
     id: String,
-    /// How many actuators the driver drives; which of them is the arm.
-    count: usize,
+    /// Which of its actuators is the arm.
     arm: Option<usize>,
     at: Placement,
 }
@@ -200,11 +159,10 @@ impl DriverLoop {
         let driver = &mut self.driver;
         let (block, fresh) = self.command_in.latest();
         if fresh {
-            for k in 0..self.count {
-                let cmd = decode(&block[k * STRIDE..(k + 1) * STRIDE]);
-                if cmd != Command::None {
+            for (k, cmd) in block.iter().enumerate() {
+                if *cmd != Command::None {
                     let measured = budget
-                        .measure(|| monitor.call(slot, t, calls.command, || driver.driver.command(k as u32, &cmd)));
+                        .measure(|| monitor.call(slot, t, calls.command, || driver.driver.command(k as u32, cmd)));
                     budget.check(measured, &self.id, "command")?;
                 }
             }
@@ -234,8 +192,8 @@ pub(super) fn spawn(
 ) -> Result<DriverThread, String> {
     let (data, stamps) = ranges(&driver);
     // The block: the samples, their stamps, then the driver's own time.
-    let (sensor_out, sensors) = latest::channel(data.len() + stamps.len() + 1);
-    let (commands, command_in) = latest::channel(actuators.len() * STRIDE);
+    let (sensor_out, sensors) = latest::channel(data.len() + stamps.len() + 1, f64::NAN);
+    let (commands, command_in) = latest::channel(actuators.len(), Command::None);
     let faults = Arc::new(ArrayQueue::new(1));
     let stop = Arc::new(AtomicBool::new(false));
     let id = driver.driver.id().to_owned();
@@ -252,7 +210,6 @@ pub(super) fn spawn(
         data: data.clone(),
         stamps: stamps.clone(),
         id: id.clone(),
-        count: actuators.len(),
         arm,
         at,
     };
@@ -287,8 +244,8 @@ impl DriverThread {
     #[inline]
     pub fn send(&mut self, mut command: impl FnMut(usize) -> Option<Command>) {
         let buf = self.commands.buffer();
-        for (k, &a) in self.actuators.iter().enumerate() {
-            encode(&command(a).unwrap_or(Command::None), &mut buf[k * STRIDE..(k + 1) * STRIDE]);
+        for (slot, &a) in buf.iter_mut().zip(&self.actuators) {
+            *slot = command(a).unwrap_or(Command::None);
         }
         self.commands.publish();
     }
