@@ -45,7 +45,7 @@ impl<const N: usize> Arm<N> {
 /// attributes), and `home` checked to be `N` values within them. Errors say
 /// what is wrong with the manifest's robot section.
 pub fn place_arm<const N: usize>(
-    make: fn(Isometry3<f64>, Isometry3<f64>) -> Arm<N>,
+    make: impl FnOnce(Isometry3<f64>, Isometry3<f64>) -> Arm<N>,
     name: &str,
     position: [f64; 3],
     orientation: [f64; 4],

@@ -1,6 +1,8 @@
-//! Serial arms by standard Denavit–Hartenberg parameters: forward kinematics,
-//! the geometric Jacobian, the common Cartesian velocity interface by damped
-//! least squares, and a numeric inverse.
+//! Serial arms by standard Denavit–Hartenberg parameters, or by a chain of
+//! fixed joint origins each followed by a rotation about its z (the form a
+//! URDF gives, [`Arm::from_chain`]): forward kinematics, the geometric
+//! Jacobian, the common Cartesian velocity interface by damped least
+//! squares, and a numeric inverse.
 //!
 //! Everything is fixed-size (`N` joints known at compile time) so a velocity
 //! step allocates nothing.
@@ -98,6 +100,14 @@ impl Frame {
         Frame { r: Matrix3::from_columns(&[u, y, z]), p: self.p + u * j.a + c2 * j.d }
     }
 
+    /// This frame turned about its own z by θ, (sin θ, cos θ) given.
+    fn then_rz(&self, (st, ct): (f64, f64)) -> Frame {
+        let (c0, c1, c2) = (self.r.column(0), self.r.column(1), self.r.column(2));
+        let u = c0 * ct + c1 * st;
+        let v = c1 * ct - c0 * st;
+        Frame { r: Matrix3::from_columns(&[u, v, c2.into()]), p: self.p }
+    }
+
     fn to_isometry(self) -> Isometry3<f64> {
         let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.r));
         Isometry3::from_parts(Translation3::from(self.p), rotation)
@@ -185,10 +195,22 @@ fn centring(j: &DhJoint) -> (f64, f64) {
     (mid, gain)
 }
 
+/// How an arm's joints are laid out.
+#[derive(Debug, Clone, Copy)]
+enum Layout<const N: usize> {
+    /// Standard DH: frame i = frame i−1 · Rz(θᵢ) Tz(d) Tx(a) Rx(α); joint i
+    /// turns about frame i−1's z; the last frame is the flange.
+    Dh,
+    /// A chain: frame i = frame i−1 · originᵢ · Rz(qᵢ + offset); joint i turns
+    /// about frame i's own z; the flange is `flange` after frame N.
+    Chain { origins: [Frame; N], flange: Frame },
+}
+
 /// A serial arm of `N` revolute joints, its base in the world and its tool
 /// (the tool centre point) on the flange.
 #[derive(Debug, Clone)]
 pub struct Arm<const N: usize> {
+    layout: Layout<N>,
     joints: [DhJoint; N],
     /// sin α, cos α of each joint (constant, so computed once).
     twist: [(f64, f64); N],
@@ -218,6 +240,7 @@ impl<const N: usize> Arm<N> {
     /// An arm from its DH table, placed at `base`, with `tool` on its flange.
     pub fn new(joints: [DhJoint; N], base: Isometry3<f64>, tool: Isometry3<f64>) -> Self {
         Self {
+            layout: Layout::Dh,
             twist: joints.map(|j| j.alpha.sin_cos()),
             joints,
             base_frame: Frame::from_isometry(&base),
@@ -233,7 +256,31 @@ impl<const N: usize> Arm<N> {
         }
     }
 
-    /// The DH table.
+    /// An arm from a chain of joints (what a URDF gives, [`crate::UrdfChain`]):
+    /// joint i's frame is the previous one moved by `origins[i]`, then turned
+    /// about its own z by qᵢ + `limits[i].theta_offset`; the flange is
+    /// `flange` after the last joint's frame. Of `limits` only the offsets,
+    /// position and speed limits are used (their `d`, `a`, `alpha` are
+    /// ignored: set them to 0).
+    pub fn from_chain(
+        origins: [Isometry3<f64>; N],
+        limits: [DhJoint; N],
+        flange: Isometry3<f64>,
+        base: Isometry3<f64>,
+        tool: Isometry3<f64>,
+    ) -> Self {
+        let joints = limits.map(|j| DhJoint { d: 0.0, a: 0.0, alpha: 0.0, ..j });
+        Self {
+            layout: Layout::Chain {
+                origins: origins.map(|o| Frame::from_isometry(&o)),
+                flange: Frame::from_isometry(&flange),
+            },
+            ..Self::new(joints, base, tool)
+        }
+    }
+
+    /// The joint table: the DH rows, or (an arm [from a chain](Self::from_chain))
+    /// the offsets and limits alone.
     pub fn joints(&self) -> &[DhJoint; N] {
         &self.joints
     }
@@ -267,41 +314,69 @@ impl<const N: usize> Arm<N> {
         if at != q {
             let mut t = self.base_frame;
             let mut trig = self.joint_trig.borrow_mut();
-            for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-                t = t.then_dh(j, self.twist[i], trig[i].at(qi + j.theta_offset));
-                frames[i] = t;
+            match &self.layout {
+                Layout::Dh => {
+                    for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+                        t = t.then_dh(j, self.twist[i], trig[i].at(qi + j.theta_offset));
+                        frames[i] = t;
+                    }
+                }
+                Layout::Chain { origins, .. } => {
+                    for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
+                        t = t.then(&origins[i]).then_rz(trig[i].at(qi + j.theta_offset));
+                        frames[i] = t;
+                    }
+                }
             }
             *at = *q;
         }
         f(frames)
     }
 
+    /// The flange, world frame, from the chain's frames.
+    fn flange_of(&self, frames: &[Frame; N]) -> Frame {
+        match &self.layout {
+            Layout::Dh => frames[N - 1],
+            Layout::Chain { flange, .. } => frames[N - 1].then(flange),
+        }
+    }
+
+    /// The frames 1…N with the last replaced by the flange (a chain's
+    /// flange lies beyond its last joint's frame; a DH arm's is that frame).
+    fn shown_frames(&self, frames: &[Frame; N]) -> [Frame; N] {
+        let mut out = *frames;
+        out[N - 1] = self.flange_of(frames);
+        out
+    }
+
     /// The flange in the robot's base frame.
     pub fn flange_in_base(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.with_chain(q, |frames| self.base_inverse.then(&frames[N - 1]).to_isometry())
+        self.with_chain(q, |frames| self.base_inverse.then(&self.flange_of(frames)).to_isometry())
     }
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.with_chain(q, |frames| frames[N - 1].then(&self.tool_frame).to_isometry())
+        self.with_chain(q, |frames| self.flange_of(frames).then(&self.tool_frame).to_isometry())
     }
 
     /// The tool centre point in the world and the origins of the joint
     /// frames 1…N (the last is the flange), from one pass over the chain.
     pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
         self.with_chain(q, |frames| {
-            (frames[N - 1].then(&self.tool_frame).to_isometry(), frames.map(|f| Point3::from(f.p)))
+            let shown = self.shown_frames(frames);
+            (shown[N - 1].then(&self.tool_frame).to_isometry(), shown.map(|f| Point3::from(f.p)))
         })
     }
 
-    /// The joint frames 1…N (the last is the flange), world frame.
+    /// The joint frames 1…N (the last is the flange), world frame. (For an
+    /// arm from a URDF chain, frames 1…N−1 are the links' frames.)
     pub fn frames(&self, q: &[f64; N]) -> [Isometry3<f64>; N] {
-        self.with_chain(q, |frames| frames.map(Frame::to_isometry))
+        self.with_chain(q, |frames| self.shown_frames(frames).map(Frame::to_isometry))
     }
 
     /// The origins of the joint frames 1…N (the last is the flange), world frame.
     pub fn frame_origins(&self, q: &[f64; N]) -> [Point3<f64>; N] {
-        self.with_chain(q, |frames| frames.map(|f| Point3::from(f.p)))
+        self.with_chain(q, |frames| self.shown_frames(frames).map(|f| Point3::from(f.p)))
     }
 
     /// The geometric Jacobian at the tool centre point, world frame: rows
@@ -311,11 +386,17 @@ impl<const N: usize> Arm<N> {
     }
 
     fn jacobian_of(&self, frames: &[Frame; N]) -> SMatrix<f64, 6, N> {
-        let flange = frames[N - 1];
+        let flange = self.flange_of(frames);
         let tip = flange.p + flange.r * self.tool.translation.vector;
         let mut jac = SMatrix::<f64, 6, N>::zeros();
         for i in 0..N {
-            let before = if i == 0 { self.base_frame } else { frames[i - 1] };
+            // The frame whose z is joint i's axis: the one before it (DH),
+            // or its own (a chain: the turn about z keeps z and the origin).
+            let before = match &self.layout {
+                Layout::Dh if i == 0 => self.base_frame,
+                Layout::Dh => frames[i - 1],
+                Layout::Chain { .. } => frames[i],
+            };
             let z: Vector3<f64> = before.r.column(2).into();
             let v = z.cross(&(tip - before.p));
             jac.fixed_view_mut::<3, 1>(0, i).copy_from(&v);

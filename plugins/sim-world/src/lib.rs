@@ -4,8 +4,9 @@
 //! Only drivers use this crate: controllers and conditions see sensor
 //! channels, never the world.
 //!
-//! - [`Arm`]: a serial arm by DH parameters ([`rv3sb`], [`pa10`]) with the
-//!   common Cartesian velocity interface ([`Arm::velocity_step`]).
+//! - [`Arm`]: a serial arm by DH parameters ([`rv3sb`], [`pa10`]), or by the
+//!   chain of a URDF file ([`UrdfChain`]), with the common Cartesian velocity
+//!   interface ([`Arm::velocity_step`]).
 //! - [`World`]: objects, obstacles, gravity, built from the [`WorldSpec`] a
 //!   driver receives as JSON.
 //! - [`ParallelGrip`]: two opposing finger pads on an object, with Coulomb
@@ -32,6 +33,7 @@ mod grip;
 mod kinematics;
 mod rng;
 mod robots;
+mod urdf;
 mod watchdog;
 mod world;
 
@@ -42,6 +44,7 @@ pub use grip::{GripContact, GripStep, PadGeometry, ParallelGrip};
 pub use kinematics::{Arm, DhJoint, VelocityStep};
 pub use rng::{CellNoise, NoiseTable, Rng};
 pub use robots::{pa10, rv3sb};
+pub use urdf::{ChainJoint, UrdfChain};
 pub use watchdog::{CommandWatchdog, WatchdogState};
 pub use world::{
     FLOOR_Z, GRAVITY, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, Obb, Object, ObjectSpec, Obstacle,
