@@ -24,6 +24,7 @@
   <link name="panda_link8"/>
   <link name="panda_hand"/>
   <link name="panda_hand_tcp"/>
+  <link name="panda_fingertip_tcp"/>
   <link name="panda_leftfinger"/>
   <link name="panda_rightfinger"/>
 
@@ -90,6 +91,15 @@
     <parent link="panda_hand"/>
     <child link="panda_hand_tcp"/>
     <origin xyz="0 0 0.1034" rpy="0 0 0"/>
+  </joint>
+  <!-- Fingertips 50 mm longer than the stock ones (assumed: as labs fit for
+       household objects; with the stock 45 mm fingertips a 0.16 m bottle held
+       at its centre would meet the hand's housing). Their centre point is
+       the tool link eima's manifest names. -->
+  <joint name="panda_fingertip_tcp_joint" type="fixed">
+    <parent link="panda_hand"/>
+    <child link="panda_fingertip_tcp"/>
+    <origin xyz="0 0 0.1534" rpy="0 0 0"/>
   </joint>
   <joint name="panda_finger_joint1" type="prismatic">
     <parent link="panda_hand"/>
