@@ -185,6 +185,10 @@ pub struct AttrSpec {
     pub len_is_multiple: bool,
     /// For a text attribute: the values it may take (empty: any text).
     pub choices: RVec<RString>,
+    /// For a text attribute: it names a file, and the runtime resolves a
+    /// relative path against the folder of the manifest that gives it (an
+    /// empty value stays empty), so a component receives a path it can open.
+    pub file: bool,
 }
 
 impl AttrSpec {
@@ -199,6 +203,7 @@ impl AttrSpec {
             len: 0,
             len_is_multiple: false,
             choices: RVec::new(),
+            file: false,
         }
     }
 
@@ -230,6 +235,13 @@ impl AttrSpec {
     #[must_use]
     pub fn choices(mut self, choices: &[&str]) -> Self {
         self.choices = choices.iter().map(|c| RString::from(*c)).collect();
+        self
+    }
+
+    /// Marks a text attribute as naming a file (see [`AttrSpec::file`]).
+    #[must_use]
+    pub fn file(mut self) -> Self {
+        self.file = true;
         self
     }
 

@@ -32,6 +32,8 @@
 //!   `String`, an array for a `Vec<f64>`); without it the attribute is
 //!   required;
 //! - `choices = ["a", "b"]`: a text attribute from a closed set;
+//! - `file`: a text attribute that names a file, which the runtime resolves
+//!   against the manifest's folder when it is relative;
 //! - `name = "…"`: the attribute's name, when it is not the field's.
 
 use proc_macro::TokenStream;
@@ -61,6 +63,7 @@ struct Field {
     tuple: Option<Expr>,
     default: Option<Expr>,
     choices: Vec<LitStr>,
+    file: bool,
 }
 
 fn field(f: &syn::Field) -> syn::Result<Field> {
@@ -75,6 +78,7 @@ fn field(f: &syn::Field) -> syn::Result<Field> {
         tuple: None,
         default: None,
         choices: Vec::new(),
+        file: false,
     };
     for a in &f.attrs {
         if a.path().is_ident("doc") {
@@ -120,8 +124,10 @@ fn field(f: &syn::Field) -> syn::Result<Field> {
                         other => return Err(syn::Error::new(other.span(), "choices are string literals")),
                     }
                 }
+            } else if meta.path.is_ident("file") {
+                out.file = true;
             } else {
-                return Err(meta.error("unknown key: unit, range, tuple, default, choices or name"));
+                return Err(meta.error("unknown key: unit, range, tuple, default, choices, file or name"));
             }
             Ok(())
         })?;
@@ -144,6 +150,9 @@ fn spec(f: &Field) -> Tokens {
     if !f.choices.is_empty() {
         let c = &f.choices;
         t = quote! { #t.choices(&[#(#c),*]) };
+    }
+    if f.file {
+        t = quote! { #t.file() };
     }
     if let Some(d) = &f.default {
         t = quote! {

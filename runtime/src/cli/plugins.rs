@@ -51,6 +51,7 @@ fn attribute_json(a: &AttrSpec) -> Value {
         "range": match a.range { ROption::RSome(r) => json!([r.min, r.max]), ROption::RNone => Value::Null },
         "len": if a.len == 0 { Value::Null } else { json!(a.len) },
         "len_is_multiple": a.len_is_multiple,
+        "file": a.file,
         "choices": if a.choices.is_empty() {
             Value::Null
         } else {
@@ -115,6 +116,9 @@ fn attribute_text(a: &AttrSpec) -> String {
     }
     if let ROption::RSome(r) = a.range {
         s += &format!(", range [{}, {}]", r.min, r.max);
+    }
+    if a.file {
+        s += ", a file (relative: to the manifest)";
     }
     if !a.choices.is_empty() {
         let c: Vec<_> = a.choices.iter().map(|c| c.as_str()).collect();

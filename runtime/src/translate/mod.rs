@@ -8,9 +8,10 @@
 //! state's hand shape; the state's own properties (`positions` and
 //! `orientations` of its trajectory, resolved to world coordinates;
 //! `guarded`); and the action's beliefs about the object (`object_mass`,
-//! `object_size`); else the schema's default. This is how one abstract
-//! action adapts each platform's primitives. Each transition becomes the
-//! conjunction of the conditions its properties map to, in document order
+//! `object_size`, which conditions get too); else the schema's default.
+//! This is how one abstract action adapts each platform's primitives. Each
+//! transition becomes the conjunction of the conditions its properties map
+//! to, in document order
 //! (`timeout` conditions receive the action's seconds, or the manifest's
 //! default). Every working state without its own transition on
 //! `hardware_failure` alone, or on `timeout` alone, gets one, marked
@@ -22,9 +23,9 @@
 mod check;
 mod embodied;
 
-use std::fmt;
+use std::{fmt, path::Path};
 
-use eima_plugin_api::{AttrValue, AttributeSet, ComponentDescriptor, ComponentKind, HAND};
+use eima_plugin_api::{AttrSpec, AttrValue, AttributeSet, ComponentDescriptor, ComponentKind, HAND};
 use serde::Deserialize;
 use serde_json::Value;
 
@@ -106,6 +107,21 @@ struct Ctx<'a> {
 /// of numbers); the error says what kind of value is expected.
 pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
     AttrValue::deserialize(v).map_err(|e| e.to_string())
+}
+
+/// Resolves every relative path that a file attribute (`AttrSpec::file`) of
+/// `schema` holds against `dir` (the manifest's folder), so a component gets
+/// a path it can open wherever eima runs from. An empty value stays empty.
+pub(crate) fn resolve_files(schema: &[AttrSpec], attributes: &mut AttributeSet, dir: &Path) {
+    for a in attributes.entries.iter_mut() {
+        let is_file = schema.iter().any(|s| s.file && s.name == a.name);
+        if let (true, AttrValue::Text(t)) = (is_file, &mut a.value)
+            && !t.is_empty()
+            && Path::new(t.as_str()).is_relative()
+        {
+            *t = dir.join(t.as_str()).display().to_string().into();
+        }
+    }
 }
 
 /// Rotates `v` by the unit quaternion `q = [x, y, z, w]`.
@@ -317,7 +333,10 @@ impl<'a> Ctx<'a> {
         action_span: Span,
     ) -> Option<AttributeSet> {
         match AttributeSet::resolve(&d.attributes, given) {
-            Ok(set) => Some(set),
+            Ok(mut set) => {
+                resolve_files(&d.attributes, &mut set, self.manifest.dir());
+                Some(set)
+            }
             Err(problems) => {
                 for p in problems {
                     // Where the value was written: the rule, or the hand shape's table.
@@ -527,6 +546,18 @@ impl<'a> Ctx<'a> {
                 given.set("seconds", AttrValue::Number(seconds.unwrap_or(manifest.default_timeout_s)));
                 if seconds.is_some() {
                     from_action.push("seconds");
+                }
+            }
+            // The action's beliefs about the object, as controllers get them.
+            if let Some(o) = &self.machine.object {
+                for (name, value) in [
+                    ("object_mass", AttrValue::Number(o.mass)),
+                    ("object_size", AttrValue::Vector(o.size.to_vec().into())),
+                ] {
+                    if d.attribute_index(name).is_some() && given.get(name).is_none() {
+                        given.set(name, value);
+                        from_action.push(name);
+                    }
                 }
             }
             match self.resolve(u, &d, &given, &from_action, &[], span) {
