@@ -109,14 +109,14 @@ mod tests {
         assert!(worst <= 1e-12, "the URDF chain is {worst:e} from the modified-DH table");
     }
 
-    /// A relative URDF path is refused (the kit passes drivers no manifest
-    /// folder), and a URDF with a prismatic joint on the chain is refused at
-    /// its file:line.
+    /// The `urdf` attribute names a file (the runtime resolves a relative
+    /// one against the manifest's folder), and a URDF with a prismatic joint
+    /// on the chain is refused at its file:line.
     #[test]
-    fn a_relative_urdf_or_a_prismatic_joint_on_the_chain_is_refused() {
+    fn the_urdf_is_a_file_attribute_and_a_prismatic_joint_on_the_chain_is_refused() {
+        let schema = PandaSimAttributes::schema();
+        assert!(schema.iter().any(|s| s.name == "urdf" && s.file), "urdf is a file attribute");
         let mut a = PandaSimAttributes::defaults().unwrap();
-        a.urdf = "urdf/panda.urdf".into();
-        assert!(read_chain(&a).unwrap_err().contains("is relative"));
         let dir = std::env::temp_dir().join(format!("panda-urdf-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let bad = SHIPPED_URDF.replacen(

@@ -69,10 +69,9 @@ pub struct PandaSimAttributes {
     /// `sim`: this simulation (the only backend of this build).
     #[attr(choices = ["sim"], default = "sim")]
     pub backend: String,
-    /// The arm's URDF: an absolute path, or empty for the one this bundle
-    /// ships (urdf/panda.urdf). A relative path is refused: the kit gives a
-    /// driver no manifest folder to resolve it against.
-    #[attr(default = "")]
+    /// The arm's URDF (a relative path is the manifest's folder's), or empty
+    /// for the one this bundle ships (urdf/panda.urdf, compiled in).
+    #[attr(file, default = "")]
     pub urdf: String,
     /// The URDF's base link.
     #[attr(default = "panda_link0")]
@@ -191,13 +190,8 @@ pub fn read_chain(a: &PandaSimAttributes) -> Result<UrdfChain, String> {
     let (text, name) = if a.urdf.is_empty() {
         (SHIPPED_URDF.to_owned(), SHIPPED_URDF_NAME.to_owned())
     } else {
+        // The runtime has made a relative path the manifest folder's.
         let p = Path::new(&a.urdf);
-        if !p.is_absolute() {
-            return Err(format!(
-                "panda.sim: urdf `{}` is relative, and the runtime tells a driver no manifest folder to resolve it against: give an absolute path, or leave it empty for the shipped urdf/panda.urdf",
-                a.urdf
-            ));
-        }
         let text = std::fs::read_to_string(p).map_err(|e| format!("panda.sim: cannot read urdf `{}`: {e}", a.urdf))?;
         (text, a.urdf.clone())
     };
