@@ -30,9 +30,11 @@
 //!
 //! Modules: [`plugin`] finds and loads bundles; [`manifest`] reads platform
 //! manifests; [`scenario`] reads scenarios, the true world of a simulated
-//! run; [`exit`] holds the command's exit codes.
+//! run; [`diagnostic`] renders what is wrong with any of them; [`exit`]
+//! holds the command's exit codes.
 
 pub mod action;
+pub mod diagnostic;
 pub mod exec;
 pub mod exit;
 pub mod manifest;
@@ -42,7 +44,8 @@ pub mod scenario;
 mod suggest;
 pub mod translate;
 
-pub use manifest::{MANIFEST_VERSION, Manifest, ManifestError, ManifestIssue};
+pub use diagnostic::Issue;
+pub use manifest::{MANIFEST_VERSION, Manifest, ManifestError};
 pub use plugin::{
     BuildError, BundleRequest, BundleSource, ComponentFault, Condition, Controller, Driver, FoundIn, LoadError,
     LoadErrors, LoadedBundle, Registry, SearchPath,

@@ -5,12 +5,13 @@
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use super::{
-    diagnostic::Diagnostic,
     model::*,
-    source::{Source, Span},
     xml::{Attr, Element},
 };
-use crate::suggest::did_you_mean;
+use crate::{
+    diagnostic::{Diagnostic, Source, Span},
+    suggest::did_you_mean,
+};
 
 /// How far from unit length a quaternion may be before it is normalised
 /// with a warning (below: silently, as rounding; a hand-typed

@@ -24,21 +24,18 @@
 //! ```
 
 mod build;
-mod diagnostic;
 mod model;
 mod scxml;
-mod source;
 mod xml;
 
 use std::{fs, io::Read, path::Path};
 
-pub use diagnostic::{Diagnostic, Severity};
+pub use crate::diagnostic::{Diagnostic, Severity, Source, Span, Style};
 pub use model::{
     AbstractMachine, FailureEnd, Frame, IMPLICIT_FAILURE, Movement, ObjectBelief, Obstacle, Pose, Property,
     PropertyUse, SEED_HAND_SHAPES, State, StateType, Trajectory, Transition, Waypoint, gets_implicit_from,
 };
-pub use scxml::to_scxml;
-pub use source::{Source, Span};
+pub use scxml::{escape_xml, to_scxml};
 
 /// Limits for reading an action file.
 #[derive(Debug, Clone, Copy)]
@@ -78,9 +75,15 @@ impl CheckedAction {
         self.diagnostics.iter().filter(|d| d.severity == Severity::Error)
     }
 
-    /// Every diagnostic rendered with its caret snippet.
+    /// Every diagnostic rendered with its source snippet, without colours.
     pub fn render(&self) -> String {
-        self.diagnostics.iter().map(|d| d.render(&self.source)).collect::<Vec<_>>().join("\n")
+        self.render_styled(Style::Plain)
+    }
+
+    /// Every diagnostic rendered with its source snippet, in `style`; a
+    /// blank line between two.
+    pub fn render_styled(&self, style: Style) -> String {
+        self.diagnostics.iter().map(|d| d.render_styled(&self.source, style)).collect::<Vec<_>>().join("\n")
     }
 
     fn refused(source: Source, d: Diagnostic) -> Self {
@@ -150,7 +153,7 @@ pub fn check_bytes(name: &str, mut bytes: Vec<u8>, options: &ActionOptions) -> C
             let bytes = e.as_bytes();
             let e = e.utf8_error();
             let at = e.valid_up_to();
-            let (line, col) = source::byte_line_col(bytes, at);
+            let (line, col) = crate::diagnostic::byte_line_col(bytes, at);
             // The bytes before the bad one are valid UTF-8 and come through the
             // lossy conversion unchanged, so `at` is the bad byte's offset there too.
             let source = Source::new(name, String::from_utf8_lossy(bytes).into_owned());

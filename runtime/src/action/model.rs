@@ -2,7 +2,7 @@
 //! Every node keeps its source span so later stages (translation) can point
 //! at it too.
 
-use super::source::Span;
+use crate::diagnostic::Span;
 
 /// A pose: position (m) and unit quaternion `[x, y, z, w]`.
 #[derive(Debug, Clone, Copy, PartialEq)]

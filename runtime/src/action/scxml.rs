@@ -66,7 +66,9 @@ use super::model::{AbstractMachine, Property, Transition, gets_implicit_from};
 /// The namespace of the eima attributes.
 pub const EIMA_NS: &str = "https://eima.invalid/scxml/1";
 
-fn escape(s: &str) -> String {
+/// `s` escaped for XML text and attribute values (`&`, `<`, `>`, `"`, `'`).
+/// The runtime's one XML escape (SCXML here; SVG text may use it too).
+pub fn escape_xml(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
@@ -102,7 +104,7 @@ fn implicit_transition(out: &mut String, property: Property, target: &str) {
         out,
         "    <transition event=\"{}\" target=\"{}\" eima:properties=\"{}\" eima:implicit=\"true\"/>",
         conjunction_event([property]),
-        escape(target),
+        escape_xml(target),
         property.name()
     );
 }
@@ -113,22 +115,22 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
     let _ = write!(
         out,
         "<scxml xmlns=\"http://www.w3.org/2005/07/scxml\" xmlns:eima=\"{EIMA_NS}\" version=\"1.0\" datamodel=\"null\" initial=\"{}\"",
-        escape(&m.states[m.initial].name)
+        escape_xml(&m.states[m.initial].name)
     );
     if let Some(name) = &m.name {
-        let _ = write!(out, " name=\"{}\"", escape(name));
+        let _ = write!(out, " name=\"{}\"", escape_xml(name));
     }
     out.push_str(">\n");
     let failure = m.implicit_failure_end();
     let outgoing_of = m.outgoing_by_state();
     for (s, outgoing) in m.states.iter().zip(&outgoing_of) {
         let tag = if s.ty.is_end() { "final" } else { "state" };
-        let _ = write!(out, "  <{tag} id=\"{}\" eima:type=\"{}\"", escape(&s.name), s.ty.name());
+        let _ = write!(out, "  <{tag} id=\"{}\" eima:type=\"{}\"", escape_xml(&s.name), s.ty.name());
         if let Some(mv) = s.movement {
             let _ = write!(out, " eima:movement=\"{}\"", mv.name());
         }
         if let Some(h) = &s.hand_shape {
-            let _ = write!(out, " eima:hand_shape=\"{}\"", escape(h));
+            let _ = write!(out, " eima:hand_shape=\"{}\"", escape_xml(h));
         }
         let hardware_failure = gets_implicit_from(s, outgoing, Property::HardwareFailure);
         let timeout = gets_implicit_from(s, outgoing, Property::Timeout);
@@ -145,8 +147,8 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
             let _ = write!(
                 out,
                 "    <transition event=\"{}\" target=\"{}\" eima:properties=\"{}\"",
-                escape(&event_name(t)),
-                escape(&m.states[t.destination].name),
+                escape_xml(&event_name(t)),
+                escape_xml(&m.states[t.destination].name),
                 props.join(" ")
             );
             if let Some(secs) = t.properties.iter().find(|p| p.property == Property::Timeout).and_then(|p| p.seconds) {
@@ -163,7 +165,7 @@ pub fn to_scxml(m: &AbstractMachine) -> String {
         let _ = writeln!(
             out,
             "  <final id=\"{}\" eima:type=\"{}\" eima:implicit=\"true\"/>",
-            escape(&failure.name),
+            escape_xml(&failure.name),
             super::model::StateType::Failure.name()
         );
     }

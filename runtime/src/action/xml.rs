@@ -13,10 +13,7 @@ use quick_xml::{
     events::{BytesStart, Event},
 };
 
-use super::{
-    diagnostic::Diagnostic,
-    source::{Source, Span},
-};
+use crate::diagnostic::{Diagnostic, Source, Span};
 
 /// An attribute with the spans of its name and value. Names and values
 /// borrow from the source text where no entity had to be resolved.

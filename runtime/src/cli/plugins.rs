@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use eima_plugin_api::{API_VERSION, AttrSpec, ComponentDescriptor, abi_stable::std_types::ROption};
-use eima_runtime::{LoadedBundle, Manifest, ManifestError, Registry, SearchPath, exit};
+use eima_runtime::{LoadedBundle, Manifest, ManifestError, Registry, SearchPath, diagnostic::Style, exit};
 use serde_json::{Value, json};
 
 use super::{Failure, print_json, print_text};
@@ -32,12 +32,10 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     Ok(exit::SUCCESS)
 }
 
-/// A manifest error is a configuration error (exit 78), with each issue on its own line.
+/// A manifest error is a configuration error (exit 78): each issue with its
+/// TOML line.
 pub fn manifest_failure(e: ManifestError) -> Failure {
-    match &e {
-        ManifestError::Invalid { .. } => Failure::many(exit::CONFIG_ERROR, e.to_string().lines()),
-        ManifestError::Read { .. } => Failure::new(exit::CONFIG_ERROR, e),
-    }
+    Failure::many(exit::CONFIG_ERROR, e.render(Style::for_stderr()))
 }
 
 fn attribute_json(a: &AttrSpec) -> Value {

@@ -10,6 +10,7 @@ use std::{io::IsTerminal, path::PathBuf};
 use eima_runtime::{
     Manifest, Registry, SearchPath,
     action::ActionOptions,
+    diagnostic::Style,
     exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
     scenario::{Scenario, ScenarioError},
@@ -184,7 +185,7 @@ fn show_status(clock: Clock, json: bool, stderr_is_terminal: bool) -> bool {
 
 /// A scenario that cannot be used: exit 78, one line per problem, and what to do.
 fn scenario_failure(e: ScenarioError) -> Failure {
-    let mut errors = e.messages();
+    let mut errors = e.render(Style::for_stderr());
     if matches!(e, ScenarioError::Invalid { .. }) {
         errors.push(
             "nothing was run: fix the scenario (its format: docs/scenarios.md in the eima checkout), or run without `--scenario` to simulate the action's own beliefs".to_owned(),

@@ -4,7 +4,9 @@
 use std::{fmt::Write as _, path::PathBuf};
 
 use eima_runtime::{
-    Manifest, Registry, SearchPath, exit,
+    Manifest, Registry, SearchPath,
+    diagnostic::Style,
+    exit,
     translate::{Blame, EmbodiedMachine, translate},
 };
 
@@ -43,7 +45,7 @@ pub fn translate_action(
     registry: &Registry,
 ) -> Result<EmbodiedMachine, Failure> {
     let checked = read_action(action)?;
-    eprint!("{}", checked.render());
+    eprint!("{}", checked.render_styled(Style::for_stderr()));
     let Some(machine) = &checked.machine else {
         return Err(Failure::new(exit::DATA_ERROR, format!("{} is not a valid action", action.action.display())));
     };

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use eima_runtime::{
     action::{ActionOptions, CheckedAction, check_file, to_scxml},
+    diagnostic::Style,
     exit,
 };
 use serde_json::json;
@@ -89,7 +90,7 @@ pub fn validate(args: &ValidateArgs) -> Result<u8, Failure> {
     if args.json {
         print_json(&json!({ "valid": checked.is_valid(), "diagnostics": diagnostics_json(&checked) }))?;
     } else {
-        eprint!("{}", checked.render());
+        eprint!("{}", checked.render_styled(Style::for_stderr()));
         if checked.is_valid() {
             let m = checked.machine.as_ref().expect("valid");
             print_text(&format!(
@@ -114,13 +115,13 @@ pub fn export(args: &ExportArgs) -> Result<u8, Failure> {
     debug_assert!(args.scxml);
     let checked = read_action(&args.action)?;
     let Some(machine) = &checked.machine else {
-        eprint!("{}", checked.render());
+        eprint!("{}", checked.render_styled(Style::for_stderr()));
         return Err(Failure::new(
             exit::DATA_ERROR,
             format!("{} is not a valid action; nothing exported", args.action.action.display()),
         ));
     };
-    eprint!("{}", checked.render());
+    eprint!("{}", checked.render_styled(Style::for_stderr()));
     let doc = to_scxml(machine);
     match &args.output {
         None => print_text(&doc)?,

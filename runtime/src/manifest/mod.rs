@@ -27,18 +27,18 @@ pub(crate) mod walk;
 
 use std::{
     collections::BTreeMap,
-    fmt, fs,
+    fs,
     path::{Path, PathBuf},
 };
 
 use eima_plugin_api::AttributeSet;
-use toml::de::DeTable;
-
 pub use walk::Located;
 use walk::{Table, Walker, join, key_str};
 
+pub use crate::diagnostic::Issue;
 use crate::{
     action::{Movement, Property, SEED_HAND_SHAPES, StateType},
+    diagnostic::{IssueList, Source, Style},
     plugin::{BundleRequest, BundleSource, absolute},
 };
 
@@ -235,19 +235,6 @@ pub struct PropertyRule {
     pub at: Located,
 }
 
-/// One problem in a manifest, located by TOML path and line:column.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ManifestIssue {
-    /// The TOML path (`bundle[1].sha256`); empty for the document itself.
-    pub toml_path: String,
-    /// 1-based line.
-    pub line: usize,
-    /// 1-based column (characters).
-    pub column: usize,
-    /// What is wrong and what to do.
-    pub message: String,
-}
-
 /// Why a manifest could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
@@ -260,43 +247,28 @@ pub enum ManifestError {
         source: std::io::Error,
     },
     /// The manifest is invalid; every issue found is listed.
-    #[error("{}", Issues { path, issues })]
+    #[error("{}", IssueList { path, issues })]
     Invalid {
         /// The full path.
         path: PathBuf,
-        /// Every issue.
-        issues: Vec<ManifestIssue>,
+        /// Every issue, in file order.
+        issues: Vec<Issue>,
+        /// The manifest's text, for rendering the issues.
+        document: Source,
     },
 }
 
-struct Issues<'a> {
-    path: &'a Path,
-    issues: &'a [ManifestIssue],
-}
-
-impl fmt::Display for Issues<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, issue) in self.issues.iter().enumerate() {
-            if i > 0 {
-                writeln!(f)?;
+impl ManifestError {
+    /// Each problem rendered with its TOML line (without `error: `), or the
+    /// one reason the file cannot be read.
+    pub fn render(&self, style: Style) -> Vec<String> {
+        match self {
+            ManifestError::Read { .. } => vec![self.to_string()],
+            ManifestError::Invalid { path, issues, document } => {
+                issues.iter().map(|i| i.render(path, document, style)).collect()
             }
-            write!(f, "{}:{}:{}: ", self.path.display(), issue.line, issue.column)?;
-            if !issue.toml_path.is_empty() {
-                write!(f, "`{}`: ", issue.toml_path)?;
-            }
-            f.write_str(&issue.message)?;
         }
-        Ok(())
     }
-}
-
-/// 1-based line and column (in characters) of byte `offset` in `text`.
-pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..text.floor_char_boundary(offset)];
-    let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-    (line, col)
 }
 
 impl Manifest {
@@ -310,27 +282,8 @@ impl Manifest {
     /// Validates manifest `text` read from `file`.
     pub fn from_str(text: &str, file: &Path) -> Result<Manifest, ManifestError> {
         let file = absolute(file);
-        let root = match DeTable::parse(text) {
-            Ok(t) => t,
-            Err(e) => {
-                let (line, column) = line_col(text, e.span().map_or(0, |s| s.start));
-                let message = format!("not valid TOML: {}", e.message());
-                return Err(ManifestError::Invalid {
-                    path: file,
-                    issues: vec![ManifestIssue { toml_path: String::new(), line, column, message }],
-                });
-            }
-        };
-        let mut w = Walker { text, issues: Vec::new(), document: "the manifest" };
-        let whole = 0..text.len().min(1);
-        let top = Table { table: root.get_ref(), path: "", span: &whole };
-        let manifest = read_manifest(&mut w, top, &file);
-        if w.issues.is_empty() {
-            Ok(manifest)
-        } else {
-            w.issues.sort_by_key(|i| (i.line, i.column));
-            Err(ManifestError::Invalid { path: file, issues: w.issues })
-        }
+        Walker::walk(text, file.display().to_string(), "the manifest", |w, top| Some(read_manifest(w, top, &file)))
+            .map_err(|(issues, document)| ManifestError::Invalid { path: file.clone(), issues, document })
     }
 }
 
@@ -649,12 +602,8 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             let known: Vec<&str> = hand_shapes.keys().map(String::as_str).collect();
             let hint = crate::suggest::did_you_mean(h, &known)
                 .map_or_else(|| format!(" (configured: {})", known.join(", ")), |h| format!(" ({h})"));
-            w.issues.push(ManifestIssue {
-                toml_path: format!("{}.hand_shape", rule.at.toml_path),
-                line: rule.at.line,
-                column: rule.at.column,
-                message: format!("hand shape `{h}` has no [hand_shape.{h}] table{hint}"),
-            });
+            let message = format!("hand shape `{h}` has no [hand_shape.{h}] table{hint}");
+            w.issues.push(rule.at.issue(format!("{}.hand_shape", rule.at.toml_path), message));
         }
     }
 
@@ -777,7 +726,7 @@ pub fn unmapped_seed_hand_shapes(m: &Manifest) -> Vec<&'static str> {
 mod tests {
     use super::*;
 
-    fn parse(text: &str) -> Result<Manifest, Vec<ManifestIssue>> {
+    fn parse(text: &str) -> Result<Manifest, Vec<Issue>> {
         Manifest::from_str(text, Path::new("/m/p.toml")).map_err(|e| match e {
             ManifestError::Invalid { issues, .. } => issues,
             ManifestError::Read { .. } => unreachable!(),
@@ -920,11 +869,5 @@ mod tests {
         .unwrap_err();
         assert_eq!(issues.len(), 1, "{issues:?}");
         assert!(issues[0].message.contains("expected a number, found a string"), "{issues:?}");
-    }
-
-    #[test]
-    fn line_col_counts_characters() {
-        assert_eq!(line_col("ab\ncdé\nf", 7), (2, 4));
-        assert_eq!(line_col("x", 0), (1, 1));
     }
 }

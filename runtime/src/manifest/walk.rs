@@ -11,8 +11,10 @@ use toml::{
     de::{DeTable, DeValue},
 };
 
-use super::{ManifestIssue, line_col};
-use crate::suggest::did_you_mean;
+use crate::{
+    diagnostic::{Issue, Source, Span},
+    suggest::did_you_mean,
+};
 
 /// Where a manifest entry is: its TOML path and its line:column.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -23,6 +25,21 @@ pub struct Located {
     pub line: usize,
     /// 1-based column.
     pub column: usize,
+    /// The entry's bytes in the document.
+    pub span: Span,
+}
+
+impl Located {
+    /// An issue with `message` at this entry, reported as `toml_path`.
+    pub fn issue(&self, toml_path: impl Into<String>, message: impl Into<String>) -> Issue {
+        Issue {
+            toml_path: toml_path.into(),
+            line: self.line,
+            column: self.column,
+            span: self.span,
+            message: message.into(),
+        }
+    }
 }
 
 impl std::fmt::Display for Located {
@@ -33,8 +50,9 @@ impl std::fmt::Display for Located {
 
 /// Collects issues while walking one document.
 pub struct Walker<'t> {
-    pub text: &'t str,
-    pub issues: Vec<ManifestIssue>,
+    /// The document (its text, where its lines start).
+    pub source: &'t Source,
+    pub issues: Vec<Issue>,
     /// What the document is, for messages about its top level (`the manifest`).
     pub document: &'static str,
 }
@@ -67,13 +85,43 @@ pub fn type_name(v: &DeValue<'_>) -> &'static str {
 
 impl<'t> Walker<'t> {
     pub fn locate(&self, toml_path: &str, span: &Range<usize>) -> Located {
-        let (line, column) = line_col(self.text, span.start);
-        Located { toml_path: toml_path.to_owned(), line, column }
+        let (line, column) = self.source.line_col(span.start);
+        Located { toml_path: toml_path.to_owned(), line, column, span: Span::new(span.start, span.end) }
     }
 
     pub fn issue(&mut self, toml_path: &str, span: &Range<usize>, message: impl Into<String>) {
-        let (line, column) = line_col(self.text, span.start);
-        self.issues.push(ManifestIssue { toml_path: toml_path.to_owned(), line, column, message: message.into() });
+        self.issues.push(Issue::new(self.source, toml_path, Span::new(span.start, span.end), message));
+    }
+
+    /// Walks the TOML `text` of `file` with `read`: its result, or every
+    /// issue found (in file order) and the document.
+    pub fn walk<T>(
+        text: &str,
+        name: String,
+        document: &'static str,
+        read: impl FnOnce(&mut Walker<'_>, Table<'_, '_>) -> Option<T>,
+    ) -> Result<T, (Vec<Issue>, Source)> {
+        let source = Source::new(name, text.to_owned());
+        let root = match DeTable::parse(text) {
+            Ok(t) => t,
+            Err(e) => {
+                let span = e.span().map_or(Span::at(0), |s| Span::new(s.start, s.end));
+                let issue = Issue::new(&source, "", span, format!("not valid TOML: {}", e.message().trim_end()));
+                return Err((vec![issue], source));
+            }
+        };
+        let mut w = Walker { source: &source, issues: Vec::new(), document };
+        let whole = 0..text.len().min(1);
+        let top = Table { table: root.get_ref(), path: "", span: &whole };
+        let read = read(&mut w, top);
+        let mut issues = w.issues;
+        match read {
+            Some(t) if issues.is_empty() => Ok(t),
+            _ => {
+                issues.sort_by_key(|i| (i.line, i.column));
+                Err((issues, source))
+            }
+        }
     }
 
     /// How many issues have been reported so far.

@@ -52,23 +52,19 @@
 mod world;
 
 use std::{
-    fmt,
     ops::Range,
     path::{Path, PathBuf},
 };
-
-use toml::de::DeTable;
 
 pub use world::{
     DEFAULT_SEED, NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, ObjectSpec, ObstacleSpec, Shape, WorldSpec,
     world_from_beliefs,
 };
 
+pub use crate::diagnostic::Issue;
 use crate::{
-    manifest::{
-        line_col,
-        walk::{Table, Value, Walker, join},
-    },
+    diagnostic::{IssueList, Source, Style},
+    manifest::walk::{Table, Value, Walker, join},
     plugin::absolute,
     suggest::did_you_mean,
     translate::World,
@@ -87,19 +83,6 @@ pub struct Scenario {
     pub world: WorldSpec,
 }
 
-/// One problem in a scenario, located by TOML path and line:column.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ScenarioIssue {
-    /// The TOML path (`object[1].mass`); empty for the document itself.
-    pub toml_path: String,
-    /// 1-based line.
-    pub line: usize,
-    /// 1-based column (characters).
-    pub column: usize,
-    /// What is wrong and what to do.
-    pub message: String,
-}
-
 /// Why a scenario could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -112,12 +95,14 @@ pub enum ScenarioError {
         source: std::io::Error,
     },
     /// The scenario is invalid; every issue found is listed.
-    #[error("{}", Issues { path, issues })]
+    #[error("{}", IssueList { path, issues })]
     Invalid {
         /// The full path.
         path: PathBuf,
         /// Every issue, in file order.
-        issues: Vec<ScenarioIssue>,
+        issues: Vec<Issue>,
+        /// The scenario's text, for rendering the issues.
+        document: Source,
     },
 }
 
@@ -126,31 +111,21 @@ impl ScenarioError {
     pub fn messages(&self) -> Vec<String> {
         match self {
             ScenarioError::Read { .. } => vec![self.to_string()],
-            ScenarioError::Invalid { path, issues } => {
-                issues.iter().map(|i| Issues { path, issues: std::slice::from_ref(i) }.to_string()).collect()
+            ScenarioError::Invalid { path, issues, .. } => {
+                issues.iter().map(|i| IssueList { path, issues: std::slice::from_ref(i) }.to_string()).collect()
             }
         }
     }
-}
 
-struct Issues<'a> {
-    path: &'a Path,
-    issues: &'a [ScenarioIssue],
-}
-
-impl fmt::Display for Issues<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, issue) in self.issues.iter().enumerate() {
-            if i > 0 {
-                writeln!(f)?;
+    /// Each problem rendered with its TOML line (without `error: `), or the
+    /// one reason the file cannot be read.
+    pub fn render(&self, style: Style) -> Vec<String> {
+        match self {
+            ScenarioError::Read { .. } => vec![self.to_string()],
+            ScenarioError::Invalid { path, issues, document } => {
+                issues.iter().map(|i| i.render(path, document, style)).collect()
             }
-            write!(f, "{}:{}:{}: ", self.path.display(), issue.line, issue.column)?;
-            if !issue.toml_path.is_empty() {
-                write!(f, "`{}`: ", issue.toml_path)?;
-            }
-            f.write_str(&issue.message)?;
         }
-        Ok(())
     }
 }
 
@@ -166,37 +141,13 @@ impl Scenario {
     /// Checks scenario `text`, read from `file`, and resolves it against the
     /// action's `beliefs`. Every problem is returned at once.
     pub fn from_str(text: &str, file: &Path, beliefs: &World) -> Result<Scenario, ScenarioError> {
-        let invalid = |issues| ScenarioError::Invalid { path: absolute(file), issues };
-        let root = match DeTable::parse(text) {
-            Ok(t) => t,
-            Err(e) => {
-                let (line, column) = line_col(text, e.span().map_or(0, |s| s.start));
-                let message = format!("not valid TOML: {}", e.message().trim_end());
-                return Err(invalid(vec![ScenarioIssue { toml_path: String::new(), line, column, message }]));
-            }
-        };
-        let mut w = Walker { text, issues: Vec::new(), document: "the scenario" };
-        let whole = 0..text.len().min(1);
-        let top = Table { table: root.get_ref(), path: "", span: &whole };
-        let read = read(&mut w, top, beliefs);
+        let path = absolute(file);
+        let read = Walker::walk(text, path.display().to_string(), "the scenario", |w, top| read(w, top, beliefs));
         match read {
-            Some((seed, noise, world)) if w.issues.is_empty() => {
-                Ok(Scenario { path: file.to_path_buf(), seed, noise, world })
-            }
-            _ => {
-                let mut issues: Vec<ScenarioIssue> = w
-                    .issues
-                    .into_iter()
-                    .map(|i| ScenarioIssue {
-                        toml_path: i.toml_path,
-                        line: i.line,
-                        column: i.column,
-                        message: i.message,
-                    })
-                    .collect();
-                issues.sort_by_key(|i| (i.line, i.column));
+            Ok((seed, noise, world)) => Ok(Scenario { path: file.to_path_buf(), seed, noise, world }),
+            Err((mut issues, document)) => {
                 issues.dedup();
-                Err(invalid(issues))
+                Err(ScenarioError::Invalid { path, issues, document })
             }
         }
     }
@@ -303,7 +254,7 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
                 Some(first) => {
                     let at = o.stands_for.as_ref().or(o.name.as_ref()).map_or(&o.at, |(_, at)| at);
                     let first_at = &objects[first].at;
-                    let (line, column) = line_col(w.text, first_at.span.start);
+                    let (line, column) = w.source.line_col(first_at.span.start);
                     let message = format!(
                         "this object stands for the action's `{}`, and so does `{}` (at {line}:{column}): give one scenario object per action object",
                         belief_names[k], first_at.path
@@ -354,7 +305,7 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
         let Some((_, first)) = names[..j].iter().find(|(n, _)| *n == name) else { continue };
         let (here, other) = match (at, *first) {
             (Some(here), Some(first)) => {
-                let (line, column) = line_col(w.text, first.span.start);
+                let (line, column) = w.source.line_col(first.span.start);
                 let entry = first.path.strip_suffix(".name").unwrap_or(&first.path);
                 (here, format!("`{entry}` (at {line}:{column})"))
             }
@@ -582,14 +533,14 @@ mod tests {
         }
     }
 
-    fn parse(text: &str) -> Result<Scenario, Vec<ScenarioIssue>> {
+    fn parse(text: &str) -> Result<Scenario, Vec<Issue>> {
         Scenario::from_str(text, Path::new("s.toml"), &beliefs()).map_err(|e| match e {
             ScenarioError::Invalid { issues, .. } => issues,
             ScenarioError::Read { .. } => unreachable!(),
         })
     }
 
-    fn paths(issues: &[ScenarioIssue]) -> Vec<(&str, usize)> {
+    fn paths(issues: &[Issue]) -> Vec<(&str, usize)> {
         issues.iter().map(|i| (i.toml_path.as_str(), i.line)).collect()
     }
 
