@@ -303,6 +303,43 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             "property",
         ],
     );
+    check_version(w, top);
+    let platform = read_platform(w, top);
+    let bundles = read_bundles(w, top);
+    if top.table.get("bundle").is_none() {
+        w.issue("bundle", top.span, "the manifest names no `[[bundle]]`");
+    }
+    let drivers = read_drivers(w, top);
+    let robot = read_robot(w, top);
+    let limits = read_limits(w, top);
+    let budgets = read_budgets(w, top);
+    let states = read_state_rules(w, top);
+    let hand_shapes = read_hand_shapes(w, top);
+    let properties = read_properties(w, top);
+    check_rule_hand_shapes_are_configured(w, &states, &hand_shapes);
+
+    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+    Manifest {
+        file: file.to_path_buf(),
+        dir,
+        platform: platform.name,
+        description: platform.description,
+        control_rate_hz: platform.control_rate_hz,
+        default_timeout_s: platform.default_timeout_s,
+        bundles,
+        drivers,
+        robot,
+        limits,
+        budgets,
+        states,
+        hand_shapes,
+        properties,
+        at: platform.at,
+    }
+}
+
+/// `manifest_version` is given and is the one this runtime reads.
+fn check_version(w: &mut Walker<'_>, top: Table<'_, '_>) {
     if let Some(v) = w.get(top, "manifest_version", true)
         && let Some(x) = w.number_value("manifest_version", v)
         && x != MANIFEST_VERSION as f64
@@ -313,47 +350,55 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             format!("manifest_version {x} is not one this runtime reads (it reads {MANIFEST_VERSION})"),
         );
     }
+}
 
-    // [platform]
-    let mut platform = String::new();
-    let mut description = String::new();
-    let mut control_rate_hz = 1000.0;
-    let mut default_timeout_s = 30.0;
-    let mut at = Located::default();
-    if let Some(v) = w.get(top, "platform", true)
-        && let Some(t) = w.table("platform", v)
+/// `[platform]`, with its defaults where a value is missing or wrong.
+struct Platform {
+    name: String,
+    description: String,
+    control_rate_hz: f64,
+    default_timeout_s: f64,
+    at: Located,
+}
+
+fn read_platform(w: &mut Walker<'_>, top: Table<'_, '_>) -> Platform {
+    let mut p = Platform {
+        name: String::new(),
+        description: String::new(),
+        control_rate_hz: 1000.0,
+        default_timeout_s: 30.0,
+        at: Located::default(),
+    };
+    let Some(v) = w.get(top, "platform", true) else { return p };
+    let Some(t) = w.table("platform", v) else { return p };
+    p.at = w.locate("platform", &v.span());
+    let span = v.span();
+    let t = Table { table: t, path: "platform", span: &span };
+    w.allow(t, &["name", "description", "control_rate_hz", "default_timeout_s"]);
+    if let Some(v) = w.get(t, "name", true)
+        && let Some(s) = w.string("platform.name", v)
     {
-        at = w.locate("platform", &v.span());
-        let span = v.span();
-        let t = Table { table: t, path: "platform", span: &span };
-        w.allow(t, &["name", "description", "control_rate_hz", "default_timeout_s"]);
-        if let Some(v) = w.get(t, "name", true)
-            && let Some(s) = w.string("platform.name", v)
-        {
-            if s.trim().is_empty() {
-                w.issue("platform.name", &v.span(), "the platform needs a name");
-            }
-            platform = s.to_owned();
+        if s.trim().is_empty() {
+            w.issue("platform.name", &v.span(), "the platform needs a name");
         }
-        if let Some(v) = w.get(t, "description", false)
-            && let Some(s) = w.string("platform.description", v)
-        {
-            description = s.to_owned();
-        }
-        if let Some(x) = w.number_in(t, "control_rate_hz", false, 1.0, 100_000.0, "Hz") {
-            control_rate_hz = x;
-        }
-        if let Some(x) = w.number_in(t, "default_timeout_s", false, 1e-3, 1e6, "s") {
-            default_timeout_s = x;
-        }
+        p.name = s.to_owned();
     }
-
-    let bundles = read_bundles(w, top);
-    if top.table.get("bundle").is_none() {
-        w.issue("bundle", top.span, "the manifest names no `[[bundle]]`");
+    if let Some(v) = w.get(t, "description", false)
+        && let Some(s) = w.string("platform.description", v)
+    {
+        p.description = s.to_owned();
     }
+    if let Some(x) = w.number_in(t, "control_rate_hz", false, 1.0, 100_000.0, "Hz") {
+        p.control_rate_hz = x;
+    }
+    if let Some(x) = w.number_in(t, "default_timeout_s", false, 1e-3, 1e6, "s") {
+        p.default_timeout_s = x;
+    }
+    p
+}
 
-    // [[driver]]
+/// `[[driver]]`: each with an id and, optionally, a backend.
+fn read_drivers(w: &mut Walker<'_>, top: Table<'_, '_>) -> Vec<DriverEntry> {
     let mut drivers = Vec::new();
     for (path, table, span) in w.tables(top, "driver") {
         let t = Table { table, path: &path, span: &span };
@@ -368,163 +413,126 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             drivers.push(DriverEntry { id, backend, attributes, at: w.locate(&path, &span) });
         }
     }
+    drivers
+}
 
-    // [robot]
-    let robot = w.get(top, "robot", false).and_then(|v| {
-        let table = w.table("robot", v)?;
-        let span = v.span();
-        let t = Table { table, path: "robot", span: &span };
-        w.allow(t, &["base_position", "base_orientation", "home_joints", "reach_center", "reach_radius"]);
-        let base_position = w.numbers::<3>(t, "base_position", true);
-        let base_orientation = match t.table.get("base_orientation") {
-            None => Some([0.0, 0.0, 0.0, 1.0]),
-            Some(v) => w.numbers::<4>(t, "base_orientation", true).and_then(|q| {
-                let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if (n - 1.0).abs() > 1e-6 {
-                    w.issue(
-                        "robot.base_orientation",
-                        &v.span(),
-                        format!("a unit quaternion x y z w is needed; this one has length {n}"),
-                    );
-                    None
-                } else {
-                    Some(q)
-                }
-            }),
-        };
-        let home_joints = w.get(t, "home_joints", true).and_then(|v| w.vector("robot.home_joints", v));
-        let reach_center = w.numbers::<3>(t, "reach_center", true);
-        let reach_radius = w.number_in(t, "reach_radius", true, 1e-3, 100.0, "m");
-        Some(Robot {
-            base_position: base_position?,
-            base_orientation: base_orientation?,
-            home_joints: home_joints?,
-            reach_center: reach_center?,
-            reach_radius: reach_radius?,
-            at: w.locate("robot", &span),
-        })
-    });
+/// `[robot]`: where the robot stands, rests and reaches.
+fn read_robot(w: &mut Walker<'_>, top: Table<'_, '_>) -> Option<Robot> {
+    let v = w.get(top, "robot", false)?;
+    let table = w.table("robot", v)?;
+    let span = v.span();
+    let t = Table { table, path: "robot", span: &span };
+    w.allow(t, &["base_position", "base_orientation", "home_joints", "reach_center", "reach_radius"]);
+    let base_position = w.numbers::<3>(t, "base_position", true);
+    let base_orientation = read_unit_base_orientation(w, t);
+    let home_joints = w.get(t, "home_joints", true).and_then(|v| w.vector("robot.home_joints", v));
+    let reach_center = w.numbers::<3>(t, "reach_center", true);
+    let reach_radius = w.number_in(t, "reach_radius", true, 1e-3, 100.0, "m");
+    Some(Robot {
+        base_position: base_position?,
+        base_orientation: base_orientation?,
+        home_joints: home_joints?,
+        reach_center: reach_center?,
+        reach_radius: reach_radius?,
+        at: w.locate("robot", &span),
+    })
+}
 
-    // [limits]
-    let limits = w.get(top, "limits", false).and_then(|v| {
-        let table = w.table("limits", v)?;
-        let span = v.span();
-        let t = Table { table, path: "limits", span: &span };
-        w.allow(t, &["max_linear_speed", "max_angular_speed", "workspace_min", "workspace_max"]);
-        let lin = w.number_in(t, "max_linear_speed", true, 1e-6, 10.0, "m/s");
-        let ang = w.number_in(t, "max_angular_speed", true, 1e-6, 50.0, "rad/s");
-        let min = w.numbers::<3>(t, "workspace_min", true);
-        let max = w.numbers::<3>(t, "workspace_max", true);
-        if let (Some(lo), Some(hi)) = (min, max)
-            && (0..3).any(|i| lo[i] >= hi[i])
-        {
-            let v = t.table.get("workspace_max").map_or(span.clone(), |v| v.span());
-            w.issue("limits.workspace_max", &v, "every coordinate of workspace_max must exceed workspace_min's");
-            return None;
-        }
-        Some(Limits {
-            max_linear_speed: lin?,
-            max_angular_speed: ang?,
-            workspace_min: min?,
-            workspace_max: max?,
-            at: w.locate("limits", &span),
-        })
-    });
-
-    // [budgets]
-    let budgets = w.get(top, "budgets", false).and_then(|v| {
-        let table = w.table("budgets", v)?;
-        let span = v.span();
-        let t = Table { table, path: "budgets", span: &span };
-        w.allow(
-            t,
-            &[
-                "controller_us",
-                "condition_us",
-                "driver_us",
-                "controller_deadline_ms",
-                "condition_deadline_ms",
-                "driver_deadline_ms",
-                "watchdog",
-            ],
+/// `robot.base_orientation`, a unit quaternion (default: the identity).
+fn read_unit_base_orientation(w: &mut Walker<'_>, t: Table<'_, '_>) -> Option<[f64; 4]> {
+    let Some(v) = t.table.get("base_orientation") else { return Some([0.0, 0.0, 0.0, 1.0]) };
+    let q = w.numbers::<4>(t, "base_orientation", true)?;
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if (n - 1.0).abs() > 1e-6 {
+        w.issue(
+            "robot.base_orientation",
+            &v.span(),
+            format!("a unit quaternion x y z w is needed; this one has length {n}"),
         );
-        let get = |w: &mut Walker<'_>, key: &str, (lo, hi): (f64, f64), unit: &str| -> Result<Option<f64>, ()> {
-            match t.table.get(key) {
-                None => Ok(None),
-                Some(_) => w.number_in(t, key, false, lo, hi, unit).map(Some).ok_or(()),
-            }
-        };
-        let controller_us = get(w, "controller_us", BUDGET_RANGE_US, "µs");
-        let condition_us = get(w, "condition_us", BUDGET_RANGE_US, "µs");
-        let driver_us = get(w, "driver_us", BUDGET_RANGE_US, "µs");
-        let controller_deadline_ms = get(w, "controller_deadline_ms", DEADLINE_RANGE_MS, "ms");
-        let condition_deadline_ms = get(w, "condition_deadline_ms", DEADLINE_RANGE_MS, "ms");
-        let driver_deadline_ms = get(w, "driver_deadline_ms", DEADLINE_RANGE_MS, "ms");
-        let watchdog = match w.get(t, "watchdog", false) {
-            None => Some(true),
-            Some(v) => w.boolean("budgets.watchdog", v),
-        };
-        Some(Budgets {
-            controller_us: controller_us.ok()?,
-            condition_us: condition_us.ok()?,
-            driver_us: driver_us.ok()?,
-            controller_deadline_ms: controller_deadline_ms.ok()?,
-            condition_deadline_ms: condition_deadline_ms.ok()?,
-            driver_deadline_ms: driver_deadline_ms.ok()?,
-            watchdog: watchdog?,
-            at: w.locate("budgets", &span),
-        })
-    });
+        return None;
+    }
+    Some(q)
+}
 
-    // [[state]]: the state mapping.
+/// `[limits]`: the speed limits and a workspace box that is not empty.
+fn read_limits(w: &mut Walker<'_>, top: Table<'_, '_>) -> Option<Limits> {
+    let v = w.get(top, "limits", false)?;
+    let table = w.table("limits", v)?;
+    let span = v.span();
+    let t = Table { table, path: "limits", span: &span };
+    w.allow(t, &["max_linear_speed", "max_angular_speed", "workspace_min", "workspace_max"]);
+    let lin = w.number_in(t, "max_linear_speed", true, 1e-6, 10.0, "m/s");
+    let ang = w.number_in(t, "max_angular_speed", true, 1e-6, 50.0, "rad/s");
+    let min = w.numbers::<3>(t, "workspace_min", true);
+    let max = w.numbers::<3>(t, "workspace_max", true);
+    if let (Some(lo), Some(hi)) = (min, max)
+        && (0..3).any(|i| lo[i] >= hi[i])
+    {
+        let v = t.table.get("workspace_max").map_or(span.clone(), |v| v.span());
+        w.issue("limits.workspace_max", &v, "every coordinate of workspace_max must exceed workspace_min's");
+        return None;
+    }
+    Some(Limits {
+        max_linear_speed: lin?,
+        max_angular_speed: ang?,
+        workspace_min: min?,
+        workspace_max: max?,
+        at: w.locate("limits", &span),
+    })
+}
+
+/// `[budgets]`: each budget and deadline optional, each within its range.
+fn read_budgets(w: &mut Walker<'_>, top: Table<'_, '_>) -> Option<Budgets> {
+    let v = w.get(top, "budgets", false)?;
+    let table = w.table("budgets", v)?;
+    let span = v.span();
+    let t = Table { table, path: "budgets", span: &span };
+    w.allow(
+        t,
+        &[
+            "controller_us",
+            "condition_us",
+            "driver_us",
+            "controller_deadline_ms",
+            "condition_deadline_ms",
+            "driver_deadline_ms",
+            "watchdog",
+        ],
+    );
+    let get = |w: &mut Walker<'_>, key: &str, (lo, hi): (f64, f64), unit: &str| -> Result<Option<f64>, ()> {
+        match t.table.get(key) {
+            None => Ok(None),
+            Some(_) => w.number_in(t, key, false, lo, hi, unit).map(Some).ok_or(()),
+        }
+    };
+    let controller_us = get(w, "controller_us", BUDGET_RANGE_US, "µs");
+    let condition_us = get(w, "condition_us", BUDGET_RANGE_US, "µs");
+    let driver_us = get(w, "driver_us", BUDGET_RANGE_US, "µs");
+    let controller_deadline_ms = get(w, "controller_deadline_ms", DEADLINE_RANGE_MS, "ms");
+    let condition_deadline_ms = get(w, "condition_deadline_ms", DEADLINE_RANGE_MS, "ms");
+    let driver_deadline_ms = get(w, "driver_deadline_ms", DEADLINE_RANGE_MS, "ms");
+    let watchdog = match w.get(t, "watchdog", false) {
+        None => Some(true),
+        Some(v) => w.boolean("budgets.watchdog", v),
+    };
+    Some(Budgets {
+        controller_us: controller_us.ok()?,
+        condition_us: condition_us.ok()?,
+        driver_us: driver_us.ok()?,
+        controller_deadline_ms: controller_deadline_ms.ok()?,
+        condition_deadline_ms: condition_deadline_ms.ok()?,
+        driver_deadline_ms: driver_deadline_ms.ok()?,
+        watchdog: watchdog?,
+        at: w.locate("budgets", &span),
+    })
+}
+
+/// `[[state]]`: the state mapping, one rule per pattern.
+fn read_state_rules(w: &mut Walker<'_>, top: Table<'_, '_>) -> Vec<StateRule> {
     let mut states: Vec<StateRule> = Vec::new();
     for (path, table, span) in w.tables(top, "state") {
         let t = Table { table, path: &path, span: &span };
-        w.allow(t, &["type", "movement", "hand_shape", "controller"]);
-        let mut ok = true;
-        let pattern = |w: &mut Walker<'_>, key: &str, names: &[&str]| -> Option<Option<String>> {
-            let Some(v) = t.table.get(key) else { return Some(None) };
-            let p = join(&path, key);
-            let s = w.string(&p, v)?;
-            if s == "*" {
-                return Some(None);
-            }
-            if key == "type" && StateType::from_name(s).is_some_and(StateType::is_end) {
-                let msg = format!(
-                    "an end state (`{s}`) runs no controllers, so no rule applies to it: remove this rule \
-                     (rules map move, transport, grasp and release states)"
-                );
-                w.issue(&p, &v.span(), msg);
-                return None;
-            }
-            if !names.is_empty() && !names.contains(&s) {
-                let hint = crate::suggest::did_you_mean(s, names)
-                    .map_or_else(|| format!(" (one of: {}, or *)", names.join(", ")), |h| format!(" ({h})"));
-                w.issue(&p, &v.span(), format!("unknown {key} `{s}`{hint}"));
-                return None;
-            }
-            Some(Some(s.to_owned()))
-        };
-        let types: Vec<&str> = StateType::ALL.iter().map(|t| t.name()).collect();
-        let ty = pattern(w, "type", &types);
-        let movement = pattern(w, "movement", &["free", "guarded"]);
-        let hand_shape = pattern(w, "hand_shape", &[]);
-        let mut controllers = Vec::new();
-        for (cpath, ctable, cspan) in w.tables(t, "controller") {
-            let c = Table { table: ctable, path: &cpath, span: &cspan };
-            match read_component(w, c, true) {
-                Some(u) => controllers.push(u),
-                None => ok = false,
-            }
-        }
-        let (Some(ty), Some(movement), Some(hand_shape)) = (ty, movement, hand_shape) else { continue };
-        let rule = StateRule {
-            ty: ty.as_deref().and_then(StateType::from_name),
-            movement: movement.as_deref().and_then(Movement::from_name),
-            hand_shape,
-            controllers,
-            at: w.locate(&path, &span),
-        };
+        let Some((rule, controllers_ok)) = read_state_rule(w, t) else { continue };
         if let Some(first) =
             states.iter().find(|r| r.ty == rule.ty && r.movement == rule.movement && r.hand_shape == rule.hand_shape)
         {
@@ -533,69 +541,145 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             w.issue(&path, &span, msg);
             continue;
         }
-        if ok {
+        if controllers_ok {
             states.push(rule);
         }
     }
+    states
+}
 
-    // [hand_shape.NAME]
+/// One `[[state]]` rule, if its pattern is valid, and whether every one of
+/// its controllers is.
+fn read_state_rule(w: &mut Walker<'_>, t: Table<'_, '_>) -> Option<(StateRule, bool)> {
+    w.allow(t, &["type", "movement", "hand_shape", "controller"]);
+    let types: Vec<&str> = StateType::ALL.iter().map(|t| t.name()).collect();
+    let ty = read_pattern(w, t, "type", &types);
+    let movement = read_pattern(w, t, "movement", &["free", "guarded"]);
+    let hand_shape = read_pattern(w, t, "hand_shape", &[]);
+    let mut controllers = Vec::new();
+    let mut ok = true;
+    for (cpath, ctable, cspan) in w.tables(t, "controller") {
+        let c = Table { table: ctable, path: &cpath, span: &cspan };
+        match read_component(w, c, true) {
+            Some(u) => controllers.push(u),
+            None => ok = false,
+        }
+    }
+    let (ty, movement, hand_shape) = (ty?, movement?, hand_shape?);
+    let rule = StateRule {
+        ty: ty.as_deref().and_then(StateType::from_name),
+        movement: movement.as_deref().and_then(Movement::from_name),
+        hand_shape,
+        controllers,
+        at: w.locate(t.path, t.span),
+    };
+    Some((rule, ok))
+}
+
+/// One part of a rule's pattern: `Some(None)` for `*` or a missing key,
+/// `Some(Some(name))` for a name among `names` (any name if `names` is
+/// empty), `None` for a wrong one. An end state type is refused: no rule
+/// applies to it.
+fn read_pattern(w: &mut Walker<'_>, t: Table<'_, '_>, key: &str, names: &[&str]) -> Option<Option<String>> {
+    let Some(v) = t.table.get(key) else { return Some(None) };
+    let p = join(t.path, key);
+    let s = w.string(&p, v)?;
+    if s == "*" {
+        return Some(None);
+    }
+    if key == "type" && StateType::from_name(s).is_some_and(StateType::is_end) {
+        let msg = format!(
+            "an end state (`{s}`) runs no controllers, so no rule applies to it: remove this rule \
+             (rules map move, transport, grasp and release states)"
+        );
+        w.issue(&p, &v.span(), msg);
+        return None;
+    }
+    if !names.is_empty() && !names.contains(&s) {
+        let hint = crate::suggest::did_you_mean(s, names)
+            .map_or_else(|| format!(" (one of: {}, or *)", names.join(", ")), |h| format!(" ({h})"));
+        w.issue(&p, &v.span(), format!("unknown {key} `{s}`{hint}"));
+        return None;
+    }
+    Some(Some(s.to_owned()))
+}
+
+/// `[hand_shape.NAME]`: the attributes of each hand shape.
+fn read_hand_shapes(w: &mut Walker<'_>, top: Table<'_, '_>) -> BTreeMap<String, HandShape> {
     let mut hand_shapes = BTreeMap::new();
-    if let Some(v) = w.get(top, "hand_shape", false)
-        && let Some(table) = w.table("hand_shape", v)
-    {
-        for (k, v) in table.iter() {
-            let name = key_str(k);
-            let path = join("hand_shape", name);
-            let Some(inner) = w.table(&path, v) else { continue };
-            let (attributes, attribute_at) = w.attribute_table(&path, inner);
-            hand_shapes.insert(name.to_owned(), HandShape { attributes, attribute_at, at: w.locate(&path, &k.span()) });
-        }
+    let Some(v) = w.get(top, "hand_shape", false) else { return hand_shapes };
+    let Some(table) = w.table("hand_shape", v) else { return hand_shapes };
+    for (k, v) in table.iter() {
+        let name = key_str(k);
+        let path = join("hand_shape", name);
+        let Some(inner) = w.table(&path, v) else { continue };
+        let (attributes, attribute_at) = w.attribute_table(&path, inner);
+        hand_shapes.insert(name.to_owned(), HandShape { attributes, attribute_at, at: w.locate(&path, &k.span()) });
     }
+    hand_shapes
+}
 
-    // [property.NAME]
+/// `[property.NAME]`: the conditions of each known property.
+fn read_properties(w: &mut Walker<'_>, top: Table<'_, '_>) -> BTreeMap<Property, PropertyRule> {
     let mut properties = BTreeMap::new();
-    if let Some(v) = w.get(top, "property", false)
-        && let Some(table) = w.table("property", v)
-    {
-        let span = v.span();
-        let names: Vec<&str> = Property::ALL.iter().map(|p| p.name()).collect();
-        w.allow(Table { table, path: "property", span: &span }, &names);
-        for (k, v) in table.iter() {
-            let name = key_str(k);
-            let Some(property) = Property::from_name(name) else { continue };
-            let path = join("property", name);
-            let Some(inner) = w.table(&path, v) else { continue };
-            let pspan = v.span();
-            let t = Table { table: inner, path: &path, span: &pspan };
-            w.allow(t, &["condition"]);
-            let mut conditions = Vec::new();
-            let (issues_before, mut listed) = (w.issues.len(), 0);
-            for (cpath, ctable, cspan) in w.tables(t, "condition") {
-                listed += 1;
-                let c = Table { table: ctable, path: &cpath, span: &cspan };
-                if let Some(u) = read_component(w, c, false) {
-                    conditions.push(u);
-                }
-            }
-            // No condition at all (the key missing, or `condition = []`)
-            // would make the property hold at once: a transition on it would
-            // fire on its state's first tick.
-            if listed == 0 && w.issues.len() == issues_before {
-                w.issue(
-                    &path,
-                    &k.span(),
-                    format!(
-                        "property `{name}` maps to no condition (a transition on it would fire at once): add [[property.{name}.condition]]"
-                    ),
-                );
-            }
-            properties.insert(property, PropertyRule { conditions, at: w.locate(&path, &k.span()) });
+    let Some(v) = w.get(top, "property", false) else { return properties };
+    let Some(table) = w.table("property", v) else { return properties };
+    let span = v.span();
+    let names: Vec<&str> = Property::ALL.iter().map(|p| p.name()).collect();
+    w.allow(Table { table, path: "property", span: &span }, &names);
+    for (k, v) in table.iter() {
+        let name = key_str(k);
+        let Some(property) = Property::from_name(name) else { continue };
+        let path = join("property", name);
+        let Some(inner) = w.table(&path, v) else { continue };
+        let pspan = v.span();
+        let t = Table { table: inner, path: &path, span: &pspan };
+        let conditions = read_property_conditions(w, t, name, &k.span());
+        properties.insert(property, PropertyRule { conditions, at: w.locate(&path, &k.span()) });
+    }
+    properties
+}
+
+/// The `[[property.NAME.condition]]`s of one property: at least one.
+fn read_property_conditions(
+    w: &mut Walker<'_>,
+    t: Table<'_, '_>,
+    name: &str,
+    key_span: &std::ops::Range<usize>,
+) -> Vec<ComponentUse> {
+    w.allow(t, &["condition"]);
+    let mut conditions = Vec::new();
+    let (issues_before, mut listed) = (w.issues.len(), 0);
+    for (cpath, ctable, cspan) in w.tables(t, "condition") {
+        listed += 1;
+        let c = Table { table: ctable, path: &cpath, span: &cspan };
+        if let Some(u) = read_component(w, c, false) {
+            conditions.push(u);
         }
     }
+    // No condition at all (the key missing, or `condition = []`) would make
+    // the property hold at once: a transition on it would fire on its
+    // state's first tick.
+    if listed == 0 && w.issues.len() == issues_before {
+        w.issue(
+            t.path,
+            key_span,
+            format!(
+                "property `{name}` maps to no condition (a transition on it would fire at once): add [[property.{name}.condition]]"
+            ),
+        );
+    }
+    conditions
+}
 
-    // A rule for a hand shape the platform does not configure could never
-    // run; most likely a typo, which would let a less specific rule take over.
-    for rule in &states {
+/// A rule for a hand shape the platform does not configure could never run;
+/// most likely a typo, which would let a less specific rule take over.
+fn check_rule_hand_shapes_are_configured(
+    w: &mut Walker<'_>,
+    states: &[StateRule],
+    hand_shapes: &BTreeMap<String, HandShape>,
+) {
+    for rule in states {
         if let Some(h) = &rule.hand_shape
             && !hand_shapes.contains_key(h)
         {
@@ -605,25 +689,6 @@ fn read_manifest(w: &mut Walker<'_>, top: Table<'_, '_>, file: &Path) -> Manifes
             let message = format!("hand shape `{h}` has no [hand_shape.{h}] table{hint}");
             w.issues.push(rule.at.issue(format!("{}.hand_shape", rule.at.toml_path), message));
         }
-    }
-
-    let dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
-    Manifest {
-        file: file.to_path_buf(),
-        dir,
-        platform,
-        description,
-        control_rate_hz,
-        default_timeout_s,
-        bundles,
-        drivers,
-        robot,
-        limits,
-        budgets,
-        states,
-        hand_shapes,
-        properties,
-        at,
     }
 }
 
