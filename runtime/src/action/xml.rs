@@ -10,7 +10,7 @@ use std::borrow::Cow;
 use quick_xml::{
     Reader,
     errors::{Error as XmlError, IllFormedError, SyntaxError},
-    events::{BytesStart, Event},
+    events::{BytesDecl, BytesRef, BytesStart, Event},
 };
 
 use crate::diagnostic::{Diagnostic, Source, Span};
@@ -126,131 +126,170 @@ impl<'a> Sink<'a> for Vec<Element<'a>> {
 /// diagnostic at the first place the document stops being well-formed (or
 /// is refused).
 pub fn parse<'a>(source: &'a Source, limits: XmlLimits, sink: &mut impl Sink<'a>) -> Result<Element<'a>, Diagnostic> {
-    let text = source.text();
-    let mut reader = Reader::from_str(text);
+    let mut reader = Reader::from_str(source.text());
     let config = reader.config_mut();
     config.check_end_names = true;
     config.expand_empty_elements = false;
     config.trim_text(false);
     config.check_comments = true;
 
-    let mut stack: Vec<Element<'_>> = Vec::new();
-    let mut root: Option<Element<'_>> = None;
+    let mut tree = Tree { source, stack: Vec::new(), root: None };
     loop {
         let start = reader.buffer_position() as usize;
         let event = match reader.read_event() {
             Ok(e) => e,
-            Err(e) => return Err(xml_error(source, &e, start, reader.error_position() as usize, &stack)),
+            Err(e) => return Err(xml_error(source, &e, start, reader.error_position() as usize, &tree.stack)),
         };
-        let end = reader.buffer_position() as usize;
-        let span = Span::new(start, end);
-        let is_empty = matches!(&event, Event::Empty(_));
+        let span = Span::new(start, reader.buffer_position() as usize);
         match event {
-            Event::Start(tag) | Event::Empty(tag) => {
-                if root.is_some() && stack.is_empty() {
-                    return Err(Diagnostic::error(
-                        span,
-                        "a second root element: an action file holds one <statemachine>",
-                    )
-                    .label("after the root element closed"));
-                }
-                if stack.len() >= limits.max_depth {
-                    return Err(Diagnostic::error(
-                        span,
-                        format!("elements are nested deeper than {} levels", limits.max_depth),
-                    )
-                    .help("an action is a flat list of states and transitions; this file is not one"));
-                }
-                let element = start_element(source, &tag, span)?;
-                if stack.is_empty() {
-                    sink.root(&element);
-                }
-                if is_empty {
-                    attach(&mut stack, &mut root, element, sink);
-                } else {
-                    stack.push(element);
-                }
-            }
-            Event::End(_) => {
-                let Some(element) = stack.pop() else {
-                    return Err(Diagnostic::error(span, "a closing tag with no element open"));
-                };
-                attach(&mut stack, &mut root, element, sink);
-            }
+            Event::Start(tag) => tree.open(&tag, span, false, limits, sink)?,
+            Event::Empty(tag) => tree.open(&tag, span, true, limits, sink)?,
+            Event::End(_) => tree.close(span, sink)?,
             Event::Text(t) => {
-                let raw = source.slice(span);
                 let decoded = t.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable text: {e}")))?;
-                // Raw unless an entity changed it: XML's end-of-line
-                // normalisation (\r\n → \n) alone keeps the raw text, whose
-                // \r is white space to every reader below, and exact spans.
-                let is_raw =
-                    decoded == raw || (raw.contains('\r') && decoded == raw.replace("\r\n", "\n").replace('\r', "\n"));
-                match stack.last_mut() {
-                    Some(el) if is_raw => el.add_text(Cow::Borrowed(raw), span, true),
-                    Some(el) => el.add_text(Cow::Owned(decoded.into_owned()), span, false),
-                    None if decoded.trim().is_empty() => {}
-                    None => {
-                        let (s, e) = trimmed(&decoded, span, true);
-                        return Err(Diagnostic::error(Span::new(s, e), "text outside the root element"));
-                    }
-                }
+                tree.text(&decoded, span)?;
             }
             Event::CData(c) => {
                 let decoded =
                     c.xml_content().map_err(|e| Diagnostic::error(span, format!("undecodable CDATA: {e}")))?;
-                match stack.last_mut() {
-                    Some(el) => el.add_text(Cow::Owned(decoded.into_owned()), span, false),
-                    None => return Err(Diagnostic::error(span, "CDATA outside the root element")),
-                }
+                tree.add_decoded(decoded.into_owned(), span, "CDATA outside the root element")?;
             }
             Event::GeneralRef(r) => {
-                let name = r.decode().map_err(|e| Diagnostic::error(span, format!("undecodable reference: {e}")))?;
-                let ch = match r.resolve_char_ref() {
-                    Ok(Some(c)) => c.to_string(),
-                    Ok(None) => match predefined(&name) {
-                        Some(c) => c.to_string(),
-                        None => {
-                            return Err(Diagnostic::error(span, format!("unknown entity `&{name};`"))
-                                .label("entities are not expanded")
-                                .help("only &lt; &gt; &amp; &apos; &quot; and character references (&#38;) are read"));
-                        }
-                    },
-                    Err(e) => return Err(Diagnostic::error(span, format!("bad character reference `&{name};`: {e}"))),
-                };
-                match stack.last_mut() {
-                    Some(el) => el.add_text(Cow::Owned(ch), span, false),
-                    None => return Err(Diagnostic::error(span, "an entity reference outside the root element")),
-                }
+                tree.add_decoded(resolve_reference(&r, span)?, span, "an entity reference outside the root element")?
             }
             Event::DocType(_) => {
                 return Err(Diagnostic::error(span, "DOCTYPE declarations are refused")
                     .label("no DTD is read, no entity is defined or expanded, nothing is fetched")
                     .help("remove the <!DOCTYPE …> declaration; an action file needs none"));
             }
-            Event::Decl(decl) => {
-                if let Some(Ok(enc)) = decl.encoding() {
-                    let enc = String::from_utf8_lossy(&enc).to_ascii_lowercase();
-                    if enc != "utf-8" && enc != "utf8" {
-                        return Err(Diagnostic::error(
-                            span,
-                            format!("the file declares encoding `{enc}`; only UTF-8 is read"),
-                        )
-                        .help("convert the file to UTF-8 (e.g. `iconv -t UTF-8`) and declare encoding=\"UTF-8\""));
-                    }
-                }
-            }
+            Event::Decl(decl) => check_encoding_is_utf8(&decl, span)?,
             Event::Comment(_) | Event::PI(_) => {}
             Event::Eof => break,
         }
     }
-    if let Some(open) = stack.last() {
-        return Err(Diagnostic::error(open.tag_span, format!("<{}> is never closed", open.name))
-            .label("the file ends before its closing tag"));
+    tree.finish()
+}
+
+/// The elements open so far, and the root once it is closed.
+struct Tree<'a> {
+    source: &'a Source,
+    stack: Vec<Element<'a>>,
+    root: Option<Element<'a>>,
+}
+
+impl<'a> Tree<'a> {
+    /// An opening (or empty) tag: one root only, nested no deeper than the limit.
+    fn open(
+        &mut self,
+        tag: &BytesStart<'_>,
+        span: Span,
+        is_empty: bool,
+        limits: XmlLimits,
+        sink: &mut impl Sink<'a>,
+    ) -> Result<(), Diagnostic> {
+        if self.root.is_some() && self.stack.is_empty() {
+            return Err(Diagnostic::error(span, "a second root element: an action file holds one <statemachine>")
+                .label("after the root element closed"));
+        }
+        if self.stack.len() >= limits.max_depth {
+            return Err(Diagnostic::error(
+                span,
+                format!("elements are nested deeper than {} levels", limits.max_depth),
+            )
+            .help("an action is a flat list of states and transitions; this file is not one"));
+        }
+        let element = start_element(self.source, tag, span)?;
+        if self.stack.is_empty() {
+            sink.root(&element);
+        }
+        if is_empty {
+            attach(&mut self.stack, &mut self.root, element, sink);
+        } else {
+            self.stack.push(element);
+        }
+        Ok(())
     }
-    root.ok_or_else(|| {
-        Diagnostic::error(Span::at(0), "the file holds no XML element")
-            .help("an action file holds one <statemachine> element")
-    })
+
+    /// A closing tag (quick-xml has checked that it matches).
+    fn close(&mut self, span: Span, sink: &mut impl Sink<'a>) -> Result<(), Diagnostic> {
+        let Some(element) = self.stack.pop() else {
+            return Err(Diagnostic::error(span, "a closing tag with no element open"));
+        };
+        attach(&mut self.stack, &mut self.root, element, sink);
+        Ok(())
+    }
+
+    /// Text, `decoded` from the source at `span`; outside the root, only
+    /// white space.
+    fn text(&mut self, decoded: &str, span: Span) -> Result<(), Diagnostic> {
+        let raw = self.source.slice(span);
+        // Raw unless an entity changed it: XML's end-of-line normalisation
+        // (\r\n → \n) alone keeps the raw text, whose \r is white space to
+        // every reader below, and exact spans.
+        let is_raw = decoded == raw || (raw.contains('\r') && decoded == raw.replace("\r\n", "\n").replace('\r', "\n"));
+        match self.stack.last_mut() {
+            Some(el) if is_raw => el.add_text(Cow::Borrowed(raw), span, true),
+            Some(el) => el.add_text(Cow::Owned(decoded.to_owned()), span, false),
+            None if decoded.trim().is_empty() => {}
+            None => {
+                let (s, e) = trimmed(decoded, span, true);
+                return Err(Diagnostic::error(Span::new(s, e), "text outside the root element"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Text that is not the source's (CDATA, a resolved reference); outside
+    /// the root it is the error `outside`.
+    fn add_decoded(&mut self, text: String, span: Span, outside: &str) -> Result<(), Diagnostic> {
+        match self.stack.last_mut() {
+            Some(el) => {
+                el.add_text(Cow::Owned(text), span, false);
+                Ok(())
+            }
+            None => Err(Diagnostic::error(span, outside)),
+        }
+    }
+
+    /// The root, once the file has ended with every element closed.
+    fn finish(self) -> Result<Element<'a>, Diagnostic> {
+        if let Some(open) = self.stack.last() {
+            return Err(Diagnostic::error(open.tag_span, format!("<{}> is never closed", open.name))
+                .label("the file ends before its closing tag"));
+        }
+        self.root.ok_or_else(|| {
+            Diagnostic::error(Span::at(0), "the file holds no XML element")
+                .help("an action file holds one <statemachine> element")
+        })
+    }
+}
+
+/// A character reference or one of the five predefined entities; any other
+/// entity is refused (none is ever expanded).
+fn resolve_reference(r: &BytesRef<'_>, span: Span) -> Result<String, Diagnostic> {
+    let name = r.decode().map_err(|e| Diagnostic::error(span, format!("undecodable reference: {e}")))?;
+    match r.resolve_char_ref() {
+        Ok(Some(c)) => Ok(c.to_string()),
+        Ok(None) => match predefined(&name) {
+            Some(c) => Ok(c.to_string()),
+            None => Err(Diagnostic::error(span, format!("unknown entity `&{name};`"))
+                .label("entities are not expanded")
+                .help("only &lt; &gt; &amp; &apos; &quot; and character references (&#38;) are read")),
+        },
+        Err(e) => Err(Diagnostic::error(span, format!("bad character reference `&{name};`: {e}"))),
+    }
+}
+
+/// An XML declaration may only declare UTF-8.
+fn check_encoding_is_utf8(decl: &BytesDecl<'_>, span: Span) -> Result<(), Diagnostic> {
+    if let Some(Ok(enc)) = decl.encoding() {
+        let enc = String::from_utf8_lossy(&enc).to_ascii_lowercase();
+        if enc != "utf-8" && enc != "utf8" {
+            return Err(Diagnostic::error(span, format!("the file declares encoding `{enc}`; only UTF-8 is read"))
+                .help("convert the file to UTF-8 (e.g. `iconv -t UTF-8`) and declare encoding=\"UTF-8\""));
+        }
+    }
+    Ok(())
 }
 
 fn predefined(name: &str) -> Option<char> {
