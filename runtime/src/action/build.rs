@@ -243,6 +243,87 @@ impl Builder<'_> {
         Some(Obstacle { name: name?, pose: pose?, size: size?, span: el.tag_span })
     }
 
+    /// A state's `type`, one of the six.
+    fn state_type(&mut self, attrs: &Attrs<'_, '_>) -> Option<StateType> {
+        let a = attrs.get("type")?;
+        let found = StateType::from_name(&a.value);
+        if found.is_none() {
+            let all: Vec<&str> = StateType::ALL.iter().map(|t| t.name()).collect();
+            self.error(
+                Diagnostic::error(a.value_span, format!("unknown state type `{}`", a.value))
+                    .help(did_you_mean(&a.value, &all).unwrap_or_else(|| format!("the types are {}", all.join(", ")))),
+            );
+        }
+        found
+    }
+
+    /// A `<movement>`: `free` or `guarded`.
+    fn movement(&mut self, m: &Element<'_>) -> Option<Movement> {
+        self.attrs(m, &[], &[]);
+        self.children(m, &[], true);
+        let v = m.text.trim();
+        let found = Movement::from_name(v);
+        if found.is_none() {
+            self.error(Diagnostic::error(m.text_or_tag_span(), format!("unknown movement `{v}`")).help(
+                did_you_mean(v, ["free", "guarded"]).unwrap_or_else(|| "movement is `free` or `guarded`".to_owned()),
+            ));
+        }
+        found
+    }
+
+    /// A `<hand_shape>`: a name (the manifest maps it); a near miss of a
+    /// seed hand shape is a warning.
+    fn hand_shape(&mut self, h: &Element<'_>) -> Option<String> {
+        self.attrs(h, &[], &[]);
+        self.children(h, &[], true);
+        let v = h.text.trim();
+        if !is_identifier(v) {
+            self.error(
+                Diagnostic::error(h.text_or_tag_span(), format!("`{v}` is not a hand shape name"))
+                    .help(format!("the seed hand shapes are {}", SEED_HAND_SHAPES.join(", "))),
+            );
+            return None;
+        }
+        if !SEED_HAND_SHAPES.contains(&v)
+            && let Some(help) = did_you_mean(v, SEED_HAND_SHAPES)
+        {
+            self.diags.push(
+                Diagnostic::warning(h.text_or_tag_span(), format!("hand shape `{v}` is not in the seed vocabulary"))
+                    .help(help),
+            );
+        }
+        Some(v.to_owned())
+    }
+
+    /// An end state has no movement, hand shape or trajectory; a working
+    /// state has a movement and a hand shape. Whether `el` (`shown`) does.
+    fn state_has_the_parts_of_its_type(&mut self, el: &Element<'_>, ty: StateType, shown: &str) -> bool {
+        let mut ok = true;
+        if ty.is_end() {
+            for part in ["movement", "hand_shape", "trajectory"] {
+                if let Some(p) = el.children.iter().find(|c| c.name == part) {
+                    ok = false;
+                    self.error(
+                        Diagnostic::error(p.name_span, format!("the end state `{shown}` has a <{part}>"))
+                            .label("an end state runs nothing")
+                            .help("remove it"),
+                    );
+                }
+            }
+        } else {
+            for (part, what) in [("movement", "free or guarded"), ("hand_shape", "e.g. open, pinch_grasp")] {
+                if !el.children.iter().any(|c| c.name == part) {
+                    ok = false;
+                    self.error(Diagnostic::error(
+                        el.name_span,
+                        format!("state `{shown}` ({}) needs a <{part}> ({what})", ty.name()),
+                    ));
+                }
+            }
+        }
+        ok
+    }
+
     fn trajectory(&mut self, el: &Element<'_>) -> (Option<Trajectory>, Option<Span>) {
         let attrs = self.attrs(el, &["frame"], &[]);
         self.children(el, &["position", "orientation", "waypoint"], false);
@@ -483,56 +564,9 @@ impl<'s> MachineBuilder<'s> {
         let attrs = b.attrs(el, &["name", "type"], &["name", "type"]);
         b.children(el, &["movement", "hand_shape", "trajectory"], false);
         let name = b.named(el, &attrs, "state");
-        let ty =
-            attrs.get("type").and_then(|a| match StateType::from_name(&a.value) {
-                Some(t) => Some(t),
-                None => {
-                    let all: Vec<&str> = StateType::ALL.iter().map(|t| t.name()).collect();
-                    b.error(Diagnostic::error(a.value_span, format!("unknown state type `{}`", a.value)).help(
-                        did_you_mean(&a.value, &all).unwrap_or_else(|| format!("the types are {}", all.join(", "))),
-                    ));
-                    None
-                }
-            });
-        let movement = b.one(el, "movement", false).and_then(|m| {
-            b.attrs(m, &[], &[]);
-            b.children(m, &[], true);
-            let v = m.text.trim();
-            let found = Movement::from_name(v);
-            if found.is_none() {
-                b.error(
-                    Diagnostic::error(m.text_or_tag_span(), format!("unknown movement `{v}`")).help(
-                        did_you_mean(v, ["free", "guarded"])
-                            .unwrap_or_else(|| "movement is `free` or `guarded`".to_owned()),
-                    ),
-                );
-            }
-            found
-        });
-        let hand_shape = b.one(el, "hand_shape", false).and_then(|h| {
-            b.attrs(h, &[], &[]);
-            b.children(h, &[], true);
-            let v = h.text.trim();
-            if !is_identifier(v) {
-                b.error(
-                    Diagnostic::error(h.text_or_tag_span(), format!("`{v}` is not a hand shape name"))
-                        .help(format!("the seed hand shapes are {}", SEED_HAND_SHAPES.join(", "))),
-                );
-                return None;
-            }
-            if !SEED_HAND_SHAPES.contains(&v)
-                && let Some(help) = did_you_mean(v, SEED_HAND_SHAPES)
-            {
-                b.diags.push(
-                    Diagnostic::warning(
-                        h.text_or_tag_span(),
-                        format!("hand shape `{v}` is not in the seed vocabulary"),
-                    )
-                    .help(help),
-                );
-            }
-            Some(v.to_owned())
-        });
+        let ty = b.state_type(&attrs);
+        let movement = b.one(el, "movement", false).and_then(|m| b.movement(m));
+        let hand_shape = b.one(el, "hand_shape", false).and_then(|h| b.hand_shape(h));
         let trajectory = match b.one(el, "trajectory", false) {
             Some(t) => {
                 let (traj, object_frame) = b.trajectory(t);
@@ -541,53 +575,9 @@ impl<'s> MachineBuilder<'s> {
             }
             None => Some(None),
         };
-        let mut state_ok = true;
-        let shown = name.as_deref().unwrap_or("?");
-        match ty {
-            Some(t) if t.is_end() => {
-                for part in ["movement", "hand_shape", "trajectory"] {
-                    if let Some(p) = el.children.iter().find(|c| c.name == part) {
-                        state_ok = false;
-                        b.error(
-                            Diagnostic::error(p.name_span, format!("the end state `{shown}` has a <{part}>"))
-                                .label("an end state runs nothing")
-                                .help("remove it"),
-                        );
-                    }
-                }
-            }
-            Some(t) => {
-                for (part, what) in [("movement", "free or guarded"), ("hand_shape", "e.g. open, pinch_grasp")] {
-                    if !el.children.iter().any(|c| c.name == part) {
-                        state_ok = false;
-                        b.error(Diagnostic::error(
-                            el.name_span,
-                            format!("state `{shown}` ({}) needs a <{part}> ({what})", t.name()),
-                        ));
-                    }
-                }
-            }
-            None => {}
-        }
-        let i = self.states.len();
+        let state_ok = ty.is_none_or(|t| b.state_has_the_parts_of_its_type(el, t, name.as_deref().unwrap_or("?")));
         if let Some(n) = &name {
-            if let Some(&first) = self.index.get(n.as_str()) {
-                let (l, c) = b.source.line_col(self.state_spans[first].0.start);
-                let at = attrs.get("name").map_or(el.name_span, |a| a.value_span);
-                b.error(
-                    Diagnostic::error(at, format!("a second state named `{n}`"))
-                        .label(format!("the first is at {l}:{c}"))
-                        .help("state names are unique"),
-                );
-            } else {
-                // A name with blanks is reported above; let references to its
-                // underscored form resolve, so one typo gives one error.
-                if n.contains(char::is_whitespace) {
-                    let fixed: String = n.chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
-                    self.index.entry(fixed).or_insert(i);
-                }
-                self.index.insert(n.clone(), i);
-            }
+            self.index_state_name(n, &attrs, el);
         }
         let state = match (name.clone(), ty, trajectory) {
             (Some(name), Some(ty), Some(trajectory)) if state_ok => {
@@ -598,6 +588,29 @@ impl<'s> MachineBuilder<'s> {
         self.names.push(name);
         self.states.push(state);
         self.state_spans.push((el.tag_span, el.name_span));
+    }
+
+    /// Makes state `n` (the next one) known by its name; a second state of
+    /// one name is an error.
+    fn index_state_name(&mut self, n: &str, attrs: &Attrs<'_, '_>, el: &Element<'_>) {
+        let i = self.states.len();
+        if let Some(&first) = self.index.get(n) {
+            let (l, c) = self.b.source.line_col(self.state_spans[first].0.start);
+            let at = attrs.get("name").map_or(el.name_span, |a| a.value_span);
+            self.b.error(
+                Diagnostic::error(at, format!("a second state named `{n}`"))
+                    .label(format!("the first is at {l}:{c}"))
+                    .help("state names are unique"),
+            );
+        } else {
+            // A name with blanks is reported above; let references to its
+            // underscored form resolve, so one typo gives one error.
+            if n.contains(char::is_whitespace) {
+                let fixed: String = n.chars().map(|c| if c.is_whitespace() { '_' } else { c }).collect();
+                self.index.entry(fixed).or_insert(i);
+            }
+            self.index.insert(n.to_owned(), i);
+        }
     }
 
     fn transition(&mut self, el: &Element<'_>) {
@@ -680,180 +693,25 @@ impl<'s> MachineBuilder<'s> {
             None => (n > 0).then_some(0),
         };
         let drafts = std::mem::take(&mut self.transitions);
-        let mut edges: Vec<(Option<usize>, Option<usize>)> = Vec::with_capacity(drafts.len());
-        for t in &drafts {
-            let o = t.origin.as_ref().and_then(|r| self.resolve(r, "origin"));
-            let d = t.destination.as_ref().and_then(|r| self.resolve(r, "destination"));
-            edges.push((o, d));
-        }
-        let names = &self.names;
-        let name_of = |i: usize| names.get(i).and_then(|n| n.as_deref()).unwrap_or("?");
-        let ty_of = |i: usize| self.states.get(i).and_then(|s| s.as_ref()).map(|s| s.ty);
-        let b = &mut self.b;
-
-        let mut outgoing = vec![0usize; n];
-        for (t, &(o, _)) in drafts.iter().zip(&edges) {
-            let Some(o) = o else { continue };
-            outgoing[o] += 1;
-            if ty_of(o).is_some_and(StateType::is_end) {
-                let span = t.origin.as_ref().map_or(t.span, |r| r.span);
-                b.error(
-                    Diagnostic::error(span, format!("the end state `{}` has an outgoing transition", name_of(o)))
-                        .label("an end state ends the machine"),
-                );
-            }
-        }
-        for (i, s) in self.states.iter().enumerate() {
-            if let Some(s) = s
-                && !s.ty.is_end()
-                && outgoing[i] == 0
-            {
-                b.error(
-                    Diagnostic::error(self.state_spans[i].1, format!("state `{}` has no outgoing transition", s.name))
-                        .label("the machine would stop here")
-                        .help("add a <transition origin=\"…\"> from it"),
-                );
-            }
-        }
-        let types_known = self.states.iter().all(Option::is_some);
-        let has_type = |t: StateType| self.states.iter().flatten().any(|s| s.ty == t);
-        if types_known && n > 0 && !has_type(StateType::Success) {
-            b.error(
-                Diagnostic::error(self.root_name_span, "the machine has no success end state")
-                    .help("add <state name=\"success_end\" type=\"success\"/>"),
-            );
-        }
-        if types_known && n > 0 && !has_type(StateType::Failure) {
-            b.diags.push(
-                Diagnostic::warning(self.root_name_span, "the machine has no failure end state")
-                    .help("add <state name=\"fail_end\" type=\"failure\"/>: timeouts and hardware failures go there"),
-            );
-        }
+        let edges: Vec<Edge> = drafts
+            .iter()
+            .map(|t| {
+                let o = t.origin.as_ref().and_then(|r| self.resolve(r, "origin"));
+                let d = t.destination.as_ref().and_then(|r| self.resolve(r, "destination"));
+                (o, d)
+            })
+            .collect();
+        self.check_every_state_has_the_right_way_out(&drafts, &edges);
+        self.check_end_states_exist();
         if self.object_span.is_none() {
-            for (i, s) in self.states.iter().enumerate() {
-                if let Some(s) = s
-                    && matches!(s.ty, StateType::Grasp | StateType::Transport)
-                {
-                    b.diags.push(
-                        Diagnostic::warning(
-                            self.state_spans[i].1,
-                            format!("{} state `{}` in an action without an <object>", s.ty.name(), s.name),
-                        )
-                        .label("platforms derive grip forces from the object's believed mass")
-                        .help("describe the object: <object name=\"…\"> with its pose, mass and size"),
-                    );
-                }
-            }
-            for span in &self.object_frames {
-                b.error(
-                    Diagnostic::error(*span, "a trajectory in the object frame, but the action describes no <object>")
-                        .help("add an <object> or use frame=\"world\""),
-                );
-            }
+            self.check_object_free_states();
         }
-        let all_resolved = edges.iter().all(|(o, d)| o.is_some() && d.is_some());
         if let Some(initial) = initial
-            && all_resolved
+            && edges.iter().all(|(o, d)| o.is_some() && d.is_some())
         {
-            let mut successors: Vec<Vec<usize>> = vec![Vec::new(); n];
-            for &(o, d) in &edges {
-                if let (Some(o), Some(d)) = (o, d) {
-                    successors[o].push(d);
-                }
-            }
-            // The implicit timeout and hardware_failure transitions lead every
-            // working state to the (first) failure end state.
-            if let Some(failure) = (0..n).find(|&i| ty_of(i) == Some(StateType::Failure)) {
-                for (i, next) in successors.iter_mut().enumerate() {
-                    if ty_of(i).is_some_and(|t| !t.is_end()) {
-                        next.push(failure);
-                    }
-                }
-            }
-            let reach = |blocked: &dyn Fn(usize) -> bool| {
-                let mut seen = vec![false; n];
-                let mut queue = VecDeque::from([initial]);
-                seen[initial] = true;
-                while let Some(s) = queue.pop_front() {
-                    if blocked(s) {
-                        continue;
-                    }
-                    for &d in &successors[s] {
-                        if !seen[d] {
-                            seen[d] = true;
-                            queue.push_back(d);
-                        }
-                    }
-                }
-                seen
-            };
-            let reachable = reach(&|_| false);
-            for (i, seen) in reachable.iter().enumerate() {
-                if !seen {
-                    b.error(
-                        Diagnostic::error(
-                            self.state_spans[i].1,
-                            format!(
-                                "state `{}` cannot be reached from the initial state `{}`",
-                                name_of(i),
-                                name_of(initial)
-                            ),
-                        )
-                        .help("add a transition into it, or remove it"),
-                    );
-                }
-            }
-            let before_grasp = reach(&|s| ty_of(s) == Some(StateType::Grasp));
-            for (i, seen) in before_grasp.iter().enumerate() {
-                if *seen && ty_of(i) == Some(StateType::Transport) {
-                    b.diags.push(
-                        Diagnostic::warning(
-                            self.state_spans[i].1,
-                            format!("transport state `{}` can be entered before any grasp state", name_of(i)),
-                        )
-                        .label("transport moves the manipulator with an object")
-                        .help("use type=\"move\" for motion without an object"),
-                    );
-                }
-            }
+            self.check_reachability(initial, &edges);
         }
-        // Transitions that can never fire: an earlier one from the same state
-        // needs a subset of their properties, so it always fires first.
-        let mut by_origin: Vec<Vec<&DraftTransition>> = vec![Vec::new(); n];
-        for (t, &(o, _)) in drafts.iter().zip(&edges) {
-            if let Some(o) = o {
-                by_origin[o].push(t);
-            }
-        }
-        for from_one_state in &by_origin {
-            for (j, later) in from_one_state.iter().enumerate() {
-                let props: HashSet<Property> = later.properties.iter().map(|p| p.property).collect();
-                if props.is_empty() {
-                    continue;
-                }
-                let timeout_of = |t: &DraftTransition| {
-                    t.properties.iter().find(|p| p.property == Property::Timeout).map(|p| p.seconds)
-                };
-                // An earlier timeout only shadows a later one that waits at least as long.
-                let waits_no_longer = |e: &DraftTransition| match (timeout_of(e), timeout_of(later)) {
-                    (Some(a), Some(b)) => a == b || matches!((a, b), (Some(a), Some(b)) if a <= b),
-                    _ => true,
-                };
-                let shadowing = from_one_state[..j].iter().find(|e| {
-                    !e.properties.is_empty()
-                        && e.properties.iter().all(|p| props.contains(&p.property))
-                        && waits_no_longer(e)
-                });
-                if let Some(earlier) = shadowing {
-                    let (l, c) = b.source.line_col(earlier.span.start);
-                    b.diags.push(
-                        Diagnostic::warning(later.span, "this transition can never fire")
-                            .label(format!("the transition at {l}:{c} needs no more and is checked first"))
-                            .help("transitions are checked in document order; reorder them or make this one's properties distinct"),
-                    );
-                }
-            }
-        }
+        self.check_every_transition_can_fire(&drafts, &edges);
 
         let states: Vec<State> = std::mem::take(&mut self.states).into_iter().collect::<Option<_>>()?;
         let transitions: Vec<Transition> = drafts
@@ -871,6 +729,199 @@ impl<'s> MachineBuilder<'s> {
             span: self.root_span,
         })
     }
+
+    /// The name of state `i` (`?` if it has none).
+    fn name_of(&self, i: usize) -> &str {
+        self.names.get(i).and_then(|n| n.as_deref()).unwrap_or("?")
+    }
+
+    /// The type of state `i`, if it is known.
+    fn ty_of(&self, i: usize) -> Option<StateType> {
+        self.states.get(i).and_then(|s| s.as_ref()).map(|s| s.ty)
+    }
+
+    /// An end state has no outgoing transition; every other state has one.
+    fn check_every_state_has_the_right_way_out(&mut self, drafts: &[DraftTransition], edges: &[Edge]) {
+        let mut outgoing = vec![0usize; self.states.len()];
+        for (t, &(o, _)) in drafts.iter().zip(edges) {
+            let Some(o) = o else { continue };
+            outgoing[o] += 1;
+            if self.ty_of(o).is_some_and(StateType::is_end) {
+                let span = t.origin.as_ref().map_or(t.span, |r| r.span);
+                let message = format!("the end state `{}` has an outgoing transition", self.name_of(o));
+                self.b.error(Diagnostic::error(span, message).label("an end state ends the machine"));
+            }
+        }
+        for (i, s) in self.states.iter().enumerate() {
+            if let Some(s) = s
+                && !s.ty.is_end()
+                && outgoing[i] == 0
+            {
+                self.b.error(
+                    Diagnostic::error(self.state_spans[i].1, format!("state `{}` has no outgoing transition", s.name))
+                        .label("the machine would stop here")
+                        .help("add a <transition origin=\"…\"> from it"),
+                );
+            }
+        }
+    }
+
+    /// A success end state is needed; a missing failure end state is a warning.
+    fn check_end_states_exist(&mut self) {
+        let types_known = self.states.iter().all(Option::is_some);
+        if !types_known || self.states.is_empty() {
+            return;
+        }
+        let has_type = |t: StateType| self.states.iter().flatten().any(|s| s.ty == t);
+        let (success, failure) = (has_type(StateType::Success), has_type(StateType::Failure));
+        if !success {
+            self.b.error(
+                Diagnostic::error(self.root_name_span, "the machine has no success end state")
+                    .help("add <state name=\"success_end\" type=\"success\"/>"),
+            );
+        }
+        if !failure {
+            self.b.diags.push(
+                Diagnostic::warning(self.root_name_span, "the machine has no failure end state")
+                    .help("add <state name=\"fail_end\" type=\"failure\"/>: timeouts and hardware failures go there"),
+            );
+        }
+    }
+
+    /// In an action without an `<object>`: grasp and transport states are
+    /// warned about, trajectories in the object frame refused.
+    fn check_object_free_states(&mut self) {
+        for (i, s) in self.states.iter().enumerate() {
+            if let Some(s) = s
+                && matches!(s.ty, StateType::Grasp | StateType::Transport)
+            {
+                self.b.diags.push(
+                    Diagnostic::warning(
+                        self.state_spans[i].1,
+                        format!("{} state `{}` in an action without an <object>", s.ty.name(), s.name),
+                    )
+                    .label("platforms derive grip forces from the object's believed mass")
+                    .help("describe the object: <object name=\"…\"> with its pose, mass and size"),
+                );
+            }
+        }
+        for span in &self.object_frames {
+            self.b.error(
+                Diagnostic::error(*span, "a trajectory in the object frame, but the action describes no <object>")
+                    .help("add an <object> or use frame=\"world\""),
+            );
+        }
+    }
+
+    /// Every state can be reached from `initial`, and no transport state
+    /// before a grasp state (a warning). `edges` are all resolved.
+    fn check_reachability(&mut self, initial: usize, edges: &[Edge]) {
+        let n = self.states.len();
+        let mut successors: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for &(o, d) in edges {
+            if let (Some(o), Some(d)) = (o, d) {
+                successors[o].push(d);
+            }
+        }
+        // The implicit timeout and hardware_failure transitions lead every
+        // working state to the (first) failure end state.
+        if let Some(failure) = (0..n).find(|&i| self.ty_of(i) == Some(StateType::Failure)) {
+            for (i, next) in successors.iter_mut().enumerate() {
+                if self.ty_of(i).is_some_and(|t| !t.is_end()) {
+                    next.push(failure);
+                }
+            }
+        }
+        let reachable = reach(&successors, initial, |_| false);
+        for (i, seen) in reachable.iter().enumerate() {
+            if !seen {
+                let message = format!(
+                    "state `{}` cannot be reached from the initial state `{}`",
+                    self.name_of(i),
+                    self.name_of(initial)
+                );
+                self.b.error(
+                    Diagnostic::error(self.state_spans[i].1, message).help("add a transition into it, or remove it"),
+                );
+            }
+        }
+        let before_grasp = reach(&successors, initial, |s| self.ty_of(s) == Some(StateType::Grasp));
+        for (i, seen) in before_grasp.iter().enumerate() {
+            if *seen && self.ty_of(i) == Some(StateType::Transport) {
+                let message = format!("transport state `{}` can be entered before any grasp state", self.name_of(i));
+                self.b.diags.push(
+                    Diagnostic::warning(self.state_spans[i].1, message)
+                        .label("transport moves the manipulator with an object")
+                        .help("use type=\"move\" for motion without an object"),
+                );
+            }
+        }
+    }
+
+    /// Transitions that can never fire: an earlier one from the same state
+    /// needs a subset of their properties, so it always fires first (warnings).
+    fn check_every_transition_can_fire(&mut self, drafts: &[DraftTransition], edges: &[Edge]) {
+        let mut by_origin: Vec<Vec<&DraftTransition>> = vec![Vec::new(); self.states.len()];
+        for (t, &(o, _)) in drafts.iter().zip(edges) {
+            if let Some(o) = o {
+                by_origin[o].push(t);
+            }
+        }
+        for from_one_state in &by_origin {
+            for (j, later) in from_one_state.iter().enumerate() {
+                let Some(earlier) = shadowing(&from_one_state[..j], later) else { continue };
+                let (l, c) = self.b.source.line_col(earlier.span.start);
+                self.b.diags.push(
+                    Diagnostic::warning(later.span, "this transition can never fire")
+                        .label(format!("the transition at {l}:{c} needs no more and is checked first"))
+                        .help("transitions are checked in document order; reorder them or make this one's properties distinct"),
+                );
+            }
+        }
+    }
+}
+
+/// A transition's origin and destination, where they resolve.
+type Edge = (Option<usize>, Option<usize>);
+
+/// Which states a breadth-first walk from `initial` reaches, not leaving
+/// the states that are `blocked`.
+fn reach(successors: &[Vec<usize>], initial: usize, blocked: impl Fn(usize) -> bool) -> Vec<bool> {
+    let mut seen = vec![false; successors.len()];
+    let mut queue = VecDeque::from([initial]);
+    seen[initial] = true;
+    while let Some(s) = queue.pop_front() {
+        if blocked(s) {
+            continue;
+        }
+        for &d in &successors[s] {
+            if !seen[d] {
+                seen[d] = true;
+                queue.push_back(d);
+            }
+        }
+    }
+    seen
+}
+
+/// The first of `earlier` (transitions from one state, in document order)
+/// that always fires before `later`: it needs no property `later` does not,
+/// and, if both wait for a timeout, waits no longer.
+fn shadowing<'t>(earlier: &[&'t DraftTransition], later: &DraftTransition) -> Option<&'t DraftTransition> {
+    let props: HashSet<Property> = later.properties.iter().map(|p| p.property).collect();
+    if props.is_empty() {
+        return None;
+    }
+    let timeout_of =
+        |t: &DraftTransition| t.properties.iter().find(|p| p.property == Property::Timeout).map(|p| p.seconds);
+    // An earlier timeout only shadows a later one that waits at least as long.
+    let waits_no_longer = |e: &DraftTransition| match (timeout_of(e), timeout_of(later)) {
+        (Some(a), Some(b)) => a == b || matches!((a, b), (Some(a), Some(b)) if a <= b),
+        _ => true,
+    };
+    earlier.iter().copied().find(|e| {
+        !e.properties.is_empty() && e.properties.iter().all(|p| props.contains(&p.property)) && waits_no_longer(e)
+    })
 }
 
 impl<'a> super::xml::Sink<'a> for MachineBuilder<'_> {
