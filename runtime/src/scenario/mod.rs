@@ -191,21 +191,11 @@ struct ObstacleEntry {
 
 fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64, bool, WorldSpec)> {
     w.allow(top, TOP_KEYS);
-    let seed = match w.get(top, "seed", false) {
-        None => Some(DEFAULT_SEED),
-        Some(v) => w.integer_value("seed", v).and_then(|x| match u64::try_from(x) {
-            Ok(x) => Some(x),
-            Err(_) => {
-                w.issue("seed", &v.span(), format!("a seed is a whole number from 0 up, not {x}"));
-                None
-            }
-        }),
-    };
+    let seed = read_seed(w, top);
     let noise = match w.get(top, "noise", false) {
         None => Some(true),
         Some(v) => w.boolean("noise", v),
     };
-
     let mut objects = Vec::new();
     for (path, table, span) in w.tables(top, "object") {
         let t = Table { table, path: &path, span: &span };
@@ -217,29 +207,54 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             .map(|(path, table, span)| read_obstacle(w, Table { table, path: &path, span: &span }))
             .collect()
     });
+    let roles = match_objects_to_beliefs(w, &objects, beliefs);
+    check_names_are_unique(w, &objects, obstacles.as_deref(), beliefs, &roles);
+    if !w.issues.is_empty() {
+        return None;
+    }
+    let world_objects = resolve_objects(&objects, beliefs, &roles)?;
+    let world_obstacles = match obstacles {
+        None => beliefs.obstacles.iter().map(world::obstacle_from_belief).collect(),
+        Some(list) => list.into_iter().map(resolve_obstacle).collect::<Option<_>>()?,
+    };
+    let (seed, noise) = (seed?, noise?);
+    Some((seed, noise, WorldSpec { seed, noise, objects: world_objects.into(), obstacles: world_obstacles }))
+}
 
-    // Which action object each scenario object stands for.
+/// `seed`, a whole number from 0 up (default [`DEFAULT_SEED`]).
+fn read_seed(w: &mut Walker<'_>, top: Table<'_, '_>) -> Option<u64> {
+    let Some(v) = w.get(top, "seed", false) else { return Some(DEFAULT_SEED) };
+    let x = w.integer_value("seed", v)?;
+    match u64::try_from(x) {
+        Ok(x) => Some(x),
+        Err(_) => {
+            w.issue("seed", &v.span(), format!("a seed is a whole number from 0 up, not {x}"));
+            None
+        }
+    }
+}
+
+/// What each scenario object is: the stand-in for an action object, or an
+/// extra object of the world.
+struct Roles {
+    /// For each of the action's objects, the scenario object that stands for it.
+    stand_in: Vec<Option<usize>>,
+    /// The scenario objects that stand for none.
+    extras: Vec<usize>,
+}
+
+/// Which action object each scenario object stands for (by `stands_for`, or
+/// else by name): one scenario object per action object, and an extra
+/// object needs a position.
+fn match_objects_to_beliefs(w: &mut Walker<'_>, objects: &[ObjectEntry], beliefs: &World) -> Roles {
     let belief_names: Vec<&str> = beliefs.objects.iter().map(|o| o.name.as_str()).collect();
-    let mut stand_in: Vec<Option<usize>> = vec![None; beliefs.objects.len()];
-    let mut extras = Vec::new();
+    let mut roles = Roles { stand_in: vec![None; beliefs.objects.len()], extras: Vec::new() };
     for (i, o) in objects.iter().enumerate() {
         let target = match &o.stands_for {
             Some((s, at)) => match belief_names.iter().position(|n| n == s) {
                 Some(k) => Some(k),
                 None => {
-                    let message = if belief_names.is_empty() {
-                        format!(
-                            "`stands_for = \"{s}\"` names no object of the action, which has none: leave `stands_for` out to add `{}` as an extra object",
-                            o.name.as_ref().map_or("it", |(n, _)| n.as_str())
-                        )
-                    } else {
-                        let hint = did_you_mean(s, &belief_names).map_or_else(String::new, |h| format!(" ({h})"));
-                        let list = belief_names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ");
-                        format!(
-                            "`stands_for = \"{s}\"` names no object of the action{hint}: name one of the action's objects ({list}), or leave `stands_for` out to add an extra object"
-                        )
-                    };
-                    w.issue(&at.path, &at.span, message);
+                    w.issue(&at.path, &at.span, unknown_stands_for(s, o, &belief_names));
                     continue;
                 }
             },
@@ -250,7 +265,7 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             },
         };
         match target {
-            Some(k) => match stand_in[k] {
+            Some(k) => match roles.stand_in[k] {
                 Some(first) => {
                     let at = o.stands_for.as_ref().or(o.name.as_ref()).map_or(&o.at, |(_, at)| at);
                     let first_at = &objects[first].at;
@@ -261,7 +276,7 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
                     );
                     w.issue(&at.path, &at.span, message);
                 }
-                None => stand_in[k] = Some(i),
+                None => roles.stand_in[k] = Some(i),
             },
             None => {
                 if !o.position_given {
@@ -274,16 +289,42 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
                         ),
                     );
                 }
-                extras.push(i);
+                roles.extras.push(i);
             }
         }
     }
+    roles
+}
 
-    // Every name in the world is unique: the scenario's own, and the
-    // action's objects and obstacles that the world keeps.
+/// The message for `stands_for = "s"` of object `o` naming none of the
+/// action's objects (`belief_names`).
+fn unknown_stands_for(s: &str, o: &ObjectEntry, belief_names: &[&str]) -> String {
+    if belief_names.is_empty() {
+        format!(
+            "`stands_for = \"{s}\"` names no object of the action, which has none: leave `stands_for` out to add `{}` as an extra object",
+            o.name.as_ref().map_or("it", |(n, _)| n.as_str())
+        )
+    } else {
+        let hint = did_you_mean(s, belief_names).map_or_else(String::new, |h| format!(" ({h})"));
+        let list = belief_names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ");
+        format!(
+            "`stands_for = \"{s}\"` names no object of the action{hint}: name one of the action's objects ({list}), or leave `stands_for` out to add an extra object"
+        )
+    }
+}
+
+/// Every name in the world is unique: the scenario's own, and the action's
+/// objects and obstacles that the world keeps.
+fn check_names_are_unique(
+    w: &mut Walker<'_>,
+    objects: &[ObjectEntry],
+    obstacles: Option<&[ObstacleEntry]>,
+    beliefs: &World,
+    roles: &Roles,
+) {
     let mut names: Vec<(&str, Option<&At>)> = Vec::new();
     for (k, b) in beliefs.objects.iter().enumerate() {
-        match stand_in[k] {
+        match roles.stand_in[k] {
             Some(i) => {
                 if let Some((n, at)) = &objects[i].name {
                     names.push((n, Some(at)));
@@ -292,12 +333,12 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             None => names.push((&b.name, None)),
         }
     }
-    for &i in &extras {
+    for &i in &roles.extras {
         if let Some((n, at)) = &objects[i].name {
             names.push((n, Some(at)));
         }
     }
-    match &obstacles {
+    match obstacles {
         Some(list) => names.extend(list.iter().filter_map(|o| o.name.as_ref().map(|(n, at)| (n.as_str(), Some(at))))),
         None => names.extend(beliefs.obstacles.iter().map(|o| (o.name.as_str(), None))),
     }
@@ -319,10 +360,11 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             format!("`{name}` already names {other}: give every object and obstacle its own name"),
         );
     }
+}
 
-    if !w.issues.is_empty() {
-        return None;
-    }
+/// The world's objects: the action's, each replaced by its stand-in (which
+/// keeps the belief's pose where it gives none), then the extras.
+fn resolve_objects(objects: &[ObjectEntry], beliefs: &World, roles: &Roles) -> Option<Vec<ObjectSpec>> {
     let resolve = |o: &ObjectEntry, belief: Option<&crate::translate::WorldObject>| -> Option<ObjectSpec> {
         Some(ObjectSpec {
             name: o.name.as_ref()?.0.as_str().into(),
@@ -335,32 +377,27 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             kinetic_friction: o.kinetic_friction?,
         })
     };
-    let mut world_objects = Vec::with_capacity(beliefs.objects.len() + extras.len());
+    let mut world_objects = Vec::with_capacity(beliefs.objects.len() + roles.extras.len());
     for (k, b) in beliefs.objects.iter().enumerate() {
-        world_objects.push(match stand_in[k] {
+        world_objects.push(match roles.stand_in[k] {
             Some(i) => resolve(&objects[i], Some(b))?,
             None => world::object_from_belief(b),
         });
     }
-    for &i in &extras {
+    for &i in &roles.extras {
         world_objects.push(resolve(&objects[i], None)?);
     }
-    let world_obstacles = match obstacles {
-        None => beliefs.obstacles.iter().map(world::obstacle_from_belief).collect(),
-        Some(list) => list
-            .into_iter()
-            .map(|o| {
-                Some(ObstacleSpec {
-                    name: o.name?.0.into(),
-                    position: o.position?,
-                    orientation: o.orientation.unwrap_or([0.0, 0.0, 0.0, 1.0]),
-                    size: o.size?,
-                })
-            })
-            .collect::<Option<_>>()?,
-    };
-    let (seed, noise) = (seed?, noise?);
-    Some((seed, noise, WorldSpec { seed, noise, objects: world_objects.into(), obstacles: world_obstacles }))
+    Some(world_objects)
+}
+
+/// A scenario obstacle, complete.
+fn resolve_obstacle(o: ObstacleEntry) -> Option<ObstacleSpec> {
+    Some(ObstacleSpec {
+        name: o.name?.0.into(),
+        position: o.position?,
+        orientation: o.orientation.unwrap_or([0.0, 0.0, 0.0, 1.0]),
+        size: o.size?,
+    })
 }
 
 fn read_name(w: &mut Walker<'_>, t: Table<'_, '_>, key: &str, required: bool) -> Option<(String, At)> {
