@@ -5,9 +5,9 @@ use serde::Serialize;
 
 use crate::plugin::ComponentFault;
 
-/// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
+/// How a run ended. Its name ([`Outcome::name`]) is the one text of it, in
+/// the report's `result` and in messages alike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
     /// A success end state was reached.
     Success,
@@ -34,6 +34,12 @@ impl Outcome {
             Outcome::Failure => crate::exit::FAILURE,
             Outcome::Fault => crate::exit::FAULT,
         }
+    }
+}
+
+impl Serialize for Outcome {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
     }
 }
 
@@ -320,5 +326,17 @@ impl RunReport {
         self.ticks = ticks;
         self.sim_time_s = time;
         self.final_state = self.states.last().map(|s| s.name.clone()).unwrap_or_default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Outcome;
+
+    #[test]
+    fn the_report_names_an_outcome_by_its_name() {
+        for o in [Outcome::Success, Outcome::Failure, Outcome::Fault] {
+            assert_eq!(serde_json::to_value(o).unwrap(), serde_json::json!(o.name()));
+        }
     }
 }
