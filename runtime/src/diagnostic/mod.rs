@@ -10,11 +10,13 @@
 //! drawn in colour with box-drawing characters ([`Style::Terminal`]);
 //! otherwise in plain ASCII ([`Style::Plain`]), so captured output is stable.
 
+mod json;
 mod render;
 mod source;
 
 use std::{fmt, path::Path};
 
+pub use json::{json_pointer_span, render_json_issue};
 pub use render::{Report, Style};
 pub use source::{Source, Span, byte_line_col};
 
