@@ -64,8 +64,16 @@ impl Report<'_> {
     /// The rendered text, ending with a line break.
     pub fn render(&self, style: Style) -> String {
         let mut out = String::new();
-        if let Some(severity) = self.severity {
-            let _ = write!(out, "{}: ", severity.name());
+        match (self.severity, style) {
+            (None, _) => {}
+            (Some(severity), Style::Plain) => {
+                let _ = write!(out, "{}: ", severity.name());
+            }
+            // Bold red or yellow, as miette draws its own marks.
+            (Some(severity), Style::Terminal) => {
+                let colour = if severity == Severity::Error { 31 } else { 33 };
+                let _ = write!(out, "\x1b[{colour};1m{}\x1b[0m: ", severity.name());
+            }
         }
         match (self.location, self.span) {
             (Some(location), _) => out.push_str(location),

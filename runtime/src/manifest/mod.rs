@@ -254,7 +254,7 @@ pub enum ManifestError {
         /// Every issue, in file order.
         issues: Vec<Issue>,
         /// The manifest's text, for rendering the issues.
-        document: Source,
+        document: Box<Source>,
     },
 }
 

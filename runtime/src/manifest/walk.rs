@@ -100,14 +100,14 @@ impl<'t> Walker<'t> {
         name: String,
         document: &'static str,
         read: impl FnOnce(&mut Walker<'_>, Table<'_, '_>) -> Option<T>,
-    ) -> Result<T, (Vec<Issue>, Source)> {
+    ) -> Result<T, (Vec<Issue>, Box<Source>)> {
         let source = Source::new(name, text.to_owned());
         let root = match DeTable::parse(text) {
             Ok(t) => t,
             Err(e) => {
                 let span = e.span().map_or(Span::at(0), |s| Span::new(s.start, s.end));
                 let issue = Issue::new(&source, "", span, format!("not valid TOML: {}", e.message().trim_end()));
-                return Err((vec![issue], source));
+                return Err((vec![issue], Box::new(source)));
             }
         };
         let mut w = Walker { source: &source, issues: Vec::new(), document };
@@ -119,7 +119,7 @@ impl<'t> Walker<'t> {
             Some(t) if issues.is_empty() => Ok(t),
             _ => {
                 issues.sort_by_key(|i| (i.line, i.column));
-                Err((issues, source))
+                Err((issues, Box::new(source)))
             }
         }
     }

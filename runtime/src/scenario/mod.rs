@@ -102,7 +102,7 @@ pub enum ScenarioError {
         /// Every issue, in file order.
         issues: Vec<Issue>,
         /// The scenario's text, for rendering the issues.
-        document: Source,
+        document: Box<Source>,
     },
 }
 
