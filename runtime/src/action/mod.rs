@@ -153,10 +153,12 @@ pub fn check_bytes(name: &str, mut bytes: Vec<u8>, options: &ActionOptions) -> C
             let bytes = e.as_bytes();
             let e = e.utf8_error();
             let at = e.valid_up_to();
-            let (line, col) = crate::diagnostic::byte_line_col(bytes, at);
             // The bytes before the bad one are valid UTF-8 and come through the
-            // lossy conversion unchanged, so `at` is the bad byte's offset there too.
+            // lossy conversion unchanged, so `at` is the bad byte's offset there
+            // too, and its byte column its distance from its line's start.
             let source = Source::new(name, String::from_utf8_lossy(bytes).into_owned());
+            let (line, _) = source.line_col(at);
+            let col = at - source.text()[..at].rfind('\n').map_or(0, |i| i + 1) + 1;
             return CheckedAction::refused(
                 source,
                 Diagnostic::error(

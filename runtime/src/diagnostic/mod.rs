@@ -18,7 +18,7 @@ use std::{fmt, path::Path};
 
 pub use json::{json_pointer_span, render_json_issue};
 pub use render::{Report, Style};
-pub use source::{Source, Span, byte_line_col};
+pub use source::{Source, Span};
 
 /// How bad a diagnostic is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

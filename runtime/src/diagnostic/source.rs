@@ -103,15 +103,6 @@ impl Source {
     }
 }
 
-/// 1-based line and column of byte `offset` in raw bytes that are not (all)
-/// valid UTF-8: columns count bytes.
-pub fn byte_line_col(bytes: &[u8], offset: usize) -> (usize, usize) {
-    let before = &bytes[..offset.min(bytes.len())];
-    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
-    let col = before.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
-    (line, col)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,6 +120,5 @@ mod tests {
         assert_eq!(s.line_text(3), Some(""));
         assert_eq!(s.line_text(4), Some("f"));
         assert_eq!(s.line_text(5), None);
-        assert_eq!(byte_line_col(b"a\n\xffb", 2), (2, 1));
     }
 }
