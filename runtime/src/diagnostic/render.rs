@@ -197,4 +197,15 @@ mod tests {
         let out = render("é\nx", Span::new(0, 3), None, None);
         assert!(out.contains('^'), "{out}");
     }
+
+    #[test]
+    fn any_span_of_awkward_text_renders_without_panicking() {
+        let text = "a\tb\r\nçé😀\n\n\rx\u{200b}y\n";
+        for start in 0..=text.len() + 1 {
+            for end in start..=text.len() + 1 {
+                let out = render(text, Span::new(start, end), Some("l"), Some("h"));
+                assert!(out.starts_with("error: a.xml:"), "{start}..{end}: {out}");
+            }
+        }
+    }
 }
