@@ -35,7 +35,7 @@ pub use model::{
     AbstractMachine, FailureEnd, Frame, IMPLICIT_FAILURE, Movement, ObjectBelief, Obstacle, Pose, Property,
     PropertyUse, SEED_HAND_SHAPES, State, StateType, Trajectory, Transition, Waypoint, gets_implicit_from,
 };
-pub use scxml::{escape_xml, to_scxml};
+pub use scxml::to_scxml;
 
 /// Limits for reading an action file.
 #[derive(Debug, Clone, Copy)]

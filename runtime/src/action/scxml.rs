@@ -66,9 +66,9 @@ use super::model::{AbstractMachine, Property, Transition, gets_implicit_from};
 /// The namespace of the eima attributes.
 pub const EIMA_NS: &str = "https://eima.invalid/scxml/1";
 
-/// `s` escaped for XML text and attribute values (`&`, `<`, `>`, `"`, `'`).
-/// The runtime's one XML escape (SCXML here; SVG text may use it too).
-pub fn escape_xml(s: &str) -> String {
+/// `s` escaped for XML text and attribute values (`&`, `<`, `>`, `"`, `'`):
+/// the runtime's one XML escape (plots' SVG is written by plotters).
+fn escape_xml(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
