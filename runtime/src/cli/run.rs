@@ -10,7 +10,7 @@ use std::{io::IsTerminal, path::PathBuf};
 use eima_runtime::{
     Manifest, Registry, SearchPath,
     action::ActionOptions,
-    diagnostic::Style,
+    diagnostic::{Source, Style, render_json_issue},
     exec::{Clock, Outcome, RunOptions, RunReport, StartError, prepare},
     exit,
     scenario::{Scenario, ScenarioError},
@@ -99,7 +99,12 @@ fn read_embodied(path: &std::path::Path, manifest: &Manifest, registry: &Registr
     }
     check_embodied(&value, manifest, registry).map_err(|issues| {
         let n = issues.len();
-        let mut errors: Vec<String> = issues.iter().map(|i| format!("{}: {i}", path.display())).collect();
+        let source = Source::new(path.display().to_string(), text.clone());
+        let style = Style::for_stderr();
+        let mut errors: Vec<String> = issues
+            .iter()
+            .map(|i| render_json_issue(path, &source, &i.pointer, &i.message, i.help.as_deref(), style))
+            .collect();
         errors.push(format!(
             "{}: {n} problem{} in the embodied machine: nothing was run; fix it, or translate the action again (`eima translate --json`)",
             path.display(),

@@ -70,7 +70,7 @@ fn driver_attributes(manifest: &Manifest, registry: &Registry, i: usize) -> Resu
         attributes.set("backend", AttrValue::Text(backend.as_str().into()));
     }
     if let Some((_, d)) = registry.component(&entry.id) {
-        crate::translate::resolve_files(&d.attributes, &mut attributes, manifest.dir());
+        crate::translate::resolve_files(&d.attributes, &mut attributes, &manifest.dir);
     }
     Ok(attributes)
 }

@@ -272,11 +272,6 @@ impl ManifestError {
 }
 
 impl Manifest {
-    /// The folder the manifest is in, which relative paths in it are read against.
-    pub fn dir(&self) -> &Path {
-        self.file.parent().unwrap_or(Path::new("."))
-    }
-
     /// Reads and validates the manifest at `path`.
     pub fn from_path(path: &Path) -> Result<Manifest, ManifestError> {
         let file = absolute(path);

@@ -334,7 +334,7 @@ impl<'a> Ctx<'a> {
     ) -> Option<AttributeSet> {
         match AttributeSet::resolve(&d.attributes, given) {
             Ok(mut set) => {
-                resolve_files(&d.attributes, &mut set, self.manifest.dir());
+                resolve_files(&d.attributes, &mut set, &self.manifest.dir);
                 Some(set)
             }
             Err(problems) => {

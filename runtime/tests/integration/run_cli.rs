@@ -192,8 +192,14 @@ fn a_misspelt_state_type_in_an_embodied_machine_is_refused_at_its_pointer() {
     let r = run_embodied(dir.path(), &m, &machine);
     assert_eq!(r.code, 65, "{}", r.stderr);
     assert!(r.stdout.is_empty(), "a report was printed: {}", r.stdout);
-    let pointer = format!("/states/{i}/type: unknown state type `sucess`");
+    let pointer = format!("`/states/{i}/type`: unknown state type `sucess`");
     assert!(r.stderr.contains(&pointer), "{}", r.stderr);
+    // At its line and column in the file, with that line shown.
+    let text = fs::read_to_string(dir.path().join("edited.json")).unwrap();
+    let (line, entry) = text.lines().enumerate().find(|(_, l)| l.contains("\"sucess\"")).unwrap();
+    let col = entry.find('"').unwrap() + 1;
+    assert!(r.stderr.contains(&format!("edited.json:{}:{col}: {pointer}", line + 1)), "{}", r.stderr);
+    assert!(r.stderr.contains(entry.trim()), "the line is drawn: {}", r.stderr);
     assert!(r.stderr.contains("did you mean `success`?"), "{}", r.stderr);
     assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
 }
@@ -226,16 +232,18 @@ fn every_problem_of_an_embodied_machine_is_reported_at_once() {
     assert_eq!(r.code, 65, "{}", r.stderr);
     assert!(r.stdout.is_empty(), "{}", r.stdout);
     let expected = [
-        format!("/states/{grasp}/transitions/1/conditions/{cond}/property: unknown transition property `grasp_stabel`"),
-        "did you mean `grasp_stable`?".to_owned(),
-        format!("/states/{lift}/transitions/1/destination: a transition to `sucess_end`, which is no state"),
-        format!("/states/{approach}/controllers/{arm}/attributes/max_linear_speed:"),
         format!(
-            "/states/{approach}/controllers/{arm}/attributes/positions: waypoint 0: state `approach`: waypoint (5.000, 0.000, 0.300) m lies outside the workspace box"
+            "`/states/{grasp}/transitions/1/conditions/{cond}/property`: unknown transition property `grasp_stabel`"
         ),
-        format!("/states/{lift}/controllers/{hand}/id: no loaded bundle provides a controller `testhand.gripp`"),
+        "did you mean `grasp_stable`?".to_owned(),
+        format!("`/states/{lift}/transitions/1/destination`: a transition to `sucess_end`, which is no state"),
+        format!("`/states/{approach}/controllers/{arm}/attributes/max_linear_speed`:"),
+        format!(
+            "`/states/{approach}/controllers/{arm}/attributes/positions`: waypoint 0: state `approach`: waypoint (5.000, 0.000, 0.300) m lies outside the workspace box"
+        ),
+        format!("`/states/{lift}/controllers/{hand}/id`: no loaded bundle provides a controller `testhand.gripp`"),
         "did you mean `testhand.grip`?".to_owned(),
-        "/extra: unknown key `extra` in an embodied machine".to_owned(),
+        "`/extra`: unknown key `extra` in an embodied machine".to_owned(),
     ];
     for e in &expected {
         assert!(r.stderr.contains(e.as_str()), "stderr lacks {e:?}:\n{}", r.stderr);
@@ -258,9 +266,9 @@ fn unreachable_and_missing_end_states_in_an_embodied_machine_are_refused() {
     let r = run_embodied(dir.path(), &m, &machine);
     assert_eq!(r.code, 65, "{}", r.stderr);
     let unreachable =
-        format!("/states/{orphan}: state `orphan_end` cannot be reached from the initial state `approach`");
+        format!("`/states/{orphan}`: state `orphan_end` cannot be reached from the initial state `approach`");
     assert!(r.stderr.contains(&unreachable), "{}", r.stderr);
-    assert!(r.stderr.contains("/states: the machine has no success end state"), "{}", r.stderr);
+    assert!(r.stderr.contains("`/states`: the machine has no success end state"), "{}", r.stderr);
 }
 
 // --- fault containment through `eima run`: exit 70, the component named, no crash ---
