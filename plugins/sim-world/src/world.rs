@@ -119,6 +119,19 @@ impl Solid {
         Some((depth, self.axes.column(i) * local[i].signum()))
     }
 
+    /// Whether the sphere (`centre`, `radius`) may overlap this box: false
+    /// when it misses this box's bounding sphere or one of its slabs — the
+    /// broad phase of [`overlap`](Self::overlap), for a sphere around many
+    /// boxes at once.
+    fn may_touch_sphere(&self, centre: &Vector3<f64>, radius: f64) -> bool {
+        let d = centre - self.center;
+        if d.norm_squared() > (self.radius + radius).powi(2) {
+            return false;
+        }
+        let local = self.axes.tr_mul(&d);
+        !(0..3).any(|i| local[i].abs() > self.half[i] + radius)
+    }
+
     fn overlap(&self, other: &Solid) -> Option<(f64, Vector3<f64>)> {
         let d = other.center - self.center;
         // Broad phase: the bounding spheres, then the other's sphere against
@@ -391,25 +404,45 @@ impl World {
             .iter()
             .map(|o| o.bounds)
             .chain(self.objects.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, o)| o.bounds()));
-        // Each body's matrix form once, not once per pair.
-        let mut solids = [None; MAX_CONTACT_BOXES];
-        for (s, b) in solids.iter_mut().zip(boxes) {
-            *s = Some(Solid::of(b));
-        }
+        // All the boxes in one bounding sphere: a world body it misses (by
+        // more than a nanometre, against rounding) misses every box's own
+        // bounding sphere and slabs, so its pairs are not tested one by one
+        // (their overlap would be `None`: the sum is the same, bit for bit).
+        let group = boxes.first().map(|b0| {
+            let c = b0.pose.translation.vector;
+            let r = boxes.iter().map(|b| (b.pose.translation.vector - c).norm() + b.half.norm()).fold(0.0, f64::max);
+            (c, r + 1e-9)
+        });
+        // Each box's matrix form once, not once per pair, and only once a
+        // world body comes near them.
+        let mut solids: Option<[Option<Solid>; MAX_CONTACT_BOXES]> = None;
         let extra = boxes.len().saturating_sub(MAX_CONTACT_BOXES);
         for w in world {
             let w = Solid::of(&w);
-            let mut push = |b: &Solid| {
-                if let Some((depth, normal)) = w.overlap(b) {
-                    let f = normal * (stiffness * depth);
-                    let deepest = b.center - normal * b.support(&normal);
-                    force += f;
-                    torque += (deepest - about.coords).cross(&f);
-                }
-            };
-            solids.iter().flatten().for_each(&mut push);
-            // (More boxes than the array holds: converted as they come.)
-            boxes[boxes.len() - extra..].iter().for_each(|b| push(&Solid::of(b)));
+            if let Some((c, r)) = group
+                && !w.may_touch_sphere(&c, r)
+            {
+                // Only the points can touch it.
+            } else {
+                let solids = solids.get_or_insert_with(|| {
+                    let mut s = [None; MAX_CONTACT_BOXES];
+                    for (s, b) in s.iter_mut().zip(boxes) {
+                        *s = Some(Solid::of(b));
+                    }
+                    s
+                });
+                let mut push = |b: &Solid| {
+                    if let Some((depth, normal)) = w.overlap(b) {
+                        let f = normal * (stiffness * depth);
+                        let deepest = b.center - normal * b.support(&normal);
+                        force += f;
+                        torque += (deepest - about.coords).cross(&f);
+                    }
+                };
+                solids.iter().flatten().for_each(&mut push);
+                // (More boxes than the array holds: converted as they come.)
+                boxes[boxes.len() - extra..].iter().for_each(|b| push(&Solid::of(b)));
+            }
             for p in points {
                 if let Some((depth, normal)) = w.penetration(p) {
                     let f = normal * (stiffness * depth);
