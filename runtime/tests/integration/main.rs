@@ -39,11 +39,17 @@ mod scenario_cli;
 /// `arm.flange_pose` and its declared joint limits.
 mod joints_cli;
 
-/// Both seed platforms (Melfa RV-3SB + PG70 + Weiss, PA-10 + Barrett + JR3)
+/// The three platforms (Melfa RV-3SB + PG70 + Weiss, PA-10 + Barrett + JR3,
+/// Franka Panda + Franka Hand)
 /// through `eima run`: the same seed actions on the bottle and the salt, the
 /// behaviour envelope (what holds, what slips and is felt to slip), noise,
 /// determinism, collisions, a dead device link, and the mappings.
 mod platforms_cli;
+
+/// The Panda's URDF (issue 18): a file attribute of the manifest, resolved
+/// against the manifest's folder; a chain the arm cannot be built from
+/// refused at the URDF's file:line, exit 78.
+mod panda_cli;
 
 /// The realtime clock's per-call time budgets in thread CPU time (a
 /// controller, a condition and a driver of the misbehaving fixture burning

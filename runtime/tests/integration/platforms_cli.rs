@@ -7,22 +7,72 @@ use serde_json::Value;
 
 use crate::support::*;
 
-/// Each seed platform: its manifest, its arm's joint count and its sim driver.
+/// Each platform: its manifest, its arm's joint count, its sim driver and
+/// what it feels a grasp with.
 struct Platform {
     manifest: &'static str,
     joints: usize,
     driver: &'static str,
+    sensing: &'static str,
+    /// How far (mm) the heavy bottle may have lagged the tool when its slip
+    /// is detected.
+    slip_lag_mm: f64,
 }
 
-const PLATFORMS: [Platform; 2] = [
-    Platform { manifest: "manifests/melfa_rv3sb_pg70.toml", joints: 6, driver: "melfa.sim" },
-    Platform { manifest: "manifests/pa10_barrett_jr3.toml", joints: 7, driver: "pa10.sim" },
+/// The two seed platforms and the Panda (issue 18), held to the same checks:
+/// the same action files, the same scenarios, the same envelope.
+const PLATFORMS: [Platform; 3] = [
+    Platform {
+        manifest: "manifests/melfa_rv3sb_pg70.toml",
+        joints: 6,
+        driver: "melfa.sim",
+        sensing: "Weiss tactile pads (2 × 6 × 14, 230 Hz)",
+        slip_lag_mm: 5.0,
+    },
+    Platform {
+        manifest: "manifests/pa10_barrett_jr3.toml",
+        joints: 7,
+        driver: "pa10.sim",
+        sensing: "Barrett fingertip arrays and strain gauges, JR3",
+        slip_lag_mm: 5.0,
+    },
+    Platform {
+        manifest: "manifests/franka_panda.toml",
+        joints: 7,
+        driver: "panda.sim",
+        sensing: "gripper width (≈ 30 Hz) and joint-torque external wrench (1 kHz), no tactile",
+        // Felt only as the width closing once the fingers have slid off the
+        // bottle's top: the shared sim's stick-slip goes straight to kinetic
+        // friction, with no static peak for the load-drop cue to see. Bound:
+        // before the tool has risen past the bottle's 0.16 m.
+        slip_lag_mm: 160.0,
+    },
 ];
 
 impl Platform {
     fn manifest(&self) -> PathBuf {
         repo().join(self.manifest)
     }
+}
+
+/// Writes `text`, a copy of the manifest of `p` (edited), into `dir` as
+/// `name`; a relative `urdf` file attribute, which the runtime resolves
+/// against the manifest's folder, is made the checkout's absolute path so
+/// that the copy reads the same URDF.
+fn write_manifest(p: &Platform, dir: &Path, name: &str, text: &str) -> PathBuf {
+    let mut text = text.to_owned();
+    if let Some(start) = text.find("urdf = \"").map(|i| i + "urdf = \"".len()) {
+        let end = start + text[start..].find('"').unwrap();
+        let file = Path::new(&text[start..end]);
+        if !file.as_os_str().is_empty() && file.is_relative() {
+            let absolute = p.manifest().parent().unwrap().join(file);
+            assert!(absolute.is_file(), "{}: {}", p.manifest, absolute.display());
+            text.replace_range(start..end, &absolute.display().to_string());
+        }
+    }
+    let m = dir.join(name);
+    fs::write(&m, text).unwrap();
+    m
 }
 
 fn visited(report: &Value) -> Vec<String> {
@@ -84,10 +134,10 @@ fn assert_joints_within_limits(report: &Value, n: usize) {
 
 // --- the seed actions on the seed objects ---
 
-/// On both platforms, both seed actions — the same files — reach their
+/// On every platform, both seed actions — the same files — reach their
 /// success end state with the bottle and the salt container (another shape,
 /// size and friction), visiting every state in order, every joint (6 on the
-/// Melfa, 7 on the PA-10) always within its limits.
+/// Melfa, 7 on the PA-10 and the Panda) always within its limits.
 #[test]
 fn the_seed_actions_succeed_with_the_bottle_and_the_salt() {
     for (p, action, scenario) in PLATFORMS.iter().flat_map(|p| {
@@ -123,11 +173,14 @@ fn without_a_scenario_the_beliefs_are_grasped() {
 // --- the behaviour envelope of DESIGN.md, beliefs unchanged ---
 
 /// The grip force comes from the believed 0.5 kg with a safety factor of 2.
-/// Up to 1.5× the mass it holds, and 1.5× with twice the friction too.
+/// Up to 1.5× the mass it holds, and 1.5× with twice the friction too; half
+/// the mass holds as well (on the Panda a light object loads the hand with
+/// less than its believed weight, which must not read as a slip).
 #[test]
 fn the_grasp_holds_up_to_one_and_a_half_times_the_believed_mass() {
     let dir = tempfile::tempdir().unwrap();
-    for (p, (mass, friction)) in PLATFORMS.iter().flat_map(|p| [(1.5, 1.0), (1.5, 2.0)].map(|c| (p, c))) {
+    let cases = [(0.5, 1.0), (1.5, 1.0), (1.5, 2.0)];
+    for (p, (mass, friction)) in PLATFORMS.iter().flat_map(|p| cases.map(|c| (p, c))) {
         let s = scaled_bottle(dir.path(), mass, friction);
         let (r, rep) = run_json(&p.manifest(), "actions/pick_and_place.xml", Some(&s));
         assert_eq!(r.code, 0, "{}: {mass}× mass, {friction}× friction: {rep:#}", p.manifest);
@@ -137,7 +190,7 @@ fn the_grasp_holds_up_to_one_and_a_half_times_the_believed_mass() {
 
 /// From 3× the mass, or at a friction far below nominal, the bottle slips as
 /// it is lifted: each platform's own sensors feel it (the PG70's pads, the
-/// Barrett's fingertips), `grasp_lost` fires in the lift (a transport state),
+/// Barrett's fingertips, the Panda's width and external wrench), `grasp_lost` fires in the lift (a transport state),
 /// the failure end state is reached, exit 1.
 #[test]
 fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
@@ -157,6 +210,85 @@ fn a_heavy_or_slippery_object_slips_and_grasp_lost_fires_in_the_lift() {
         assert_eq!(state_type(action, before["name"].as_str().unwrap()), "transport");
         assert_eq!(state_type(action, last["name"].as_str().unwrap()), "failure");
     }
+}
+
+/// The slip's detection, measured for the heavy bottle (`pick_and_place`,
+/// as `eima demo` runs it) on every platform from a recording: the ms from
+/// entering the lift (`lift_and_move`) to entering the failure state, and
+/// how far the object lagged the tool at that moment (the tool's
+/// displacement since the lift's start less the object's, the object's
+/// pose `sim.object_poses`, 50 Hz, interpolated). Prints the README's
+/// slip-detection table (`--nocapture`); each lag is within its platform's
+/// bound.
+#[test]
+fn the_heavy_bottles_slip_is_detected_and_the_lag_measured_on_every_platform() {
+    const SCRIPT: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+tool, obj, states = [], [], []
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        m = json.loads(message.data)
+        if channel.topic == "/state":
+            states.append([m["state"], m["time_s"]])
+        elif channel.topic == "/sensor/arm.pose":
+            tool.append([m["time_s"]] + m["values"][:3])
+        elif channel.topic == "/sensor/sim.object_poses":
+            obj.append([m["time_s"]] + m["values"][:3])
+print(json.dumps({"tool": tool, "object": obj, "states": states}))
+"#;
+    // The position at `t` of a series of [t, x, y, z], linearly interpolated.
+    fn at(series: &[Value], t: f64) -> [f64; 3] {
+        let row = |v: &Value| -> Vec<f64> { v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+        let i = series.iter().rposition(|v| row(v)[0] <= t).expect("a sample before t");
+        let a = row(&series[i]);
+        let Some(b) = series.get(i + 1).map(row) else { return [a[1], a[2], a[3]] };
+        let f = (t - a[0]) / (b[0] - a[0]);
+        [0, 1, 2].map(|k| a[k + 1] + (b[k + 1] - a[k + 1]) * f)
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut table = String::from(
+        "| platform | sensing | ms from lift start to detection | mm the object lagged the tool |\n|---|---|---|---|\n",
+    );
+    for p in &PLATFORMS {
+        let mcap = dir.path().join(format!("{}.mcap", p.driver));
+        let r: Run = eima()
+            .arg("run")
+            .arg("--manifest")
+            .arg(p.manifest())
+            .arg(repo().join("actions/pick_and_place.xml"))
+            .arg("--scenario")
+            .arg(repo().join("scenarios/heavy_bottle.toml"))
+            .arg("--record")
+            .arg(&mcap)
+            .output()
+            .unwrap()
+            .into();
+        assert_eq!(r.code, 1, "{}: {}", p.manifest, r.stderr);
+        let v = python_mcap(SCRIPT, &mcap);
+        let states: Vec<(String, f64)> = v["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| (s[0].as_str().unwrap().to_owned(), s[1].as_f64().unwrap()))
+            .collect();
+        let entered = |n: &str| states.iter().find(|(s, _)| s == n).unwrap_or_else(|| panic!("{}: {n}", p.manifest)).1;
+        let (lift, detected) = (entered("lift_and_move"), entered("fail_end"));
+        assert_eq!(states.last().unwrap().0, "fail_end", "{}", p.manifest);
+        let (tool, object) = (v["tool"].as_array().unwrap(), v["object"].as_array().unwrap());
+        let moved = |s: &[Value]| {
+            let (a, b) = (at(s, lift), at(s, detected));
+            [0, 1, 2].map(|k| b[k] - a[k])
+        };
+        let (dt, dobj) = (moved(tool), moved(object));
+        let lag = (0..3).map(|k| (dt[k] - dobj[k]).powi(2)).sum::<f64>().sqrt() * 1e3;
+        let ms = (detected - lift) * 1e3;
+        assert!(ms > 0.0 && dt[2] > 0.0, "{}: detected {ms} ms into the lift, the tool {dt:?} up", p.manifest);
+        assert!(lag <= p.slip_lag_mm, "{}: the bottle lagged {lag:.1} mm at the detection", p.manifest);
+        let platform = p.manifest.trim_start_matches("manifests/").trim_end_matches(".toml");
+        table += &format!("| {platform} | {} | {ms:.0} | {lag:.1} |\n", p.sensing);
+    }
+    println!("{table}");
 }
 
 // --- carrying with a turn ---
@@ -202,12 +334,12 @@ fn yaw_error(report: &Value, yaw_deg: f64) -> ([f64; 4], f64) {
 /// Regression (issue 15, item 2): translation refused actions/README.md's
 /// own trajectory example, which gives one waypoint an orientation and not
 /// the other. A waypoint without one keeps the orientation the tool has
-/// when it starts towards it. Both platforms carry the bottle through the
+/// when it starts towards it. Every platform carries the bottle through the
 /// README's example (taken from the README), and through (none, turned 30°
 /// about z, none): each succeeds, and ends turned as the last orientation
 /// given says.
 #[test]
-fn waypoints_without_an_orientation_keep_the_last_one_given_on_both_platforms() {
+fn waypoints_without_an_orientation_keep_the_last_one_given_on_every_platform() {
     let dir = tempfile::tempdir().unwrap();
     let readme = fs::read_to_string(repo().join("actions/README.md")).unwrap();
     let start = readme.find("<trajectory frame=\"object\">").expect("the README's trajectory example");
@@ -245,14 +377,14 @@ fn waypoints_without_an_orientation_keep_the_last_one_given_on_both_platforms() 
 
 /// Regression (issue 15, item 11): carrying the bottle, the hand turns about
 /// z on the way (the turn given to the middle and the last waypoint of the
-/// lift), from 0° to 90°, on both platforms. Each run succeeds and ends at
+/// lift), from 0° to 90°, on every platform. Each run succeeds and ends at
 /// the commanded yaw (within 0.6°: the controller's tolerance is 0.01 rad)
 /// and the last waypoint (within 2 mm). The PA-10 used to miss the middle
 /// waypoint for ever at 20°, 40°, 60°, 80° and at 8.5°, 14.3°, 17°, 25.5°,
 /// 28.6°, 45.5°, 74.5° among others (its turn came early, overshot and swung
 /// around the target while the position swung around its own), and time out.
 #[test]
-fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_both_platforms() {
+fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_every_platform() {
     let dir = tempfile::tempdir().unwrap();
     let doc_text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
     let doc = roxmltree::Document::parse(&doc_text).unwrap();
@@ -424,10 +556,21 @@ fn a_dead_device_link_ends_in_hardware_failure() {
     for p in &PLATFORMS {
         let text = fs::read_to_string(p.manifest()).unwrap();
         let entry = format!("id = \"{}\"\nbackend = \"sim\"\n", p.driver);
-        let broken = text.replace(&entry, &format!("{entry}attributes = {{ fail_at_s = 2.0 }}\n"));
+        let at =
+            text.find(&entry).unwrap_or_else(|| panic!("{}: the manifest's driver entry changed shape", p.manifest))
+                + entry.len();
+        // An entry with attributes of its own (the Panda's URDF, after
+        // comments) gets one more; else an attributes line is added.
+        let rest = &text[at..text[at..].find("\n[").map_or(text.len(), |e| at + e)];
+        let broken = match rest.find("attributes = { ") {
+            Some(a) => {
+                let a = at + a + "attributes = { ".len();
+                format!("{}fail_at_s = 2.0, {}", &text[..a], &text[a..])
+            }
+            None => format!("{}attributes = {{ fail_at_s = 2.0 }}\n{}", &text[..at], &text[at..]),
+        };
         assert_ne!(broken, text, "{}: the manifest's driver entry changed shape", p.manifest);
-        let m = dir.path().join(format!("{}_dead_link.toml", p.driver));
-        fs::write(&m, broken).unwrap();
+        let m = write_manifest(p, dir.path(), &format!("{}_dead_link.toml", p.driver), &broken);
         let (r, rep) = run_json(&m, "actions/grasp_lift.xml", Some(&repo().join("scenarios/bottle.toml")));
         assert_eq!(r.code, 1, "{}: {rep:#}", p.manifest);
         let states = rep["states"].as_array().unwrap();
@@ -448,8 +591,7 @@ fn home_joints_of_the_wrong_count_are_a_manifest_error() {
         let text = fs::read_to_string(p.manifest()).unwrap();
         let line = text.lines().find(|l| l.starts_with("home_joints = [")).expect("home_joints");
         let broken = text.replace(line, &line.replace("[", "[0.0, "));
-        let m = dir.path().join(format!("{}_home.toml", p.driver));
-        fs::write(&m, broken).unwrap();
+        let m = write_manifest(p, dir.path(), &format!("{}_home.toml", p.driver), &broken);
         let r: Run = eima()
             .arg("run")
             .arg("--manifest")
@@ -562,11 +704,11 @@ fn a_heavy_object_held_by_high_friction_is_carried_not_a_collision() {
     }
 }
 
-/// The same action translated for both platforms: the arm controllers are
+/// The same action translated for every platform: the arm controllers are
 /// the same components (the common Cartesian interface), the hand
 /// controllers and the grasp conditions are each platform's own.
 #[test]
-fn both_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing() {
+fn the_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing() {
     let translated: Vec<Value> = PLATFORMS
         .iter()
         .map(|p| {
@@ -600,10 +742,16 @@ fn both_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing
     };
     let arm = |c: &Value| c["actuator"] == "arm";
     let hand = |c: &Value| c["actuator"] == "hand";
-    assert_eq!(ids(&translated[0], &arm), ids(&translated[1], &arm));
-    let (h0, h1) = (ids(&translated[0], &hand), ids(&translated[1], &hand));
-    assert_eq!(h0.len(), h1.len());
-    assert!(h0.iter().zip(&h1).all(|(a, b)| a != b), "{h0:?} vs {h1:?}");
+    // Every pair of platforms.
+    let pairs: Vec<(usize, usize)> =
+        (0..translated.len()).flat_map(|i| (i + 1..translated.len()).map(move |j| (i, j))).collect();
+    for &(i, j) in &pairs {
+        let what = format!("{} vs {}", PLATFORMS[i].manifest, PLATFORMS[j].manifest);
+        assert_eq!(ids(&translated[i], &arm), ids(&translated[j], &arm), "{what}");
+        let (h0, h1) = (ids(&translated[i], &hand), ids(&translated[j], &hand));
+        assert_eq!(h0.len(), h1.len(), "{what}");
+        assert!(h0.iter().zip(&h1).all(|(a, b)| a != b), "{what}: {h0:?} vs {h1:?}");
+    }
     let grasp_conditions = |m: &Value| -> Vec<String> {
         m["states"]
             .as_array()
@@ -615,13 +763,15 @@ fn both_platforms_share_the_arm_controllers_and_differ_in_hand_and_grasp_sensing
             .map(|c| c["id"].as_str().unwrap().to_owned())
             .collect()
     };
-    let (g0, g1) = (grasp_conditions(&translated[0]), grasp_conditions(&translated[1]));
-    assert!(!g0.is_empty() && g0.len() == g1.len());
-    assert!(g0.iter().zip(&g1).all(|(a, b)| a != b), "{g0:?} vs {g1:?}");
+    for &(i, j) in &pairs {
+        let (g0, g1) = (grasp_conditions(&translated[i]), grasp_conditions(&translated[j]));
+        assert!(!g0.is_empty() && g0.len() == g1.len(), "{g0:?} vs {g1:?}");
+        assert!(g0.iter().zip(&g1).all(|(a, b)| a != b), "{g0:?} vs {g1:?}");
+    }
 }
 
 /// Regression (review of platform 2): a bottle 5 mm off the believed
-/// position is still grasped on both platforms — on the Barrett the finger
+/// position is still grasped on every platform — on the Barrett the finger
 /// that touches first holds still (its drive is not back-drivable) while the
 /// others close on the object, instead of the grasp waiting for ever.
 #[test]
