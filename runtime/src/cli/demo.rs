@@ -1,10 +1,13 @@
-//! `eima demo [--out DIR]`: the paper's demonstrations on both seed
-//! platforms — the seven-primitive pick-and-place with the bottle and with
-//! the salt container, and the heavy bottle whose slip the platform's own
-//! sensors detect — with a table of the outcomes and, per run, a report, a
-//! recording and a plot of the tactile load (Fig. 7) in `DIR`.
+//! `eima demo [--out DIR]`: the paper's demonstrations on the three
+//! platforms (the two seed platforms and the Franka Panda) — the
+//! seven-primitive pick-and-place with the bottle and with the salt
+//! container, and the heavy bottle whose slip the platform's own sensors
+//! detect — with a table of the outcomes and, per run, a report, a recording
+//! and a plot (Fig. 7) in `DIR`: of the tactile load on the seed platforms,
+//! of the external force estimate along z (the load along gravity, negated)
+//! on the Panda, which has no tactile sensing.
 //!
-//! The heavy bottle runs twice on each platform: with the manifest as it is
+//! The heavy bottle runs twice on each seed platform: with the manifest as it is
 //! (`grasp_lost` feels the slip itself, as the tactile pattern and centre of
 //! pressure move, a few millimetres into the lift), and with the paper's
 //! detection, contact loss alone (`grasp_lost`'s pattern and drift limits
@@ -12,7 +15,10 @@
 //! the bottle (too heavy to lift, it stays on the table) and off its top:
 //! the tactile load collapses first, as in the paper's
 //! Fig. 7. That variant of the manifest is written beside its recording
-//! (`<platform>_heavy_bottle_contact_loss.toml`) and attached to it.
+//! (`<platform>_heavy_bottle_contact_loss.toml`) and attached to it. The
+//! Panda runs it once: its `grasp_lost` has no tactile pattern to open, and
+//! with its manifest it already fires only once the fingers close past the
+//! bottle.
 //!
 //! Manifests, actions and scenarios are read from the checkout the `eima`
 //! binary was built in (found at build time, or by walking up from the
@@ -62,14 +68,20 @@ struct Case {
     scenario: &'static str,
     detection: Detection,
     expected: Outcome,
+    /// The plot's signal (`eima plot --signal`); `None`: the total tactile load.
+    signal: Option<&'static str>,
 }
 
 impl Case {
     const fn new(manifest: &'static str, scenario: &'static str, expected: Outcome) -> Self {
-        Case { manifest, scenario, detection: Detection::Manifest, expected }
+        Case { manifest, scenario, detection: Detection::Manifest, expected, signal: None }
     }
     const fn contact_loss(manifest: &'static str, scenario: &'static str, expected: Outcome) -> Self {
-        Case { manifest, scenario, detection: Detection::ContactLoss, expected }
+        Case { manifest, scenario, detection: Detection::ContactLoss, expected, signal: None }
+    }
+    /// A run plotted with `signal`, for a platform without tactile arrays.
+    const fn plotting(self, signal: &'static str) -> Self {
+        Case { signal: Some(signal), ..self }
     }
 }
 
@@ -77,7 +89,7 @@ impl Case {
 /// a lost grasp: a pattern change of 1 (the images disjoint) and a drift of
 /// 50 mm (more than any two cell centres of either platform's pads are apart:
 /// 47.4 mm on the PG70's 6 × 14, 44.2 mm on the Barrett's 6 × 13) are their
-/// schemas' maxima on both platforms.
+/// schemas' maxima on both seed platforms.
 const CONTACT_LOSS_ONLY: [(&str, f64); 2] = [("max_pattern_change", 1.0), ("max_drift", 0.05)];
 
 /// The manifest `text` with the paper's detection: each
@@ -124,8 +136,12 @@ const ACTION: &str = "actions/pick_and_place.xml";
 
 const MELFA: &str = "manifests/melfa_rv3sb_pg70.toml";
 const PA10: &str = "manifests/pa10_barrett_jr3.toml";
+const PANDA: &str = "manifests/franka_panda.toml";
+/// The Panda's plot: the external force estimate along the base's z
+/// (`O_F_ext_hat_K`), the held load along gravity with its sign turned.
+const PANDA_SIGNAL: &str = "franka.o_f_ext_hat_k:2";
 
-const CASES: [Case; 8] = [
+const CASES: [Case; 11] = [
     Case::new(MELFA, "scenarios/bottle.toml", Outcome::Success),
     Case::new(MELFA, "scenarios/salt.toml", Outcome::Success),
     Case::new(MELFA, "scenarios/heavy_bottle.toml", Outcome::Failure),
@@ -134,6 +150,9 @@ const CASES: [Case; 8] = [
     Case::new(PA10, "scenarios/salt.toml", Outcome::Success),
     Case::new(PA10, "scenarios/heavy_bottle.toml", Outcome::Failure),
     Case::contact_loss(PA10, "scenarios/heavy_bottle.toml", Outcome::Failure),
+    Case::new(PANDA, "scenarios/bottle.toml", Outcome::Success).plotting(PANDA_SIGNAL),
+    Case::new(PANDA, "scenarios/salt.toml", Outcome::Success).plotting(PANDA_SIGNAL),
+    Case::new(PANDA, "scenarios/heavy_bottle.toml", Outcome::Failure).plotting(PANDA_SIGNAL),
 ];
 
 /// The checkout: where this binary was built, else the first ancestor of
@@ -225,7 +244,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         if let Some(f) = report.fault.as_ref().filter(|_| report.stuck()) {
             return Err(Failure::new(exit::FAULT, format!("{stem}: {}; the demo stops here", f.summary())));
         }
-        super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), None)?;
+        super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), case.signal)?;
         let expected = report.result == case.expected && report.recording_error.is_none();
         all_expected &= expected;
         let via = report.states.last().and_then(|s| s.via.as_ref()).map(|v| v.join("+")).unwrap_or_default();
@@ -251,12 +270,12 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         text += &format!("{}\n", line(r));
     }
     text += &format!(
-        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json), a recording (.mcap) and a plot of the tactile load (.svg) of each in {}\n{}\n",
+        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json), a recording (.mcap) and a plot (.svg: the tactile load; on the Panda the external force along z) of each in {}\n{}\n",
         rows.len(),
         out.display(),
         if all_expected {
-            "every outcome as expected: both household objects picked and placed, the heavy bottle felt to slip \
-             (`_contact_loss`: detected as the paper did, once the fingers have slid off it)"
+            "every outcome as expected: both household objects picked and placed on every platform, the heavy bottle \
+             felt to slip (`_contact_loss`: detected as the paper did, once the fingers have slid off it)"
         } else {
             "NOT every outcome as expected"
         }

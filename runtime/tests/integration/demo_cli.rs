@@ -70,15 +70,67 @@ fn assert_fig7(out: &std::path::Path, platform: &str) {
     assert!(failed_at[0] < failed_at[1], "{platform}: the slip is felt before the contact is lost: {failed_at:?}");
 }
 
-/// `eima demo` from an unrelated working directory: the eight runs (two
-/// platforms × bottle, salt, heavy bottle, and the heavy bottle with the
-/// paper's contact-loss detection), exit 0 because every outcome is the
-/// expected one, one report, recording and plot per run in `--out`, and
-/// the reports agree with the table: the heavy bottle fails through
-/// `grasp_lost` in a transport state, the others succeed; the recordings
-/// show the paper's Fig. 7 ([`assert_fig7`]).
+/// The Panda's Fig. 7 from the demo's recording of the heavy bottle: the
+/// load along gravity (−F_z of the external wrench estimate, tared before
+/// the lift) rises only once the lift starts (the bottle rests on the table
+/// while it is grasped), stays up while the fingers slide up the bottle
+/// (2μkF), and has collapsed when the failure state is entered, the width
+/// closed past the bottle's 50 mm.
+fn assert_panda_fig7(out: &std::path::Path) {
+    const SCRIPT: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+load, width, states = [], [], []
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+        m = json.loads(message.data)
+        if channel.topic == "/sensor/franka.o_f_ext_hat_k":
+            load.append([m["time_s"], -m["values"][2]])
+        elif channel.topic == "/sensor/franka_hand.width":
+            width.append([m["time_s"], m["values"][0]])
+        elif channel.topic == "/state":
+            states.append([m["state"], m["time_s"]])
+print(json.dumps({"load": load, "width": width, "states": states}))
+"#;
+    let stem = "franka_panda_heavy_bottle";
+    let v = python_mcap(SCRIPT, &out.join(format!("{stem}.mcap")));
+    let series = |k: &str| -> Series {
+        v[k].as_array().unwrap().iter().map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())).collect()
+    };
+    let (load, width) = (series("load"), series("width"));
+    let states: Entries = v["states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s[0].as_str().unwrap().to_owned(), s[1].as_f64().unwrap()))
+        .collect();
+    let entered = |name: &str| states.iter().find(|(s, _)| s == name).unwrap_or_else(|| panic!("{stem}: {name}")).1;
+    let (lift, fail) = (entered("lift_and_move"), entered("fail_end"));
+    assert_eq!(states.last().unwrap().0, "fail_end", "{stem}");
+    // Means over 20 ms (the estimate's noise is 0.5 N).
+    let mean = |s: &Series, from: f64, to: f64| {
+        let v: Vec<f64> = s.iter().filter(|(t, _)| *t >= from && *t < to).map(|(_, v)| *v).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let tare = mean(&load, lift - 0.05, lift);
+    let sliding = mean(&load, lift + 0.1, lift + 0.3) - tare;
+    assert!(sliding > 5.0, "{stem}: the lift loads the hand with {sliding} N");
+    let last = mean(&load, fail - 0.02, fail + 1e-9) - tare;
+    assert!(last < 0.5 * sliding, "{stem}: {last} N at the failure, {sliding} N while sliding");
+    let w = |t: f64| width.iter().take_while(|(s, _)| *s <= t).last().unwrap().1;
+    assert!(w(lift) > 0.045 && w(fail) < w(lift) - 0.002, "{stem}: width {} then {}", w(lift), w(fail));
+}
+
+/// `eima demo` from an unrelated working directory: the eleven runs (the
+/// two seed platforms × bottle, salt, heavy bottle, and the heavy bottle
+/// with the paper's contact-loss detection; the Panda × bottle, salt, heavy
+/// bottle), exit 0 because every outcome is the expected one, one report,
+/// recording and plot per run in `--out`, and the reports agree with the
+/// table: the heavy bottle fails through `grasp_lost` in a transport state,
+/// the others succeed; the recordings show the paper's Fig. 7
+/// ([`assert_fig7`], [`assert_panda_fig7`]).
 #[test]
-fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
+fn the_demo_runs_every_platform_and_writes_a_report_and_recording_per_run() {
     let cwd = tempfile::tempdir().unwrap();
     let out = cwd.path().join("out");
     let r: Run = eima().args(["demo", "--out"]).arg(&out).current_dir(cwd.path()).output().unwrap().into();
@@ -96,8 +148,14 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
         stems
     };
     let mut expected = Vec::new();
-    for platform in ["melfa_rv3sb_pg70", "pa10_barrett_jr3"] {
-        for scenario in ["bottle", "salt", "heavy_bottle", "heavy_bottle_contact_loss"] {
+    for platform in ["melfa_rv3sb_pg70", "pa10_barrett_jr3", "franka_panda"] {
+        let seed = platform != "franka_panda";
+        let scenarios: &[&str] = if seed {
+            &["bottle", "salt", "heavy_bottle", "heavy_bottle_contact_loss"]
+        } else {
+            &["bottle", "salt", "heavy_bottle"]
+        };
+        for &scenario in scenarios {
             let stem = format!("{platform}_{scenario}");
             assert!(r.stdout.lines().any(|l| l.starts_with(platform) && l.contains(&format!(" {scenario} "))));
             let report: Value =
@@ -113,6 +171,10 @@ fn the_demo_runs_both_platforms_and_writes_a_report_and_recording_per_run() {
                 assert_eq!(report["result"], "success", "{stem}");
             }
             expected.push(stem);
+        }
+        if !seed {
+            assert_panda_fig7(&out);
+            continue;
         }
         assert_fig7(&out, platform);
         // The paper's-detection variant of the manifest is written beside

@@ -71,7 +71,7 @@ mod third_party;
 /// newer plugin-api of the line.
 mod compat;
 
-/// `eima demo`: both platforms, the paper's demonstrations, from any folder.
+/// `eima demo`: every platform, the paper's demonstrations, from any folder.
 mod demo_cli;
 
 /// `eima plot`: the paper's Fig. 7 from a recording, and its refusals.
