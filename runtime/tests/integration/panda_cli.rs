@@ -122,3 +122,36 @@ fn a_panda_urdf_missing_a_link_of_the_chain_is_refused() {
     assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
     assert!(r.stderr.contains("panda.urdf:"), "{}", r.stderr);
 }
+
+/// Known gap (issue 18), ignored until it is fixed: the heavy bottle (3×
+/// the believed mass) lifted only 3 cm or 6 cm instead of 15 cm. The Melfa
+/// and the PA-10 feel it slip within a few millimetres and fail; the Panda
+/// feels nothing — the jaws slide up the bottle at 2μkF, a steady load like
+/// that of a lighter bottle held, and never reach its top — so `grasp_stable`
+/// holds at the lift's end and the action *succeeds* with the bottle still
+/// on the table. Its `grasp_lost` looks for the load dropping as static
+/// friction gives way to kinetic, but the shared simulation's stick–slip
+/// (`eima_sim_world::ParallelGrip`) goes to kinetic friction in the lift's
+/// first step, with no static peak to drop from.
+#[test]
+#[ignore = "issue 18: the Panda feels a heavy bottle slip only once the jaws slide off its top"]
+fn a_heavy_bottle_lifted_a_few_centimetres_fails_on_every_platform() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let lift = "<state name=\"lift_object\"";
+    let at = text.find(lift).expect("a lift_object state");
+    let target = "<position>0 0 0.15</position>";
+    let start = at + text[at..].find(target).expect("the lift's 0.15 m");
+    for height in ["0.03", "0.06"] {
+        let action = dir.path().join(format!("lift_{height}.xml"));
+        fs::write(
+            &action,
+            format!("{}<position>0 0 {height}</position>{}", &text[..start], &text[start + target.len()..]),
+        )
+        .unwrap();
+        for manifest in ["manifests/melfa_rv3sb_pg70.toml", "manifests/pa10_barrett_jr3.toml", MANIFEST] {
+            let (r, rep) = run_json(&repo().join(manifest), &action, Some(&repo().join("scenarios/heavy_bottle.toml")));
+            assert_eq!(r.code, 1, "{manifest}: lifted {height} m: {:#}", rep["states"]);
+        }
+    }
+}
