@@ -27,7 +27,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// The paper's demonstrations on both platforms: pick-and-place with the bottle and the salt, and the heavy bottle that slips.
+    /// The paper's demonstrations on every platform: pick-and-place with the bottle and the salt, and the heavy bottle that slips.
     Demo(demo::Args),
     /// Check an abstract action (XML): every problem, with file:line:col. Exit 0 valid, 65 invalid.
     Validate(validate::ValidateArgs),
