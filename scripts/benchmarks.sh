@@ -68,9 +68,11 @@ peak_kb() {
     echo
     echo "The figure of record, in instructions (\`valgrind --tool=callgrind\`), which repeat exactly on any x86-64 machine for the same build: the whole \`eima run\`, and its run loop per simulated second (the whole run minus an identical \`eima translate\`, over the simulated time):"
     echo
-    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml manifests/franka_panda.toml; do
         echo "- \`$m\`: $(loop_instructions "$m")"
     done
+    echo
+    echo "For comparison, round 1 (ed57b17, measured the same way): Melfa 11.57 M, PA-10 14.70 M per simulated second (the Panda did not exist)."
     echo
     echo "## Realtime lateness at 1 kHz over 60 s"
     echo "Pick-and-place looped on the test platform at 1 kHz wall-clock (\`--bench realtime_lateness\`). Target: p99 ≤ 50 µs."
@@ -79,14 +81,14 @@ peak_kb() {
     echo "## Bundle load time"
     echo "\`eima plugins --manifest M\` from exec to exit (process start, manifest, dlopen, probe, layout check, listing), median of 7:"
     echo
-    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml manifests/franka_panda.toml; do
         echo "- \`$m\`: $(load_ms "$m") µs"
     done
     echo
     echo "## Peak memory of \`eima run\`"
     echo "Maximum resident set (GNU time \`%M\`) of a pick-and-place run with the bottle:"
     echo
-    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml; do
+    for m in manifests/melfa_rv3sb_pg70.toml manifests/pa10_barrett_jr3.toml manifests/franka_panda.toml; do
         echo "- \`$m\`: $(peak_kb "$m") KiB"
     done
 } > "$out"
