@@ -503,7 +503,7 @@ impl AttributeSet {
 }
 
 /// A component's attributes as one typed struct: written by
-/// `#[derive(Attributes)]` (see [`derive@Attributes`]), which declares each
+/// `#[derive(Attributes)]` (see [`derive@crate::Attributes`]), which declares each
 /// attribute once, on a field, with its doc comment, unit, range and
 /// default. The runtime checks what a manifest gives against
 /// [`schema`](Self::schema) before anything is built, so
