@@ -438,8 +438,9 @@ fn a_turn_about_z_while_carrying_reaches_the_commanded_yaw_on_every_platform() {
 /// Regression (issue 15, item 11): a target the arm truly cannot reach
 /// ended in a silent timeout 12 s later. Now the run ends when the arm
 /// stops following its commands, seconds earlier, saying what blocks: on
-/// the Melfa, a waypoint far out presses J3 into its limit; on the PA-10, a
-/// top-down pose at the edge of its reach, every joint clear of its limits.
+/// the Melfa, a waypoint far out presses J3 into its limit; on the PA-10 and
+/// the Panda, a top-down pose at the edge of its reach, every joint clear of
+/// its limits.
 /// The reason agrees with the report's own final joints and limits.
 #[test]
 fn an_unreachable_target_stalls_the_run_saying_what_blocks() {
@@ -449,7 +450,12 @@ fn an_unreachable_target_stalls_the_run_saying_what_blocks() {
         "<trajectory frame=\"object\"><position>0 0 0.15</position><orientation>0 0 0 1</orientation></trajectory>";
     assert!(text.contains(approach), "grasp_lift's approach changed");
     // Where each is sent, and whether a joint limit (and which) is to blame.
-    for (p, at, blocked_by) in [(&PLATFORMS[0], "0.80 0.0 0.35", Some(3)), (&PLATFORMS[1], "0.52 0.0 0.40", None)] {
+    let cases = [
+        (&PLATFORMS[0], "0.80 0.0 0.35", Some(3)),
+        (&PLATFORMS[1], "0.52 0.0 0.40", None),
+        (&PLATFORMS[2], "0.72 0.1 0.40", None),
+    ];
+    for (p, at, blocked_by) in cases {
         let far = format!(
             "<trajectory frame=\"world\"><position>{at}</position><orientation>0 0 0 1</orientation></trajectory>"
         );
