@@ -133,16 +133,12 @@ impl Solid {
     }
 
     fn overlap(&self, other: &Solid) -> Option<(f64, Vector3<f64>)> {
-        let d = other.center - self.center;
         // Broad phase: the bounding spheres, then the other's sphere against
         // this box's slabs.
-        if d.norm_squared() > (self.radius + other.radius).powi(2) {
+        if !self.may_touch_sphere(&other.center, other.radius) {
             return None;
         }
-        let local = self.axes.tr_mul(&d);
-        if (0..3).any(|i| local[i].abs() > self.half[i] + other.radius) {
-            return None;
-        }
+        let d = other.center - self.center;
         let mut best = (f64::INFINITY, Vector3::zeros());
         for owner in [self, other] {
             for k in 0..3 {
