@@ -99,7 +99,7 @@ fn read_embodied(path: &std::path::Path, manifest: &Manifest, registry: &Registr
     }
     check_embodied(&value, manifest, registry).map_err(|issues| {
         let n = issues.len();
-        let source = Source::new(path.display().to_string(), text.clone());
+        let source = Source::new(path.display().to_string(), text);
         let style = Style::for_stderr();
         let mut errors: Vec<String> = issues
             .iter()

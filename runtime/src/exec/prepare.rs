@@ -56,9 +56,13 @@ fn check_runnable(machine: &EmbodiedMachine, manifest: &Manifest) -> Result<f64,
 /// A driver entry's attributes, its `backend` among them if the driver offers a choice.
 fn driver_attributes(manifest: &Manifest, registry: &Registry, i: usize) -> Result<AttributeSet, StartError> {
     let entry = &manifest.drivers[i];
+    let descriptor = registry.component(&entry.id).map(|(_, d)| d);
     let mut attributes = entry.attributes.clone();
+    if let Some(d) = descriptor {
+        crate::translate::resolve_files(&d.attributes, &mut attributes, &manifest.dir);
+    }
     if let Some(backend) = &entry.backend {
-        let offers = registry.component(&entry.id).is_some_and(|(_, d)| d.attribute_index("backend").is_some());
+        let offers = descriptor.is_some_and(|d| d.attribute_index("backend").is_some());
         if !offers {
             return Err(StartError::Manifest(format!(
                 "{}:{}: driver `{}` offers no choice of backend (it has no `backend` attribute), so `backend = \"{backend}\"` cannot be honoured; remove it, or use a driver that has that backend",
@@ -68,9 +72,6 @@ fn driver_attributes(manifest: &Manifest, registry: &Registry, i: usize) -> Resu
             )));
         }
         attributes.set("backend", AttrValue::Text(backend.as_str().into()));
-    }
-    if let Some((_, d)) = registry.component(&entry.id) {
-        crate::translate::resolve_files(&d.attributes, &mut attributes, &manifest.dir);
     }
     Ok(attributes)
 }

@@ -109,6 +109,21 @@ pub fn attr_from_json(v: &Value) -> Result<AttrValue, String> {
     AttrValue::deserialize(v).map_err(|e| e.to_string())
 }
 
+/// Gives `d`'s attribute `name` the action's `value`, unless `d` has no such
+/// attribute or the manifest already gave one; notes that the action gave it.
+fn offer(
+    d: &ComponentDescriptor,
+    given: &mut AttributeSet,
+    from_action: &mut Vec<&'static str>,
+    name: &'static str,
+    value: AttrValue,
+) {
+    if d.attribute_index(name).is_some() && given.get(name).is_none() {
+        given.set(name, value);
+        from_action.push(name);
+    }
+}
+
 /// Resolves every relative path that a file attribute (`AttrSpec::file`) of
 /// `schema` holds against `dir` (the manifest's folder), so a component gets
 /// a path it can open wherever eima runs from. An empty value stays empty.
@@ -322,21 +337,20 @@ impl<'a> Ctx<'a> {
     }
 
     /// Resolves attributes against a schema, reporting each problem at the
-    /// manifest entry (and the action element, when the action supplied the value).
+    /// manifest entry (and the action element, when the action supplied the value);
+    /// a relative path in a file attribute is first made the manifest folder's.
     fn resolve(
         &mut self,
         u: &ComponentUse,
         d: &eima_plugin_api::ComponentDescriptor,
-        given: &AttributeSet,
+        mut given: AttributeSet,
         from_action: &[&str],
         from_hand_shape: &[(String, Located)],
         action_span: Span,
     ) -> Option<AttributeSet> {
-        match AttributeSet::resolve(&d.attributes, given) {
-            Ok(mut set) => {
-                resolve_files(&d.attributes, &mut set, &self.manifest.dir);
-                Some(set)
-            }
+        resolve_files(&d.attributes, &mut given, &self.manifest.dir);
+        match AttributeSet::resolve(&d.attributes, &given) {
+            Ok(set) => Some(set),
             Err(problems) => {
                 for p in problems {
                     // Where the value was written: the rule, or the hand shape's table.
@@ -471,13 +485,8 @@ impl<'a> Ctx<'a> {
                 from_hand_shape.extend(at.filter(|(n, _)| *n == a.name.as_str()).cloned());
             }
         }
-        let mut from_action: Vec<&str> = Vec::new();
-        let mut offer = |name: &'static str, value: AttrValue| {
-            if d.attribute_index(name).is_some() && given.get(name).is_none() {
-                given.set(name, value);
-                from_action.push(name);
-            }
-        };
+        let mut from_action = Vec::new();
+        let mut offer = |name, value| offer(d, &mut given, &mut from_action, name, value);
         if let Some(t) = trajectory {
             offer("positions", AttrValue::Vector(t.positions.clone().into()));
             if t.any_orientation {
@@ -487,11 +496,17 @@ impl<'a> Ctx<'a> {
         if let Some(m) = state.movement {
             offer("guarded", AttrValue::Bool(m == crate::action::Movement::Guarded));
         }
+        self.offer_beliefs(d, &mut given, &mut from_action);
+        self.resolve(u, d, given, &from_action, &from_hand_shape, state.span)
+    }
+
+    /// The action's beliefs about the object (`object_mass`, `object_size`),
+    /// offered to a controller or condition that has them.
+    fn offer_beliefs(&self, d: &ComponentDescriptor, given: &mut AttributeSet, from_action: &mut Vec<&'static str>) {
         if let Some(o) = &self.machine.object {
-            offer("object_mass", AttrValue::Number(o.mass));
-            offer("object_size", AttrValue::Vector(o.size.to_vec().into()));
+            offer(d, given, from_action, "object_mass", AttrValue::Number(o.mass));
+            offer(d, given, from_action, "object_size", AttrValue::Vector(o.size.to_vec().into()));
         }
-        self.resolve(u, d, &given, &from_action, &from_hand_shape, state.span)
     }
 
     /// A trajectory that no controller of the rule follows would be dropped in silence.
@@ -548,19 +563,8 @@ impl<'a> Ctx<'a> {
                     from_action.push("seconds");
                 }
             }
-            // The action's beliefs about the object, as controllers get them.
-            if let Some(o) = &self.machine.object {
-                for (name, value) in [
-                    ("object_mass", AttrValue::Number(o.mass)),
-                    ("object_size", AttrValue::Vector(o.size.to_vec().into())),
-                ] {
-                    if d.attribute_index(name).is_some() && given.get(name).is_none() {
-                        given.set(name, value);
-                        from_action.push(name);
-                    }
-                }
-            }
-            match self.resolve(u, &d, &given, &from_action, &[], span) {
+            self.offer_beliefs(&d, &mut given, &mut from_action);
+            match self.resolve(u, &d, given, &from_action, &[], span) {
                 Some(attributes) => out.push(ConditionInstance { id: u.id.clone(), property, attributes }),
                 None => ok = false,
             }
