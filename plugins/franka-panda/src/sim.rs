@@ -302,7 +302,12 @@ impl HardwareDriver for PandaSim {
         .map_err(PluginError::new)?;
         self.q = q;
         let mut world = World::from_spec(&setup.world).map_err(PluginError::new)?;
-        let pad = PadGeometry { width: FINGER_PAD[0], height: FINGER_PAD[1], stiffness: FINGER_PAD[2] };
+        let pad = PadGeometry {
+            width: FINGER_PAD[0],
+            height: FINGER_PAD[1],
+            stiffness: FINGER_PAD[2],
+            shear_stiffness: None,
+        };
         let mut drift_rng = world.noise_source();
         let drift = std::array::from_fn(|k| {
             let amplitude = WRENCH_DRIFT[usize::from(k >= 3)] * (0.5 + 0.5 * drift_rng.uniform());

@@ -245,6 +245,7 @@ impl HardwareDriver for MelfaSim {
             width: WEISS_COLS as f64 * WEISS_PITCH,
             height: WEISS_ROWS as f64 * WEISS_PITCH,
             stiffness: PAD_STIFFNESS,
+            shear_stiffness: None,
         };
         self.running = Some(Running {
             arm,

@@ -17,7 +17,13 @@
 //!    axis and e = ⅔·a for the patch's radius a; beyond it the pads slide
 //!    along the object under kinetic friction (the object stays behind on
 //!    its support, or drops through the fingers), re-checked every step
-//!    with μ_k until it sticks again;
+//!    with μ_k until it sticks again. Pads with a shear stiffness
+//!    ([`PadGeometry::shear_stiffness`]) hold a stuck object by that spring:
+//!    it hangs below its grasped pose by load/2k, and a lift loads the pads
+//!    gradually while the support still carries the rest, so a grip too weak
+//!    for the object first reaches 2μ_sF, then drops to 2μ_kF as it slips
+//!    (the static peak a wrench sensor sees); rigid pads (`None`) take the
+//!    whole load in one step;
 //! 4. once the object's extent leaves the pads, or the fingers open, it is
 //!    free: it falls and lands.
 //!
@@ -39,6 +45,13 @@ pub struct PadGeometry {
     /// Squeeze stiffness: grip force per metre the opening closes past the
     /// object's width, N/m.
     pub stiffness: f64,
+    /// Shear stiffness of each pad with the finger behind it: tangential
+    /// force per metre the object moves against its stuck position, N/m.
+    /// `None` holds a stuck object rigidly. With a shear stiffness, lifting
+    /// an object off its support loads the pads gradually, so a grip too
+    /// weak for it first carries the static limit 2μ_sF and then drops to
+    /// the kinetic 2μ_kF as it slips: the peak a wrench sensor can see.
+    pub shear_stiffness: Option<f64>,
 }
 
 /// The contact patch both pads share (mirror images of each other).
@@ -273,16 +286,38 @@ impl ParallelGrip {
         let on_support = o.bottom() <= top + 1e-6;
         // The force the fingers must apply for the object to follow the hand.
         let mut needed = m * (acceleration + GRAVITY * Vector3::z());
-        if on_support && velocity.z <= 1e-9 {
-            // The support carries what pushes down.
-            needed.z = needed.z.min(0.0);
-        }
-        let tangential = needed - y_axis * needed.dot(&y_axis);
+        let anchor = grasp * offset;
+        // Where the object is held, and the pads' force on it: rigid pads
+        // hold it at its anchor with what it needs (the support carrying
+        // what pushes down); compliant ones shear under the load, so the
+        // object hangs below its anchor by load/k, and on its support the
+        // pads pull with k times their shear until it lifts off.
         let patch = grasp * Point3::new(cx, 0.0, cz);
-        let torque = y_axis.dot(&(o.pose.translation.vector - patch.coords).cross(&needed)).abs();
+        let (held_at, pad_force, torque, supported) = match self.pad.shear_stiffness {
+            None => {
+                if on_support && velocity.z <= 1e-9 {
+                    needed.z = needed.z.min(0.0);
+                }
+                let torque = y_axis.dot(&(o.pose.translation.vector - patch.coords).cross(&needed)).abs();
+                (anchor.translation.vector, needed - y_axis * needed.dot(&y_axis), torque, false)
+            }
+            Some(k) => {
+                let k = 2.0 * k;
+                let sag = -(needed - y_axis * needed.dot(&y_axis)) / k;
+                let mut x = anchor.translation.vector + sag;
+                let rest_z = o.pose.translation.z + (top - o.bottom());
+                let supported = x.z < rest_z;
+                if supported {
+                    x.z = rest_z;
+                }
+                let pad_force = -k * (x - anchor.translation.vector);
+                let torque = y_axis.dot(&(x - patch.coords).cross(&pad_force)).abs();
+                (x, pad_force, torque, supported)
+            }
+        };
         let mu = if was_sliding { o.kinetic_friction } else { o.static_friction };
         let capacity = 2.0 * mu * force;
-        let utilisation = (tangential.norm() / capacity).powi(2) + (torque / (lever * capacity)).powi(2);
+        let utilisation = (pad_force.norm() / capacity).powi(2) + (torque / (lever * capacity)).powi(2);
         // A slipping object keeps slipping (kinetic friction) until its
         // motion relative to the pads has stopped.
         let slip_speed = {
@@ -292,9 +327,12 @@ impl ParallelGrip {
         let mut sliding = utilisation > 1.0 || (was_sliding && slip_speed > 1e-6);
         let load;
         if !sliding {
-            o.pose = grasp * offset;
+            o.pose = Isometry3::from_parts(held_at.into(), anchor.rotation);
             o.velocity = velocity;
-            load = -needed;
+            if supported {
+                o.velocity.z = 0.0;
+            }
+            load = -pad_force;
         } else {
             // Kinetic friction opposes the slip; gravity and the support act.
             let relative = o.velocity - velocity;
@@ -302,8 +340,8 @@ impl ParallelGrip {
             let kinetic = 2.0 * o.kinetic_friction * force;
             let direction = if relative.norm() > 1e-6 {
                 -relative.normalize()
-            } else if tangential.norm() > 1e-12 {
-                tangential.normalize()
+            } else if pad_force.norm() > 1e-12 {
+                pad_force.normalize()
             } else {
                 Vector3::zeros()
             };
@@ -326,15 +364,22 @@ impl ParallelGrip {
             load = -friction;
         }
         // The support blocks the object: the pads slide along it instead.
+        // (A compliant stick on the support stands on it already: placed
+        // there, it is not pushed into it, whatever the rounding says.)
         let bottom = o.bottom();
-        if bottom < top {
+        if bottom < top && (sliding || !supported) {
             o.pose.translation.z += top - bottom;
             o.velocity.z = o.velocity.z.max(0.0);
             sliding = true;
         }
         if sliding {
+            // The new anchor: compliant pads stay sheared by the friction
+            // they carry (−load), so the spring takes it over on sticking.
+            let shear = self.pad.shear_stiffness.map_or(Vector3::zeros(), |k| -load / (2.0 * k));
             let rotation = o.pose.rotation;
-            offset = grasp.inverse() * o.pose;
+            let mut anchor = o.pose;
+            anchor.translation.vector -= shear;
+            offset = grasp.inverse() * anchor;
             o.pose.rotation = rotation;
         }
         o.phase = Phase::Gripped { offset, sliding };
@@ -364,7 +409,7 @@ mod tests {
     use crate::world::{ObjectSpec, ObstacleSpec, Shape, WorldSpec};
     use nalgebra::Translation3;
 
-    const PAD: PadGeometry = PadGeometry { width: 0.0204, height: 0.0476, stiffness: 2.0e4 };
+    const PAD: PadGeometry = PadGeometry { width: 0.0204, height: 0.0476, stiffness: 2.0e4, shear_stiffness: None };
 
     fn world(mass: f64, mu_s: f64, mu_k: f64) -> World {
         World::new(&WorldSpec {
@@ -409,6 +454,61 @@ mod tests {
             w.step_free(dt, held);
         }
         w.objects[0].pose.translation.z - z0
+    }
+
+    /// Closes on the bottle at `force` per pad with compliant pads, then
+    /// lifts at 25 mm/s; the vertical load on the hand, per step.
+    fn compliant_lift_loads(mass: f64, force: f64) -> (Vec<f64>, World) {
+        let mut w = world(mass, 0.6, 0.45);
+        let pad = PadGeometry { shear_stiffness: Some(5.0e3), ..PAD };
+        let mut grip = ParallelGrip::new(pad, 0.068, 0.32);
+        let dt = 0.001;
+        let mut g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
+        for _ in 0..1000 {
+            grip.step(&mut w, &g, dt, 0.0, 0.083, force);
+        }
+        let mut loads = Vec::new();
+        for _ in 0..400 {
+            g.translation.z += 0.025 * dt;
+            let (s, held) = grip.step(&mut w, &g, dt, 0.0, 0.083, force);
+            loads.push(-s.load.z);
+            w.step_free(dt, held);
+        }
+        (loads, w)
+    }
+
+    /// Regression (issue 18): rigid pads went from no load to kinetic
+    /// friction in the lift's first step, so a wrench sensor saw no static
+    /// peak to drop from. Compliant pads shear: the load builds to 2μ_sF,
+    /// then falls to 2μ_kF as the object slips and stays on the table.
+    #[test]
+    fn compliant_pads_show_the_static_peak_before_a_slip() {
+        let force = 10.0;
+        let (loads, w) = compliant_lift_loads(1.5, force);
+        let peak = loads.iter().copied().fold(0.0, f64::max);
+        assert!((peak - 2.0 * 0.6 * force).abs() < 0.5, "peak {peak} N, 2μsF = {}", 2.0 * 0.6 * force);
+        let last = *loads.last().unwrap();
+        assert!((last - 2.0 * 0.45 * force).abs() < 1e-9, "sliding at 2μkF: {last} N");
+        let at = loads.iter().position(|&l| l == peak).unwrap();
+        // The shear builds over 2μsF / 2k = 1.2 mm of lift: about 48 steps at 25 mm/s.
+        assert!((40..60).contains(&at), "the peak after {at} steps");
+        assert!(w.objects[0].bottom().abs() < 1e-9, "the bottle stayed on the table");
+    }
+
+    /// A bottle the grip holds is lifted once the pads' shear carries its
+    /// weight and then hangs m·g/2k below where it was grasped: the load is
+    /// its weight, no peak above it.
+    #[test]
+    fn compliant_pads_lift_a_held_object_after_their_shear() {
+        let (loads, w) = compliant_lift_loads(0.5, 10.0);
+        let weight = 0.5 * GRAVITY;
+        let peak = loads.iter().copied().fold(0.0, f64::max);
+        assert!(peak <= weight + 1e-9, "{peak} N over the weight {weight} N");
+        assert!((loads.last().unwrap() - weight).abs() < 1e-9);
+        let rose = w.objects[0].bottom();
+        let sag = weight / 1.0e4;
+        assert!((rose - (0.4 * 0.025 - sag)).abs() < 1e-9, "rose {rose} m, sag {sag} m");
+        assert!(matches!(w.objects[0].phase, Phase::Gripped { sliding: false, .. }));
     }
 
     #[test]

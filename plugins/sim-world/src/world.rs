@@ -174,7 +174,8 @@ pub enum Phase {
     /// Squeezed between fingers; `offset` is its pose in the grasp frame,
     /// `sliding` whether the contacts are slipping.
     Gripped {
-        /// The object's pose in the grasp frame.
+        /// The object's pose in the grasp frame where the pads stuck to it
+        /// (compliant pads let it sit off that pose by their shear).
         offset: Isometry3<f64>,
         /// Whether the contacts slip (kinetic friction).
         sliding: bool,
