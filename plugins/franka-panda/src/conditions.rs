@@ -11,25 +11,32 @@ use eima_plugin_api::{
 };
 use eima_sensing::{Debounce, WrenchWatch};
 
-use crate::spec::{EXTERNAL_WRENCH, HAND_IS_GRASPED, HAND_WIDTH};
+use crate::spec::{EXTERNAL_WRENCH, GRAVITY, HAND_IS_GRASPED, HAND_WIDTH};
 
-/// The time constant of the load's low-pass, s: the estimate's 0.5 N noise
-/// falls to about 0.1 N (a 1 kHz one-pole filter).
+/// The time constant of the load's low-pass for a settled grasp, s: the
+/// estimate's 0.5 N noise falls to about 0.1 N (a 1 kHz one-pole filter).
 pub const LOAD_FILTER_S: f64 = 0.02;
+/// The time constant of the load's low-pass for a slip, s: short, because
+/// the static peak lasts only while the fingers shear (a few ms of lift); σ
+/// falls to about 0.16 N.
+pub const SLIP_FILTER_S: f64 = 0.005;
+/// The longest window [`GraspLost`]'s peak looks back over, wrench samples.
+pub const MAX_PEAK_WINDOW: usize = 128;
 
 /// The load along gravity the wrench estimate shows (−F_z of the estimate,
 /// base axes: a held object's weight pulls the tool down), low-passed.
 #[derive(Debug, Clone, Copy)]
 pub struct Load {
     input: Input<[f64; 6]>,
+    tau: f64,
     last: f64,
     /// The filtered load, N (NaN before the first sample).
     pub value: f64,
 }
 
 impl Load {
-    fn new(inputs: &Inputs<'_>) -> Result<Self, PluginError> {
-        Ok(Self { input: inputs.get(EXTERNAL_WRENCH)?, last: f64::NAN, value: f64::NAN })
+    fn new(inputs: &Inputs<'_>, tau: f64) -> Result<Self, PluginError> {
+        Ok(Self { input: inputs.get(EXTERNAL_WRENCH)?, tau, last: f64::NAN, value: f64::NAN })
     }
 
     fn reset(&mut self) {
@@ -47,7 +54,7 @@ impl Load {
         let Some(w) = frame.get(&self.input) else { return false };
         let load = -w[2];
         self.value =
-            if self.value.is_nan() { load } else { self.value + (load - self.value) * (dt / LOAD_FILTER_S).min(1.0) };
+            if self.value.is_nan() { load } else { self.value + (load - self.value) * (dt / self.tau).min(1.0) };
         true
     }
 }
@@ -114,7 +121,7 @@ impl TransitionCondition for GraspStable {
         Ok(Self {
             a,
             hand: HandState::new(inputs)?,
-            load: Load::new(inputs)?,
+            load: Load::new(inputs, LOAD_FILTER_S)?,
             grasped: false,
             reference: (f64::NAN, f64::NAN, 0.0),
         })
@@ -155,40 +162,88 @@ pub struct GraspLostAttributes {
     /// The width closing this far below its value at the state's entry: the fingers passed the object.
     #[attr(unit = "m", range = (1e-4, 0.05), default = 4e-3)]
     pub width_drop: f64,
-    /// The load along gravity (against the tare at the state's entry)
-    /// falling by this fraction of its peak while the tool rises: static
-    /// friction giving way to kinetic (≈ 25 % at μk/μs = 0.75); a held
-    /// object's load falls by a/g only as the lift stops accelerating.
-    #[attr(range = (0.05, 0.9), default = 0.18)]
+    /// The apparent mass (the tared load over g plus the tool's vertical
+    /// acceleration) falling by this fraction of its peak over the last
+    /// `window` samples while the tool rises: static friction giving way to
+    /// kinetic (≈ 25 % at μk/μs = 0.75, less what the filter's lag takes
+    /// off the peak, and less a/g again once the lift stops accelerating:
+    /// a sliding object's load is 2μ_kF whatever the acceleration).
+    #[attr(range = (0.02, 0.9), default = 0.08)]
     pub load_drop: f64,
-    /// The peak load below which a drop is not judged (noise and drift).
+    /// The least fall of the load itself that counts, N: beyond the filtered
+    /// estimate's spread (its peak-to-trough over a window is about 0.8 N),
+    /// so a light object's noise is never a slip.
+    #[attr(unit = "N", range = (0.05, 20), default = 0.8)]
+    pub min_drop: f64,
+    /// The peak load below which a drop is not judged, N.
     #[attr(unit = "N", range = (0.1, 50), default = 1.5)]
     pub min_load: f64,
+    /// How far back the peak is taken, wrench samples (at most 128): long
+    /// enough to span the fall from the static peak, short enough that
+    /// the estimate's drift (≤ 0.7 N/s) does not count.
+    #[attr(range = (2, 128), default = 80)]
+    pub window: u32,
     /// The tool's upward speed from which it counts as rising.
     #[attr(unit = "m/s", range = (1e-4, 1), default = 0.01)]
     pub rising_speed: f64,
-    /// Consecutive wrench samples the load drop must last.
-    #[attr(range = (1, 1000), default = 15)]
+    /// Consecutive wrench samples the drop must last: a slip's fall lasts
+    /// while it slides, the filtered noise's dips a few ms.
+    #[attr(range = (1, 1000), default = 25)]
     pub samples: u32,
+}
+
+/// The tool's vertical motion from its pose samples: velocity and a
+/// low-passed acceleration (the same filter as the load's, so the two line up).
+#[derive(Debug, Clone, Copy)]
+struct Vertical {
+    last: (f64, f64, f64),
+    acceleration: f64,
+}
+
+impl Vertical {
+    const NONE: Self = Self { last: (f64::NAN, f64::NAN, f64::NAN), acceleration: 0.0 };
+
+    fn update(&mut self, t: f64, z: f64, tau: f64) {
+        let (t0, z0, v0) = self.last;
+        if t0.is_nan() {
+            self.last = (t, z, f64::NAN);
+            return;
+        }
+        let dt = t - t0;
+        if dt <= 0.0 {
+            return;
+        }
+        let v = (z - z0) / dt;
+        if !v0.is_nan() {
+            self.acceleration += ((v - v0) / dt - self.acceleration) * (dt / tau).min(1.0);
+        }
+        self.last = (t, z, v);
+    }
 }
 
 /// `grasp_lost`, measured against what the state's entry found: the hand
 /// no longer says grasped, or its width closed past the object by
-/// `width_drop`, or, while the tool rises, the load along gravity (tared
-/// at the entry: the estimate's drift makes absolute loads meaningless)
-/// fell by `load_drop` of its peak. A load's size alone is never judged: a
-/// 3× bottle sliding loads the hand with 2μkF, as much as a 1.5× bottle that
-/// holds, and a light object that holds reads below its believed weight.
+/// `width_drop`, or, while the tool rises, the apparent mass the load
+/// shows (tared at the entry: the estimate's drift makes absolute loads
+/// meaningless; divided by g plus the tool's vertical acceleration, so a
+/// lift that stops accelerating is no drop) fell by `load_drop` of its
+/// recent peak and by at least `min_drop`. A load's size alone is never
+/// judged: a 3× bottle sliding loads the hand with 2μkF, as much as a 1.5×
+/// bottle that holds, and a light object that holds reads below its
+/// believed weight.
 pub struct GraspLost {
     a: GraspLostAttributes,
     hand: HandState,
     load: Load,
     pose: Input<Pose>,
     tare: f64,
-    peak: f64,
+    /// The apparent masses of the last `window` wrench samples, a ring.
+    recent: [f64; MAX_PEAK_WINDOW],
+    next: usize,
     entry_width: f64,
     was_grasped: bool,
     last_z: (f64, f64),
+    vertical: Vertical,
     rising: bool,
     debounce: Debounce,
     holds: bool,
@@ -196,8 +251,28 @@ pub struct GraspLost {
 
 impl Component for GraspLost {
     const ID: &'static str = "franka_hand.grasp_lost";
-    const DOC: &'static str = "The hand no longer grasps, the width closed past the object, or the load along gravity fell from its peak while lifting.";
+    const DOC: &'static str = "The hand no longer grasps, the width closed past the object, or the apparent mass the load shows fell from its recent peak while lifting.";
     type Attributes = GraspLostAttributes;
+}
+
+impl GraspLost {
+    /// Whether the latest load sample shows the static peak given way.
+    fn load_dropped(&mut self) -> bool {
+        if self.tare.is_nan() {
+            self.tare = self.load.value;
+        }
+        let g = GRAVITY + self.vertical.acceleration;
+        let apparent = (self.load.value - self.tare) / g.max(1.0);
+        let window = (self.a.window as usize).min(MAX_PEAK_WINDOW);
+        let peak = self.recent[..window].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        self.recent[self.next % window] = apparent;
+        self.next = (self.next + 1) % window;
+        let fall = (peak - apparent) * g;
+        self.rising
+            && peak * g > self.a.min_load
+            && apparent < (1.0 - self.a.load_drop) * peak
+            && fall > self.a.min_drop
+    }
 }
 
 impl TransitionCondition for GraspLost {
@@ -207,13 +282,15 @@ impl TransitionCondition for GraspLost {
         Ok(Self {
             a,
             hand: HandState::new(inputs)?,
-            load: Load::new(inputs)?,
+            load: Load::new(inputs, SLIP_FILTER_S)?,
             pose: inputs.get(ARM_POSE)?,
             tare: f64::NAN,
-            peak: 0.0,
+            recent: [f64::NEG_INFINITY; MAX_PEAK_WINDOW],
+            next: 0,
             entry_width: f64::NAN,
             was_grasped: false,
             last_z: (f64::NAN, f64::NAN),
+            vertical: Vertical::NONE,
             rising: false,
             debounce: Debounce::default(),
             holds: false,
@@ -224,10 +301,12 @@ impl TransitionCondition for GraspLost {
         self.hand.last = f64::NAN;
         self.load.reset();
         self.tare = f64::NAN;
-        self.peak = 0.0;
+        self.recent = [f64::NEG_INFINITY; MAX_PEAK_WINDOW];
+        self.next = 0;
         self.entry_width = f64::NAN;
         self.was_grasped = false;
         self.last_z = (f64::NAN, f64::NAN);
+        self.vertical = Vertical::NONE;
         self.rising = false;
         self.debounce = Debounce::default();
         self.holds = false;
@@ -244,9 +323,10 @@ impl TransitionCondition for GraspLost {
                 self.holds = true;
             }
         }
-        // The tool's upward speed over 20 ms.
+        // The tool's upward speed over 20 ms, and its vertical acceleration.
         let t = ctx.state_time_s;
         if let Some(p) = frame.get(&self.pose) {
+            self.vertical.update(frame.stamp_of(&self.pose), p.position[2], SLIP_FILTER_S);
             let (t0, z0) = self.last_z;
             if t0.is_nan() {
                 self.last_z = (t, p.position[2]);
@@ -256,12 +336,7 @@ impl TransitionCondition for GraspLost {
             }
         }
         if self.load.update(frame, ctx.dt_s) {
-            if self.tare.is_nan() {
-                self.tare = self.load.value;
-            }
-            let load = self.load.value - self.tare;
-            self.peak = self.peak.max(load);
-            let dropped = self.rising && self.peak > self.a.min_load && load < (1.0 - self.a.load_drop) * self.peak;
+            let dropped = self.load_dropped();
             if self.debounce.update(dropped, self.a.samples) {
                 self.holds = true;
             }

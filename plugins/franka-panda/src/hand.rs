@@ -30,7 +30,7 @@ pub fn epsilon_window(width: f64) -> (f64, f64) {
 
 /// The grasp force for a believed mass: `mass · g · safety / (2 μ)` per finger, N.
 pub fn grasp_force(mass: f64, friction: f64, safety: f64) -> f64 {
-    mass * 9.81 * safety / (2.0 * friction)
+    mass * crate::spec::GRAVITY * safety / (2.0 * friction)
 }
 
 /// `franka_hand.move`'s attributes.

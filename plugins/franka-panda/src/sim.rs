@@ -33,7 +33,11 @@
 //!   `move(width, speed)`; with a force it is `grasp(width, speed, force,
 //!   ε_inner, ε_outer)`: the fingers close at `speed` until the object stops
 //!   them and push with `force` (≤ 70 N); it is grasped while the opening
-//!   lies in [width − ε_inner, width + ε_outer]. A command cannot carry the
+//!   lies in [width − ε_inner, width + ε_outer]. The fingertips are
+//!   compliant in shear (`FINGER_SHEAR_STIFFNESS`, 5 kN/m each, assumed):
+//!   a lift loads them gradually, so an object too heavy for the grip
+//!   shows the static peak 2μ_sF in the wrench before it slips at 2μ_kF.
+//!   A command cannot carry the
 //!   ε window (`GripperCommand` has no place for it): it is the driver's
 //!   `epsilon_inner` / `epsilon_outer` attributes (default libfranka's 5 mm).
 //!   Publishes `franka_hand.width` and `franka_hand.is_grasped` at ≈ 30 Hz.
@@ -306,7 +310,7 @@ impl HardwareDriver for PandaSim {
             width: FINGER_PAD[0],
             height: FINGER_PAD[1],
             stiffness: FINGER_PAD[2],
-            shear_stiffness: None,
+            shear_stiffness: Some(FINGER_SHEAR_STIFFNESS),
         };
         let mut drift_rng = world.noise_source();
         let drift = std::array::from_fn(|k| {

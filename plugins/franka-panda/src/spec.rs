@@ -47,6 +47,9 @@ pub const REFLEX_PACKETS: u32 = 20;
 /// How fast the reflex stops the tool, m/s² and rad/s² (**assumed**).
 pub const REFLEX_DECELERATION: [f64; 2] = [10.0, 20.0];
 
+/// Standard gravity as the platform's models take it, m/s².
+pub const GRAVITY: f64 = 9.81;
+
 /// The Franka Hand's largest opening, m (FCI docs: gripper max_width).
 pub const HAND_MAX_WIDTH: f64 = 0.080;
 /// Its largest finger speed on the opening, m/s (**assumed**: 0.1).
@@ -62,6 +65,12 @@ pub const DEFAULT_EPSILON: f64 = 0.005;
 /// The fingertip pad: width across the finger (grasp-frame x) and height
 /// (z), m, and the fingers' stiffness, N/m (**assumed**).
 pub const FINGER_PAD: [f64; 3] = [0.022, 0.018, 5.0e4];
+/// Each fingertip's shear stiffness with the finger behind it: tangential
+/// force per metre an object moves in the grip, N/m (**assumed**: 5 kN/m, a
+/// 0.5 kg bottle hangs 0.5 mm below where it was grasped). It makes a lift
+/// load the fingers gradually, so a slip shows as the static peak 2μ_sF
+/// falling to the kinetic 2μ_kF in the wrench estimate.
+pub const FINGER_SHEAR_STIFFNESS: f64 = 5.0e3;
 /// Finger thickness across the grip, m (**assumed**); the fingers reach from
 /// the hand's housing to just below the tool centre point.
 pub const FINGER_THICKNESS: f64 = 0.012;

@@ -73,9 +73,9 @@ fn assert_fig7(out: &std::path::Path, platform: &str) {
 /// The Panda's Fig. 7 from the demo's recording of the heavy bottle: the
 /// load along gravity (−F_z of the external wrench estimate, tared before
 /// the lift) rises only once the lift starts (the bottle rests on the table
-/// while it is grasped), stays up while the fingers slide up the bottle
-/// (2μkF), and has collapsed when the failure state is entered, the width
-/// closed past the bottle's 50 mm.
+/// while it is grasped), to the static peak 2μsF, and has fallen towards
+/// the sliding 2μkF when the failure state is entered, within 0.3 s of the
+/// lift and with the fingers still on the bottle (the width unchanged).
 fn assert_panda_fig7(out: &std::path::Path) {
     const SCRIPT: &str = r#"
 import json, sys
@@ -113,12 +113,18 @@ print(json.dumps({"load": load, "width": width, "states": states}))
         v.iter().sum::<f64>() / v.len() as f64
     };
     let tare = mean(&load, lift - 0.05, lift);
-    let sliding = mean(&load, lift + 0.1, lift + 0.3) - tare;
-    assert!(sliding > 5.0, "{stem}: the lift loads the hand with {sliding} N");
-    let last = mean(&load, fail - 0.02, fail + 1e-9) - tare;
-    assert!(last < 0.5 * sliding, "{stem}: {last} N at the failure, {sliding} N while sliding");
+    // The static peak: the highest 5 ms mean between the lift and the failure.
+    let peak = (0..)
+        .map(|k| lift + 0.005 * f64::from(k))
+        .take_while(|t| *t < fail)
+        .map(|t| mean(&load, t, t + 0.005) - tare)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(peak > 5.0, "{stem}: the lift loads the hand with {peak} N at most");
+    let last = mean(&load, fail - 0.01, fail + 1e-9) - tare;
+    assert!(last < 0.9 * peak && last > 0.5 * peak, "{stem}: {last} N at the failure, {peak} N at the peak");
+    assert!(fail - lift < 0.3, "{stem}: felt {:.3} s into the lift", fail - lift);
     let w = |t: f64| width.iter().take_while(|(s, _)| *s <= t).last().unwrap().1;
-    assert!(w(lift) > 0.045 && w(fail) < w(lift) - 0.002, "{stem}: width {} then {}", w(lift), w(fail));
+    assert!((w(fail) - w(lift)).abs() < 0.001, "{stem}: width {} then {}: still on the bottle", w(lift), w(fail));
 }
 
 /// `eima demo` from an unrelated working directory: the eleven runs (the

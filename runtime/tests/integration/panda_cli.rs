@@ -123,18 +123,13 @@ fn a_panda_urdf_missing_a_link_of_the_chain_is_refused() {
     assert!(r.stderr.contains("panda.urdf:"), "{}", r.stderr);
 }
 
-/// Known gap (issue 18), ignored until it is fixed: the heavy bottle (3×
-/// the believed mass) lifted only 3 cm or 6 cm instead of 15 cm. The Melfa
-/// and the PA-10 feel it slip within a few millimetres and fail; the Panda
-/// feels nothing — the jaws slide up the bottle at 2μkF, a steady load like
-/// that of a lighter bottle held, and never reach its top — so `grasp_stable`
-/// holds at the lift's end and the action *succeeds* with the bottle still
-/// on the table. Its `grasp_lost` looks for the load dropping as static
-/// friction gives way to kinetic, but the shared simulation's stick–slip
-/// (`eima_sim_world::ParallelGrip`) goes to kinetic friction in the lift's
-/// first step, with no static peak to drop from.
+/// Regression (issue 18): the heavy bottle (3× the believed mass) lifted
+/// only 3 cm or 6 cm instead of 15 cm fails on every platform. The Panda
+/// once felt nothing here — the jaws slid up the bottle at 2μkF, a steady
+/// load like that of a lighter bottle held, and never reached its top — and
+/// the action *succeeded* with the bottle still on the table; it now feels
+/// the load fall from the static peak as the fingertips' shear gives way.
 #[test]
-#[ignore = "issue 18: the Panda feels a heavy bottle slip only once the jaws slide off its top"]
 fn a_heavy_bottle_lifted_a_few_centimetres_fails_on_every_platform() {
     let dir = tempfile::tempdir().unwrap();
     let text = fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();

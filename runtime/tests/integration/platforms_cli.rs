@@ -41,11 +41,10 @@ const PLATFORMS: [Platform; 3] = [
         joints: 7,
         driver: "panda.sim",
         sensing: "gripper width (≈ 30 Hz) and joint-torque external wrench (1 kHz), no tactile",
-        // Felt only as the width closing once the fingers have slid off the
-        // bottle's top: the shared sim's stick-slip goes straight to kinetic
-        // friction, with no static peak for the load-drop cue to see. Bound:
-        // before the tool has risen past the bottle's 0.16 m.
-        slip_lag_mm: 160.0,
+        // Felt through the wrench estimate's load: its compliant fingertips
+        // shear until static friction gives way, and the load falls to the
+        // kinetic level a few tens of ms later, once filtered and debounced.
+        slip_lag_mm: 5.0,
     },
 ];
 
