@@ -18,7 +18,9 @@
 //!   as on the PA-10 (q4 and q6 have one-sided ranges). The
 //!   communication-loss reflex is the driver contract's command watchdog:
 //!   after `watchdog_cycles` lost 1 ms packets (20, assumed) the arm stops
-//!   at `brake_deceleration` and goes silent (`hardware_failure`). Every arm
+//!   at `brake_deceleration` and goes silent (`hardware_failure`); the stop
+//!   is the robot's own, not held to the rate limiter or the joints'
+//!   acceleration limits, so it ends within v·N·T + v²/2a. Every arm
 //!   command, `Command::None` too, is a packet.
 //!   Publishes `arm.pose`, `arm.joints`, `arm.flange_pose` at 1 kHz.
 //! - **External wrench**: what the hand and its load exert on the robot
@@ -381,8 +383,23 @@ impl HardwareDriver for PandaSim {
             return Err(PluginError::new("panda.sim was advanced before it was started"));
         };
         self.time += dt;
-        let state = self.watchdog.advance(dt, &mut self.twist);
-        if state != WatchdogState::Stopped {
+        // The reflex brakes the motion the arm has (the watchdog leaves it
+        // alone until it trips).
+        let state = self.watchdog.advance(dt, &mut self.applied);
+        if state == WatchdogState::Braking {
+            // The reflex is the robot's own stop at `brake_deceleration`,
+            // outside the limits libfranka holds commands to: scaled to the
+            // joints' acceleration limits, a stop from 0.1 m/s upwards at the
+            // ready pose took 2.69 mm where v·N·T + v²/2a allows 2.50.
+            let before = self.q;
+            let mut q = self.q;
+            r.arm.velocity_step(&mut q, &self.applied, dt);
+            let joints = r.arm.joints();
+            for i in 0..7 {
+                self.q[i] = q[i].clamp(joints[i].min, joints[i].max);
+                self.dq[i] = (self.q[i] - before[i]) / dt;
+            }
+        } else if state != WatchdogState::Stopped {
             // The rate limiter: speeds, then their change a tick.
             let (mut v, mut w) =
                 (self.applied.fixed_rows::<3>(0).into_owned(), self.applied.fixed_rows::<3>(3).into_owned());
@@ -524,5 +541,64 @@ impl HardwareDriver for PandaSim {
         self.twist = Vector6::zeros();
         self.applied = Vector6::zeros();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use eima_plugin_api::Twist;
+    use eima_sim_world::WorldSpec;
+
+    use super::*;
+
+    /// A started `panda.sim` at the manifest's home pose, nothing in its world.
+    fn started(a: PandaSimAttributes) -> PandaSim {
+        let mut s = PandaSim::build(a, &Outputs::new(PandaSim::ID, PandaSim::PROVIDES)).unwrap();
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+        // The usual ready pose (PLATFORMS.md), the manifest's home.
+        let home = [0.0, -FRAC_PI_4, 0.0, -3.0 * FRAC_PI_4, 0.0, FRAC_PI_2, FRAC_PI_4];
+        s.start(&DriverSetup {
+            control_dt_s: CONTROL_PERIOD,
+            base_pose: Pose::IDENTITY,
+            home_joints: home.to_vec().into(),
+            world: WorldSpec { seed: 1, noise: false, objects: Vec::new().into(), obstacles: Vec::new().into() },
+        })
+        .unwrap();
+        s
+    }
+
+    fn tool(s: &PandaSim) -> Vector3<f64> {
+        let r = s.running.as_ref().unwrap();
+        r.arm.tool_and_origins(&s.q).0.translation.vector
+    }
+
+    /// The communication-loss reflex stops the tool within the watchdog's
+    /// stopping distance, v·N·T + v²/2a, from where it was at the last
+    /// command: the rate limiter and the joints' acceleration limits must
+    /// not stretch the braking.
+    #[test]
+    fn the_reflex_stops_the_tool_within_its_stopping_distance() {
+        for (direction, v) in [([0.0, 0.0, 1.0], 0.1), ([1.0, 0.0, 0.0], 0.25), ([0.0, 0.6, -0.8], 0.2)] {
+            let mut s = started(PandaSimAttributes::defaults().unwrap());
+            let twist = Twist::linear(direction.map(|d| d * v));
+            for _ in 0..400 {
+                s.command(0, &twist.into()).unwrap();
+                s.advance(CONTROL_PERIOD).unwrap();
+            }
+            let from = tool(&s);
+            for _ in 0..2000 {
+                s.advance(CONTROL_PERIOD).unwrap();
+            }
+            let moved = (tool(&s) - from).norm();
+            let bound = s.watchdog.stopping_distance(v);
+            assert!(s.watchdog.silent(), "stopped");
+            println!("{direction:?} at {v} m/s: moved {:.3} mm, bound {:.3} mm", moved * 1e3, bound * 1e3);
+            assert!(
+                moved <= bound,
+                "{direction:?} at {v} m/s: moved {:.3} mm, bound {:.3} mm",
+                moved * 1e3,
+                bound * 1e3
+            );
+        }
     }
 }

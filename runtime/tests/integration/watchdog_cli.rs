@@ -75,21 +75,31 @@ fn distance(a: &[f64; 4], b: &[f64; 4]) -> f64 {
 /// channels silent.
 #[test]
 fn a_stalled_control_thread_leaves_the_arm_no_further_than_the_drivers_watchdog_allows() {
-    // N is set to about 30 ms of cycles: the PA-10's own 3 × 2 ms trips
-    // whenever this shared 2-core machine, running the test suite in
-    // parallel, starts the control loop 6 ms late (as the real servo
-    // would); the bound is the same formula for any N.
-    let platforms =
-        [("manifests/melfa_rv3sb_pg70.toml", "melfa.sim", 4.0), ("manifests/pa10_barrett_jr3.toml", "pa10.sim", 15.0)];
+    // N is set to about 30 ms of cycles: the PA-10's own 3 × 2 ms (and the
+    // Panda's 20 × 1 ms) trip whenever this shared 2-core machine, running
+    // the test suite in parallel, starts the control loop late (as the real
+    // servo would); the bound is the same formula for any N.
+    let platforms = [
+        ("manifests/melfa_rv3sb_pg70.toml", "melfa.sim", 4.0),
+        ("manifests/pa10_barrett_jr3.toml", "pa10.sim", 15.0),
+        ("manifests/franka_panda.toml", "panda.sim", 30.0),
+    ];
     for (manifest, driver, n) in platforms {
         let dir = tempfile::tempdir().unwrap();
         let stall = "id = \"fixture.stall_in_step\"\npriority = 0\nattributes = { after_s = 0.3, stall_s = 2.0 }";
         let m = with_fixture(dir.path(), manifest, "movement = \"free\"", stall, "[budgets]\nwatchdog = false");
-        let text = fs::read_to_string(&m).unwrap().replacen(
-            "backend = \"sim\"\n",
-            &format!("backend = \"sim\"\nattributes = {{ watchdog_cycles = {n} }}\n"),
-            1,
-        );
+        // The driver's N, beside the attributes it has (the Panda's URDF,
+        // relative to the manifest, made absolute for the copy).
+        let mut text = fs::read_to_string(&m).unwrap();
+        let sim = text.find("backend = \"sim\"\n").unwrap();
+        match text[sim..].find("\nattributes = { ").map(|k| sim + k) {
+            Some(k) if !text[sim..k].contains("\n[") => {
+                text.insert_str(k + "\nattributes = { ".len(), &format!("watchdog_cycles = {n}, "));
+                text = text.replace("\"../plugins/", &format!("\"{}/plugins/", repo().display()));
+            }
+            _ => text
+                .insert_str(sim + "backend = \"sim\"\n".len(), &format!("attributes = {{ watchdog_cycles = {n} }}\n")),
+        }
         fs::write(&m, text).unwrap();
         let d = descriptor(&m, driver);
         assert!(default_of(&d, "watchdog_cycles") >= 1.0, "{driver} documents its N");
