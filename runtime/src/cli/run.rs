@@ -59,6 +59,10 @@ pub struct Args {
     /// `{"cmd":"status"}`, `{"cmd":"abort"}`, `{"cmd":"set_attribute",…}`.
     #[arg(long, value_name = "SOCKET")]
     control: Option<PathBuf>,
+    /// Give in the report (`state_poses`) where the tool and each object
+    /// were as each state was first entered (objects: on a sim driver).
+    #[arg(long)]
+    poses: bool,
     /// Refuse action files larger than this many bytes.
     #[arg(long, default_value_t = ActionOptions::default().max_bytes, value_name = "BYTES")]
     max_bytes: u64,
@@ -152,6 +156,9 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
     if let Some(s) = &scenario {
         prepared.use_scenario(s);
     }
+    if args.poses {
+        prepared.log_poses();
+    }
     if let Some(path) = &args.record {
         let mut attachments = Vec::new();
         let source = args
@@ -189,7 +196,7 @@ fn show_status(clock: Clock, json: bool, stderr_is_terminal: bool) -> bool {
 }
 
 /// A scenario that cannot be used: exit 78, one line per problem, and what to do.
-fn scenario_failure(e: ScenarioError) -> Failure {
+pub fn scenario_failure(e: ScenarioError) -> Failure {
     let mut errors = e.render(Style::for_stderr());
     if matches!(e, ScenarioError::Invalid { .. }) {
         errors.push(

@@ -76,8 +76,8 @@ pub use control::ControlSocket;
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
 pub use prepare::prepare;
 pub use report::{
-    ArmSummary, Fault, JointSummary, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport, ScenarioInfo, Stalled,
-    StateVisit, TickAllocations,
+    ArmSummary, Fault, JointSummary, ObjectPosition, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport,
+    ScenarioInfo, Stalled, StatePoses, StateVisit, TickAllocations,
 };
 pub use status::status_line;
 
@@ -295,6 +295,9 @@ pub struct Prepared {
     catalog: Option<control::Catalog>,
     control: Option<ControlSocket>,
     recording: Option<observe::Recording>,
+    /// Whether the report gives where the tool and the objects were at each state's first entry.
+    log_poses: bool,
+    poses: Option<observe::PoseLog>,
     /// The manifest's per-call budgets (honoured on the realtime clock).
     budgets: budget::Budgets,
     /// The manifest's `[budgets]` as written (the watchdog's deadlines).
@@ -386,6 +389,12 @@ impl Prepared {
     pub fn use_scenario(&mut self, scenario: &Scenario) {
         self.setup.world = scenario.world.clone();
         self.scenario = Some(ScenarioInfo { path: scenario.path.display().to_string(), seed: scenario.seed });
+    }
+
+    /// Gives, in the report ([`RunReport::state_poses`]), where the tool
+    /// and each object were as each state was first entered.
+    pub fn log_poses(&mut self) {
+        self.log_poses = true;
     }
 
     /// The world the drivers will receive (`DriverSetup::world`).

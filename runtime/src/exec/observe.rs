@@ -1,10 +1,10 @@
-//! What watches the control loop: the recording, and the run's [`Monitor`]
+//! What watches the control loop: the recording, the run's [`Monitor`]
 //! (whose atomics the status view and the control socket read from their
-//! own threads). Each is an [`Observer`]; the tick tells them what happened
+//! own threads), and the pose log of a run asked for it. Each is an [`Observer`]; the tick tells them what happened
 //! and never waits for one (but for a lockstep recording's full queue, which
 //! has no deadline to miss). Nothing here allocates.
 
-use eima_plugin_api::Command;
+use eima_plugin_api::{ChannelSlot, Command, channels::OBJECT_POSE_VALUES};
 
 use super::{
     Channel,
@@ -86,16 +86,78 @@ impl Observer for Recording {
     }
 }
 
+/// Where the tool and the world's objects were as each state was first
+/// entered (`eima run --poses`; a sweep's lag): the latest `arm.pose` and
+/// `sim.object_poses` samples of the tick that entered it. Sized for every
+/// state before the loop: nothing allocates in the tick.
+pub(super) struct PoseLog {
+    tool: Option<ChannelSlot>,
+    objects: Option<ChannelSlot>,
+    /// The latest tool position, then each object's, 3 values each.
+    latest: Vec<f64>,
+    /// Per state: when it was first entered, and `latest` then (NaN before).
+    first: Vec<(f64, Vec<f64>)>,
+}
+
+impl PoseLog {
+    /// A log of `states` states' first entries, reading the tool's pose
+    /// from `tool` and `objects` objects' poses from `object_poses`.
+    pub fn new(states: usize, tool: Option<ChannelSlot>, object_poses: Option<ChannelSlot>, objects: usize) -> Self {
+        let len = 3 * (1 + objects);
+        Self {
+            tool,
+            objects: object_poses,
+            latest: vec![f64::NAN; len],
+            first: vec![(f64::NAN, vec![f64::NAN; len]); states],
+        }
+    }
+
+    /// Each state's first entry: its time, the tool's position, each
+    /// object's (NaN where no sample told); `None` for a state never entered.
+    pub fn entries(&self) -> impl Iterator<Item = Option<(f64, &[f64], &[f64])>> {
+        self.first.iter().map(|(t, v)| (!t.is_nan()).then(|| (*t, &v[..3], &v[3..])))
+    }
+}
+
+impl Observer for PoseLog {
+    fn entered(&mut self, state: usize, _via: Option<(usize, usize)>, time_s: f64) {
+        if let Some((t, v)) = self.first.get_mut(state)
+            && t.is_nan()
+        {
+            *t = time_s;
+            v.copy_from_slice(&self.latest);
+        }
+    }
+
+    fn sensed(&mut self, _channels: &[Channel], data: &[f64], stamps: &[f64]) {
+        let sample = |slot: ChannelSlot| {
+            let start = slot.offset as usize;
+            (!stamps[slot.index as usize].is_nan()).then(|| &data[start..start + slot.len as usize])
+        };
+        if let Some(values) = self.tool.and_then(sample) {
+            self.latest[..3].copy_from_slice(&values[..3]);
+        }
+        if let Some(values) = self.objects.and_then(sample) {
+            let n = (self.latest.len() / 3 - 1).min(values.len() / OBJECT_POSE_VALUES);
+            for k in 0..n {
+                let from = k * OBJECT_POSE_VALUES;
+                self.latest[3 + 3 * k..6 + 3 * k].copy_from_slice(&values[from..from + 3]);
+            }
+        }
+    }
+}
+
 /// Every observer of a run, told in turn.
 pub(super) struct Observers<'a> {
     monitor: &'a Monitor,
     recording: Option<&'a mut Recording>,
+    poses: Option<&'a mut PoseLog>,
 }
 
 impl<'a> Observers<'a> {
-    /// The run's observers: its monitor, its recording if it has one.
-    pub fn new(monitor: &'a Monitor, recording: &'a mut Option<Recording>) -> Self {
-        Self { monitor, recording: recording.as_mut() }
+    /// The run's observers: its monitor, its recording and its pose log if it has them.
+    pub fn new(monitor: &'a Monitor, recording: &'a mut Option<Recording>, poses: &'a mut Option<PoseLog>) -> Self {
+        Self { monitor, recording: recording.as_mut(), poses: poses.as_mut() }
     }
 }
 
@@ -105,11 +167,17 @@ impl Observer for Observers<'_> {
         if let Some(r) = &mut self.recording {
             r.entered(state, via, time_s);
         }
+        if let Some(p) = &mut self.poses {
+            p.entered(state, via, time_s);
+        }
     }
 
     fn sensed(&mut self, channels: &[Channel], data: &[f64], stamps: &[f64]) {
         if let Some(r) = &mut self.recording {
             r.sensed(channels, data, stamps);
+        }
+        if let Some(p) = &mut self.poses {
+            p.sensed(channels, data, stamps);
         }
     }
 

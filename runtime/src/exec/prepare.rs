@@ -336,6 +336,8 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         catalog: Some(catalog(machine, registry)),
         control: None,
         recording: None,
+        log_poses: false,
+        poses: None,
         budgets: budget::Budgets::from_manifest(manifest.budgets.as_ref()),
         manifest_budgets: manifest.budgets.clone(),
         calls: Arc::new(calls),

@@ -44,12 +44,12 @@ impl Serialize for Outcome {
 }
 
 /// A fault: which component of which bundle, in which call, why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Fault {
     /// The component id.
     pub component: String,
     /// The bundle that provides it (empty when the runtime cannot tell).
-    #[serde(skip_serializing_if = "String::is_empty")]
+    #[serde(skip_serializing_if = "String::is_empty", default)]
     pub bundle: String,
     /// The call (`step`, `check`, `publish`, …).
     pub during: String,
@@ -58,7 +58,7 @@ pub struct Fault {
     /// The call never returned: the runtime watchdog ended the run, and the
     /// thread stuck in it cannot be stopped, so the process must exit once
     /// the report is written.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    #[serde(skip_serializing_if = "std::ops::Not::not", default)]
     pub stuck: bool,
 }
 
@@ -151,6 +151,33 @@ pub struct RunReport {
     /// Realtime clock only: pacing figures (wall-clock, so not deterministic).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime: Option<RealtimeFigures>,
+    /// Where the tool and the world's objects were as each state visited
+    /// was first entered (`eima run --poses` only; objects only from a sim
+    /// driver's `sim.object_poses`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub state_poses: Option<Vec<StatePoses>>,
+}
+
+/// A state's first entry: where the tool and the objects were.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StatePoses {
+    /// The state.
+    pub state: String,
+    /// When it was first entered, s of simulated time.
+    pub entered_at: f64,
+    /// The tool centre point's position, world frame, m (NaN: no sample yet).
+    pub tool: [f64; 3],
+    /// Each object of the world, in its order.
+    pub objects: Vec<ObjectPosition>,
+}
+
+/// Where an object was.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectPosition {
+    /// The object.
+    pub name: String,
+    /// Its centre, world frame, m (NaN: no sample yet).
+    pub position: [f64; 3],
 }
 
 /// The arm stalled: its commands asked it to move, and it did not follow.
@@ -293,6 +320,7 @@ impl RunReport {
             tick_allocations: None,
             recording_error: None,
             realtime: None,
+            state_poses: None,
         }
     }
 

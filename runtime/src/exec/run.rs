@@ -20,7 +20,7 @@ use super::{
     control,
     drivers::{self, DriverSet},
     monitor::{CallKind, CallTable, Monitor},
-    observe::{Observer, Observers},
+    observe::{Observer, Observers, PoseLog},
     report, safety, status,
     threads::SafeStop,
     watchdog::{Deadlines, Stuck, Watch},
@@ -312,6 +312,26 @@ impl Prepared {
         }
     }
 
+    /// The pose log's first entries, as the report gives them.
+    fn state_poses(&self, log: &PoseLog) -> Vec<report::StatePoses> {
+        let names = self.setup.world.objects.iter().map(|o| o.name.as_str());
+        let names: Vec<&str> = names.collect();
+        let point = |v: &[f64]| [v[0], v[1], v[2]];
+        (self.states.iter().zip(log.entries()))
+            .filter_map(|(state, entry)| {
+                let (entered_at, tool, objects) = entry?;
+                Some(report::StatePoses {
+                    state: state.name.clone(),
+                    entered_at,
+                    tool: point(tool),
+                    objects: (names.iter().zip(objects.chunks(3)))
+                        .map(|(name, p)| report::ObjectPosition { name: (*name).to_owned(), position: point(p) })
+                        .collect(),
+                })
+            })
+            .collect()
+    }
+
     /// The report's platform, action and scenario.
     fn report_head(&self) -> RunReport {
         let mut report = RunReport::new(self.platform.clone(), self.action.clone());
@@ -344,7 +364,16 @@ impl Prepared {
             *s = lp.drivers.safe_stops();
         }
         self.log_start(&lp, options);
-        Observers::new(&self.monitor, &mut self.recording).entered(lp.current, None, 0.0);
+        if self.log_poses {
+            let slot = |name: &str| self.channels.iter().find(|c| c.name == name).map(|c| c.slot);
+            let tool = slot(eima_plugin_api::channels::ARM_POSE.name);
+            let objects = slot(crate::record::OBJECT_POSES);
+            let mut log = PoseLog::new(self.states.len(), tool, objects, self.setup.world.objects.len());
+            // The first samples, for the initial state's entry.
+            log.sensed(&self.channels, &self.data, &self.stamps);
+            self.poses = Some(log);
+        }
+        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).entered(lp.current, None, 0.0);
         let view = self.start_status(options.clock);
 
         // Allocations counted from here to the end of the loop: every tick.
@@ -520,7 +549,11 @@ impl Prepared {
         // the runtime's own work, never a plugin's to be blamed for).
         self.monitor.idle(0, lp.tick);
         let hardware_fault = self.stale(&lp.times, time, &mut lp.progress, lp.frozen_after);
-        Observers::new(&self.monitor, &mut self.recording).sensed(&self.channels, &self.data, &self.stamps);
+        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).sensed(
+            &self.channels,
+            &self.data,
+            &self.stamps,
+        );
         Ok(hardware_fault)
     }
 
@@ -533,7 +566,11 @@ impl Prepared {
         };
         self.monitor.idle(0, lp.tick);
         let next = self.states[lp.current].transitions[i].destination;
-        Observers::new(&self.monitor, &mut self.recording).entered(next, Some((lp.current, i)), ctx.time_s);
+        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).entered(
+            next,
+            Some((lp.current, i)),
+            ctx.time_s,
+        );
         lp.current = next;
         lp.entered_at = ctx.time_s;
         if let Some(end) = self.states[next].end {
@@ -562,7 +599,7 @@ impl Prepared {
         {
             lp.commands[a] = Some((i64::MIN, Command::Twist(Twist::ZERO)));
         }
-        let mut observers = Observers::new(&self.monitor, &mut self.recording);
+        let mut observers = Observers::new(&self.monitor, &mut self.recording, &mut self.poses);
         for (a, cmd) in lp.commands.iter_mut().enumerate() {
             let Some((_, cmd)) = cmd else { continue };
             if Some(a) == self.arm {
@@ -624,7 +661,7 @@ impl Prepared {
             }
         }
         let overruns = lp.lateness.as_ref().map_or(0, |l| l.overruns);
-        Observers::new(&self.monitor, &mut self.recording).progressed(lp.tick, time, overruns);
+        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).progressed(lp.tick, time, overruns);
         Ok(())
     }
 
@@ -688,6 +725,9 @@ impl Prepared {
             }
         }
         self.names.visits_into(&mut report, &self.monitor.visits().0);
+        if let Some(log) = &self.poses {
+            report.state_poses = Some(self.state_poses(log));
+        }
         let frame = SensorFrame::new(&self.data, &self.stamps);
         if let Some(slot) = self.pose_slot {
             report.final_tool_pose = eima_plugin_api::Pose::from_slice(frame.read(slot))
