@@ -30,8 +30,9 @@
 //!
 //! Modules: [`plugin`] finds and loads bundles; [`manifest`] reads platform
 //! manifests; [`scenario`] reads scenarios, the true world of a simulated
-//! run; [`diagnostic`] renders what is wrong with any of them; [`exit`]
-//! holds the command's exit codes.
+//! run; [`sweep`] runs an action over a grid of the world's factors;
+//! [`diagnostic`] renders what is wrong with any of them; [`exit`] holds the
+//! command's exit codes.
 
 pub mod action;
 pub mod diagnostic;
@@ -42,6 +43,7 @@ pub mod plugin;
 pub mod record;
 pub mod scenario;
 mod suggest;
+pub mod sweep;
 pub mod translate;
 
 pub use diagnostic::Issue;

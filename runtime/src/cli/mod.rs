@@ -6,9 +6,12 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod demo;
+mod figure;
 mod plot;
 mod plugins;
 mod run;
+mod sweep;
+mod sweep_map;
 mod translate;
 mod validate;
 
@@ -41,6 +44,8 @@ enum Command {
     Plugins(plugins::Args),
     /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG).
     Plot(plot::Args),
+    /// Run an action over a grid of the world's factors (mass, friction, position) on each platform: rows and a map of the outcome.
+    Sweep(sweep::Args),
 }
 
 /// A command's failure: one or more errors for stderr, and the exit code.
@@ -77,6 +82,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run::run(&args),
         Command::Plugins(args) => plugins::run(&args),
         Command::Plot(args) => plot::run(&args),
+        Command::Sweep(args) => sweep::run(&args),
     };
     match result {
         Ok(code) => ExitCode::from(code),

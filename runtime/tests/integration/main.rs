@@ -77,6 +77,10 @@ mod demo_cli;
 /// `eima plot`: the paper's Fig. 7 from a recording, and its refusals.
 mod plot_cli;
 
+/// `eima sweep`: each row what `eima run` gives in its world, the same rows
+/// from any workers, the map, and bad sweeps refused.
+mod sweep_cli;
+
 /// Recordings checked by other people's implementations: every message
 /// against its channel's JSON Schema (`jsonschema`), zstd chunks, the same
 /// bytes every lockstep run, no NaN recorded.
