@@ -358,7 +358,7 @@ impl Progress {
     fn finish(&self) {
         if self.terminal && self.shown.is_some() {
             let mut err = std::io::stderr().lock();
-            let _ = write!(err, "\r\x1b[2K");
+            let _ = write!(err, "\r\x1b[K");
             let _ = err.flush();
         }
     }

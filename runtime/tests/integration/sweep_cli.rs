@@ -175,3 +175,30 @@ fn the_reports_poses_follow_the_bottle_from_the_lift_to_the_release() {
         }
     }
 }
+
+/// On a terminal (a pseudo-terminal from Python's `pty`) the sweep draws
+/// its progress bar in place and clears it before the summary; off one
+/// (the other tests' pipes) it draws nothing.
+#[test]
+fn a_sweep_on_a_terminal_draws_its_progress_bar_and_off_one_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    const SCRIPT: &str = "import os, pty, sys\nsys.exit(os.waitstatus_to_exitcode(pty.spawn(sys.argv[1:])))";
+    let out = python()
+        .args(["-c", SCRIPT, env!("CARGO_BIN_EXE_eima"), "sweep", "--manifest"])
+        .arg(repo().join(PANDA))
+        .arg(repo().join("actions/grasp_lift.xml"))
+        .arg("--scenario")
+        .arg(repo().join("scenarios/bottle.toml"))
+        .args(["--vary", "mass=1..2:2", "-o"])
+        .arg(dir.path().join("tty"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{text:?}");
+    assert!(text.contains("\r[") && text.contains(" runs/s, "), "{text:?}");
+    let clear = text.rfind("\r\x1b[K").unwrap_or_else(|| panic!("{text:?}"));
+    assert!(text[clear..].contains("2 runs in "), "{text:?}");
+    let piped = sweep(&[PANDA], &["mass=1..2:2"], &dir.path().join("pipe"), &[]);
+    assert_eq!(piped.code, 0, "{}", piped.stderr);
+    assert!(!piped.stderr.contains('\r') && !piped.stdout.contains('\r'), "{:?}", piped.stderr);
+}
