@@ -39,7 +39,7 @@ enum Command {
     Run(run::Args),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
-    /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG).
+    /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG or PNG), over the whole run or a window of it (--from/--to).
     Plot(plot::Args),
 }
 

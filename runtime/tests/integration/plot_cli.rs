@@ -340,3 +340,269 @@ fn a_png_that_cannot_be_made_leaves_nothing_behind() {
     assert_eq!(names(), ["heavy.mcap", "junk.mcap", "taken.png"]);
     assert!(taken.join("keep").exists());
 }
+
+/// The window's colour on the overview (its shade and outline, `plot.rs`).
+const WINDOW: [u8; 3] = [0xe0, 0x8a, 0x00];
+
+/// One time axis of a figure, read from its SVG: its tick labels (value, x
+/// of the label's centre), left to right, and the axis line's ends (x).
+#[derive(Debug)]
+struct TimeAxis {
+    ticks: Vec<(f64, f64)>,
+    line: (f64, f64),
+}
+
+impl TimeAxis {
+    /// The time at `x`, by the line through the first and last tick.
+    fn time_at(&self, x: f64) -> f64 {
+        let ((t0, x0), (t1, x1)) = (self.ticks[0], self.ticks[self.ticks.len() - 1]);
+        t0 + (x - x0) * (t1 - t0) / (x1 - x0)
+    }
+
+    /// Seconds per pixel.
+    fn resolution(&self) -> f64 {
+        self.time_at(1.0) - self.time_at(0.0)
+    }
+
+    /// The times at the axis line's ends.
+    fn span(&self) -> (f64, f64) {
+        (self.time_at(self.line.0), self.time_at(self.line.1))
+    }
+}
+
+/// The figure's time axes, top to bottom: each a row of upright numeric
+/// labels centred under ticks (a y axis's labels are right-aligned, one a
+/// row), and the horizontal black line just above the row. The ticks are
+/// checked to lie on one line (a linear axis) and to read distinct values.
+fn time_axes(doc: &roxmltree::Document<'_>) -> Vec<TimeAxis> {
+    let number = |a: &str, n: roxmltree::Node<'_, '_>| n.attribute(a).unwrap().parse::<f64>().unwrap();
+    let mut rows: std::collections::BTreeMap<i64, Vec<(f64, f64)>> = Default::default();
+    for n in doc.descendants().filter(|n| n.has_tag_name("text") && n.attribute("text-anchor") == Some("middle")) {
+        let Some(value) = n.text().and_then(|t| t.trim().parse::<f64>().ok()) else { continue };
+        assert!(n.attribute("transform").is_none());
+        rows.entry(number("y", n) as i64).or_default().push((value, number("x", n)));
+    }
+    let lines: Vec<(f64, f64, f64)> = polylines(doc, [0, 0, 0])
+        .into_iter()
+        .filter(|l| l.len() == 2 && l[0].1 == l[1].1 && l[1].0 - l[0].0 > 100.0)
+        .map(|l| (l[0].1, l[0].0, l[1].0))
+        .collect();
+    rows.into_iter()
+        .filter(|(_, ticks)| ticks.len() >= 3)
+        .map(|(y, mut ticks)| {
+            ticks.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let (y0, x0, x1) = *lines
+                .iter()
+                .filter(|l| l.0 < y as f64)
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .unwrap_or_else(|| panic!("no axis line above the labels at y = {y}"));
+            assert!(y as f64 - y0 < 20.0, "the labels at y = {y} are the axis's at y = {y0}");
+            let axis = TimeAxis { ticks, line: (x0, x1) };
+            for w in axis.ticks.windows(2) {
+                assert!(w[1].0 > w[0].0, "distinct, increasing tick labels: {:?}", axis.ticks);
+            }
+            for &(t, x) in &axis.ticks {
+                assert!((axis.time_at(x) - t).abs() < 1.01 * axis.resolution(), "a linear axis: {:?}", axis.ticks);
+            }
+            axis
+        })
+        .collect()
+}
+
+/// The shaded window on the overview: the `<rect>` filled in its colour,
+/// (x, y, width).
+fn shaded_window(doc: &roxmltree::Document<'_>) -> (f64, f64, f64) {
+    let shades: Vec<(f64, f64, f64)> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("rect") && is_colour(n.attribute("fill"), WINDOW))
+        .map(|n| {
+            let a = |k: &str| n.attribute(k).unwrap().parse::<f64>().unwrap();
+            (a("x"), a("y"), a("width"))
+        })
+        .collect();
+    assert_eq!(shades.len(), 1, "one shaded window");
+    shades[0]
+}
+
+/// `eima plot` of `mcap` into `out` with `args`.
+fn plot(mcap: &std::path::Path, out: &std::path::Path, args: &[&str]) -> Run {
+    eima().arg("plot").arg(mcap).arg("-o").arg(out).args(args).output().unwrap().into()
+}
+
+/// When `state` was first entered, by the run's report.
+fn entered(report: &Value, state: &str) -> f64 {
+    let states = report["states"].as_array().unwrap();
+    let visit = states.iter().find(|s| s["name"] == state).unwrap_or_else(|| panic!("{state}: {report}"));
+    visit["entered_at"].as_f64().unwrap()
+}
+
+/// A window in seconds: the plot's time axis runs from `--from` to `--to`
+/// (read from its tick labels, at the ends of its axis line), every label
+/// within it; beneath it the overview's axis runs over the whole recording,
+/// the window shaded on it where those times are; the PNG is the SVG's size.
+#[test]
+fn a_window_in_seconds_is_the_plots_time_axis_with_the_whole_run_beneath() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, report) = heavy_bottle_recording(dir.path());
+    let end = report["sim_time_s"].as_f64().unwrap();
+    let (from, to) = (1.5, 4.25);
+    let svg_path = dir.path().join("window.svg");
+    let r = plot(&mcap, &svg_path, &["--from", "1.5", "--to", "4.25"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let text = fs::read_to_string(&svg_path).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("valid SVG (XML)");
+    let axes = time_axes(&doc);
+    assert_eq!(axes.len(), 2, "the plot's time axis and the overview's: {axes:?}");
+    let (main, overview) = (&axes[0], &axes[1]);
+    let close = |axis: &TimeAxis, got: f64, want: f64| (got - want).abs() <= 1.5 * axis.resolution();
+    let (t0, t1) = main.span();
+    assert!(close(main, t0, from) && close(main, t1, to), "the plot spans {t0}..{t1} s, not {from}..{to} s");
+    assert!(main.ticks.iter().all(|(t, _)| (from..=to).contains(t)), "{:?}", main.ticks);
+    assert!(main.ticks.len() >= 4, "{:?}", main.ticks);
+    let (o0, o1) = overview.span();
+    assert!(close(overview, o0, 0.0) && close(overview, o1, end), "the overview spans {o0}..{o1} s, not 0..{end} s");
+    let (x, box_top, width) = shaded_window(&doc);
+    let (s0, s1) = (overview.time_at(x), overview.time_at(x + width));
+    assert!(close(overview, s0, from) && close(overview, s1, to), "the shade covers {s0}..{s1} s");
+    // The plot's signal runs from edge to edge of its axis, and no further;
+    // the overview's is the whole run's.
+    let (plotted, whole): (Vec<_>, Vec<_>) =
+        polylines(&doc, SIGNAL).into_iter().partition(|line| line.iter().all(|p| p.1 < box_top));
+    assert_eq!((plotted.len(), whole.len()), (1, 1), "one signal line in each");
+    let xs = |line: &[(f64, f64)]| {
+        line.iter().map(|p| p.0).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)))
+    };
+    let ((a, b), (c, d)) = (xs(&plotted[0]), xs(&whole[0]));
+    assert!((a - main.line.0).abs() <= 1.0 && (b - main.line.1).abs() <= 1.0, "the plot's line spans x {a}..{b}");
+    assert!(
+        c >= overview.line.0 - 1.0 && d <= overview.line.1 + 1.0 && d - c > 0.9 * (overview.line.1 - overview.line.0)
+    );
+    // The title says which part of the run it is.
+    assert!(text.contains("heavy: 1.5 s to 4.25 s"), "the title names the window");
+
+    let png_path = dir.path().join("window.png");
+    let r = plot(&mcap, &png_path, &["--from", "1.5", "--to", "4.25"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let image = Rgb::decode(&fs::read(&png_path).unwrap());
+    let size = |a: &str| doc.root_element().attribute(a).unwrap().parse::<usize>().unwrap();
+    assert_eq!((image.width, image.height), (size("width"), size("height")));
+    assert!(image.height > 420, "the overview is drawn beneath the plot");
+}
+
+/// A window by state names, `--from S` and `--to S` each S's first entry
+/// (and no `--to`: the recording's end): the plot's axis spans it, its
+/// dashed lines are the state changes within it, at their times; the
+/// overview has every state change of the run, at its times. A window of a
+/// few tens of milliseconds gets labels fine enough to tell its ticks apart.
+#[test]
+fn a_window_by_state_names_spans_their_entries_with_their_state_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, report) = heavy_bottle_recording(dir.path());
+    let end = report["sim_time_s"].as_f64().unwrap();
+    let changes: Vec<(String, f64)> = report["states"].as_array().unwrap()[1..]
+        .iter()
+        .map(|s| (s["name"].as_str().unwrap().to_owned(), s["entered_at"].as_f64().unwrap()))
+        .collect();
+    for (from_state, to_state) in [("grasp_object", None), ("lift_object", Some("fail_end"))] {
+        let out = dir.path().join(format!("{from_state}.svg"));
+        let mut args = vec!["--from", from_state];
+        args.extend(to_state.iter().flat_map(|s| ["--to", *s]));
+        let r = plot(&mcap, &out, &args);
+        assert_eq!(r.code, 0, "{args:?}: {}", r.stderr);
+        let text = fs::read_to_string(&out).unwrap();
+        let doc = roxmltree::Document::parse(&text).expect("valid SVG (XML)");
+        let axes = time_axes(&doc);
+        assert_eq!(axes.len(), 2, "{args:?}: {axes:?}");
+        let (main, overview) = (&axes[0], &axes[1]);
+        let (from, to) = (entered(&report, from_state), to_state.map_or(end, |s| entered(&report, s)));
+        let (t0, t1) = main.span();
+        let near = |axis: &TimeAxis, got: f64, want: f64| (got - want).abs() <= 1.5 * axis.resolution();
+        assert!(near(main, t0, from) && near(main, t1, to), "{args:?}: {t0}..{t1} s, not {from}..{to} s");
+
+        // The dashed lines: the plot's above the overview's box, the
+        // overview's in it.
+        let (_, box_top, _) = shaded_window(&doc);
+        let (mut above, mut inside) = (Vec::new(), Vec::new());
+        for dash in polylines(&doc, STATE_CHANGE) {
+            if dash[0].1 < box_top { &mut above } else { &mut inside }.push(dash[0].0);
+        }
+        for xs in [&mut above, &mut inside] {
+            xs.sort_by(f64::total_cmp);
+            xs.dedup();
+        }
+        let within: Vec<f64> = changes.iter().map(|c| c.1).filter(|t| (from - 1e-9..=to + 1e-9).contains(t)).collect();
+        let at = |axis: &TimeAxis, xs: &[f64]| xs.iter().map(|x| axis.time_at(*x)).collect::<Vec<f64>>();
+        let (drawn, all) = (at(main, &above), at(overview, &inside));
+        assert_eq!(drawn.len(), within.len(), "{args:?}: lines at {drawn:?}, changes at {within:?}");
+        assert!(drawn.iter().zip(&within).all(|(d, w)| near(main, *d, *w)), "{drawn:?} vs {within:?}");
+        assert_eq!(all.len(), changes.len(), "{args:?}: overview lines at {all:?}");
+        assert!(all.iter().zip(&changes).all(|(d, c)| near(overview, *d, c.1)), "{all:?} vs {changes:?}");
+        // The plot's lines are labelled with the state entered.
+        for (name, t) in &changes {
+            let labelled = doc.descendants().any(|n| n.has_tag_name("text") && n.text().map(str::trim) == Some(name));
+            assert_eq!(labelled, (from - 1e-9..=to + 1e-9).contains(t), "{args:?}: label `{name}`");
+        }
+    }
+}
+
+/// The files in `dir`, sorted.
+fn names(dir: &std::path::Path) -> Vec<String> {
+    let mut n: Vec<String> =
+        fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    n.sort();
+    n
+}
+
+/// A state the run never entered (pick-and-place's `grasp` in a
+/// grasp-and-lift run, a typo, an end state not reached): exit 2, the
+/// recording's states named in the order entered, the closest suggested —
+/// and no figure of either format, nor a temporary file.
+#[test]
+fn a_window_naming_a_state_not_in_the_recording_is_refused_naming_its_states() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, report) = heavy_bottle_recording(dir.path());
+    let states: Vec<&str> = report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
+    for figure in ["fig.svg", "fig.png"] {
+        let out = dir.path().join(figure);
+        for (args, hint) in [
+            (&["--from", "grasp"][..], None),
+            (&["--from", "grasp_object", "--to", "lift_objct"], Some("did you mean `lift_object`?")),
+            (&["--to", "success_end"], None),
+        ] {
+            let r = plot(&mcap, &out, args);
+            assert_eq!(r.code, 2, "{args:?}: {}", r.stderr);
+            let state = args[args.len() - 1];
+            assert!(r.stderr.contains(&format!("no state `{state}` was entered")), "{}", r.stderr);
+            assert!(r.stderr.contains(&states.join(", ")), "the recording's states: {}", r.stderr);
+            assert_eq!(hint.is_some_and(|h| r.stderr.contains(h)), hint.is_some(), "{}", r.stderr);
+            assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+            assert_eq!(names(dir.path()), ["heavy.mcap"], "{args:?}: nothing written");
+        }
+    }
+}
+
+/// A window that is empty (`--from` at or after `--to`, by state or by
+/// seconds) or outside the recording (a negative time, one past its end):
+/// exit 2, saying which, and nothing written.
+#[test]
+fn a_window_that_is_empty_or_outside_the_recording_is_refused_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, report) = heavy_bottle_recording(dir.path());
+    let end = report["sim_time_s"].as_f64().unwrap();
+    let after = format!("{}", end + 1.0);
+    let out = dir.path().join("fig.svg");
+    for (args, says) in [
+        (&["--from", "fail_end", "--to", "grasp_object"][..], "is not before --to"),
+        (&["--from", "3", "--to", "2"], "is not before --to"),
+        (&["--from", "3", "--to", "3"], "is not before --to"),
+        (&["--from", "fail_end"], "is not before --to the end"),
+        (&["--from", "-1"], "outside the recording"),
+        (&["--to", &after], "outside the recording"),
+    ] {
+        let r = plot(&mcap, &out, args);
+        assert_eq!(r.code, 2, "{args:?}: {}", r.stderr);
+        assert!(r.stderr.contains(says), "{args:?}: {}", r.stderr);
+        assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+        assert_eq!(names(dir.path()), ["heavy.mcap"], "{args:?}: nothing written");
+    }
+}
