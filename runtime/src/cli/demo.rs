@@ -5,7 +5,9 @@
 //! detect — with a table of the outcomes and, per run, a report, a recording
 //! and a plot (Fig. 7) in `DIR`: of the tactile load on the seed platforms,
 //! of the external force estimate along z (the load along gravity, negated)
-//! on the Panda, which has no tactile sensing.
+//! on the Panda, which has no tactile sensing. Each plot shows the run from
+//! its grasp to its end (`eima plot --from grasp`), the whole run beneath it
+//! as an overview.
 //!
 //! The heavy bottle runs twice on each seed platform: with the manifest as it is
 //! (`grasp_lost` feels the slip itself, as the tactile pattern and centre of
@@ -32,14 +34,16 @@ use std::{
 
 use eima_runtime::{
     Manifest, ManifestError, Registry, SearchPath,
-    action::ActionOptions,
-    exec::{Outcome, RunOptions, prepare},
+    action::{ActionOptions, StateType},
+    exec::{Outcome, RunOptions, RunReport, prepare},
     exit,
     scenario::Scenario,
+    translate::EmbodiedMachine,
 };
 
 use super::{
     Failure,
+    plot::{Bound, Window},
     plugins::manifest_failure,
     print_text,
     translate::translate_action,
@@ -155,6 +159,17 @@ const CASES: [Case; 11] = [
     Case::new(PANDA, "scenarios/heavy_bottle.toml", Outcome::Failure).plotting(PANDA_SIGNAL),
 ];
 
+/// The window a run is plotted over: from the entry of the action's first
+/// grasp state (pick-and-place's `grasp`) to the end of the run, where the
+/// grasp, the lift and any slip are (the plot shows the whole run beneath it);
+/// the whole run if the run did not go through that state.
+fn grasp_window(machine: &EmbodiedMachine, report: &RunReport) -> Window {
+    let grasp = machine.states.iter().find(|s| s.ty == StateType::Grasp).map(|s| s.name.as_str());
+    // (Left again: time passed in it, so the window is not empty.)
+    let visited = grasp.filter(|g| report.states.iter().any(|v| v.name == *g && v.exited_at.is_some()));
+    Window { from: visited.map(|g| Bound::State(g.to_owned())), to: None }
+}
+
 /// The checkout: where this binary was built, else the first ancestor of
 /// the executable that holds `manifests/` and `actions/`.
 fn checkout() -> Option<PathBuf> {
@@ -244,7 +259,12 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         if let Some(f) = report.fault.as_ref().filter(|_| report.stuck()) {
             return Err(Failure::new(exit::FAULT, format!("{stem}: {}; the demo stops here", f.summary())));
         }
-        super::plot::plot_file(&recording, &out.join(format!("{stem}.svg")), case.signal)?;
+        super::plot::plot_file(
+            &recording,
+            &out.join(format!("{stem}.svg")),
+            case.signal,
+            &grasp_window(&machine, &report),
+        )?;
         let expected = report.result == case.expected && report.recording_error.is_none();
         all_expected &= expected;
         let via = report.states.last().and_then(|s| s.via.as_ref()).map(|v| v.join("+")).unwrap_or_default();
@@ -270,7 +290,7 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         text += &format!("{}\n", line(r));
     }
     text += &format!(
-        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json), a recording (.mcap) and a plot (.svg: the tactile load; on the Panda the external force along z) of each in {}\n{}\n",
+        "\n{} pick-and-place runs ({ACTION}, lockstep); a report (.json), a recording (.mcap) and a plot (.svg: the tactile load, on the Panda the external force along z, from the grasp on) of each in {}\n{}\n",
         rows.len(),
         out.display(),
         if all_expected {
