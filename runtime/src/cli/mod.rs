@@ -42,7 +42,7 @@ enum Command {
     Run(run::Args),
     /// Load the bundles a manifest names and list every component they provide.
     Plugins(plugins::Args),
-    /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG).
+    /// Plot a recorded signal (default: the total tactile load) with a line at every state change (SVG or PNG), over the whole run or a window of it (--from/--to).
     Plot(plot::Args),
     /// Run an action over a grid of the world's factors (mass, friction, position) on each platform: rows and a map of the outcome.
     Sweep(sweep::Args),
