@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand};
 use eima_runtime::exit;
 
 mod demo;
-mod figure;
+mod font;
 mod plot;
 mod plugins;
 mod run;

@@ -357,12 +357,13 @@ mod figure {
         element::DashedPathElement,
         prelude::*,
         style::{
-            FontStyle, FontTransform,
+            FontTransform,
             text_anchor::{HPos, Pos, VPos},
         },
     };
 
     use super::{Series, Span, within};
+    use crate::cli::font::{FAMILY, register as register_font};
 
     /// The plot's size in pixels (the whole figure's, without a window).
     const SIZE: (u32, u32) = (960, 420);
@@ -381,20 +382,6 @@ mod figure {
     /// [`SHADE_OPACITY`].
     const WINDOW: RGBColor = RGBColor(0xe0, 0x8a, 0x00);
     const SHADE_OPACITY: f64 = 0.2;
-    /// DejaVu Sans, the font every text is laid out in and the PNG's glyphs
-    /// are drawn from (its licence: `runtime/assets/`).
-    static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-    /// The family every text of the figure is set in (the name the SVG's
-    /// text asks its viewer for).
-    const FAMILY: &str = "sans-serif";
-
-    /// Registers [`FONT`] as [`FAMILY`] with plotters, once per process.
-    fn register_font() -> Result<(), String> {
-        static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
-        if ok { Ok(()) } else { Err("the bundled font cannot be read".to_owned()) }
-    }
-
     /// What a figure shows: the plot (the whole run, or a window of it),
     /// and with a window the whole run beneath it as an overview.
     pub struct Figure<'a> {

@@ -14,7 +14,7 @@ use plotters::{
     style::{Color, ShapeStyle},
 };
 
-use super::figure::{FAMILY, register_font};
+use super::font::{FAMILY, register as register_font};
 
 /// One panel: a platform's share of successes per cell, row-major (`j·nx + i`).
 pub struct Panel {

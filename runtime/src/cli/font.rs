@@ -1,4 +1,5 @@
-//! What every figure of the command shares: the font its text is set in.
+//! The font every figure of the command (`eima plot`, `eima sweep`'s map)
+//! sets its text in, compiled in: no system font needed.
 
 use plotters::style::FontStyle;
 
@@ -10,7 +11,7 @@ static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 pub const FAMILY: &str = "sans-serif";
 
 /// Registers [`FONT`] as [`FAMILY`] with plotters, once per process.
-pub fn register_font() -> Result<(), String> {
+pub fn register() -> Result<(), String> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if ok { Ok(()) } else { Err("the bundled font cannot be read".to_owned()) }
