@@ -16,31 +16,48 @@ use crate::spec::{EXTERNAL_WRENCH, GRAVITY, HAND_IS_GRASPED, HAND_WIDTH};
 /// The time constant of the load's low-pass for a settled grasp, s: the
 /// estimate's 0.5 N noise falls to about 0.1 N (a 1 kHz one-pole filter).
 pub const LOAD_FILTER_S: f64 = 0.02;
-/// The time constant of the load's low-pass for a slip, s: short, because
-/// the static peak lasts only while the fingers shear (a few ms of lift); σ
-/// falls to about 0.16 N.
-pub const SLIP_FILTER_S: f64 = 0.005;
+/// How [`GraspLost`] follows the load for a slip: a level-and-trend
+/// (Holt) filter's gains per 1 kHz sample. A low-pass lags a ramp by its
+/// slope times its time constant — on a lift's shear ramp of 300–400 N/s,
+/// a 5 ms one-pole took 1.5–2 N off a static peak of 8–12 N, most of the
+/// 25 % fall it must see; the trend term follows the ramp without that lag,
+/// at about the same noise.
+pub const SLIP_FILTER_GAINS: [f64; 2] = [0.3, 0.03];
+/// The time constant of [`GraspLost`]'s low-pass of the tool's vertical
+/// acceleration, s (from second differences of its pose).
+pub const VERTICAL_FILTER_S: f64 = 0.005;
 /// The longest window [`GraspLost`]'s peak looks back over, wrench samples.
 pub const MAX_PEAK_WINDOW: usize = 128;
 
+/// How a [`Load`] is filtered.
+#[derive(Debug, Clone, Copy)]
+pub enum LoadFilter {
+    /// A one-pole low-pass of this time constant, s.
+    LowPass(f64),
+    /// A level-and-trend filter of these gains per sample.
+    Tracking([f64; 2]),
+}
+
 /// The load along gravity the wrench estimate shows (−F_z of the estimate,
-/// base axes: a held object's weight pulls the tool down), low-passed.
+/// base axes: a held object's weight pulls the tool down), filtered.
 #[derive(Debug, Clone, Copy)]
 pub struct Load {
     input: Input<[f64; 6]>,
-    tau: f64,
+    filter: LoadFilter,
     last: f64,
+    trend: f64,
     /// The filtered load, N (NaN before the first sample).
     pub value: f64,
 }
 
 impl Load {
-    fn new(inputs: &Inputs<'_>, tau: f64) -> Result<Self, PluginError> {
-        Ok(Self { input: inputs.get(EXTERNAL_WRENCH)?, tau, last: f64::NAN, value: f64::NAN })
+    fn new(inputs: &Inputs<'_>, filter: LoadFilter) -> Result<Self, PluginError> {
+        Ok(Self { input: inputs.get(EXTERNAL_WRENCH)?, filter, last: f64::NAN, trend: 0.0, value: f64::NAN })
     }
 
     fn reset(&mut self) {
         self.last = f64::NAN;
+        self.trend = 0.0;
         self.value = f64::NAN;
     }
 
@@ -53,8 +70,18 @@ impl Load {
         self.last = stamp;
         let Some(w) = frame.get(&self.input) else { return false };
         let load = -w[2];
-        self.value =
-            if self.value.is_nan() { load } else { self.value + (load - self.value) * (dt / self.tau).min(1.0) };
+        if self.value.is_nan() {
+            self.value = load;
+            return true;
+        }
+        match self.filter {
+            LoadFilter::LowPass(tau) => self.value += (load - self.value) * (dt / tau).min(1.0),
+            LoadFilter::Tracking([level, trend]) => {
+                let before = self.value;
+                self.value = level * load + (1.0 - level) * (self.value + self.trend);
+                self.trend = trend * (self.value - before) + (1.0 - trend) * self.trend;
+            }
+        }
         true
     }
 }
@@ -121,7 +148,7 @@ impl TransitionCondition for GraspStable {
         Ok(Self {
             a,
             hand: HandState::new(inputs)?,
-            load: Load::new(inputs, LOAD_FILTER_S)?,
+            load: Load::new(inputs, LoadFilter::LowPass(LOAD_FILTER_S))?,
             grasped: false,
             reference: (f64::NAN, f64::NAN, 0.0),
         })
@@ -282,7 +309,7 @@ impl TransitionCondition for GraspLost {
         Ok(Self {
             a,
             hand: HandState::new(inputs)?,
-            load: Load::new(inputs, SLIP_FILTER_S)?,
+            load: Load::new(inputs, LoadFilter::Tracking(SLIP_FILTER_GAINS))?,
             pose: inputs.get(ARM_POSE)?,
             tare: f64::NAN,
             recent: [f64::NEG_INFINITY; MAX_PEAK_WINDOW],
@@ -326,7 +353,7 @@ impl TransitionCondition for GraspLost {
         // The tool's upward speed over 20 ms, and its vertical acceleration.
         let t = ctx.state_time_s;
         if let Some(p) = frame.get(&self.pose) {
-            self.vertical.update(frame.stamp_of(&self.pose), p.position[2], SLIP_FILTER_S);
+            self.vertical.update(frame.stamp_of(&self.pose), p.position[2], VERTICAL_FILTER_S);
             let (t0, z0) = self.last_z;
             if t0.is_nan() {
                 self.last_z = (t, p.position[2]);
