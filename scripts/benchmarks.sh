@@ -38,13 +38,13 @@ loop_instructions() {
     awk -v r="$run" -v t="$tr" -v s="$sim" 'BEGIN {
         printf "%.1f M instructions in all; the run loop **%.2f M per simulated second** ((%.1f M − %.1f M of an identical `eima translate`) / %.3f s)", r / 1e6, (r - t) / s / 1e6, r / 1e6, t / 1e6, s }'
 }
-# `eima sweep`'s runs per second, over a fixed 3-platform grid (36
+# `eima sweep`'s runs per second, over a fixed 3-platform grid (96
 # runs), median of 3 sweeps: $1 jobs, $2 workers.
 sweep_rate() {
     for _ in 1 2 3; do
         "$eima" sweep --manifest manifests/melfa_rv3sb_pg70.toml --manifest manifests/pa10_barrett_jr3.toml \
             --manifest manifests/franka_panda.toml actions/pick_and_place.xml --scenario scenarios/bottle.toml \
-            --vary mass=0.5..3:4 --vary friction=0.4..1:3 --jobs "$1" --workers "$2" -o "$tmp/sweep" \
+            --vary mass=0.25..4:8 --vary friction=0.3..1.2:4 --jobs "$1" --workers "$2" -o "$tmp/sweep" \
             | sed -n 's/.*(\([0-9.]*\) runs\/s).*/\1/p'
     done | median
 }
@@ -85,7 +85,7 @@ peak_kb() {
     echo "For comparison, round 1 (ed57b17, measured the same way): Melfa 11.57 M, PA-10 14.70 M per simulated second (the Panda did not exist)."
     echo
     echo "## \`eima sweep\` on every core"
-    echo "A 36-run sweep (three platforms × 4 masses × 3 frictions, pick-and-place), median of 3, all in this run of the script. Goal: at least 90 % parallel efficiency on $(nproc) cores."
+    echo "A 96-run sweep (three platforms × 8 masses × 4 frictions, pick-and-place), median of 3, all in this run of the script. Goal: at least 90 % parallel efficiency on $(nproc) cores."
     echo
     one=$(sweep_rate 1 threads); all=$(sweep_rate "$(nproc)" threads); procs=$(sweep_rate "$(nproc)" processes)
     awk -v one="$one" -v all="$all" -v procs="$procs" -v n="$(nproc)" 'BEGIN {
