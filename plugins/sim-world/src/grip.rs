@@ -293,13 +293,15 @@ impl ParallelGrip {
         // object hangs below its anchor by load/k, and on its support the
         // pads pull with k times their shear until it lifts off.
         let patch = grasp * Point3::new(cx, 0.0, cz);
-        let (held_at, pad_force, torque, supported) = match self.pad.shear_stiffness {
+        // (Each arm also gives what the hand carries while the object
+        // sticks: with the squeeze axis's share, which the pads take rigidly.)
+        let (held_at, pad_force, carried, torque, supported) = match self.pad.shear_stiffness {
             None => {
                 if on_support && velocity.z <= 1e-9 {
                     needed.z = needed.z.min(0.0);
                 }
                 let torque = y_axis.dot(&(o.pose.translation.vector - patch.coords).cross(&needed)).abs();
-                (anchor.translation.vector, needed - y_axis * needed.dot(&y_axis), torque, false)
+                (anchor.translation.vector, needed - y_axis * needed.dot(&y_axis), needed, torque, false)
             }
             Some(k) => {
                 let k = 2.0 * k;
@@ -312,7 +314,7 @@ impl ParallelGrip {
                 }
                 let pad_force = -k * (x - anchor.translation.vector);
                 let torque = y_axis.dot(&(x - patch.coords).cross(&pad_force)).abs();
-                (x, pad_force, torque, supported)
+                (x, pad_force, pad_force + y_axis * needed.dot(&y_axis), torque, supported)
             }
         };
         let mu = if was_sliding { o.kinetic_friction } else { o.static_friction };
@@ -332,7 +334,7 @@ impl ParallelGrip {
             if supported {
                 o.velocity.z = 0.0;
             }
-            load = -pad_force;
+            load = -carried;
         } else {
             // Kinetic friction opposes the slip; gravity and the support act.
             let relative = o.velocity - velocity;
@@ -374,11 +376,12 @@ impl ParallelGrip {
         }
         if sliding {
             // The new anchor: compliant pads stay sheared by the friction
-            // they carry (−load), so the spring takes it over on sticking.
+            // they carry (−load = k·(anchor − pose)), so the spring takes
+            // it over on sticking, without a jump.
             let shear = self.pad.shear_stiffness.map_or(Vector3::zeros(), |k| -load / (2.0 * k));
             let rotation = o.pose.rotation;
             let mut anchor = o.pose;
-            anchor.translation.vector -= shear;
+            anchor.translation.vector += shear;
             offset = grasp.inverse() * anchor;
             o.pose.rotation = rotation;
         }
@@ -509,6 +512,57 @@ mod tests {
         let sag = weight / 1.0e4;
         assert!((rose - (0.4 * 0.025 - sag)).abs() < 1e-9, "rose {rose} m, sag {sag} m");
         assert!(matches!(w.objects[0].phase, Phase::Gripped { sliding: false, .. }));
+    }
+
+    /// Regression (review): compliant pads that stick again after a slip
+    /// take the friction over in their spring: the object does not jump
+    /// against the hand (it did by (2μkF + mg)/2k, 1 mm here, with the
+    /// anchor on the wrong side), and the load stays a load (it flipped to
+    /// pushing the hand up).
+    #[test]
+    fn compliant_pads_stick_again_without_a_jump() {
+        let (m, mu_s, mu_k) = (0.5, 0.6, 0.45);
+        let mut w = world(m, mu_s, mu_k);
+        let pad = PadGeometry { shear_stiffness: Some(5.0e3), ..PAD };
+        let mut grip = ParallelGrip::new(pad, 0.068, 0.32);
+        // 2μkF = 1.2 mg: it slips under 8 m/s² and sticks again after.
+        let force = 1.2 * m * GRAVITY / (2.0 * mu_k);
+        let dt = 0.001;
+        let mut g = Isometry3::from_parts(Translation3::new(0.45, 0.0, 0.08), Default::default());
+        for _ in 0..1000 {
+            grip.step(&mut w, &g, dt, 0.0, 0.083, force);
+        }
+        let (mut v, mut slipped, mut last) = (0.0_f64, false, None::<f64>);
+        for k in 0..1500 {
+            let a = if (600..620).contains(&k) {
+                8.0
+            } else if v < 0.05 {
+                0.5
+            } else {
+                0.0
+            };
+            v += a * dt;
+            g.translation.z += v * dt;
+            let (s, held) = grip.step(&mut w, &g, dt, 0.0, 0.083, force);
+            w.step_free(dt, held);
+            let c = s.contact.expect("still gripped");
+            slipped |= c.sliding;
+            let offset = w.objects[0].pose.translation.z - g.translation.z;
+            if let Some(before) = last {
+                // The hand pulls the object up, never the reverse.
+                assert!(s.load.z < 1e-9, "step {k}: load {:?}", s.load);
+                if k > 600 {
+                    assert!(
+                        (offset - before).abs() < 2e-4,
+                        "step {k}: the object moved {} m against the hand",
+                        offset - before
+                    );
+                }
+            }
+            last = Some(offset);
+        }
+        assert!(slipped, "the spike made it slip");
+        assert!(matches!(w.objects[0].phase, Phase::Gripped { sliding: false, .. }), "and it stuck again");
     }
 
     #[test]
