@@ -102,7 +102,7 @@ pub struct Factor {
     pub from: f64,
     /// The last value.
     pub to: f64,
-    /// How many values (1: `from` alone, which must then equal `to`).
+    /// How many values (1 exactly when `from` equals `to`).
     pub points: usize,
 }
 
@@ -133,9 +133,9 @@ impl FromStr for Factor {
         if points == 0 {
             return Err(bad("an empty range (0 points): give at least 1".to_owned()));
         }
-        if to < from || (points == 1 && to != from) {
+        if to < from || (points == 1) != (to == from) {
             return Err(bad(format!(
-                "an empty range: {to} < {from}, or 1 point between two ends; give FROM ≤ TO, and 2 or more points between two ends"
+                "an empty range: {to} < {from}, 1 point between two ends, or several at one value; give FROM < TO with 2 or more points, or FROM = TO with 1"
             )));
         }
         if matches!(key, Key::Mass | Key::Friction) && from <= 0.0 {
@@ -296,6 +296,19 @@ impl Measures {
         m
     }
 
+    /// A run that ended without a report (its process died): a fault, `why`.
+    pub fn died(why: &str) -> Self {
+        Measures {
+            outcome: Outcome::Fault.name(),
+            final_state: String::new(),
+            via: Vec::new(),
+            detection_latency_s: None,
+            lag_mm: None,
+            sim_time_s: f64::NAN,
+            fault: Some(why.to_owned()),
+        }
+    }
+
     /// The same of an `eima run --json --poses` report; `None` if it is not one.
     pub fn of_json(report: &serde_json::Value, lift: Option<&str>) -> Option<Self> {
         let outcome = [Outcome::Success, Outcome::Failure, Outcome::Fault]
@@ -365,6 +378,7 @@ mod tests {
         assert!(err("mass=4..0.25:16").contains("empty range"));
         assert!(err("mass=0.25..4:0").contains("empty range"));
         assert!(err("mass=1..2:1").contains("empty range"));
+        assert!(err("mass=1..1:3").contains("empty range"));
         assert!(err("mass=0..2:3").contains("above 0"));
         assert!(err("mass=0.25..4").contains("POINTS"));
         assert!(err("mass=x..4:3").contains("not a number"));

@@ -70,6 +70,9 @@ impl Load {
         self.last = stamp;
         let Some(w) = frame.get(&self.input) else { return false };
         let load = -w[2];
+        if !load.is_finite() {
+            return false; // no measurement (the runtime stops a driver that publishes one)
+        }
         if self.value.is_nan() {
             self.value = load;
             return true;
@@ -219,8 +222,8 @@ pub struct GraspLostAttributes {
     pub samples: u32,
 }
 
-/// The tool's vertical motion from its pose samples: velocity and a
-/// low-passed acceleration (the same filter as the load's, so the two line up).
+/// The tool's vertical motion from its pose samples: a low-passed
+/// acceleration (second differences, [`VERTICAL_FILTER_S`]).
 #[derive(Debug, Clone, Copy)]
 struct Vertical {
     last: (f64, f64, f64),
@@ -231,6 +234,9 @@ impl Vertical {
     const NONE: Self = Self { last: (f64::NAN, f64::NAN, f64::NAN), acceleration: 0.0 };
 
     fn update(&mut self, t: f64, z: f64, tau: f64) {
+        if !(t.is_finite() && z.is_finite()) {
+            return;
+        }
         let (t0, z0, v0) = self.last;
         if t0.is_nan() {
             self.last = (t, z, f64::NAN);

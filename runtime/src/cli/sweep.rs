@@ -94,6 +94,7 @@ pub enum Workers {
 struct Platform {
     manifest_path: PathBuf,
     action: PathBuf,
+    max_bytes: u64,
     manifest: Manifest,
     registry: Registry,
     machine: EmbodiedMachine,
@@ -132,10 +133,13 @@ pub fn run(args: &Args) -> Result<u8, Failure> {
         .map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: cannot create: {e}", args.out.display())))?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     let started = Instant::now();
-    let rows = run_all(&platforms, &grid, (total, jobs, args.workers), &args.out)?;
+    let (rows, error) = run_all(&platforms, &grid, (total, jobs, args.workers), &args.out)?;
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&args.out, &platforms, &grid, &rows)?;
-    print_text(&summary(&platforms, &rows, wall, jobs, args.workers, &args.out))?;
+    if let Some(e) = error {
+        return Err(Failure::many(exit::FAULT, [e, format!("{} of {total} runs done", rows.len())]));
+    }
+    print_text(&summary(&platforms, &rows, wall, jobs.min(total), args.workers, &args.out))?;
     Ok(if rows.iter().any(|r| r.measures.outcome == Outcome::Fault.name()) { exit::FAULT } else { exit::SUCCESS })
 }
 
@@ -161,6 +165,7 @@ fn platform(manifest_path: &Path, action: &ActionArgs, scenario: &Path) -> Resul
     Ok(Platform {
         manifest_path: manifest_path.to_path_buf(),
         action: action.action.clone(),
+        max_bytes: action.max_bytes,
         manifest,
         registry,
         machine,
@@ -170,15 +175,16 @@ fn platform(manifest_path: &Path, action: &ActionArgs, scenario: &Path) -> Resul
 }
 
 /// Every run of every platform on `jobs` workers, in grid order; the
-/// progress on stderr when it is a terminal.
+/// progress on stderr when it is a terminal. After an error no further run
+/// starts: the rows done so far, and the error.
 fn run_all(
     platforms: &[Platform],
     grid: &Grid,
     (total, jobs, workers): (usize, usize, Workers),
     out: &Path,
-) -> Result<Vec<Row>, Failure> {
+) -> Result<(Vec<Row>, Option<String>), Failure> {
     let next = AtomicUsize::new(0);
-    let (done, finished) = mpsc::channel::<(usize, Result<Row, String>)>();
+    let (done, finished) = mpsc::channel::<(usize, Option<Row>, Option<String>)>();
     let temp = ScratchDir::new(out)?;
     let first_error = Mutex::new(None);
     let mut rows: Vec<Option<Row>> = (0..total).map(|_| None).collect();
@@ -192,12 +198,23 @@ fn run_all(
                         break;
                     }
                     let (p, point) = (i / grid.len(), grid.point(i % grid.len()));
-                    let row = match workers {
+                    let run = match workers {
                         Workers::Threads => in_thread(&platforms[p], grid, &point),
-                        Workers::Processes => in_process(&platforms[p], grid, &point, &temp.join(format!("{i}.toml"))),
+                        Workers::Processes => {
+                            in_process(&platforms[p], grid, &point, &temp.join(format!("{i}.toml"))).map(|m| (m, None))
+                        }
                     };
-                    let row = row.map(|measures| Row { platform: p, point, measures });
-                    if done.send((i, row)).is_err() {
+                    // An error, or a run after which no other may start:
+                    // no worker takes another run.
+                    let (row, stop) = match run {
+                        Ok((measures, stop)) => (Some(Row { platform: p, point, measures }), stop),
+                        Err(e) => (None, Some(e)),
+                    };
+                    if stop.is_some() {
+                        next.store(total, Ordering::Relaxed);
+                    }
+                    let last = stop.is_some();
+                    if done.send((i, row, stop)).is_err() || last {
                         break;
                     }
                 }
@@ -205,23 +222,17 @@ fn run_all(
         }
         drop(done);
         let mut progress = Progress::new(total);
-        for (i, row) in finished {
-            match row {
-                Ok(row) => rows[i] = Some(row),
-                Err(e) => {
-                    // The first error ends the sweep: the workers stop taking runs.
-                    next.store(total, Ordering::Relaxed);
-                    first_error.lock().expect("not poisoned").get_or_insert(e);
-                }
+        for (i, row, stop) in finished {
+            rows[i] = row;
+            if let Some(e) = stop {
+                first_error.lock().expect("not poisoned").get_or_insert(e);
             }
             progress.advance();
         }
         progress.finish();
     });
-    if let Some(e) = first_error.into_inner().expect("not poisoned") {
-        return Err(Failure::new(exit::FAULT, e));
-    }
-    Ok(rows.into_iter().flatten().collect())
+    let error = first_error.into_inner().expect("not poisoned");
+    Ok((rows.into_iter().flatten().collect(), error))
 }
 
 /// Where process workers' scenario files go while they run: a folder of
@@ -248,7 +259,10 @@ impl Drop for ScratchDir {
 }
 
 /// One run in this thread: its own components and drivers, its own world.
-fn in_thread(p: &Platform, grid: &Grid, point: &Point) -> Result<Measures, String> {
+/// A run whose plugin call never returned leaves a thread stuck in the
+/// plugin: its row is kept, with why no further run may start in this
+/// process.
+fn in_thread(p: &Platform, grid: &Grid, point: &Point) -> Result<(Measures, Option<String>), String> {
     let mut scenario = p.scenario.clone();
     scenario.world = grid.world(&p.scenario.world, point).map_err(|e| e.to_string())?;
     scenario.seed = point.seed;
@@ -256,7 +270,13 @@ fn in_thread(p: &Platform, grid: &Grid, point: &Point) -> Result<Measures, Strin
     prepared.use_scenario(&scenario);
     prepared.log_poses();
     let report = prepared.run(&RunOptions::default());
-    Ok(Measures::of(&report, p.lift.as_deref()))
+    let stop = report.fault.as_ref().filter(|_| report.stuck()).map(|f| {
+        format!(
+            "{}: it stays stuck in a plugin call, so no further run may start in this process; the rows of the runs done are written: sweep the rest with --workers processes",
+            f.summary()
+        )
+    });
+    Ok((Measures::of(&report, p.lift.as_deref()), stop))
 }
 
 /// One run as an `eima run` process, its world written as a scenario at `file`.
@@ -270,6 +290,8 @@ fn in_process(p: &Platform, grid: &Grid, point: &Point, file: &Path) -> Result<M
         .arg("--manifest")
         .arg(&p.manifest_path)
         .arg(&p.action)
+        .arg("--max-bytes")
+        .arg(p.max_bytes.to_string())
         .arg("--scenario")
         .arg(file)
         .args(["--json", "--poses"])
@@ -278,10 +300,11 @@ fn in_process(p: &Platform, grid: &Grid, point: &Point, file: &Path) -> Result<M
         .output()
         .map_err(|e| format!("cannot start `eima run`: {e}"))?;
     let _ = std::fs::remove_file(file);
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("`eima run` (exit {:?}) gave no report: {e}", out.status.code()))?;
-    Measures::of_json(&report, p.lift.as_deref())
-        .ok_or_else(|| "`eima run` gave a report without its states".to_owned())
+    // A process that died (an aborting plugin, a signal) is that run's
+    // fault, not the sweep's: its row says how it ended.
+    let died = || Measures::died(&format!("`eima run` ended with {} and no report", out.status));
+    let Ok(report) = serde_json::from_slice::<serde_json::Value>(&out.stdout) else { return Ok(died()) };
+    Ok(Measures::of_json(&report, p.lift.as_deref()).unwrap_or_else(died))
 }
 
 /// `world` as a scenario file: its first object standing for the action's

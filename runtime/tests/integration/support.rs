@@ -194,3 +194,20 @@ fn install_python_packages() -> Result<PathBuf, String> {
     std::fs::write(&done, PYTHON_REQUIREMENTS).map_err(|e| format!("{}: {e}", done.display()))?;
     Ok(site)
 }
+
+/// A platform's manifest with the misbehaving bundle added and `controller`
+/// (a TOML `[[state.controller]]` body) added to the state rule that starts
+/// with `rule`, and `budgets` appended.
+pub fn with_fixture(dir: &Path, manifest: &str, rule: &str, controller: &str, budgets: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join(manifest)).unwrap();
+    let bundles = "[[bundle]]\nname = \"eima_common\"\n";
+    assert!(text.contains(bundles), "{manifest}: {bundles:?}");
+    let mut text = text.replacen(bundles, &format!("{bundles}\n[[bundle]]\nname = \"eima_fixture_misbehaving\"\n"), 1);
+    let at = text.find(rule).unwrap_or_else(|| panic!("{manifest}: no {rule:?}"));
+    let first = at + text[at..].find("[[state.controller]]").unwrap();
+    text.insert_str(first, &format!("[[state.controller]]\n{controller}\n"));
+    text.push_str(&format!("\n{budgets}\n"));
+    let p = dir.join("platform.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}

@@ -23,7 +23,8 @@ fn sweep(manifests: &[&str], vary: &[&str], out: &Path, extra: &[&str]) -> Run {
         cmd.args(["--vary", v]);
     }
     let r: Run = cmd.arg("-o").arg(out).args(extra).output().unwrap().into();
-    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+    // (A plugin's contained panic is reported; eima's own would name its source.)
+    assert!(!r.stderr.contains("panicked at runtime/"), "{}", r.stderr);
     r
 }
 
@@ -201,4 +202,43 @@ fn a_sweep_on_a_terminal_draws_its_progress_bar_and_off_one_nothing() {
     let piped = sweep(&[PANDA], &["mass=1..2:2"], &dir.path().join("pipe"), &[]);
     assert_eq!(piped.code, 0, "{}", piped.stderr);
     assert!(!piped.stderr.contains('\r') && !piped.stdout.contains('\r'), "{:?}", piped.stderr);
+}
+
+/// A run that faults is a row, not the end of the sweep: each run of a
+/// platform whose controller panics gives a `fault` row naming it, in
+/// threads and in processes alike, and the sweep exits 70 with every row
+/// written.
+#[test]
+fn a_run_that_faults_is_a_fault_row_and_the_sweep_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let panic = "id = \"fixture.panic_in_step\"\npriority = 0\nattributes = { after = 3 }";
+    let m = with_fixture(dir.path(), MELFA, "movement = \"free\"", panic, "");
+    for workers in ["threads", "processes"] {
+        let out = dir.path().join(workers);
+        let r = sweep(&[m.to_str().unwrap()], &["mass=1..2:2"], &out, &["--workers", workers]);
+        assert_eq!(r.code, 70, "{workers}: {}\n{}", r.stdout, r.stderr);
+        let rows: Vec<Value> = serde_json::from_str(&fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+        assert_eq!(rows.len(), 2, "{workers}");
+        for row in rows {
+            assert_eq!(row["outcome"], "fault", "{workers}: {row}");
+            assert!(row["fault"].as_str().unwrap().contains("fixture.panic_in_step"), "{workers}: {row}");
+        }
+    }
+}
+
+/// Regression (review): a plugin call that never returns leaves a thread
+/// stuck in this process. The sweep starts no further run, writes the rows
+/// of the runs done, and says to sweep the rest with processes (exit 70).
+#[test]
+fn a_stuck_run_ends_a_threaded_sweep_with_the_rows_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let hang = "id = \"fixture.hang_in_step\"\npriority = 0";
+    let m = with_fixture(dir.path(), "tests/fixtures/manifests/test_platform.toml", "movement = \"guarded\"", hang, "");
+    let out = dir.path().join("out");
+    let r = sweep(&[m.to_str().unwrap()], &["mass=1..3:3"], &out, &["--jobs", "1"]);
+    assert_eq!(r.code, 70, "{}\n{}", r.stdout, r.stderr);
+    assert!(r.stderr.contains("stuck") && r.stderr.contains("--workers processes"), "{}", r.stderr);
+    assert!(r.stderr.contains("1 of 3 runs done"), "{}", r.stderr);
+    let csv = fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "the one run done: {csv}");
 }
