@@ -98,6 +98,17 @@ pub struct ParallelGrip {
     last_velocity: Vector3<f64>,
 }
 
+/// How a stuck object is held ([`ParallelGrip::hold`]): where, the pads'
+/// tangential force on it, what the hand carries, the torque about the
+/// squeeze axis, and whether its support still holds it up.
+struct Hold {
+    held_at: Vector3<f64>,
+    pad_force: Vector3<f64>,
+    carried: Vector3<f64>,
+    torque: f64,
+    supported: bool,
+}
+
 /// An object's extent in the grasp frame: its centre and half extents along x, y, z.
 struct Extent {
     center: Vector3<f64>,
@@ -162,6 +173,47 @@ impl ParallelGrip {
             let inside = (fits || gripped) && across && e.center.z.abs() < 0.5 * self.pad.height + e.half.z;
             inside.then_some((i, e))
         })
+    }
+
+    /// Where a stuck object is held and with what: rigid pads hold it at
+    /// its `anchor` with what it `needed` (the support carrying what pushes
+    /// down while it rests, `on_support.1`); compliant ones shear under the
+    /// load, so it hangs below its anchor by load/2k, and on its support
+    /// (top `on_support.0`) the pads pull with k times their shear until it
+    /// lifts off. `patch` is the contact patch's centre, `y_axis` the squeeze axis.
+    fn hold(
+        &self,
+        o: &crate::world::Object,
+        anchor: &Isometry3<f64>,
+        mut needed: Vector3<f64>,
+        (patch, y_axis): (&Vector3<f64>, &Vector3<f64>),
+        (top, on_support): (f64, bool),
+    ) -> Hold {
+        match self.pad.shear_stiffness {
+            None => {
+                if on_support {
+                    needed.z = needed.z.min(0.0);
+                }
+                let torque = y_axis.dot(&(o.pose.translation.vector - patch).cross(&needed)).abs();
+                let pad_force = needed - y_axis * needed.dot(y_axis);
+                Hold { held_at: anchor.translation.vector, pad_force, carried: needed, torque, supported: false }
+            }
+            Some(k) => {
+                let k = 2.0 * k;
+                let sag = -(needed - y_axis * needed.dot(y_axis)) / k;
+                let mut x = anchor.translation.vector + sag;
+                let rest_z = o.pose.translation.z + (top - o.bottom());
+                let supported = x.z < rest_z;
+                if supported {
+                    x.z = rest_z;
+                }
+                let pad_force = -k * (x - anchor.translation.vector);
+                let torque = y_axis.dot(&(x - patch).cross(&pad_force)).abs();
+                // The squeeze axis's share the pads take rigidly.
+                let carried = pad_force + y_axis * needed.dot(y_axis);
+                Hold { held_at: x, pad_force, carried, torque, supported }
+            }
+        }
     }
 
     /// Advances the grip by `dt` with the grasp frame at `grasp` (world),
@@ -285,7 +337,7 @@ impl ParallelGrip {
         let m = o.mass;
         let on_support = o.bottom() <= top + 1e-6;
         // The force the fingers must apply for the object to follow the hand.
-        let mut needed = m * (acceleration + GRAVITY * Vector3::z());
+        let needed = m * (acceleration + GRAVITY * Vector3::z());
         let anchor = grasp * offset;
         // Where the object is held, and the pads' force on it: rigid pads
         // hold it at its anchor with what it needs (the support carrying
@@ -293,30 +345,9 @@ impl ParallelGrip {
         // object hangs below its anchor by load/k, and on its support the
         // pads pull with k times their shear until it lifts off.
         let patch = grasp * Point3::new(cx, 0.0, cz);
-        // (Each arm also gives what the hand carries while the object
-        // sticks: with the squeeze axis's share, which the pads take rigidly.)
-        let (held_at, pad_force, carried, torque, supported) = match self.pad.shear_stiffness {
-            None => {
-                if on_support && velocity.z <= 1e-9 {
-                    needed.z = needed.z.min(0.0);
-                }
-                let torque = y_axis.dot(&(o.pose.translation.vector - patch.coords).cross(&needed)).abs();
-                (anchor.translation.vector, needed - y_axis * needed.dot(&y_axis), needed, torque, false)
-            }
-            Some(k) => {
-                let k = 2.0 * k;
-                let sag = -(needed - y_axis * needed.dot(&y_axis)) / k;
-                let mut x = anchor.translation.vector + sag;
-                let rest_z = o.pose.translation.z + (top - o.bottom());
-                let supported = x.z < rest_z;
-                if supported {
-                    x.z = rest_z;
-                }
-                let pad_force = -k * (x - anchor.translation.vector);
-                let torque = y_axis.dot(&(x - patch.coords).cross(&pad_force)).abs();
-                (x, pad_force, pad_force + y_axis * needed.dot(&y_axis), torque, supported)
-            }
-        };
+        let on_it = on_support && velocity.z <= 1e-9;
+        let hold = self.hold(o, &anchor, needed, (&patch.coords, &y_axis), (top, on_it));
+        let Hold { held_at, pad_force, carried, torque, supported } = hold;
         let mu = if was_sliding { o.kinetic_friction } else { o.static_friction };
         let capacity = 2.0 * mu * force;
         let utilisation = (pad_force.norm() / capacity).powi(2) + (torque / (lever * capacity)).powi(2);
