@@ -423,8 +423,8 @@ impl<const N: usize> Arm<N> {
     /// the limits.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         let jac = self.jacobian(q);
-        let jjt = jac * jac.transpose();
-        let Some(plain) = (jjt + Matrix6::identity() * 1e-12).cholesky() else {
+        let jjt = gram(&jac);
+        let Some(plain) = Chol6::new(&jjt, 1e-12) else {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         };
         // Far from a singularity the estimate is refreshed every few steps
@@ -445,11 +445,7 @@ impl<const N: usize> Arm<N> {
         } else {
             MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
         };
-        let damped = if damping > 0.0 {
-            (jjt + Matrix6::identity() * (damping * damping + 1e-12)).cholesky()
-        } else {
-            Some(plain)
-        };
+        let damped = if damping > 0.0 { Chol6::new(&jjt, damping * damping + 1e-12) } else { Some(plain) };
         let Some(chol) = damped else {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         };
@@ -532,16 +528,98 @@ impl<const N: usize> Arm<N> {
     }
 }
 
+/// J Jᵀ of a 6 × `N` Jacobian, bit for bit nalgebra's `jac * jac.transpose()`
+/// (each entry the products over the joints summed in order from the first),
+/// each entry computed once (the matrix is symmetric) and without the
+/// transpose's copy.
+fn gram<const N: usize>(jac: &SMatrix<f64, 6, N>) -> Matrix6<f64> {
+    let a = jac.as_slice(); // column-major: a[6 k + i] = J[i, k]
+    let mut out = [[0.0; 6]; 6];
+    for i in 0..6 {
+        for j in 0..=i {
+            let mut s = a[i] * a[j];
+            for k in 1..N {
+                s += a[6 * k + i] * a[6 * k + j];
+            }
+            out[i][j] = s;
+            out[j][i] = s;
+        }
+    }
+    Matrix6::from_fn(|i, j| out[j][i])
+}
+
+/// The Cholesky factor L (L Lᵀ = M + shift·I) of a 6 × 6 symmetric matrix,
+/// computed and applied in nalgebra's order of operations (`Cholesky::new`
+/// of `M + I * shift`, and its `solve`), so bit for bit its results, on
+/// plain arrays: no views, no copies of the factor, no bounds checks.
+#[derive(Debug, Clone, Copy)]
+struct Chol6 {
+    /// `l[c][r]`: column c, row r ≥ c.
+    l: [[f64; 6]; 6],
+}
+
+impl Chol6 {
+    /// The factor of `m + shift·I`; `None` where nalgebra's is (a zero or
+    /// negative pivot: the matrix is not positive definite).
+    // (Indexed loops: iterators over the columns' tails compile to more
+    // instructions here.)
+    #[allow(clippy::needless_range_loop)]
+    fn new(m: &Matrix6<f64>, shift: f64) -> Option<Self> {
+        let mut l = [[0.0; 6]; 6];
+        for (c, col) in l.iter_mut().enumerate() {
+            for (r, v) in col.iter_mut().enumerate().skip(c) {
+                // (The identity's zeros are added too: x + 0 is x but for −0.)
+                *v = m[(r, c)] + if r == c { shift } else { 0.0 };
+            }
+        }
+        for j in 0..6 {
+            for k in 0..j {
+                let f = -l[k][j];
+                for i in j..6 {
+                    l[j][i] += f * l[k][i];
+                }
+            }
+            let d = l[j][j];
+            // (nalgebra's `try_sqrt`: none of zero, a negative or NaN.)
+            if d.is_nan() || d <= 0.0 {
+                return None;
+            }
+            let s = d.sqrt();
+            l[j][j] = s;
+            for i in j + 1..6 {
+                l[j][i] /= s;
+            }
+        }
+        Some(Chol6 { l })
+    }
+
+    /// x with (M + shift·I) x = b.
+    fn solve(&self, b: &Vector6<f64>) -> Vector6<f64> {
+        let l = &self.l;
+        let mut x = [b[0], b[1], b[2], b[3], b[4], b[5]];
+        for i in 0..6 {
+            let c = x[i] / l[i][i];
+            x[i] = c;
+            for r in i + 1..6 {
+                x[r] += -c * l[i][r];
+            }
+        }
+        for i in (0..6).rev() {
+            let mut dot = 0.0;
+            for r in i + 1..6 {
+                dot += l[i][r] * x[r];
+            }
+            x[i] = (x[i] - dot) / l[i][i];
+        }
+        Vector6::from(x)
+    }
+}
+
 /// The smallest singular value of a Jacobian from J Jᵀ and its Cholesky
 /// factor, by inverse iteration from `direction` (updated): a few Cholesky solves, far cheaper than an
 /// eigendecomposition, and an upper bound that is tight near a singularity
 /// (where it matters). Zero if J Jᵀ is singular.
-fn smallest_singular_value(
-    jjt: &Matrix6<f64>,
-    chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
-    direction: &mut Vector6<f64>,
-    iterations: usize,
-) -> f64 {
+fn smallest_singular_value(jjt: &Matrix6<f64>, chol: &Chol6, direction: &mut Vector6<f64>, iterations: usize) -> f64 {
     let mut rayleigh = f64::INFINITY;
     for _ in 0..iterations {
         let w = chol.solve(direction);
@@ -636,7 +714,7 @@ mod tests {
             let jjt = jac * jac.transpose();
             let exact = jjt.symmetric_eigenvalues().min().max(0.0).sqrt();
             let mut cold = Vector6::from_element(1.0 / 6.0_f64.sqrt());
-            let estimate = smallest_singular_value(&jjt, &jjt.cholesky().unwrap(), &mut cold, 12);
+            let estimate = smallest_singular_value(&jjt, &Chol6::new(&jjt, 0.0).unwrap(), &mut cold, 12);
             assert!(estimate >= exact - 1e-9, "an upper bound: {estimate} < {exact}");
             // Where damping is decided (near a singularity) the estimate is tight.
             let slack = if exact < 2.0 * SINGULAR_REGION { 1.03 } else { 1.15 };
@@ -996,5 +1074,154 @@ mod tests {
         assert!(q[2] < 2.58, "S3 moved towards the middle of its range: {}", q[2]);
         let now = arm.tool_in_world(&q);
         assert!((now.translation.vector - tool.translation.vector).norm() < 2e-3);
+    }
+
+    // --- the linear algebra by hand against nalgebra's, bit for bit ---
+
+    /// [`Arm::velocity_step`] as it was before [`gram`] and [`Chol6`]:
+    /// nalgebra's product, Cholesky factorisation and solve.
+    fn velocity_step_nalgebra<const N: usize>(
+        arm: &Arm<N>,
+        q: &mut [f64; N],
+        twist: &Vector6<f64>,
+        dt: f64,
+    ) -> VelocityStep {
+        let jac = arm.jacobian(q);
+        let jjt = jac * jac.transpose();
+        let Some(plain) = (jjt + Matrix6::identity() * 1e-12).cholesky() else {
+            return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
+        };
+        // Far from a singularity the estimate is refreshed every few steps
+        // only (σ_min changes slowly as the arm moves); near one, every step.
+        let (last_sigma, age) = arm.last_sigma.get();
+        let sigma_min = if last_sigma > 2.0 * SINGULAR_REGION && age < SIGMA_REFRESH {
+            arm.last_sigma.set((last_sigma, age + 1));
+            last_sigma
+        } else {
+            let mut direction = arm.least_direction.get();
+            let sigma = smallest_singular_value_nalgebra(&jjt, &plain, &mut direction, 2);
+            arm.least_direction.set(direction);
+            arm.last_sigma.set((sigma, 0));
+            sigma
+        };
+        let damping = if sigma_min >= SINGULAR_REGION {
+            0.0
+        } else {
+            MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
+        };
+        let damped = if damping > 0.0 {
+            (jjt + Matrix6::identity() * (damping * damping + 1e-12)).cholesky()
+        } else {
+            Some(plain)
+        };
+        let Some(chol) = damped else {
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        };
+        let dq: SVector<f64, N> = if N > 6 {
+            // Null-space motion towards the middle of each joint's range,
+            // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
+            // in one solve as q̇₀ + J⁺ (v − J q̇₀).
+            let q0 = SVector::<f64, N>::from_fn(|i, _| arm.centring[i].1 * (q[i] - arm.centring[i].0));
+            q0 + jac.tr_mul(&chol.solve(&(twist - jac * q0)))
+        } else {
+            jac.tr_mul(&chol.solve(twist))
+        };
+        if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
+            // A non-finite twist (or step) moves nothing.
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        }
+        let mut scale: f64 = 1.0;
+        let mut at_limit = false;
+        for (i, j) in arm.joints.iter().enumerate() {
+            let v = dq[i];
+            if v.abs() < 1e-15 {
+                continue;
+            }
+            // Room left in the direction of motion.
+            let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
+            let allowed = allowed_speed(j, room, dt);
+            if allowed < j.max_speed {
+                at_limit |= allowed < v.abs();
+            }
+            if allowed < v.abs() {
+                scale = scale.min(allowed / v.abs());
+            }
+        }
+        for (i, j) in arm.joints.iter().enumerate() {
+            q[i] = (q[i] + dq[i] * scale * dt).clamp(j.min, j.max);
+        }
+        VelocityStep { scale, min_singular_value: sigma_min, damping, at_limit }
+    }
+
+    fn smallest_singular_value_nalgebra(
+        jjt: &Matrix6<f64>,
+        chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
+        direction: &mut Vector6<f64>,
+        iterations: usize,
+    ) -> f64 {
+        let mut rayleigh = f64::INFINITY;
+        for _ in 0..iterations {
+            let w = chol.solve(direction);
+            let n = w.norm();
+            if !n.is_finite() || n == 0.0 {
+                *direction = Vector6::from_element(1.0 / 6.0_f64.sqrt());
+                return 0.0;
+            }
+            *direction = w / n;
+            rayleigh = direction.dot(&(jjt * *direction));
+        }
+        rayleigh.max(0.0).sqrt()
+    }
+
+    /// Random walks of twists (near singularities, into limits, stopping),
+    /// on both DH arms and a chain: the joints after every step are
+    /// nalgebra's path's bit for bit, and so is what the step reports.
+    #[test]
+    fn the_velocity_step_by_hand_is_nalgebras_bit_for_bit() {
+        fn walk<const N: usize>(arm: &Arm<N>, rng: &mut Rng) {
+            let (a, b) = (arm.clone(), arm.clone());
+            let (mut damped, mut limited) = (0, 0);
+            for start in 0..20 {
+                let mut q = random_q(arm, rng, 0.0);
+                if start % 3 == 0 {
+                    q[N - 2] = 1e-4 * (rng.uniform() - 0.5); // a wrist singularity
+                }
+                let (mut qa, mut qb) = (q, q);
+                for k in 0..400 {
+                    let mut twist = Vector6::from_fn(|_, _| rng.uniform() - 0.5);
+                    if k % 50 == 0 {
+                        twist *= 0.0;
+                    } else if k % 7 == 0 {
+                        twist *= 20.0;
+                    }
+                    let dt = if k % 97 == 0 { 0.01 } else { 0.001 };
+                    let sa = a.velocity_step(&mut qa, &twist, dt);
+                    let sb = velocity_step_nalgebra(&b, &mut qb, &twist, dt);
+                    let bits = |q: &[f64; N]| q.map(f64::to_bits);
+                    assert_eq!(bits(&qa), bits(&qb), "start {start} step {k}");
+                    assert_eq!(
+                        [sa.scale, sa.min_singular_value, sa.damping].map(f64::to_bits),
+                        [sb.scale, sb.min_singular_value, sb.damping].map(f64::to_bits)
+                    );
+                    assert_eq!(sa.at_limit, sb.at_limit);
+                    damped += usize::from(sa.damping > 0.0);
+                    limited += usize::from(sa.scale < 1.0);
+                }
+            }
+            assert!(damped > 100 && limited > 100, "the walks reach singularities ({damped}) and limits ({limited})");
+        }
+        let mut rng = Rng::new(5);
+        walk(&rv3sb(Isometry3::identity(), Isometry3::translation(0.0, 0.0, 0.1)), &mut rng);
+        walk(&pa10(Isometry3::translation(-0.4, 0.0, 0.0), Isometry3::translation(0.0, 0.0, 0.2)), &mut rng);
+        let pa = pa10(Isometry3::identity(), Isometry3::identity());
+        let origins = std::array::from_fn(|i| pa.joints()[i].transform(0.0));
+        let chain = Arm::from_chain(
+            origins,
+            *pa.joints(),
+            Isometry3::translation(0.0, 0.0, 0.1),
+            Isometry3::identity(),
+            Isometry3::identity(),
+        );
+        walk(&chain, &mut rng);
     }
 }
