@@ -148,6 +148,9 @@ pub struct BarrettHand {
     /// The closing directions and the spread they are for (the spread
     /// moves only while the hand reshapes: no sine and cosine a tick).
     directions: Cell<(f64, [Vector2<f64>; 3])>,
+    /// How far from the palm's axis an object may be for the fingers to
+    /// reach it: the farthest knuckle and 10 cm, m.
+    reach: f64,
 }
 
 impl BarrettGeometry {
@@ -218,6 +221,7 @@ impl BarrettHand {
             last_velocity: Vector3::zeros(),
             capacity: None,
             directions: Cell::new((0.0, geometry.directions(0.0))),
+            reach: geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1,
         }
     }
 
@@ -236,7 +240,7 @@ impl BarrettHand {
     /// The object the fingertips can reach (its vertical extent overlapping
     /// the pads) nearest the palm's axis, if any, and its centre in G.
     fn candidate(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Point3<f64>)> {
-        let reach = self.geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1;
+        let reach = self.reach;
         let z = grasp.rotation * Vector3::z();
         // The nearest to the palm's axis of those within the fingers' reach.
         (0..world.objects.len())

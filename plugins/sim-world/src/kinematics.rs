@@ -228,6 +228,10 @@ pub struct Arm<const N: usize> {
     /// times a tick.
     /// (NaN joint values before the first: never equal to any.)
     last_chain: RefCell<([f64; N], [Frame; N])>,
+    /// The tool centre point's pose at the last chain's joints, once asked
+    /// for (a driver moves the arm, then asks for the tool to step the hand
+    /// and again to publish it).
+    last_tool: Cell<Option<Isometry3<f64>>>,
     /// Each joint's θ's sine and cosine, near the last exact ones.
     joint_trig: RefCell<[SinCos; N]>,
     /// The base's inverse, for the flange in the base frame.
@@ -250,6 +254,7 @@ impl<const N: usize> Arm<N> {
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
             last_sigma: Cell::new((0.0, 0)),
             last_chain: RefCell::new(([f64::NAN; N], [Frame::from_isometry(&base); N])),
+            last_tool: Cell::new(None),
             joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
             centring: joints.map(|j| centring(&j)),
@@ -329,6 +334,7 @@ impl<const N: usize> Arm<N> {
                 }
             }
             *at = *q;
+            self.last_tool.set(None);
         }
         f(frames)
     }
@@ -356,15 +362,26 @@ impl<const N: usize> Arm<N> {
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.with_chain(q, |frames| self.flange_of(frames).then(&self.tool_frame).to_isometry())
+        self.with_chain(q, |frames| self.tool_of(frames))
+    }
+
+    /// The tool from the chain's frames (computed once per chain).
+    fn tool_of(&self, frames: &[Frame; N]) -> Isometry3<f64> {
+        if let Some(tool) = self.last_tool.get() {
+            return tool;
+        }
+        let tool = self.flange_of(frames).then(&self.tool_frame).to_isometry();
+        self.last_tool.set(Some(tool));
+        tool
     }
 
     /// The tool centre point in the world and the origins of the joint
     /// frames 1…N (the last is the flange), from one pass over the chain.
     pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
         self.with_chain(q, |frames| {
-            let shown = self.shown_frames(frames);
-            (shown[N - 1].then(&self.tool_frame).to_isometry(), shown.map(|f| Point3::from(f.p)))
+            let mut origins = frames.map(|f| Point3::from(f.p));
+            origins[N - 1] = Point3::from(self.flange_of(frames).p);
+            (self.tool_of(frames), origins)
         })
     }
 

@@ -8,6 +8,8 @@
 //! contacts' Coulomb friction capacity covers the load.
 
 pub use eima_world::{NOMINAL_KINETIC_FRICTION, NOMINAL_STATIC_FRICTION, ObjectSpec, ObstacleSpec, Shape, WorldSpec};
+use std::cell::Cell;
+
 use nalgebra::{Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::rng::Rng;
@@ -210,6 +212,25 @@ pub struct Object {
     /// perfectly even, and it is by such features that a tactile array sees
     /// an object slide.
     pub texture: [(f64, f64, f64); 2],
+    /// [`Object::texture_rows`]' rotation per step of each ripple, and the
+    /// step and wavelengths it is for.
+    texture_steps: TextureSteps,
+}
+
+/// A cache of the step rotations of [`Object::texture_rows`] (the pads'
+/// pitch is the step, call after call): ((step, wavelengths), (sin, cos) per
+/// ripple). Any two are equal (a cache does not make objects differ).
+#[derive(Debug, Clone, Default)]
+struct TextureSteps(Cell<Option<TextureStep>>);
+
+/// [`TextureSteps`]' entry: what it was computed for (the step and the
+/// ripples' wavelengths), and each ripple's (sin, cos) of one step.
+type TextureStep = ((f64, [f64; 2]), [(f64, f64); 2]);
+
+impl PartialEq for TextureSteps {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl Object {
@@ -245,9 +266,17 @@ impl Object {
     /// next value by the angle-addition rotation) instead of one per row.
     pub fn texture_rows(&self, s0: f64, step: f64, out: &mut [f64]) {
         out.fill(1.0);
-        for (a, l, p) in &self.texture {
+        let key = (step, self.texture.map(|(_, l, _)| l));
+        let steps = match self.texture_steps.0.get() {
+            Some((at, steps)) if at == key => steps,
+            _ => {
+                let steps = self.texture.map(|(_, l, _)| (std::f64::consts::TAU * step / l).sin_cos());
+                self.texture_steps.0.set(Some((key, steps)));
+                steps
+            }
+        };
+        for ((a, l, p), (sd, cd)) in self.texture.iter().zip(steps) {
             let (mut sin, mut cos) = (std::f64::consts::TAU * s0 / l + p).sin_cos();
-            let (sd, cd) = (std::f64::consts::TAU * step / l).sin_cos();
             for t in out.iter_mut() {
                 *t += a * sin;
                 (sin, cos) = (sin * cd + cos * sd, cos * cd - sin * sd);
@@ -306,6 +335,7 @@ impl World {
                     velocity: Vector3::zeros(),
                     phase: Phase::Resting,
                     texture: [ripple(0.018), ripple(0.007)],
+                    texture_steps: TextureSteps::default(),
                 }
             })
             .collect();
