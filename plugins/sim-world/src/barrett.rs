@@ -238,20 +238,24 @@ impl BarrettHand {
     }
 
     /// The object the fingertips can reach (its vertical extent overlapping
-    /// the pads) nearest the palm's axis, if any, and its centre in G.
-    fn candidate(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Point3<f64>)> {
+    /// the pads) nearest the palm's axis, if any, its centre in G and its
+    /// half extent along G's z (`z`, world frame).
+    fn candidate(&self, world: &World, grasp: &Isometry3<f64>, z: &Vector3<f64>) -> Option<(usize, Point3<f64>, f64)> {
         let reach = self.reach;
-        let z = grasp.rotation * Vector3::z();
         // The nearest to the palm's axis of those within the fingers' reach.
         (0..world.objects.len())
             .filter_map(|i| {
                 let o = &world.objects[i];
                 let c = grasp.inverse_transform_point(&Point3::from(o.pose.translation.vector));
                 let near = c.coords.xy().norm();
-                (near < reach && c.z.abs() < 0.5 * self.geometry.pad[1] + o.support(&z) + 0.05).then_some((i, c, near))
+                if near >= reach {
+                    return None;
+                }
+                let half = o.support(z);
+                (c.z.abs() < 0.5 * self.geometry.pad[1] + half + 0.05).then_some((i, c, near, half))
             })
             .min_by(|a, b| a.2.total_cmp(&b.2))
-            .map(|(i, c, _)| (i, c))
+            .map(|(i, c, _, half)| (i, c, half))
     }
 
     /// Advances the hand by `dt` with G at `grasp` (world).
@@ -272,14 +276,14 @@ impl BarrettHand {
             (self.spread - ds).max(spread_target)
         };
 
-        let candidate = self.candidate(world, grasp);
-        let object = candidate.map(|(i, _)| i);
-        let centre = candidate.map_or(Point3::origin(), |(_, c)| c);
-        // The object's height range in G, for whether a fingertip pad overlaps it.
         let z_axis = grasp.rotation * Vector3::z();
-        let extent = object.map(|o| {
+        let candidate = self.candidate(world, grasp, &z_axis);
+        let object = candidate.map(|(i, _, _)| i);
+        let centre = candidate.map_or(Point3::origin(), |(_, c, _)| c);
+        // The object's height range in G, for whether a fingertip pad overlaps it.
+        let extent = candidate.map(|(o, _, half)| {
             let ob = &world.objects[o];
-            (z_axis.dot(&(ob.pose.translation.vector - grasp.translation.vector)), ob.support(&z_axis))
+            (z_axis.dot(&(ob.pose.translation.vector - grasp.translation.vector)), half)
         });
         let mut squeeze = [0.0; 3];
         let mut caps = [0.0; 3];
