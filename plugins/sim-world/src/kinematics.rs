@@ -86,6 +86,28 @@ impl Frame {
         Frame { r: self.r * next.r, p: self.p + self.r * next.p }
     }
 
+    /// Whether this frame turns about its x only: its rotation's first row
+    /// and column are (r₀₀, 0, 0), the zeros exact (the identity, a URDF
+    /// origin of roll only, a tool turned half a turn about x).
+    fn turns_about_x(&self) -> bool {
+        let r = &self.r;
+        r[(0, 1)] == 0.0 && r[(0, 2)] == 0.0 && r[(1, 0)] == 0.0 && r[(2, 0)] == 0.0
+    }
+
+    /// [`then`](Self::then) for a `next` that [turns about x](Self::turns_about_x)
+    /// only, without the products with its exact zeros: each entry is the
+    /// general product's sum of the same products in the same order, less
+    /// terms that are zero, so bit for bit its value (but for the sign of
+    /// an entry that is exactly zero).
+    fn then_about_x(&self, next: &Frame) -> Frame {
+        let (c0, c1, c2) = (self.r.column(0), self.r.column(1), self.r.column(2));
+        let n = &next.r;
+        let x = c0 * n[(0, 0)];
+        let y = c1 * n[(1, 1)] + c2 * n[(2, 1)];
+        let z = c1 * n[(1, 2)] + c2 * n[(2, 2)];
+        Frame { r: Matrix3::from_columns(&[x, y, z]), p: self.p + self.r * next.p }
+    }
+
     /// `self.then(&Frame::dh(j, twist, theta))` by the DH frame's structure
     /// (a rotation about z, then one about x): with c₀, c₁, c₂ this frame's
     /// axes, u = cos θ c₀ + sin θ c₁ and v = cos θ c₁ − sin θ c₀, the axes
@@ -195,6 +217,27 @@ fn centring(j: &DhJoint) -> (f64, f64) {
     (mid, gain)
 }
 
+/// A constant frame of a chain (a joint's origin, the flange, the tool) and
+/// whether it [turns about x](Frame::turns_about_x) only.
+#[derive(Debug, Clone, Copy)]
+struct Fixed {
+    frame: Frame,
+    about_x: bool,
+}
+
+impl Fixed {
+    fn new(t: &Isometry3<f64>) -> Self {
+        let frame = Frame::from_isometry(t);
+        Fixed { frame, about_x: frame.turns_about_x() }
+    }
+
+    /// `t` followed by this frame.
+    #[inline]
+    fn after(&self, t: &Frame) -> Frame {
+        if self.about_x { t.then_about_x(&self.frame) } else { t.then(&self.frame) }
+    }
+}
+
 /// How an arm's joints are laid out.
 #[derive(Debug, Clone, Copy)]
 enum Layout<const N: usize> {
@@ -203,7 +246,7 @@ enum Layout<const N: usize> {
     Dh,
     /// A chain: frame i = frame i−1 · originᵢ · Rz(qᵢ + offset); joint i turns
     /// about frame i's own z; the flange is `flange` after frame N.
-    Chain { origins: [Frame; N], flange: Frame },
+    Chain { origins: [Fixed; N], flange: Fixed },
 }
 
 /// A serial arm of `N` revolute joints, its base in the world and its tool
@@ -217,7 +260,7 @@ pub struct Arm<const N: usize> {
     base: Isometry3<f64>,
     base_frame: Frame,
     tool: Isometry3<f64>,
-    tool_frame: Frame,
+    tool_frame: Fixed,
     /// The last estimate of J Jᵀ's least eigenvector: inverse iteration
     /// started from it converges in a few solves, the arm having moved little.
     least_direction: Cell<Vector6<f64>>,
@@ -249,7 +292,7 @@ impl<const N: usize> Arm<N> {
             joints,
             base_frame: Frame::from_isometry(&base),
             base,
-            tool_frame: Frame::from_isometry(&tool),
+            tool_frame: Fixed::new(&tool),
             tool,
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
             last_sigma: Cell::new((0.0, 0)),
@@ -276,10 +319,7 @@ impl<const N: usize> Arm<N> {
     ) -> Self {
         let joints = limits.map(|j| DhJoint { d: 0.0, a: 0.0, alpha: 0.0, ..j });
         Self {
-            layout: Layout::Chain {
-                origins: origins.map(|o| Frame::from_isometry(&o)),
-                flange: Frame::from_isometry(&flange),
-            },
+            layout: Layout::Chain { origins: origins.map(|o| Fixed::new(&o)), flange: Fixed::new(&flange) },
             ..Self::new(joints, base, tool)
         }
     }
@@ -328,7 +368,7 @@ impl<const N: usize> Arm<N> {
                 }
                 Layout::Chain { origins, .. } => {
                     for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-                        t = t.then(&origins[i]).then_rz(trig[i].at(qi + j.theta_offset));
+                        t = origins[i].after(&t).then_rz(trig[i].at(qi + j.theta_offset));
                         frames[i] = t;
                     }
                 }
@@ -343,7 +383,7 @@ impl<const N: usize> Arm<N> {
     fn flange_of(&self, frames: &[Frame; N]) -> Frame {
         match &self.layout {
             Layout::Dh => frames[N - 1],
-            Layout::Chain { flange, .. } => frames[N - 1].then(flange),
+            Layout::Chain { flange, .. } => flange.after(&frames[N - 1]),
         }
     }
 
@@ -370,7 +410,7 @@ impl<const N: usize> Arm<N> {
         if let Some(tool) = self.last_tool.get() {
             return tool;
         }
-        let tool = self.flange_of(frames).then(&self.tool_frame).to_isometry();
+        let tool = self.tool_frame.after(&self.flange_of(frames)).to_isometry();
         self.last_tool.set(Some(tool));
         tool
     }
@@ -1240,5 +1280,30 @@ mod tests {
             Isometry3::identity(),
         );
         walk(&chain, &mut rng);
+    }
+
+    /// A frame turned about x only (URDF origins of roll only, the identity,
+    /// a tool turned half a turn about x) follows another by the product
+    /// without its zeros: the general product's value, entry for entry.
+    #[test]
+    fn the_product_with_a_turn_about_x_is_the_general_one_bit_for_bit() {
+        let mut rng = Rng::new(21);
+        let mut u = || 4.0 * (rng.uniform() - 0.5);
+        for k in 0..2000 {
+            let t = Frame::from_isometry(&Isometry3::new(Vector3::new(u(), u(), u()), Vector3::new(u(), u(), u())));
+            let roll = match k % 4 {
+                0 => 0.0,
+                1 => std::f64::consts::FRAC_PI_2 * if k % 8 == 1 { 1.0 } else { -1.0 },
+                2 => std::f64::consts::PI,
+                _ => u(),
+            };
+            let rotation = UnitQuaternion::from_euler_angles(roll, 0.0, 0.0);
+            let next = Fixed::new(&Isometry3::from_parts(Translation3::new(u(), 0.0, u()), rotation));
+            assert!(next.about_x, "roll {roll}");
+            let (fast, general) = (next.after(&t), t.then(&next.frame));
+            assert!(fast.r == general.r && fast.p == general.p, "roll {roll}: {fast:?} vs {general:?}");
+        }
+        let turned = Fixed::new(&Isometry3::rotation(Vector3::new(0.0, 0.3, 0.0)));
+        assert!(!turned.about_x, "a turn about y is not");
     }
 }
