@@ -481,9 +481,11 @@ impl<const N: usize> Arm<N> {
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         let jac = self.jacobian(q);
         let jjt = gram(&jac);
-        let Some(plain) = Chol6::new(&jjt, 1e-12) else {
+        // (One factor, refactored in place if damped: no copies of it.)
+        let mut chol = Chol6 { l: [[0.0; 6]; 6] };
+        if !chol.factor(&jjt, 1e-12) {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
-        };
+        }
         // Far from a singularity the estimate is refreshed every few steps
         // only (σ_min changes slowly as the arm moves); near one, every step.
         let (last_sigma, age) = self.last_sigma.get();
@@ -492,7 +494,7 @@ impl<const N: usize> Arm<N> {
             last_sigma
         } else {
             let mut direction = self.least_direction.get();
-            let sigma = smallest_singular_value(&jjt, &plain, &mut direction, 2);
+            let sigma = smallest_singular_value(&jjt, &chol, &mut direction, 2);
             self.least_direction.set(direction);
             self.last_sigma.set((sigma, 0));
             sigma
@@ -502,10 +504,9 @@ impl<const N: usize> Arm<N> {
         } else {
             MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
         };
-        let damped = if damping > 0.0 { Chol6::new(&jjt, damping * damping + 1e-12) } else { Some(plain) };
-        let Some(chol) = damped else {
+        if damping > 0.0 && !chol.factor(&jjt, damping * damping + 1e-12) {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
-        };
+        }
         let dq: SVector<f64, N> = if N > 6 {
             // Null-space motion towards the middle of each joint's range,
             // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
@@ -618,11 +619,20 @@ struct Chol6 {
 impl Chol6 {
     /// The factor of `m + shift·I`; `None` where nalgebra's is (a zero or
     /// negative pivot: the matrix is not positive definite).
+    #[cfg(test)]
+    fn new(m: &Matrix6<f64>, shift: f64) -> Option<Self> {
+        let mut c = Chol6 { l: [[0.0; 6]; 6] };
+        c.factor(m, shift).then_some(c)
+    }
+
+    /// The factor of `m + shift·I` into this one's storage (a factor is
+    /// never copied); false where nalgebra's has none (a zero or negative
+    /// pivot: the matrix is not positive definite).
     // (Indexed loops: iterators over the columns' tails compile to more
     // instructions here.)
     #[allow(clippy::needless_range_loop)]
-    fn new(m: &Matrix6<f64>, shift: f64) -> Option<Self> {
-        let mut l = [[0.0; 6]; 6];
+    fn factor(&mut self, m: &Matrix6<f64>, shift: f64) -> bool {
+        let l = &mut self.l;
         for (c, col) in l.iter_mut().enumerate() {
             for (r, v) in col.iter_mut().enumerate().skip(c) {
                 // (The identity's zeros are added too: x + 0 is x but for −0.)
@@ -639,7 +649,7 @@ impl Chol6 {
             let d = l[j][j];
             // (nalgebra's `try_sqrt`: none of zero, a negative or NaN.)
             if d.is_nan() || d <= 0.0 {
-                return None;
+                return false;
             }
             let s = d.sqrt();
             l[j][j] = s;
@@ -647,7 +657,7 @@ impl Chol6 {
                 l[j][i] /= s;
             }
         }
-        Some(Chol6 { l })
+        true
     }
 
     /// x with (M + shift·I) x = b.
