@@ -450,8 +450,10 @@ impl HardwareDriver for PandaSim {
         // the hand's housing and fingers and of the arm's joints with the
         // world, and the held object's load; about the tool centre point.
         let opening = step.opening;
+        // (Moved by a translation: the boxes turn with the grasp frame, no
+        // product of rotations.)
         let in_grasp =
-            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Isometry3::translation(x, y, z), half };
+            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Translation3::new(x, y, z), half };
         // (In the grasp frame, +z points back to the flange.)
         let reach = self.tcp_offset;
         let housing_z = reach - 0.5 * HOUSING_SIZE[2];

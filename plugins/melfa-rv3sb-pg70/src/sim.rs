@@ -56,7 +56,7 @@ use eima_sim_world::{
     Arm, CellNoise, CommandWatchdog, DISPLAY_PERIOD, GripContact, Obb, PadGeometry, ParallelGrip, Rng, WatchdogState,
     World, due, link_poses, object_poses, place_arm, pose_array, rv3sb, tool_along_flange,
 };
-use nalgebra::{Isometry3, Point3, Vector3, Vector6};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3, Vector6};
 
 use crate::spec::*;
 
@@ -323,8 +323,10 @@ impl HardwareDriver for MelfaSim {
             0.5 * (FINGER_LENGTH + 0.5 * WEISS_ROWS as f64 * WEISS_PITCH + FINGER_TIP_BELOW_PAD),
         );
         let finger_y = 0.5 * opening + 0.5 * FINGER_SIZE[0];
+        // (Moved by a translation: the boxes turn with the grasp frame, no
+        // product of rotations.)
         let in_grasp =
-            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Isometry3::translation(x, y, z), half };
+            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Translation3::new(x, y, z), half };
         let boxes = [
             in_grasp(0.0, 0.0, FINGER_LENGTH + 0.5 * HOUSING_SIZE[2], Vector3::from(HOUSING_SIZE) * 0.5),
             in_grasp(0.0, finger_y, finger_z, finger_half),

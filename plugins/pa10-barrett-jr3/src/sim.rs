@@ -48,7 +48,7 @@ use eima_sim_world::{
     Arm, BarrettHand, CellNoise, CommandWatchdog, DISPLAY_PERIOD, HandCommand, HandStep, Obb, Rng, WatchdogState,
     World, due, link_poses, object_poses, pa10, place_arm, pose_array, tool_along_flange,
 };
-use nalgebra::{Isometry3, Point3, Vector3, Vector6};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3, Vector6};
 
 use crate::spec::*;
 
@@ -310,7 +310,9 @@ impl HardwareDriver for Pa10Sim {
         // What the JR3 feels: the held object's load, contacts of the palm
         // and fingers with the world, the hand's inertia (its weight biased out).
         let g = r.hand.geometry;
-        let palm = grasp * Isometry3::translation(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
+        // (Boxes moved by translations: they turn with the grasp frame, no
+        // product of rotations.)
+        let palm = grasp * Translation3::new(0.0, 0.0, g.palm_height + 0.5 * BARRETT_BASE_TO_PALM);
         let mut boxes = [Obb { pose: palm, half: Vector3::new(0.045, 0.045, 0.5 * BARRETT_BASE_TO_PALM) }; 4];
         let dirs = r.hand.directions();
         for (k, f) in r.hand.fingers.iter().enumerate() {
@@ -318,7 +320,7 @@ impl HardwareDriver for Pa10Sim {
             let d = dirs[k];
             let mid = g.knuckles[k] + d * (0.5 * u);
             boxes[k + 1] = Obb {
-                pose: grasp * Isometry3::translation(mid.x, mid.y, g.palm_height - 0.5 * w),
+                pose: grasp * Translation3::new(mid.x, mid.y, g.palm_height - 0.5 * w),
                 half: Vector3::new(0.012, 0.012, 0.5 * w),
             };
         }
