@@ -96,6 +96,9 @@ pub struct ParallelGrip {
     jaw_velocity: f64,
     last_position: Option<Vector3<f64>>,
     last_velocity: Vector3<f64>,
+    /// The pads' width and height and their diagonal (the broad phase's
+    /// reach), computed once for them, not every step.
+    pad_diagonal: (f64, f64, f64),
 }
 
 /// An object's extent in the grasp frame: its centre and half extents along x, y, z.
@@ -129,6 +132,7 @@ impl ParallelGrip {
             jaw_velocity: 0.0,
             last_position: None,
             last_velocity: Vector3::zeros(),
+            pad_diagonal: (pad.width, pad.height, pad.width.hypot(pad.height)),
         }
     }
 
@@ -140,7 +144,7 @@ impl ParallelGrip {
     /// The object lying between the pads (centre between the fingers, its
     /// extent overlapping the pads), if any.
     fn between(&self, world: &World, grasp: &Isometry3<f64>) -> Option<(usize, Extent)> {
-        let reach = 0.5 * self.pad.width.hypot(self.pad.height).hypot(self.opening);
+        let reach = 0.5 * self.pad_diagonal.2.hypot(self.opening);
         (0..world.objects.len()).find_map(|i| {
             // Broad phase: the pads' bounding sphere against the object's.
             let o = &world.objects[i];
@@ -200,6 +204,10 @@ impl ParallelGrip {
         let y_axis = grasp.rotation * Vector3::y();
         let mut none = GripStep { opening, contact: None, load: Vector3::zeros() };
 
+        let (w, h, _) = self.pad_diagonal;
+        if (w, h) != (self.pad.width, self.pad.height) {
+            self.pad_diagonal = (self.pad.width, self.pad.height, self.pad.width.hypot(self.pad.height));
+        }
         let Some((i, mut e)) = self.between(world, grasp) else {
             self.opening = opening;
             none.opening = opening;
