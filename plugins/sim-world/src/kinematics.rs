@@ -86,6 +86,28 @@ impl Frame {
         Frame { r: self.r * next.r, p: self.p + self.r * next.p }
     }
 
+    /// Whether this frame turns about its x only: its rotation's first row
+    /// and column are (r₀₀, 0, 0), the zeros exact (the identity, a URDF
+    /// origin of roll only, a tool turned half a turn about x).
+    fn turns_about_x(&self) -> bool {
+        let r = &self.r;
+        r[(0, 1)] == 0.0 && r[(0, 2)] == 0.0 && r[(1, 0)] == 0.0 && r[(2, 0)] == 0.0
+    }
+
+    /// [`then`](Self::then) for a `next` that [turns about x](Self::turns_about_x)
+    /// only, without the products with its exact zeros: each entry is the
+    /// general product's sum of the same products in the same order, less
+    /// terms that are zero, so bit for bit its value (but for the sign of
+    /// an entry that is exactly zero).
+    fn then_about_x(&self, next: &Frame) -> Frame {
+        let (c0, c1, c2) = (self.r.column(0), self.r.column(1), self.r.column(2));
+        let n = &next.r;
+        let x = c0 * n[(0, 0)];
+        let y = c1 * n[(1, 1)] + c2 * n[(2, 1)];
+        let z = c1 * n[(1, 2)] + c2 * n[(2, 2)];
+        Frame { r: Matrix3::from_columns(&[x, y, z]), p: self.p + self.r * next.p }
+    }
+
     /// `self.then(&Frame::dh(j, twist, theta))` by the DH frame's structure
     /// (a rotation about z, then one about x): with c₀, c₁, c₂ this frame's
     /// axes, u = cos θ c₀ + sin θ c₁ and v = cos θ c₁ − sin θ c₀, the axes
@@ -195,6 +217,27 @@ fn centring(j: &DhJoint) -> (f64, f64) {
     (mid, gain)
 }
 
+/// A constant frame of a chain (a joint's origin, the flange, the tool) and
+/// whether it [turns about x](Frame::turns_about_x) only.
+#[derive(Debug, Clone, Copy)]
+struct Fixed {
+    frame: Frame,
+    about_x: bool,
+}
+
+impl Fixed {
+    fn new(t: &Isometry3<f64>) -> Self {
+        let frame = Frame::from_isometry(t);
+        Fixed { frame, about_x: frame.turns_about_x() }
+    }
+
+    /// `t` followed by this frame.
+    #[inline]
+    fn after(&self, t: &Frame) -> Frame {
+        if self.about_x { t.then_about_x(&self.frame) } else { t.then(&self.frame) }
+    }
+}
+
 /// How an arm's joints are laid out.
 #[derive(Debug, Clone, Copy)]
 enum Layout<const N: usize> {
@@ -203,7 +246,7 @@ enum Layout<const N: usize> {
     Dh,
     /// A chain: frame i = frame i−1 · originᵢ · Rz(qᵢ + offset); joint i turns
     /// about frame i's own z; the flange is `flange` after frame N.
-    Chain { origins: [Frame; N], flange: Frame },
+    Chain { origins: [Fixed; N], flange: Fixed },
 }
 
 /// A serial arm of `N` revolute joints, its base in the world and its tool
@@ -217,7 +260,7 @@ pub struct Arm<const N: usize> {
     base: Isometry3<f64>,
     base_frame: Frame,
     tool: Isometry3<f64>,
-    tool_frame: Frame,
+    tool_frame: Fixed,
     /// The last estimate of J Jᵀ's least eigenvector: inverse iteration
     /// started from it converges in a few solves, the arm having moved little.
     least_direction: Cell<Vector6<f64>>,
@@ -228,6 +271,10 @@ pub struct Arm<const N: usize> {
     /// times a tick.
     /// (NaN joint values before the first: never equal to any.)
     last_chain: RefCell<([f64; N], [Frame; N])>,
+    /// The tool centre point's pose at the last chain's joints, once asked
+    /// for (a driver moves the arm, then asks for the tool to step the hand
+    /// and again to publish it).
+    last_tool: Cell<Option<Isometry3<f64>>>,
     /// Each joint's θ's sine and cosine, near the last exact ones.
     joint_trig: RefCell<[SinCos; N]>,
     /// The base's inverse, for the flange in the base frame.
@@ -245,11 +292,12 @@ impl<const N: usize> Arm<N> {
             joints,
             base_frame: Frame::from_isometry(&base),
             base,
-            tool_frame: Frame::from_isometry(&tool),
+            tool_frame: Fixed::new(&tool),
             tool,
             least_direction: Cell::new(Vector6::from_element(1.0 / 6.0_f64.sqrt())),
             last_sigma: Cell::new((0.0, 0)),
             last_chain: RefCell::new(([f64::NAN; N], [Frame::from_isometry(&base); N])),
+            last_tool: Cell::new(None),
             joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
             centring: joints.map(|j| centring(&j)),
@@ -271,10 +319,7 @@ impl<const N: usize> Arm<N> {
     ) -> Self {
         let joints = limits.map(|j| DhJoint { d: 0.0, a: 0.0, alpha: 0.0, ..j });
         Self {
-            layout: Layout::Chain {
-                origins: origins.map(|o| Frame::from_isometry(&o)),
-                flange: Frame::from_isometry(&flange),
-            },
+            layout: Layout::Chain { origins: origins.map(|o| Fixed::new(&o)), flange: Fixed::new(&flange) },
             ..Self::new(joints, base, tool)
         }
     }
@@ -323,12 +368,13 @@ impl<const N: usize> Arm<N> {
                 }
                 Layout::Chain { origins, .. } => {
                     for (i, (j, qi)) in self.joints.iter().zip(q).enumerate() {
-                        t = t.then(&origins[i]).then_rz(trig[i].at(qi + j.theta_offset));
+                        t = origins[i].after(&t).then_rz(trig[i].at(qi + j.theta_offset));
                         frames[i] = t;
                     }
                 }
             }
             *at = *q;
+            self.last_tool.set(None);
         }
         f(frames)
     }
@@ -337,7 +383,7 @@ impl<const N: usize> Arm<N> {
     fn flange_of(&self, frames: &[Frame; N]) -> Frame {
         match &self.layout {
             Layout::Dh => frames[N - 1],
-            Layout::Chain { flange, .. } => frames[N - 1].then(flange),
+            Layout::Chain { flange, .. } => flange.after(&frames[N - 1]),
         }
     }
 
@@ -356,15 +402,26 @@ impl<const N: usize> Arm<N> {
 
     /// The tool centre point in the world.
     pub fn tool_in_world(&self, q: &[f64; N]) -> Isometry3<f64> {
-        self.with_chain(q, |frames| self.flange_of(frames).then(&self.tool_frame).to_isometry())
+        self.with_chain(q, |frames| self.tool_of(frames))
+    }
+
+    /// The tool from the chain's frames (computed once per chain).
+    fn tool_of(&self, frames: &[Frame; N]) -> Isometry3<f64> {
+        if let Some(tool) = self.last_tool.get() {
+            return tool;
+        }
+        let tool = self.tool_frame.after(&self.flange_of(frames)).to_isometry();
+        self.last_tool.set(Some(tool));
+        tool
     }
 
     /// The tool centre point in the world and the origins of the joint
     /// frames 1…N (the last is the flange), from one pass over the chain.
     pub fn tool_and_origins(&self, q: &[f64; N]) -> (Isometry3<f64>, [Point3<f64>; N]) {
         self.with_chain(q, |frames| {
-            let shown = self.shown_frames(frames);
-            (shown[N - 1].then(&self.tool_frame).to_isometry(), shown.map(|f| Point3::from(f.p)))
+            let mut origins = frames.map(|f| Point3::from(f.p));
+            origins[N - 1] = Point3::from(self.flange_of(frames).p);
+            (self.tool_of(frames), origins)
         })
     }
 
@@ -423,10 +480,12 @@ impl<const N: usize> Arm<N> {
     /// the limits.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         let jac = self.jacobian(q);
-        let jjt = jac * jac.transpose();
-        let Some(plain) = (jjt + Matrix6::identity() * 1e-12).cholesky() else {
+        let jjt = gram(&jac);
+        // (One factor, refactored in place if damped: no copies of it.)
+        let mut chol = Chol6 { l: [[0.0; 6]; 6] };
+        if !chol.factor(&jjt, 1e-12) {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
-        };
+        }
         // Far from a singularity the estimate is refreshed every few steps
         // only (σ_min changes slowly as the arm moves); near one, every step.
         let (last_sigma, age) = self.last_sigma.get();
@@ -435,7 +494,7 @@ impl<const N: usize> Arm<N> {
             last_sigma
         } else {
             let mut direction = self.least_direction.get();
-            let sigma = smallest_singular_value(&jjt, &plain, &mut direction, 2);
+            let sigma = smallest_singular_value(&jjt, &chol, &mut direction, 2);
             self.least_direction.set(direction);
             self.last_sigma.set((sigma, 0));
             sigma
@@ -445,14 +504,9 @@ impl<const N: usize> Arm<N> {
         } else {
             MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
         };
-        let damped = if damping > 0.0 {
-            (jjt + Matrix6::identity() * (damping * damping + 1e-12)).cholesky()
-        } else {
-            Some(plain)
-        };
-        let Some(chol) = damped else {
+        if damping > 0.0 && !chol.factor(&jjt, damping * damping + 1e-12) {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
-        };
+        }
         let dq: SVector<f64, N> = if N > 6 {
             // Null-space motion towards the middle of each joint's range,
             // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
@@ -532,16 +586,107 @@ impl<const N: usize> Arm<N> {
     }
 }
 
+/// J Jᵀ of a 6 × `N` Jacobian, bit for bit nalgebra's `jac * jac.transpose()`
+/// (each entry the products over the joints summed in order from the first),
+/// each entry computed once (the matrix is symmetric) and without the
+/// transpose's copy.
+fn gram<const N: usize>(jac: &SMatrix<f64, 6, N>) -> Matrix6<f64> {
+    let a = jac.as_slice(); // column-major: a[6 k + i] = J[i, k]
+    let mut out = [[0.0; 6]; 6];
+    for i in 0..6 {
+        for j in 0..=i {
+            let mut s = a[i] * a[j];
+            for k in 1..N {
+                s += a[6 * k + i] * a[6 * k + j];
+            }
+            out[i][j] = s;
+            out[j][i] = s;
+        }
+    }
+    Matrix6::from_fn(|i, j| out[j][i])
+}
+
+/// The Cholesky factor L (L Lᵀ = M + shift·I) of a 6 × 6 symmetric matrix,
+/// computed and applied in nalgebra's order of operations (`Cholesky::new`
+/// of `M + I * shift`, and its `solve`), so bit for bit its results, on
+/// plain arrays: no views, no copies of the factor, no bounds checks.
+#[derive(Debug, Clone, Copy)]
+struct Chol6 {
+    /// `l[c][r]`: column c, row r ≥ c.
+    l: [[f64; 6]; 6],
+}
+
+impl Chol6 {
+    /// The factor of `m + shift·I`; `None` where nalgebra's is (a zero or
+    /// negative pivot: the matrix is not positive definite).
+    #[cfg(test)]
+    fn new(m: &Matrix6<f64>, shift: f64) -> Option<Self> {
+        let mut c = Chol6 { l: [[0.0; 6]; 6] };
+        c.factor(m, shift).then_some(c)
+    }
+
+    /// The factor of `m + shift·I` into this one's storage (a factor is
+    /// never copied); false where nalgebra's has none (a zero or negative
+    /// pivot: the matrix is not positive definite).
+    // (Indexed loops: iterators over the columns' tails compile to more
+    // instructions here.)
+    #[allow(clippy::needless_range_loop)]
+    fn factor(&mut self, m: &Matrix6<f64>, shift: f64) -> bool {
+        let l = &mut self.l;
+        for (c, col) in l.iter_mut().enumerate() {
+            for (r, v) in col.iter_mut().enumerate().skip(c) {
+                // (The identity's zeros are added too: x + 0 is x but for −0.)
+                *v = m[(r, c)] + if r == c { shift } else { 0.0 };
+            }
+        }
+        for j in 0..6 {
+            for k in 0..j {
+                let f = -l[k][j];
+                for i in j..6 {
+                    l[j][i] += f * l[k][i];
+                }
+            }
+            let d = l[j][j];
+            // (nalgebra's `try_sqrt`: none of zero, a negative or NaN.)
+            if d.is_nan() || d <= 0.0 {
+                return false;
+            }
+            let s = d.sqrt();
+            l[j][j] = s;
+            for i in j + 1..6 {
+                l[j][i] /= s;
+            }
+        }
+        true
+    }
+
+    /// x with (M + shift·I) x = b.
+    fn solve(&self, b: &Vector6<f64>) -> Vector6<f64> {
+        let l = &self.l;
+        let mut x = [b[0], b[1], b[2], b[3], b[4], b[5]];
+        for i in 0..6 {
+            let c = x[i] / l[i][i];
+            x[i] = c;
+            for r in i + 1..6 {
+                x[r] += -c * l[i][r];
+            }
+        }
+        for i in (0..6).rev() {
+            let mut dot = 0.0;
+            for r in i + 1..6 {
+                dot += l[i][r] * x[r];
+            }
+            x[i] = (x[i] - dot) / l[i][i];
+        }
+        Vector6::from(x)
+    }
+}
+
 /// The smallest singular value of a Jacobian from J Jᵀ and its Cholesky
 /// factor, by inverse iteration from `direction` (updated): a few Cholesky solves, far cheaper than an
 /// eigendecomposition, and an upper bound that is tight near a singularity
 /// (where it matters). Zero if J Jᵀ is singular.
-fn smallest_singular_value(
-    jjt: &Matrix6<f64>,
-    chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
-    direction: &mut Vector6<f64>,
-    iterations: usize,
-) -> f64 {
+fn smallest_singular_value(jjt: &Matrix6<f64>, chol: &Chol6, direction: &mut Vector6<f64>, iterations: usize) -> f64 {
     let mut rayleigh = f64::INFINITY;
     for _ in 0..iterations {
         let w = chol.solve(direction);
@@ -636,7 +781,7 @@ mod tests {
             let jjt = jac * jac.transpose();
             let exact = jjt.symmetric_eigenvalues().min().max(0.0).sqrt();
             let mut cold = Vector6::from_element(1.0 / 6.0_f64.sqrt());
-            let estimate = smallest_singular_value(&jjt, &jjt.cholesky().unwrap(), &mut cold, 12);
+            let estimate = smallest_singular_value(&jjt, &Chol6::new(&jjt, 0.0).unwrap(), &mut cold, 12);
             assert!(estimate >= exact - 1e-9, "an upper bound: {estimate} < {exact}");
             // Where damping is decided (near a singularity) the estimate is tight.
             let slack = if exact < 2.0 * SINGULAR_REGION { 1.03 } else { 1.15 };
@@ -996,5 +1141,179 @@ mod tests {
         assert!(q[2] < 2.58, "S3 moved towards the middle of its range: {}", q[2]);
         let now = arm.tool_in_world(&q);
         assert!((now.translation.vector - tool.translation.vector).norm() < 2e-3);
+    }
+
+    // --- the linear algebra by hand against nalgebra's, bit for bit ---
+
+    /// [`Arm::velocity_step`] as it was before [`gram`] and [`Chol6`]:
+    /// nalgebra's product, Cholesky factorisation and solve.
+    fn velocity_step_nalgebra<const N: usize>(
+        arm: &Arm<N>,
+        q: &mut [f64; N],
+        twist: &Vector6<f64>,
+        dt: f64,
+    ) -> VelocityStep {
+        let jac = arm.jacobian(q);
+        let jjt = jac * jac.transpose();
+        let Some(plain) = (jjt + Matrix6::identity() * 1e-12).cholesky() else {
+            return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
+        };
+        // Far from a singularity the estimate is refreshed every few steps
+        // only (σ_min changes slowly as the arm moves); near one, every step.
+        let (last_sigma, age) = arm.last_sigma.get();
+        let sigma_min = if last_sigma > 2.0 * SINGULAR_REGION && age < SIGMA_REFRESH {
+            arm.last_sigma.set((last_sigma, age + 1));
+            last_sigma
+        } else {
+            let mut direction = arm.least_direction.get();
+            let sigma = smallest_singular_value_nalgebra(&jjt, &plain, &mut direction, 2);
+            arm.least_direction.set(direction);
+            arm.last_sigma.set((sigma, 0));
+            sigma
+        };
+        let damping = if sigma_min >= SINGULAR_REGION {
+            0.0
+        } else {
+            MAX_DAMPING * (1.0 - (sigma_min / SINGULAR_REGION).powi(2)).sqrt()
+        };
+        let damped = if damping > 0.0 {
+            (jjt + Matrix6::identity() * (damping * damping + 1e-12)).cholesky()
+        } else {
+            Some(plain)
+        };
+        let Some(chol) = damped else {
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        };
+        let dq: SVector<f64, N> = if N > 6 {
+            // Null-space motion towards the middle of each joint's range,
+            // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
+            // in one solve as q̇₀ + J⁺ (v − J q̇₀).
+            let q0 = SVector::<f64, N>::from_fn(|i, _| arm.centring[i].1 * (q[i] - arm.centring[i].0));
+            q0 + jac.tr_mul(&chol.solve(&(twist - jac * q0)))
+        } else {
+            jac.tr_mul(&chol.solve(twist))
+        };
+        if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
+            // A non-finite twist (or step) moves nothing.
+            return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
+        }
+        let mut scale: f64 = 1.0;
+        let mut at_limit = false;
+        for (i, j) in arm.joints.iter().enumerate() {
+            let v = dq[i];
+            if v.abs() < 1e-15 {
+                continue;
+            }
+            // Room left in the direction of motion.
+            let room = if v > 0.0 { j.max - q[i] } else { q[i] - j.min }.max(0.0);
+            let allowed = allowed_speed(j, room, dt);
+            if allowed < j.max_speed {
+                at_limit |= allowed < v.abs();
+            }
+            if allowed < v.abs() {
+                scale = scale.min(allowed / v.abs());
+            }
+        }
+        for (i, j) in arm.joints.iter().enumerate() {
+            q[i] = (q[i] + dq[i] * scale * dt).clamp(j.min, j.max);
+        }
+        VelocityStep { scale, min_singular_value: sigma_min, damping, at_limit }
+    }
+
+    fn smallest_singular_value_nalgebra(
+        jjt: &Matrix6<f64>,
+        chol: &nalgebra::Cholesky<f64, nalgebra::Const<6>>,
+        direction: &mut Vector6<f64>,
+        iterations: usize,
+    ) -> f64 {
+        let mut rayleigh = f64::INFINITY;
+        for _ in 0..iterations {
+            let w = chol.solve(direction);
+            let n = w.norm();
+            if !n.is_finite() || n == 0.0 {
+                *direction = Vector6::from_element(1.0 / 6.0_f64.sqrt());
+                return 0.0;
+            }
+            *direction = w / n;
+            rayleigh = direction.dot(&(jjt * *direction));
+        }
+        rayleigh.max(0.0).sqrt()
+    }
+
+    /// Random walks of twists (near singularities, into limits, stopping),
+    /// on both DH arms and a chain: the joints after every step are
+    /// nalgebra's path's bit for bit, and so is what the step reports.
+    #[test]
+    fn the_velocity_step_by_hand_is_nalgebras_bit_for_bit() {
+        fn walk<const N: usize>(arm: &Arm<N>, rng: &mut Rng) {
+            let (a, b) = (arm.clone(), arm.clone());
+            let (mut damped, mut limited) = (0, 0);
+            for start in 0..20 {
+                let mut q = random_q(arm, rng, 0.0);
+                if start % 3 == 0 {
+                    q[N - 2] = 1e-4 * (rng.uniform() - 0.5); // a wrist singularity
+                }
+                let (mut qa, mut qb) = (q, q);
+                for k in 0..400 {
+                    let mut twist = Vector6::from_fn(|_, _| rng.uniform() - 0.5);
+                    if k % 50 == 0 {
+                        twist *= 0.0;
+                    } else if k % 7 == 0 {
+                        twist *= 20.0;
+                    }
+                    let dt = if k % 97 == 0 { 0.01 } else { 0.001 };
+                    let sa = a.velocity_step(&mut qa, &twist, dt);
+                    let sb = velocity_step_nalgebra(&b, &mut qb, &twist, dt);
+                    let bits = |q: &[f64; N]| q.map(f64::to_bits);
+                    assert_eq!(bits(&qa), bits(&qb), "start {start} step {k}");
+                    assert_eq!(
+                        [sa.scale, sa.min_singular_value, sa.damping].map(f64::to_bits),
+                        [sb.scale, sb.min_singular_value, sb.damping].map(f64::to_bits)
+                    );
+                    assert_eq!(sa.at_limit, sb.at_limit);
+                    damped += usize::from(sa.damping > 0.0);
+                    limited += usize::from(sa.scale < 1.0);
+                }
+            }
+            assert!(damped > 100 && limited > 100, "the walks reach singularities ({damped}) and limits ({limited})");
+        }
+        let mut rng = Rng::new(5);
+        walk(&rv3sb(Isometry3::identity(), Isometry3::translation(0.0, 0.0, 0.1)), &mut rng);
+        walk(&pa10(Isometry3::translation(-0.4, 0.0, 0.0), Isometry3::translation(0.0, 0.0, 0.2)), &mut rng);
+        let pa = pa10(Isometry3::identity(), Isometry3::identity());
+        let origins = std::array::from_fn(|i| pa.joints()[i].transform(0.0));
+        let chain = Arm::from_chain(
+            origins,
+            *pa.joints(),
+            Isometry3::translation(0.0, 0.0, 0.1),
+            Isometry3::identity(),
+            Isometry3::identity(),
+        );
+        walk(&chain, &mut rng);
+    }
+
+    /// A frame turned about x only (URDF origins of roll only, the identity,
+    /// a tool turned half a turn about x) follows another by the product
+    /// without its zeros: the general product's value, entry for entry.
+    #[test]
+    fn the_product_with_a_turn_about_x_is_the_general_one_bit_for_bit() {
+        let mut rng = Rng::new(21);
+        let mut u = || 4.0 * (rng.uniform() - 0.5);
+        for k in 0..2000 {
+            let t = Frame::from_isometry(&Isometry3::new(Vector3::new(u(), u(), u()), Vector3::new(u(), u(), u())));
+            let roll = match k % 4 {
+                0 => 0.0,
+                1 => std::f64::consts::FRAC_PI_2 * if k % 8 == 1 { 1.0 } else { -1.0 },
+                2 => std::f64::consts::PI,
+                _ => u(),
+            };
+            let rotation = UnitQuaternion::from_euler_angles(roll, 0.0, 0.0);
+            let next = Fixed::new(&Isometry3::from_parts(Translation3::new(u(), 0.0, u()), rotation));
+            assert!(next.about_x, "roll {roll}");
+            let (fast, general) = (next.after(&t), t.then(&next.frame));
+            assert!(fast.r == general.r && fast.p == general.p, "roll {roll}: {fast:?} vs {general:?}");
+        }
+        let turned = Fixed::new(&Isometry3::rotation(Vector3::new(0.0, 0.3, 0.0)));
+        assert!(!turned.about_x, "a turn about y is not");
     }
 }
