@@ -242,3 +242,47 @@ fn a_stuck_run_ends_a_threaded_sweep_with_the_rows_done() {
     let csv = fs::read_to_string(out.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 2, "the one run done: {csv}");
 }
+
+/// One factor, `position.x`: the bottle moved along x by each offset (the
+/// report's poses at the grasp say where it stood), and the map's y axis is
+/// the seed, one row of cells per seed.
+#[test]
+fn a_position_sweep_moves_the_object_and_maps_over_the_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let r = sweep(&[MELFA], &["position.x=-0.01..0.01:2"], &out, &["--seeds", "2"]);
+    assert_eq!(r.code, 0, "{}\n{}", r.stdout, r.stderr);
+    let rows: Vec<Value> = serde_json::from_str(&fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let offsets: Vec<f64> = rows.iter().map(|r| r["position.x"].as_f64().unwrap()).collect();
+    assert_eq!(offsets, [-0.01, -0.01, 0.01, 0.01]);
+    // The same worlds through `eima run --poses`: the bottle stands at 0.45 + the offset.
+    for (row, offset) in rows.iter().zip(&offsets) {
+        let text = fs::read_to_string(repo().join("scenarios/bottle.toml")).unwrap();
+        let moved =
+            text.replace("position = [0.45, 0.0, 0.08]", &format!("position = [{:?}, 0.0, 0.08]", 0.45 + offset));
+        let moved = moved.replace("seed = 1", &format!("seed = {}", row["seed"]));
+        assert_ne!(moved, text, "the bottle scenario changed");
+        let s = dir.path().join("moved.toml");
+        fs::write(&s, moved).unwrap();
+        let report: Value = serde_json::from_slice(
+            &eima()
+                .args(["run", "--json", "--poses", "--manifest"])
+                .arg(repo().join(MELFA))
+                .arg(repo().join("actions/grasp_lift.xml"))
+                .arg("--scenario")
+                .arg(&s)
+                .output()
+                .unwrap()
+                .stdout,
+        )
+        .unwrap();
+        assert_eq!(row["outcome"], report["result"], "{row}");
+        let grasp = report["state_poses"].as_array().unwrap().iter().find(|p| p["state"] == "grasp_object").unwrap();
+        let x = grasp["objects"][0]["position"][0].as_f64().unwrap();
+        assert!((x - (0.45 + offset)).abs() < 1e-12, "{row}: the bottle stood at x = {x}");
+    }
+    let svg = fs::read_to_string(out.join("map.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let texts: Vec<&str> = doc.descendants().filter(|n| n.has_tag_name("text")).filter_map(|n| n.text()).collect();
+    assert!(texts.iter().any(|t| t.trim() == "seed"), "the y axis is the seed: {texts:?}");
+}
