@@ -1,10 +1,11 @@
 //! What watches the control loop: the recording, the run's [`Monitor`]
 //! (whose atomics the status view and the control socket read from their
-//! own threads), and the pose log of a run asked for it. Each is an [`Observer`]; the tick tells them what happened
-//! and never waits for one (but for a lockstep recording's full queue, which
-//! has no deadline to miss). Nothing here allocates.
+//! own threads), and the pose log of a run asked for it. Each is an
+//! [`Observer`]; the tick tells them what happened and never waits for one
+//! (but for a lockstep recording's full queue, which has no deadline to
+//! miss). Nothing here allocates.
 
-use eima_plugin_api::{ChannelSlot, Command, channels::OBJECT_POSE_VALUES};
+use eima_plugin_api::{ChannelSlot, Command, SensorFrame, channels::OBJECT_POSE_VALUES};
 
 use super::{
     Channel,
@@ -130,10 +131,8 @@ impl Observer for PoseLog {
     }
 
     fn sensed(&mut self, _channels: &[Channel], data: &[f64], stamps: &[f64]) {
-        let sample = |slot: ChannelSlot| {
-            let start = slot.offset as usize;
-            (!stamps[slot.index as usize].is_nan()).then(|| &data[start..start + slot.len as usize])
-        };
+        let frame = SensorFrame::new(data, stamps);
+        let sample = |slot: ChannelSlot| (!frame.stamp(slot).is_nan()).then(|| frame.read(slot));
         if let Some(values) = self.tool.and_then(sample) {
             self.latest[..3].copy_from_slice(&values[..3]);
         }

@@ -365,10 +365,8 @@ impl Prepared {
         }
         self.log_start(&lp, options);
         if self.log_poses {
-            let slot = |name: &str| self.channels.iter().find(|c| c.name == name).map(|c| c.slot);
-            let tool = slot(eima_plugin_api::channels::ARM_POSE.name);
-            let objects = slot(crate::record::OBJECT_POSES);
-            let mut log = PoseLog::new(self.states.len(), tool, objects, self.setup.world.objects.len());
+            let objects = self.channels.iter().find(|c| c.name == crate::record::OBJECT_POSES).map(|c| c.slot);
+            let mut log = PoseLog::new(self.states.len(), self.pose_slot, objects, self.setup.world.objects.len());
             // The first samples, for the initial state's entry.
             log.sensed(&self.channels, &self.data, &self.stamps);
             self.poses = Some(log);
