@@ -163,6 +163,9 @@ impl Factor {
 pub struct Point {
     /// One value per factor, in the grid's order.
     pub values: Vec<f64>,
+    /// Which of its factor's values each one is (a map's cell, without
+    /// comparing floats).
+    pub indices: Vec<usize>,
     /// The noise seed.
     pub seed: u64,
 }
@@ -212,12 +215,13 @@ impl Grid {
         let seeds = self.seeds as usize;
         let seed = self.first_seed + (i % seeds) as u64;
         let mut rest = i / seeds;
-        let mut values = vec![0.0; self.factors.len()];
+        let mut indices = vec![0; self.factors.len()];
         for (k, v) in self.values.iter().enumerate().rev() {
-            values[k] = v[rest % v.len()];
+            indices[k] = rest % v.len();
             rest /= v.len();
         }
-        Point { values, seed }
+        let values = indices.iter().zip(&self.values).map(|(&i, v)| v[i]).collect();
+        Point { values, indices, seed }
     }
 
     /// `world` with `point` applied to its first object (the action's).
@@ -394,9 +398,9 @@ mod tests {
         for (i, p) in points.iter().enumerate() {
             assert!(!points[..i].contains(p), "{p:?} twice");
         }
-        assert_eq!(points[0], Point { values: vec![1.0, 0.5], seed: 7 });
-        assert_eq!(points[1], Point { values: vec![1.0, 0.5], seed: 8 });
-        assert_eq!(points[2], Point { values: vec![1.0, 1.0], seed: 7 });
+        assert_eq!(points[0], Point { values: vec![1.0, 0.5], indices: vec![0, 0], seed: 7 });
+        assert_eq!(points[1], Point { values: vec![1.0, 0.5], indices: vec![0, 0], seed: 8 });
+        assert_eq!(points[2], Point { values: vec![1.0, 1.0], indices: vec![0, 1], seed: 7 });
         assert_eq!(Grid::new(vec![f("mass=1..3:3"), f("mass=1..2:2")], 1, 1), Err(SweepError::Twice("mass")));
         assert_eq!(Grid::new(vec![f("mass=1..3:3")], 1, 0), Err(SweepError::NoSeed));
         let huge = f(&format!("mass=1..2:{}", usize::MAX / 2));

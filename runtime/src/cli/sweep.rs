@@ -449,20 +449,14 @@ fn axes(grid: &Grid) -> sweep_map::Axes {
 /// Each platform's share of successes in each cell of the map (NaN: no run).
 fn panels(platforms: &[Platform], grid: &Grid, rows: &[Row]) -> Vec<Panel> {
     let (nx, ny) = (grid.factors[0].points, grid.factors.get(1).map_or(grid.seeds as usize, |f| f.points));
-    let xs = grid.factors[0].values();
-    let ys = grid.factors.get(1).map(Factor::values);
-    let index = |v: f64, of: &[f64]| of.iter().position(|x| *x == v).unwrap_or(0);
     platforms
         .iter()
         .enumerate()
         .map(|(p, platform)| {
             let mut counts = vec![(0usize, 0usize); nx * ny];
             for r in rows.iter().filter(|r| r.platform == p) {
-                let i = index(r.point.values[0], &xs);
-                let j = match &ys {
-                    Some(ys) => index(r.point.values[1], ys),
-                    None => (r.point.seed - grid.first_seed) as usize,
-                };
+                let i = r.point.indices[0];
+                let j = r.point.indices.get(1).copied().unwrap_or((r.point.seed - grid.first_seed) as usize);
                 let c = &mut counts[j * nx + i];
                 c.0 += usize::from(r.measures.outcome == Outcome::Success.name());
                 c.1 += 1;
