@@ -386,44 +386,43 @@ impl HardwareDriver for PandaSim {
         // The reflex brakes the motion the arm has (the watchdog leaves it
         // alone until it trips).
         let state = self.watchdog.advance(dt, &mut self.applied);
-        if state == WatchdogState::Braking {
+        if state != WatchdogState::Stopped {
             // The reflex is the robot's own stop at `brake_deceleration`,
             // outside the limits libfranka holds commands to: scaled to the
             // joints' acceleration limits, a stop from 0.1 m/s upwards at the
             // ready pose took 2.69 mm where v·N·T + v²/2a allows 2.50.
-            let before = self.q;
-            let mut q = self.q;
-            r.arm.velocity_step(&mut q, &self.applied, dt);
-            let joints = r.arm.joints();
-            for i in 0..7 {
-                self.q[i] = q[i].clamp(joints[i].min, joints[i].max);
-                self.dq[i] = (self.q[i] - before[i]) / dt;
+            let braking = state == WatchdogState::Braking;
+            if !braking {
+                // The rate limiter: speeds, then their change a tick.
+                let (mut v, mut w) =
+                    (self.applied.fixed_rows::<3>(0).into_owned(), self.applied.fixed_rows::<3>(3).into_owned());
+                let clamp = |x: Vector3<f64>, max: f64| if x.norm() > max { x * (max / x.norm()) } else { x };
+                let [[v_max, a_max], [w_max, alpha_max]] = CARTESIAN_LIMITS;
+                towards(&mut v, clamp(self.twist.fixed_rows::<3>(0).into_owned(), v_max), a_max * dt);
+                towards(&mut w, clamp(self.twist.fixed_rows::<3>(3).into_owned(), w_max), alpha_max * dt);
+                self.applied = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
             }
-        } else if state != WatchdogState::Stopped {
-            // The rate limiter: speeds, then their change a tick.
-            let (mut v, mut w) =
-                (self.applied.fixed_rows::<3>(0).into_owned(), self.applied.fixed_rows::<3>(3).into_owned());
-            let clamp = |x: Vector3<f64>, max: f64| if x.norm() > max { x * (max / x.norm()) } else { x };
-            let [[v_max, a_max], [w_max, alpha_max]] = CARTESIAN_LIMITS;
-            towards(&mut v, clamp(self.twist.fixed_rows::<3>(0).into_owned(), v_max), a_max * dt);
-            towards(&mut w, clamp(self.twist.fixed_rows::<3>(3).into_owned(), w_max), alpha_max * dt);
-            self.applied = Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
             let before = self.q;
             let mut q = self.q;
             r.arm.velocity_step(&mut q, &self.applied, dt);
-            // Joint accelerations: the step scaled back towards the last one.
+            // Joint accelerations (not while braking): the step scaled back
+            // towards the last one.
             let mut scale: f64 = 1.0;
             for i in 0..7 {
                 let change = (q[i] - before[i]) / dt - self.dq[i];
                 let allowed = self.a.joint_max_acceleration[i] * dt;
-                if change.abs() > allowed {
+                if !braking && change.abs() > allowed {
                     scale = scale.min(allowed / change.abs());
                 }
             }
             let joints = r.arm.joints();
             for i in 0..7 {
-                let dq = self.dq[i] + scale * ((q[i] - before[i]) / dt - self.dq[i]);
-                self.q[i] = (before[i] + dq * dt).clamp(joints[i].min, joints[i].max);
+                let next = if braking {
+                    q[i]
+                } else {
+                    before[i] + (self.dq[i] + scale * ((q[i] - before[i]) / dt - self.dq[i])) * dt
+                };
+                self.q[i] = next.clamp(joints[i].min, joints[i].max);
                 self.dq[i] = (self.q[i] - before[i]) / dt;
             }
         } else {
