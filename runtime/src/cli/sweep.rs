@@ -27,7 +27,7 @@ use eima_runtime::{
     action::{ActionOptions, StateType},
     exec::{Outcome, RunOptions, StartError, prepare},
     exit,
-    scenario::{Scenario, WorldSpec},
+    scenario::Scenario,
     sweep::{Factor, Grid, Key, Measures, Point},
     translate::EmbodiedMachine,
 };
@@ -283,7 +283,8 @@ fn in_thread(p: &Platform, grid: &Grid, point: &Point) -> Result<(Measures, Opti
 fn in_process(p: &Platform, grid: &Grid, point: &Point, file: &Path) -> Result<Measures, String> {
     let world = grid.world(&p.scenario.world, point).map_err(|e| e.to_string())?;
     let belief = p.machine.world.objects.first().map(|o| o.name.as_str());
-    std::fs::write(file, scenario_toml(&world, belief)).map_err(|e| format!("{}: {e}", file.display()))?;
+    std::fs::write(file, eima_runtime::scenario::to_toml(&world, belief))
+        .map_err(|e| format!("{}: {e}", file.display()))?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find eima itself: {e}"))?;
     let out = std::process::Command::new(exe)
         .arg("run")
@@ -305,46 +306,6 @@ fn in_process(p: &Platform, grid: &Grid, point: &Point, file: &Path) -> Result<M
     let died = || Measures::died(&format!("`eima run` ended with {} and no report", out.status));
     let Ok(report) = serde_json::from_slice::<serde_json::Value>(&out.stdout) else { return Ok(died()) };
     Ok(Measures::of_json(&report, p.lift.as_deref()).unwrap_or_else(died))
-}
-
-/// `world` as a scenario file: its first object standing for the action's
-/// `belief`, every obstacle given (floats written to round-trip exactly).
-fn scenario_toml(world: &WorldSpec, belief: Option<&str>) -> String {
-    let v3 = |v: &[f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
-    let v4 = |v: &[f64; 4]| format!("[{:?}, {:?}, {:?}, {:?}]", v[0], v[1], v[2], v[3]);
-    let mut t = format!("seed = {}\nnoise = {}\n", world.seed, world.noise);
-    for (i, o) in world.objects.iter().enumerate() {
-        t += &format!("\n[[object]]\nname = {:?}\n", o.name.as_str());
-        if let (0, Some(b)) = (i, belief) {
-            t += &format!("stands_for = {b:?}\n");
-        }
-        let shape = match o.shape {
-            eima_runtime::scenario::Shape::Box => "box",
-            eima_runtime::scenario::Shape::Cylinder => "cylinder",
-        };
-        t += &format!(
-            "shape = \"{shape}\"\nsize = {}\nmass = {:?}\nstatic_friction = {:?}\nkinetic_friction = {:?}\nposition = {}\norientation = {}\n",
-            v3(&o.size),
-            o.mass,
-            o.static_friction,
-            o.kinetic_friction,
-            v3(&o.position),
-            v4(&o.orientation)
-        );
-    }
-    if world.obstacles.is_empty() {
-        t += "obstacle = []\n";
-    }
-    for o in world.obstacles.iter() {
-        t += &format!(
-            "\n[[obstacle]]\nname = {:?}\nposition = {}\norientation = {}\nsize = {}\n",
-            o.name.as_str(),
-            v3(&o.position),
-            v4(&o.orientation),
-            v3(&o.size)
-        );
-    }
-    t
 }
 
 /// The progress bar, on stderr when it is a terminal; nothing otherwise.

@@ -547,6 +547,49 @@ fn read_obstacle(w: &mut Walker<'_>, t: Table<'_, '_>) -> ObstacleEntry {
     }
 }
 
+/// `world` as a scenario file that reads back as the same world: its first
+/// object standing for the action's `belief` (the only object an action
+/// has), every obstacle given, floats written to round-trip exactly. (`eima
+/// sweep`'s process workers run their worlds so.)
+pub fn to_toml(world: &WorldSpec, belief: Option<&str>) -> String {
+    let v3 = |v: &[f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
+    let v4 = |v: &[f64; 4]| format!("[{:?}, {:?}, {:?}, {:?}]", v[0], v[1], v[2], v[3]);
+    let mut t = format!("seed = {}\nnoise = {}\n", world.seed, world.noise);
+    if world.obstacles.is_empty() {
+        // (Before the first table, or it would be that table's key.)
+        t += "obstacle = []\n";
+    }
+    for (i, o) in world.objects.iter().enumerate() {
+        t += &format!("\n[[object]]\nname = {:?}\n", o.name.as_str());
+        if let (0, Some(b)) = (i, belief) {
+            t += &format!("stands_for = {b:?}\n");
+        }
+        let shape = match o.shape {
+            Shape::Box => "box",
+            Shape::Cylinder => "cylinder",
+        };
+        t += &format!(
+            "shape = \"{shape}\"\nsize = {}\nmass = {:?}\nstatic_friction = {:?}\nkinetic_friction = {:?}\nposition = {}\norientation = {}\n",
+            v3(&o.size),
+            o.mass,
+            o.static_friction,
+            o.kinetic_friction,
+            v3(&o.position),
+            v4(&o.orientation)
+        );
+    }
+    for o in world.obstacles.iter() {
+        t += &format!(
+            "\n[[obstacle]]\nname = {:?}\nposition = {}\norientation = {}\nsize = {}\n",
+            o.name.as_str(),
+            v3(&o.position),
+            v4(&o.orientation),
+            v3(&o.size)
+        );
+    }
+    t
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -568,6 +611,25 @@ mod tests {
                 size: [0.8, 1.2, 0.02],
             }],
         }
+    }
+
+    /// What [`to_toml`] writes reads back as the world it was written from,
+    /// bit for bit: the scenario a sweep's process worker is given is the
+    /// world its thread worker would run.
+    #[test]
+    fn a_world_written_as_a_scenario_reads_back_the_same() {
+        let text = "seed = 7\nnoise = false\n[[object]]\nname = \"salt\"\nstands_for = \"bottle\"\nshape = \"box\"\n\
+                    size = [0.055, 0.04, 0.13]\nmass = 0.6000000000000001\nstatic_friction = 0.31818181818181823\n\
+                    kinetic_friction = 0.2386363636363637\nposition = [0.44, 0.0, 0.065]\n\
+                    [[object]]\nname = \"cup\"\nshape = \"cylinder\"\nsize = [0.08, 0.08, 0.1]\nmass = 0.2\n\
+                    position = [0.3, 0.2, 0.05]\n";
+        let s = Scenario::from_str(text, Path::new("s.toml"), &beliefs()).unwrap();
+        let again = Scenario::from_str(&to_toml(&s.world, Some("bottle")), Path::new("t.toml"), &beliefs()).unwrap();
+        assert_eq!(again.world, s.world);
+        assert_eq!((again.seed, again.noise), (7, false));
+        let bare = WorldSpec { obstacles: Vec::new().into(), ..s.world.clone() };
+        let again = Scenario::from_str(&to_toml(&bare, Some("bottle")), Path::new("u.toml"), &beliefs()).unwrap();
+        assert_eq!(again.world, bare, "no obstacle stays none, not the action's");
     }
 
     fn parse(text: &str) -> Result<Scenario, Vec<Issue>> {
