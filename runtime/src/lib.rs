@@ -42,6 +42,7 @@ pub mod manifest;
 pub mod plugin;
 pub mod record;
 pub mod scenario;
+pub mod serve;
 mod suggest;
 pub mod sweep;
 pub mod translate;

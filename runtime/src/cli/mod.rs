@@ -10,6 +10,7 @@ mod font;
 mod plot;
 mod plugins;
 mod run;
+mod serve;
 mod sweep;
 mod sweep_map;
 mod translate;
@@ -46,6 +47,12 @@ enum Command {
     Plot(plot::Args),
     /// Run an action over a grid of the world's factors (mass, friction, position) on each platform: rows and a map of the outcome.
     Sweep(sweep::Args),
+    /// Stay connected to the robot and run the actions clients submit, one at a time (JSON lines on a Unix socket). SIGINT/SIGTERM end it, exit 0.
+    Serve(serve::ServeArgs),
+    /// Submit an action to a server (`eima serve`); --wait for its outcome.
+    Submit(serve::SubmitArgs),
+    /// A server's status, or one action's (--id).
+    Status(serve::StatusArgs),
 }
 
 /// A command's failure: one or more errors for stderr, and the exit code.
@@ -83,6 +90,9 @@ pub fn main() -> ExitCode {
         Command::Plugins(args) => plugins::run(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Serve(args) => serve::serve(&args),
+        Command::Submit(args) => serve::submit(&args),
+        Command::Status(args) => serve::status(&args),
     };
     match result {
         Ok(code) => ExitCode::from(code),

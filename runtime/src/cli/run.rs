@@ -69,7 +69,7 @@ pub struct Args {
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum ClockArg {
+pub enum ClockArg {
     Lockstep,
     Realtime,
 }

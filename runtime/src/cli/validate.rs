@@ -132,14 +132,5 @@ pub fn export(args: &ExportArgs) -> Result<u8, Failure> {
 
 /// Writes a file whole or not at all: into a temporary file beside it, then renamed.
 pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
-    let tmp = eima_runtime::record::temp_beside(path);
-    let fail = |e: std::io::Error| Failure::new(exit::IO_ERROR, format!("{}: cannot write: {e}", path.display()));
-    std::fs::write(&tmp, bytes).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp); // a disk that filled part-way leaves no .part behind
-        fail(e)
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e)
-    })
+    eima_runtime::record::write_whole(path, bytes).map_err(|e| Failure::new(exit::IO_ERROR, e))
 }

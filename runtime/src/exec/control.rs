@@ -79,6 +79,71 @@ struct Served {
     monitor: Arc<Monitor>,
     calls: Arc<CallTable>,
     catalog: Catalog,
+    /// The states' and transitions' names, and the run's start on the
+    /// session's clock (for [`RunControl::visits`]).
+    names: Arc<super::Names>,
+    time0: f64,
+}
+
+/// One state entry of a run, as [`RunControl::visits`] gives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisitInfo {
+    /// The state entered.
+    pub state: String,
+    /// When, s from the run's start.
+    pub at_s: f64,
+    /// The properties of the transition that entered it (none for the initial state).
+    pub via: Option<Vec<String>>,
+}
+
+/// The slow interface of one run, for a server that outlives its runs
+/// (`eima serve`): the same requests as the control socket, answered from
+/// any thread while the run goes on, and the states it has entered so far.
+#[derive(Clone)]
+pub struct RunControl(Arc<Served>);
+
+impl RunControl {
+    /// Answers `status`, `abort` or `set_attribute` (the request's `cmd`).
+    pub fn answer(&self, request: &Value) -> Value {
+        answer_value(&self.0, request)
+    }
+
+    /// Ends the run safely, as a failure (or, if it is stuck in a call,
+    /// lets the watchdog end it).
+    pub fn abort(&self) {
+        self.0.monitor.abort.store(true, Ordering::Relaxed);
+    }
+
+    /// The states entered so far, from the `from`-th on.
+    pub fn visits(&self, from: usize) -> Vec<VisitInfo> {
+        let (visits, _) = self.0.monitor.visits();
+        let names = &self.0.names;
+        (visits.iter().skip(from))
+            .map(|v| VisitInfo {
+                state: names.states.get(v.state).cloned().unwrap_or_default(),
+                at_s: v.at - self.0.time0,
+                via: v.via.and_then(|(s, t)| names.vias.get(s).and_then(|s| s.get(t)).cloned()),
+            })
+            .collect()
+    }
+
+    /// The state executing, and the run's tick and time (s from its start).
+    pub fn progress(&self) -> (Option<String>, u64, f64) {
+        let m = &self.0.monitor;
+        let state = self.0.catalog.states.get(m.state.load(Ordering::Relaxed)).map(|(n, _)| n.clone());
+        (state, m.tick.load(Ordering::Relaxed), m.time_s() - self.0.time0)
+    }
+}
+
+/// The run control of a prepared run (its catalog moves into it).
+pub(super) fn run_control(
+    catalog: Catalog,
+    monitor: Arc<Monitor>,
+    calls: Arc<CallTable>,
+    names: Arc<super::Names>,
+    time0: f64,
+) -> RunControl {
+    RunControl(Arc::new(Served { monitor, calls, catalog, names, time0 }))
 }
 
 /// The call in progress that has been seen running longest, if any.
@@ -101,13 +166,17 @@ fn answer(served: &Served, line: &str) -> Value {
     let Ok(req) = serde_json::from_str::<Value>(line) else {
         return fail("not a JSON object; send one request per line, e.g. {\"cmd\":\"status\"}".to_owned());
     };
+    answer_value(served, &req)
+}
+
+fn answer_value(served: &Served, req: &Value) -> Value {
     match req.get("cmd").and_then(Value::as_str) {
         Some("status") => status(served),
         Some("abort") => {
             served.monitor.abort.store(true, Ordering::Relaxed);
             json!({"ok": true})
         }
-        Some("set_attribute") => set_attribute(served, &req).unwrap_or_else(fail),
+        Some("set_attribute") => set_attribute(served, req).unwrap_or_else(fail),
         Some(other) => fail(format!("unknown cmd `{other}` (status, abort, set_attribute)")),
         None => fail("a request needs `cmd`".to_owned()),
     }
@@ -121,7 +190,7 @@ fn status(served: &Served) -> Value {
         "ok": true,
         "state": served.catalog.states.get(s).map(|(n, _)| n.as_str()),
         "tick": shared.tick.load(Ordering::Relaxed),
-        "time_s": shared.time_s(),
+        "time_s": shared.time_s() - served.time0,
     });
     if let Some(call) = call_in_progress(shared, &served.calls) {
         status["call"] = call;
@@ -209,12 +278,7 @@ fn serve(stream: UnixStream, served: Arc<Served>) {
 }
 
 /// Opens the control socket at `path` and serves it on background threads.
-pub(super) fn open(
-    path: &Path,
-    catalog: Catalog,
-    monitor: Arc<Monitor>,
-    calls: Arc<CallTable>,
-) -> Result<ControlSocket, String> {
+pub(super) fn open(path: &Path, control: RunControl) -> Result<ControlSocket, String> {
     if path.exists() {
         if UnixStream::connect(path).is_ok() {
             return Err(format!("{}: a control socket is already served there (another run?)", path.display()));
@@ -229,7 +293,7 @@ pub(super) fn open(
     }
     let listener =
         UnixListener::bind(path).map_err(|e| format!("{}: cannot open the control socket: {e}", path.display()))?;
-    let served = Arc::new(Served { monitor, calls, catalog });
+    let served = control.0;
     std::thread::Builder::new()
         .name("eima-control".to_owned())
         .spawn(move || {

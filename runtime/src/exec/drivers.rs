@@ -200,14 +200,73 @@ impl DriverSet {
     }
 }
 
-/// Builds the placement of driver thread `i`.
-pub(super) fn placement(
+impl DriverSet {
+    /// The end of a session's run: the arm commanded still (zero twist; the
+    /// hand keeps its last command), the drivers back inline, not stopped —
+    /// the next run goes on with them. Driver threads get the zero twist
+    /// and three ticks to apply it, then are joined. The drivers, and the
+    /// time of their next tick (`time` inline: the control thread's); or
+    /// the drivers whose threads did not stop (stuck in a call).
+    pub fn park(
+        self,
+        arm: Option<usize>,
+        actuators: &[Actuator],
+        (tick, time, dt): (u64, f64, f64),
+        monitor: &Monitor,
+    ) -> Result<(Vec<ExecDriver>, f64), String> {
+        let zero = Command::Twist(Twist::ZERO);
+        match self {
+            DriverSet::Inline(mut drivers) => {
+                if let Some(a) = arm.map(|a| &actuators[a])
+                    && let Some(d) = drivers.get_mut(a.driver)
+                {
+                    let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
+                }
+                monitor.idle(0, tick);
+                Ok((drivers, time))
+            }
+            DriverSet::Threads(mut threads) => {
+                for t in &mut threads {
+                    t.send(|a| (Some(a) == arm).then_some(zero));
+                }
+                std::thread::sleep(Duration::from_secs_f64(3.0 * dt));
+                let (mut back, mut lost, mut next) = (Vec::new(), Vec::new(), time);
+                for t in threads {
+                    let id = t.id.clone();
+                    let clock = t.clock();
+                    match t.join(JOIN_WAIT) {
+                        Some(d) => {
+                            next = next.max(f64::from_bits(clock.load(std::sync::atomic::Ordering::Acquire)));
+                            back.push(d);
+                        }
+                        None => lost.push(id),
+                    }
+                }
+                if lost.is_empty() { Ok((back, next)) } else { Err(lost.join(", ")) }
+            }
+        }
+    }
+}
+
+/// Builds the placement of driver thread `i`: its clock starts at `time0`
+/// s, its frame as `frame0` (a session's), or empty.
+pub(super) fn placement<'a>(
     start: std::time::Instant,
     dt: f64,
-    frame_len: (usize, usize),
+    (time0, frame0): (f64, (&'a [f64], &'a [f64])),
     budget: Budget,
     monitor: &Arc<Monitor>,
-) -> impl Fn(usize) -> Placement {
+) -> impl Fn(usize) -> Placement + 'a {
     let monitor = monitor.clone();
-    move |i| Placement { start, dt, frame_len, budget, monitor: monitor.clone(), slot: 1 + i }
+    let frame_len = (frame0.0.len(), frame0.1.len());
+    move |i| Placement {
+        start,
+        dt,
+        frame_len,
+        budget,
+        monitor: monitor.clone(),
+        slot: 1 + i,
+        time0,
+        frame0: (frame0.0.to_vec(), frame0.1.to_vec()),
+    }
 }

@@ -62,6 +62,7 @@ mod monitor;
 mod observe;
 mod prepare;
 mod report;
+mod rig;
 mod run;
 mod stall;
 mod status;
@@ -72,13 +73,14 @@ use std::{collections::HashMap, sync::Arc};
 
 use eima_plugin_api::{ChannelSlot, Command, DriverSetup, Pose, SensorFrame, Twist};
 
-pub use control::ControlSocket;
+pub use control::{ControlSocket, RunControl, VisitInfo};
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
-pub use prepare::prepare;
+pub use prepare::{NotPrepared, prepare, prepare_on};
 pub use report::{
     ArmSummary, Fault, JointSummary, ObjectPosition, Outcome, PoseFrame, RealtimeFigures, ReportPose, RunReport,
     ScenarioInfo, Stalled, StatePoses, StateVisit, TickAllocations,
 };
+pub use rig::{Rig, RigError};
 pub use status::status_line;
 
 use crate::{
@@ -212,14 +214,16 @@ pub(crate) struct Names {
 }
 
 impl Names {
-    /// The report's states, from the visits logged.
-    fn visits_into(&self, report: &mut RunReport, visits: &[monitor::Visit]) {
+    /// The report's states, from the visits logged (at times of the
+    /// session's clock, given from `time0` s: the run's start).
+    fn visits_into(&self, report: &mut RunReport, visits: &[monitor::Visit], time0: f64) {
         for (k, v) in visits.iter().enumerate() {
+            let at = v.at - time0;
             if k > 0 {
-                report.exit(v.at);
+                report.exit(at);
             }
             let via = v.via.and_then(|(from, t)| self.vias.get(from).and_then(|s| s.get(t)).cloned());
-            report.enter(self.states.get(v.state).map_or("?", String::as_str), v.at, via);
+            report.enter(self.states.get(v.state).map_or("?", String::as_str), at, via);
         }
     }
 }
@@ -312,6 +316,19 @@ pub struct Prepared {
     names: Arc<Names>,
     /// Where the realtime status line is drawn, if it is.
     status: Option<Box<dyn std::io::Write + Send>>,
+    /// On a session's drivers ([`prepare_on`]): started already, parked at the end.
+    session: Option<Session>,
+    /// The session's drivers after the run, parked.
+    parked: Option<Rig>,
+}
+
+/// A run on a session's drivers.
+#[derive(Debug, Clone, Copy)]
+struct Session {
+    /// The session's time at the run's first tick, s.
+    time0_s: f64,
+    /// How often its drivers were started.
+    starts: u64,
 }
 
 /// Scales a 3-vector down to at most `max` in length.
@@ -397,6 +414,11 @@ impl Prepared {
         self.log_poses = true;
     }
 
+    /// The session time the run starts at, s (0 but on a session's drivers).
+    fn time0(&self) -> f64 {
+        self.session.map_or(0.0, |s| s.time0_s)
+    }
+
     /// The world the drivers will receive (`DriverSetup::world`).
     pub fn world(&self) -> &crate::scenario::WorldSpec {
         &self.setup.world
@@ -411,9 +433,16 @@ impl Prepared {
 
     /// Serves the control socket at `path` for this run (see [`ControlSocket`]).
     pub fn open_control(&mut self, path: &std::path::Path) -> Result<(), String> {
-        let catalog = self.catalog.take().ok_or("the control socket is already open")?;
-        self.control = Some(control::open(path, catalog, self.monitor.clone(), self.calls.clone())?);
+        let control = self.run_control()?;
+        self.control = Some(control::open(path, control)?);
         Ok(())
+    }
+
+    /// The slow interface of this run, for a server that answers it from
+    /// threads of its own (once per run: the control socket uses it too).
+    pub fn run_control(&mut self) -> Result<RunControl, String> {
+        let catalog = self.catalog.take().ok_or("the run's control is already taken")?;
+        Ok(control::run_control(catalog, self.monitor.clone(), self.calls.clone(), self.names.clone(), self.time0()))
     }
 
     /// A sample holding a non-finite value (NaN, ±∞) is no measurement: a

@@ -98,6 +98,10 @@ pub(super) struct PoseLog {
     latest: Vec<f64>,
     /// Per state: when it was first entered, and `latest` then (NaN before).
     first: Vec<(f64, Vec<f64>)>,
+    /// A state entered before any sample told where things were (the
+    /// initial one, before the first tick's samples): its entry takes the
+    /// first samples that arrive.
+    waiting: Option<usize>,
 }
 
 impl PoseLog {
@@ -110,6 +114,7 @@ impl PoseLog {
             objects: object_poses,
             latest: vec![f64::NAN; len],
             first: vec![(f64::NAN, vec![f64::NAN; len]); states],
+            waiting: None,
         }
     }
 
@@ -127,6 +132,9 @@ impl Observer for PoseLog {
         {
             *t = time_s;
             v.copy_from_slice(&self.latest);
+            if self.latest.iter().any(|x| x.is_nan()) {
+                self.waiting = Some(state);
+            }
         }
     }
 
@@ -141,6 +149,14 @@ impl Observer for PoseLog {
             for k in 0..n {
                 let from = k * OBJECT_POSE_VALUES;
                 self.latest[3 + 3 * k..6 + 3 * k].copy_from_slice(&values[from..from + 3]);
+            }
+        }
+        if let Some(state) = self.waiting.take() {
+            let v = &mut self.first[state].1;
+            for (x, latest) in v.iter_mut().zip(&self.latest) {
+                if x.is_nan() {
+                    *x = *latest;
+                }
             }
         }
     }

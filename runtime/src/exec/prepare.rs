@@ -7,7 +7,7 @@ use eima_plugin_api::{ARM, AttrValue, AttributeSet, ChannelSlot, DriverSetup, Po
 
 use super::{
     Actuator, Channel, DriverCalls, ExecCondition, ExecController, ExecDriver, ExecState, ExecTransition,
-    FLANGE_CHANNEL, JOINTS_CHANNEL, Outcome, Prepared, StartError, budget, control,
+    FLANGE_CHANNEL, JOINTS_CHANNEL, Outcome, Prepared, Rig, StartError, budget, control,
     joints::{JointLimits, JointStats},
     monitor::{CallKind, CallTable, Monitor},
     property_names,
@@ -77,14 +77,18 @@ fn driver_attributes(manifest: &Manifest, registry: &Registry, i: usize) -> Resu
 }
 
 /// Builds the manifest's drivers; lays out their channels in the frame.
-fn devices(manifest: &Manifest, registry: &Registry, calls: &mut CallTable) -> Result<Devices, StartError> {
+/// `driver(i, attributes)` gives driver entry `i` (built, or a session's).
+fn devices(
+    manifest: &Manifest,
+    registry: &Registry,
+    calls: &mut CallTable,
+    mut driver: impl FnMut(usize, &AttributeSet) -> Result<crate::plugin::Driver, StartError>,
+) -> Result<Devices, StartError> {
     let mut out =
         Devices { drivers: Vec::new(), channels: Vec::new(), actuators: Vec::new(), joint_limits: None, values: 0 };
     for (i, entry) in manifest.drivers.iter().enumerate() {
         let attributes = driver_attributes(manifest, registry, i)?;
-        let driver = registry
-            .build_driver(&entry.id, &attributes)
-            .map_err(|error| StartError::Build { state: "drivers".to_owned(), error })?;
+        let driver = driver(i, &attributes)?;
         let (bundle, d) = registry.component(&entry.id).expect("built, so known");
         if out.joint_limits.is_none()
             && let Some(c) = d.provides.iter().find(|c| c.name == JOINTS_CHANNEL)
@@ -249,6 +253,11 @@ fn catalog(machine: &EmbodiedMachine, registry: &Registry) -> control::Catalog {
 /// What the drivers are told at start: the rate, the robot's base and
 /// home, the world (the action's beliefs until a scenario replaces them).
 fn driver_setup(machine: &EmbodiedMachine, manifest: &Manifest, dt: f64) -> DriverSetup {
+    setup_of(manifest, dt, crate::scenario::world_from_beliefs(&machine.world))
+}
+
+/// What the drivers are told at start, in `world`.
+pub(super) fn setup_of(manifest: &Manifest, dt: f64, world: crate::scenario::WorldSpec) -> DriverSetup {
     let robot = manifest.robot.as_ref();
     DriverSetup {
         control_dt_s: dt,
@@ -257,8 +266,29 @@ fn driver_setup(machine: &EmbodiedMachine, manifest: &Manifest, dt: f64) -> Driv
             orientation: robot.map_or([0.0, 0.0, 0.0, 1.0], |r| r.base_orientation),
         },
         home_joints: robot.map(|r| r.home_joints.iter().copied().collect()).unwrap_or_default(),
-        world: crate::scenario::world_from_beliefs(&machine.world),
+        world,
     }
+}
+
+/// The manifest's drivers, built, and the size of the frame they fill.
+pub(super) struct BuiltDrivers {
+    pub drivers: Vec<ExecDriver>,
+    /// Values in the frame.
+    pub values: usize,
+    /// Channels in the frame.
+    pub channels: usize,
+}
+
+/// Builds the manifest's drivers (for a [`Rig`]).
+pub(super) fn devices_only(manifest: &Manifest, registry: &Registry) -> Result<BuiltDrivers, StartError> {
+    if manifest.drivers.is_empty() {
+        return Err(StartError::Manifest(format!(
+            "{}: the manifest names no [[driver]]: nothing would move",
+            manifest.file.display()
+        )));
+    }
+    let d = devices(manifest, registry, &mut CallTable::default(), |i, a| build_driver(manifest, registry, i, a))?;
+    Ok(BuiltDrivers { drivers: d.drivers, values: d.values, channels: d.channels.len() })
 }
 
 /// What the tick checks of channel `c` at a control period of `dt`.
@@ -273,12 +303,100 @@ fn watched(c: &Channel, dt: f64) -> super::Watched {
     }
 }
 
+/// Builds driver entry `i` of the manifest.
+fn build_driver(
+    manifest: &Manifest,
+    registry: &Registry,
+    i: usize,
+    attributes: &AttributeSet,
+) -> Result<crate::plugin::Driver, StartError> {
+    registry
+        .build_driver(&manifest.drivers[i].id, attributes)
+        .map_err(|error| StartError::Build { state: "drivers".to_owned(), error })
+}
+
 /// Builds everything a run of `machine` needs from the manifest's drivers
 /// and the loaded bundles.
 pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Registry) -> Result<Prepared, StartError> {
     let dt = check_runnable(machine, manifest)?;
     let mut calls = CallTable::default();
-    let Devices { drivers, channels, actuators, joint_limits, values } = devices(manifest, registry, &mut calls)?;
+    let devices = devices(manifest, registry, &mut calls, |i, a| build_driver(manifest, registry, i, a))?;
+    assemble(machine, manifest, registry, dt, calls, devices).map_err(|b| b.0)
+}
+
+/// Why a run on a session's drivers could not be built, and the drivers back.
+pub struct NotPrepared {
+    /// Why.
+    pub error: StartError,
+    /// The session's drivers, untouched.
+    pub rig: Rig,
+}
+
+/// Builds a run of `machine` on a session's drivers, started and kept
+/// running (`eima serve`): they are not started again, and at the run's end
+/// they are parked, not stopped ([`Prepared::run_on_rig`]). On an error the
+/// rig is handed back untouched.
+pub fn prepare_on(
+    machine: &EmbodiedMachine,
+    manifest: &Manifest,
+    registry: &Registry,
+    rig: Rig,
+) -> Result<Prepared, Box<NotPrepared>> {
+    let dt = match check_runnable(machine, manifest) {
+        Ok(dt) if (dt - rig.dt).abs() <= 1e-12 => dt,
+        Ok(dt) => {
+            let e = format!("the machine runs at {} Hz, the session's drivers at {} Hz", 1.0 / dt, 1.0 / rig.dt);
+            return Err(Box::new(NotPrepared { error: StartError::Inconsistent(e), rig }));
+        }
+        Err(error) => return Err(Box::new(NotPrepared { error, rig })),
+    };
+    let Rig { drivers, data, stamps, time_s, world, starts, dt: rig_dt } = rig;
+    let mut kept: Vec<Option<crate::plugin::Driver>> = drivers.into_iter().map(|d| Some(d.driver)).collect();
+    let mut calls = CallTable::default();
+    let built = devices(manifest, registry, &mut calls, |i, _| {
+        kept.get_mut(i).and_then(Option::take).ok_or_else(|| StartError::Manifest("the session lost a driver".into()))
+    });
+    let devices = match built {
+        Ok(d) if d.values == data.len() && d.channels.len() == stamps.len() => d,
+        // (the same manifest gives the same layout: this is a defect's guard)
+        other => {
+            let e = other.err().unwrap_or_else(|| StartError::Manifest("the session's frame has changed".into()));
+            // Whatever was taken is in `other` (dropped with it): a defect, never a user's input.
+            let drivers = kept.into_iter().flatten().map(|driver| ExecDriver {
+                driver,
+                slots: Vec::new(),
+                calls: DriverCalls::default(),
+            });
+            let rig = Rig { drivers: drivers.collect(), data, stamps, time_s, world, starts, dt: rig_dt };
+            return Err(Box::new(NotPrepared { error: e, rig }));
+        }
+    };
+    let mut prepared = match assemble(machine, manifest, registry, dt, calls, devices) {
+        Ok(p) => p,
+        Err(b) => {
+            let (error, drivers) = *b;
+            return Err(Box::new(NotPrepared {
+                error,
+                rig: Rig { drivers, data, stamps, time_s, world, starts, dt: rig_dt },
+            }));
+        }
+    };
+    prepared.data = data;
+    prepared.stamps = stamps;
+    prepared.setup.world = world;
+    prepared.session = Some(super::Session { time0_s: time_s, starts });
+    Ok(prepared)
+}
+/// The run of `machine` on `devices`; on an error, the devices' drivers back.
+fn assemble(
+    machine: &EmbodiedMachine,
+    manifest: &Manifest,
+    registry: &Registry,
+    dt: f64,
+    mut calls: CallTable,
+    devices: Devices,
+) -> Result<Prepared, Box<(StartError, Vec<ExecDriver>)>> {
+    let Devices { drivers, channels, actuators, joint_limits, values } = devices;
     let by_name: HashMap<&str, ChannelSlot> = channels.iter().map(|c| (c.name.as_str(), c.slot)).collect();
     let mut builder = StateBuilder {
         registry,
@@ -288,11 +406,14 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         actuators: &actuators,
         calls: &mut calls,
     };
-    let states = machine.states.iter().map(|s| builder.state(s)).collect::<Result<Vec<_>, _>>()?;
-    let initial = *builder
-        .index
-        .get(machine.initial.as_str())
-        .ok_or_else(|| StartError::Inconsistent(format!("the initial state `{}` is no state", machine.initial)))?;
+    let states = match machine.states.iter().map(|s| builder.state(s)).collect::<Result<Vec<_>, _>>() {
+        Ok(states) => states,
+        Err(e) => return Err(Box::new((e, drivers))),
+    };
+    let Some(&initial) = builder.index.get(machine.initial.as_str()) else {
+        let e = StartError::Inconsistent(format!("the initial state `{}` is no state", machine.initial));
+        return Err(Box::new((e, drivers)));
+    };
 
     let setup = driver_setup(machine, manifest, dt);
     let joints = by_name
@@ -344,5 +465,7 @@ pub fn prepare(machine: &EmbodiedMachine, manifest: &Manifest, registry: &Regist
         bundle_of,
         names: Arc::new(names),
         status: None,
+        session: None,
+        parked: None,
     })
 }

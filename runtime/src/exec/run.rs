@@ -146,6 +146,8 @@ struct Loop {
     lateness: Option<Lateness>,
     start: Instant,
     period_ns: u64,
+    /// The time of tick 0, s (0 but on a session's drivers, whose time goes on).
+    time0: f64,
 }
 
 /// Calls `enter` of the state's controllers and conditions.
@@ -247,7 +249,16 @@ impl Prepared {
     /// thread watches every plugin call against its deadline (see
     /// `exec/watchdog.rs`) and, when one does not return in time, ends the
     /// run itself: the report it gives then says so ([`RunReport::stuck`]).
-    pub fn run(mut self, options: &RunOptions) -> RunReport {
+    pub fn run(self, options: &RunOptions) -> RunReport {
+        self.run_on_rig(options).0
+    }
+
+    /// [`run`](Self::run), on a session's drivers ([`super::prepare_on`]):
+    /// the report, and the drivers parked for the next run — unless the
+    /// run was ended by the watchdog (a call did not return: the drivers'
+    /// threads are stopped, and the process must exit) or its drivers
+    /// could not be parked (their thread stuck).
+    pub fn run_on_rig(mut self, options: &RunOptions) -> (RunReport, Option<super::Rig>) {
         let deadlines = Deadlines::new(options.clock, self.dt, self.manifest_budgets.as_ref());
         let watcher = Watcher {
             monitor: self.monitor.clone(),
@@ -257,6 +268,7 @@ impl Prepared {
             report: self.report_head(),
             names: self.names.clone(),
             dt: self.dt,
+            time0: self.time0(),
         };
         if deadlines.enabled {
             tracing::info!(
@@ -278,7 +290,8 @@ impl Prepared {
         let (done, report) = std::sync::mpsc::sync_channel(1);
         let spawned = std::thread::Builder::new().name("eima-control-loop".to_owned()).spawn(move || {
             let mut prepared = self;
-            let _ = done.send(prepared.run_loop(&options, &stops));
+            let report = prepared.run_loop(&options, &stops);
+            let _ = done.send((report, prepared.parked.take()));
             // The plugins' destructors after the report: one that hangs
             // delays nobody (the process may exit meanwhile).
             drop(prepared);
@@ -288,15 +301,15 @@ impl Prepared {
                 let mut report = watcher.report.clone();
                 report.stopped = Some(format!("cannot start the control loop's thread: {e}"));
                 report.finish(Outcome::Failure, 0, 0.0);
-                return report;
+                return (report, None);
             }
         }
         let mut watch = Watch::new(watcher.monitor.slots());
         let mut abort_at = None;
         loop {
             match report.recv_timeout(deadlines.poll()) {
-                Ok(report) => return report,
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return watcher.panicked(),
+                Ok(ended) => return ended,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return (watcher.panicked(), None),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             }
             if abort_at.is_none() && watcher.monitor.abort.load(Ordering::Relaxed) {
@@ -304,10 +317,10 @@ impl Prepared {
             }
             if let Some(stuck) = watch.look(&watcher.monitor, &watcher.calls, &deadlines, abort_at) {
                 // The loop may have ended meanwhile: its own report then stands.
-                if let Ok(report) = report.try_recv() {
-                    return report;
+                if let Ok(ended) = report.try_recv() {
+                    return ended;
                 }
-                return watcher.take_over(stuck, deadlines.of(CallKind::Driver, "stop"));
+                return (watcher.take_over(stuck, deadlines.of(CallKind::Driver, "stop")), None);
             }
         }
     }
@@ -322,7 +335,7 @@ impl Prepared {
                 let (entered_at, tool, objects) = entry?;
                 Some(report::StatePoses {
                     state: state.name.clone(),
-                    entered_at,
+                    entered_at: entered_at - self.time0(),
                     tool: point(tool),
                     objects: (names.iter().zip(objects.chunks(3)))
                         .map(|(name, p)| report::ObjectPosition { name: (*name).to_owned(), position: point(p) })
@@ -343,7 +356,9 @@ impl Prepared {
     /// the report.
     fn run_loop(&mut self, options: &RunOptions, stops: &Mutex<Vec<SafeStop>>) -> RunReport {
         let mut report = self.report_head();
-        for d in &mut self.drivers {
+        // A session's drivers are running already.
+        let started = if self.session.is_some() { &mut [][..] } else { &mut self.drivers[..] };
+        for d in started {
             let (monitor, setup) = (&self.monitor, &self.setup);
             if let Err(f) = monitor.call(0, 0, d.calls.start, || d.driver.start(setup)) {
                 let mut report = report.faulted(f, 0, 0.0, &self.states[self.initial].name);
@@ -371,7 +386,7 @@ impl Prepared {
             log.sensed(&self.channels, &self.data, &self.stamps);
             self.poses = Some(log);
         }
-        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).entered(lp.current, None, 0.0);
+        Observers::new(&self.monitor, &mut self.recording, &mut self.poses).entered(lp.current, None, lp.time0);
         let view = self.start_status(options.clock);
 
         // Allocations counted from here to the end of the loop: every tick.
@@ -418,8 +433,8 @@ impl Prepared {
         let inline = std::mem::take(&mut self.drivers);
         let n = inline.len();
         let mut drivers = if realtime {
-            let place =
-                drivers::placement(start, self.dt, (self.data.len(), self.stamps.len()), budgets.driver, &self.monitor);
+            let frame = (self.time0(), (&self.data[..], &self.stamps[..]));
+            let place = drivers::placement(start, self.dt, frame, budgets.driver, &self.monitor);
             match DriverSet::spawn(inline, &self.actuators, self.arm, place) {
                 Ok(d) => d,
                 Err((mut back, e)) => {
@@ -449,7 +464,8 @@ impl Prepared {
             slow_allocations: vec![0; 1 + self.counters.len()],
             counting: vec![0; 1 + self.counters.len()],
             current: self.initial,
-            entered_at: 0.0,
+            entered_at: self.time0(),
+            time0: self.time0(),
             controllers_done: false,
             fresh: true,
             tick: 0,
@@ -500,7 +516,7 @@ impl Prepared {
     /// One tick: sensors, transitions, controllers, arbitrator, safety
     /// filter, drivers. `Err` ends the run.
     fn tick(&mut self, lp: &mut Loop) -> Result<(), End> {
-        let time = lp.tick as f64 * self.dt;
+        let time = lp.time0 + lp.tick as f64 * self.dt;
         if let Some(l) = &mut lp.lateness {
             let deadline = lp.start + Duration::from_nanos(lp.tick * lp.period_ns);
             wait_until(deadline);
@@ -701,7 +717,25 @@ impl Prepared {
             }
         };
         let mut outcome = outcome;
-        if let Err(lost) = lp.drivers.shut_down(self.arm, &self.actuators, self.dt, &self.monitor) {
+        let time0 = lp.time0;
+        let ended = match self.session {
+            Some(s) => {
+                let clock = (lp.tick, time0 + time, self.dt);
+                lp.drivers.park(self.arm, &self.actuators, clock, &self.monitor).map(|(drivers, next)| {
+                    self.parked = Some(super::Rig {
+                        drivers,
+                        data: self.data.clone(),
+                        stamps: self.stamps.clone(),
+                        time_s: next,
+                        world: self.setup.world.clone(),
+                        starts: s.starts,
+                        dt: self.dt,
+                    });
+                })
+            }
+            None => lp.drivers.shut_down(self.arm, &self.actuators, self.dt, &self.monitor),
+        };
+        if let Err(lost) = ended {
             // Its thread is stuck in a call: the process must exit.
             tracing::error!("driver thread(s) did not stop: {lost}");
             report.fault.get_or_insert(Fault {
@@ -722,7 +756,7 @@ impl Prepared {
                     Some(format!("{dropped} records were dropped: the recorder could not keep up"));
             }
         }
-        self.names.visits_into(&mut report, &self.monitor.visits().0);
+        self.names.visits_into(&mut report, &self.monitor.visits().0, time0);
         if let Some(log) = &self.poses {
             report.state_poses = Some(self.state_poses(log));
         }
@@ -780,6 +814,8 @@ struct Watcher {
     report: RunReport,
     names: Arc<super::Names>,
     dt: f64,
+    /// The run's start on the session's clock, s.
+    time0: f64,
 }
 
 impl Watcher {
@@ -833,13 +869,13 @@ impl Watcher {
             report.stopped = Some(format!("driver(s) {} did not stop when told to", unstopped.join(", ")));
         }
         let (visits, dropped) = self.monitor.visits();
-        self.names.visits_into(&mut report, &visits);
+        self.names.visits_into(&mut report, &visits, self.time0);
         if dropped > 0 {
             tracing::warn!("{dropped} state visits past the first {} are not in the report", visits.len());
         }
         self.close_recording(&mut report);
         let tick = self.monitor.tick.load(Ordering::Relaxed);
-        report.finish(Outcome::Fault, tick, self.monitor.time_s());
+        report.finish(Outcome::Fault, tick, self.monitor.time_s() - self.time0);
         if let Some(f) = &report.fault {
             let thread = if stuck.slot == 0 {
                 "the control thread".to_owned()
@@ -859,7 +895,7 @@ impl Watcher {
         report.stopped = Some("the runtime's control loop panicked: a defect of eima, please report it".to_owned());
         self.close_recording(&mut report);
         let tick = self.monitor.tick.load(Ordering::Relaxed);
-        report.finish(Outcome::Failure, tick, self.monitor.time_s());
+        report.finish(Outcome::Failure, tick, self.monitor.time_s() - self.time0);
         report
     }
 }

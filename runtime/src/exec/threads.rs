@@ -15,7 +15,7 @@ use std::{
     ops::Range,
     sync::{
         Arc,
-        atomic::{AtomicBool, Ordering},
+        atomic::{AtomicBool, AtomicU64, Ordering},
     },
     thread::JoinHandle,
     time::{Duration, Instant},
@@ -56,6 +56,8 @@ pub(super) struct DriverThread {
     stop: Arc<AtomicBool>,
     safe_stop: SafeStop,
     handle: Option<JoinHandle<ExecDriver>>,
+    /// The time of the driver's next tick, s (`f64` bits).
+    next_time: Arc<AtomicU64>,
     data: Range<usize>,
     stamps: Range<usize>,
     /// The global actuator index of each of the driver's actuators.
@@ -79,6 +81,11 @@ pub(super) struct Placement {
     pub budget: Budget,
     pub monitor: Arc<Monitor>,
     pub slot: usize,
+    /// The driver's time at its first tick, s (a session's time goes on
+    /// from run to run).
+    pub time0: f64,
+    /// The frame as the last run left it (a session's), or empty.
+    pub frame0: (Vec<f64>, Vec<f64>),
 }
 
 /// What runs on a driver's thread: the driver, its ends of the channels,
@@ -96,6 +103,7 @@ struct DriverLoop {
     id: String,
     /// Which of its actuators is the arm.
     arm: Option<usize>,
+    next_time: Arc<AtomicU64>,
     at: Placement,
 }
 
@@ -103,8 +111,10 @@ impl DriverLoop {
     /// Ticks the driver at the control rate until told to stop, to stop
     /// safely, or until a call fails; hands the driver back.
     fn run(mut self) -> ExecDriver {
-        let mut frame = vec![0.0; self.at.frame_len.0];
-        let mut stamp = vec![f64::NAN; self.at.frame_len.1];
+        let mut frame = std::mem::take(&mut self.at.frame0.0);
+        let mut stamp = std::mem::take(&mut self.at.frame0.1);
+        frame.resize(self.at.frame_len.0, 0.0);
+        stamp.resize(self.at.frame_len.1, f64::NAN);
         let period = Duration::from_secs_f64(self.at.dt);
         let mut tick: u32 = 0;
         let mut next = self.at.start;
@@ -120,6 +130,7 @@ impl DriverLoop {
                 break;
             }
             tick += 1;
+            self.next_time.store(self.time_of(tick).to_bits(), Ordering::Release);
             // Sleep only: the control thread spins for its own deadline,
             // and two spinning threads would take both cores of a small
             // machine. A thread the machine did not schedule for more than
@@ -140,6 +151,12 @@ impl DriverLoop {
         self.driver
     }
 
+    /// The driver's time at its tick `tick`, s.
+    #[inline]
+    fn time_of(&self, tick: u32) -> f64 {
+        self.at.time0 + f64::from(tick) * self.at.dt
+    }
+
     /// The arm commanded a zero twist, the driver stopped.
     fn stop_safely(&mut self, tick: u32) {
         let (monitor, slot, calls, driver) = (&self.at.monitor, self.at.slot, self.driver.calls, &mut self.driver);
@@ -155,7 +172,7 @@ impl DriverLoop {
     /// the control thread), an advance; each call measured and watched.
     fn tick(&mut self, tick: u32, frame: &mut [f64], stamp: &mut [f64]) -> Result<(), ComponentFault> {
         let (monitor, slot, budget, calls) = (&self.at.monitor, self.at.slot, self.at.budget, self.driver.calls);
-        let (t, time) = (u64::from(tick), f64::from(tick) * self.at.dt);
+        let (t, time) = (u64::from(tick), self.time_of(tick));
         let driver = &mut self.driver;
         let (block, fresh) = self.command_in.latest();
         if fresh {
@@ -197,6 +214,7 @@ pub(super) fn spawn(
     let faults = Arc::new(ArrayQueue::new(1));
     let stop = Arc::new(AtomicBool::new(false));
     let id = driver.driver.id().to_owned();
+    let next_time = Arc::new(AtomicU64::new(at.time0.to_bits()));
     let safe_stop =
         SafeStop { asked: Arc::new(AtomicBool::new(false)), ended: Arc::new(AtomicBool::new(false)), id: id.clone() };
     let body = DriverLoop {
@@ -211,13 +229,26 @@ pub(super) fn spawn(
         stamps: stamps.clone(),
         id: id.clone(),
         arm,
+        next_time: next_time.clone(),
         at,
     };
     let handle = std::thread::Builder::new()
         .name(format!("eima-driver-{id}"))
         .spawn(move || body.run())
         .map_err(|e| format!("cannot start a thread for driver `{id}`: {e}"))?;
-    Ok(DriverThread { sensors, commands, faults, stop, safe_stop, handle: Some(handle), data, stamps, actuators, id })
+    Ok(DriverThread {
+        sensors,
+        commands,
+        faults,
+        stop,
+        safe_stop,
+        handle: Some(handle),
+        next_time,
+        data,
+        stamps,
+        actuators,
+        id,
+    })
 }
 
 impl DriverThread {
@@ -254,6 +285,12 @@ impl DriverThread {
     #[inline]
     pub fn ended(&self) -> bool {
         self.handle.as_ref().is_none_or(JoinHandle::is_finished)
+    }
+
+    /// The time of the driver's next tick, s of its own time (`f64` bits),
+    /// readable after the thread is joined.
+    pub fn clock(&self) -> Arc<AtomicU64> {
+        self.next_time.clone()
     }
 
     /// A handle that stops this thread safely from any thread.

@@ -127,6 +127,18 @@ pub fn temp_beside(path: &Path) -> PathBuf {
         .join(format!(".{name}.{}.part", std::process::id()))
 }
 
+/// Writes `bytes` to `path` whole: into [`temp_beside`], then renamed into
+/// place (a disk that fills part-way leaves neither file behind).
+pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let tmp = temp_beside(path);
+    let fail = |e: std::io::Error| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: cannot write: {e}", path.display())
+    };
+    std::fs::write(&tmp, bytes).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(fail)
+}
+
 impl Recorder {
     /// Starts recording into `path` (created at the end, whole).
     pub fn start(path: &Path, names: Names, attachments: Vec<(String, String, Vec<u8>)>) -> Result<Recorder, String> {

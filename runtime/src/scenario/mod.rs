@@ -141,8 +141,22 @@ impl Scenario {
     /// Checks scenario `text`, read from `file`, and resolves it against the
     /// action's `beliefs`. Every problem is returned at once.
     pub fn from_str(text: &str, file: &Path, beliefs: &World) -> Result<Scenario, ScenarioError> {
+        Self::read_text(text, file, beliefs, false)
+    }
+
+    /// Reads the scenario at `path` as a whole world, which no action's
+    /// beliefs fill in (`eima serve`): every object is complete, with its
+    /// position, and a `stands_for` only says which action object it plays.
+    pub fn whole_world_from_path(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ScenarioError::Read { path: absolute(path), source })?;
+        Self::read_text(&text, path, &World::default(), true)
+    }
+
+    fn read_text(text: &str, file: &Path, beliefs: &World, whole: bool) -> Result<Scenario, ScenarioError> {
         let path = absolute(file);
-        let read = Walker::walk(text, path.display().to_string(), "the scenario", |w, top| read(w, top, beliefs));
+        let read =
+            Walker::walk(text, path.display().to_string(), "the scenario", |w, top| read(w, top, beliefs, whole));
         match read {
             Ok((seed, noise, world)) => Ok(Scenario { path: file.to_path_buf(), seed, noise, world }),
             Err((mut issues, document)) => {
@@ -189,7 +203,7 @@ struct ObstacleEntry {
     size: Option<[f64; 3]>,
 }
 
-fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64, bool, WorldSpec)> {
+fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World, whole: bool) -> Option<(u64, bool, WorldSpec)> {
     w.allow(top, TOP_KEYS);
     let seed = read_seed(w, top);
     let noise = match w.get(top, "noise", false) {
@@ -207,7 +221,7 @@ fn read(w: &mut Walker<'_>, top: Table<'_, '_>, beliefs: &World) -> Option<(u64,
             .map(|(path, table, span)| read_obstacle(w, Table { table, path: &path, span: &span }))
             .collect()
     });
-    let roles = match_objects_to_beliefs(w, &objects, beliefs);
+    let roles = match_objects_to_beliefs(w, &objects, beliefs, whole);
     check_names_are_unique(w, &objects, obstacles.as_deref(), beliefs, &roles);
     if !w.issues.is_empty() {
         return None;
@@ -246,11 +260,13 @@ struct Roles {
 /// Which action object each scenario object stands for (by `stands_for`, or
 /// else by name): one scenario object per action object, and an extra
 /// object needs a position.
-fn match_objects_to_beliefs(w: &mut Walker<'_>, objects: &[ObjectEntry], beliefs: &World) -> Roles {
+/// In a `whole` world every object is an extra.
+fn match_objects_to_beliefs(w: &mut Walker<'_>, objects: &[ObjectEntry], beliefs: &World, whole: bool) -> Roles {
     let belief_names: Vec<&str> = beliefs.objects.iter().map(|o| o.name.as_str()).collect();
     let mut roles = Roles { stand_in: vec![None; beliefs.objects.len()], extras: Vec::new() };
     for (i, o) in objects.iter().enumerate() {
         let target = match &o.stands_for {
+            Some(_) if whole => None,
             Some((s, at)) => match belief_names.iter().position(|n| n == s) {
                 Some(k) => Some(k),
                 None => {

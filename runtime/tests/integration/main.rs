@@ -89,3 +89,8 @@ mod recording_cli;
 /// Recordings in Foxglove's 3D panel: the arm's frames on `/tf`, the table,
 /// the objects and the arm on `/scene/…`, checked against the run.
 mod scene_cli;
+
+/// `eima serve`: drivers started once across actions, the world persisting
+/// until `reset`, events, bad and oversized requests refused while the
+/// robot holds, SIGTERM mid-action, faults, `eima submit`/`eima status`.
+mod serve_cli;

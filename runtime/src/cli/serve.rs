@@ -1,0 +1,291 @@
+//! `eima serve --manifest M.toml [--scenario S.toml] --control SOCKET …`: the
+//! long-lived runtime (`eima_runtime::serve`), and its command-line client,
+//! `eima submit SOCKET ACTION.xml` and `eima status SOCKET`.
+
+use std::{
+    io::{BufRead, BufReader, Write},
+    os::unix::net::UnixStream,
+    path::PathBuf,
+    sync::atomic::{AtomicBool, Ordering},
+    time::Duration,
+};
+
+use eima_runtime::{
+    Manifest, Registry, SearchPath,
+    exec::Clock,
+    exit,
+    scenario::Scenario,
+    serve::{ServeEnd, ServeOptions, Server, socket},
+};
+use serde_json::{Value, json};
+
+use super::{Failure, plugins::manifest_failure, print_json, print_text, run::scenario_failure};
+
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// The platform manifest (TOML).
+    #[arg(long, short)]
+    manifest: PathBuf,
+    /// The true world to simulate (TOML), whole: every object and obstacle
+    /// (the table too). Without it the simulated world is empty but for the robot.
+    #[arg(long, value_name = "S.toml")]
+    scenario: Option<PathBuf>,
+    /// Serve the control protocol (JSON lines) on this Unix socket.
+    #[arg(long, value_name = "SOCKET")]
+    control: PathBuf,
+    /// `realtime` (default): at the control rate, the arm held still
+    /// between actions. `lockstep`: as fast as possible, the simulation
+    /// advancing only while an action runs.
+    #[arg(long, value_enum, default_value_t = super::run::ClockArg::Realtime)]
+    clock: super::run::ClockArg,
+    /// The robot's name in the protocol (default: the platform's).
+    #[arg(long)]
+    robot: Option<String>,
+    /// Write each action's report here, as `<id>.json`.
+    #[arg(long, value_name = "DIR")]
+    report_dir: Option<PathBuf>,
+    /// Record each action here, as `<id>.mcap`.
+    #[arg(long, value_name = "DIR")]
+    record_dir: Option<PathBuf>,
+}
+
+/// Set by SIGINT and SIGTERM.
+static SIGNALLED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    // Async-signal-safe: one atomic store.
+    SIGNALLED.store(true, Ordering::Release);
+}
+
+/// Routes SIGINT and SIGTERM to [`SIGNALLED`].
+fn catch_signals() -> Result<(), Failure> {
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: `on_signal` is an `extern "C" fn(c_int)` that only stores
+        // to an atomic, which is async-signal-safe; `signal` has no other
+        // precondition.
+        let previous = unsafe { libc::signal(signal, on_signal as *const () as libc::sighandler_t) };
+        if previous == libc::SIG_ERR {
+            return Err(Failure::new(exit::IO_ERROR, "cannot catch SIGINT/SIGTERM"));
+        }
+    }
+    Ok(())
+}
+
+pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
+    let manifest = Manifest::from_path(&args.manifest).map_err(manifest_failure)?;
+    let registry = Registry::load(&manifest.bundles, &SearchPath::new(&manifest.dir))
+        .map_err(|e| Failure::many(exit::CONFIG_ERROR, e.0))?;
+    // The scenario is the whole world: no action's beliefs fill it in.
+    let scenario =
+        args.scenario.as_deref().map(Scenario::whole_world_from_path).transpose().map_err(scenario_failure)?;
+    if scenario.is_none() {
+        tracing::warn!("no --scenario: the simulated world holds no objects and no table");
+    }
+    for dir in [&args.report_dir, &args.record_dir].into_iter().flatten() {
+        std::fs::create_dir_all(dir).map_err(|e| Failure::new(exit::IO_ERROR, format!("{}: {e}", dir.display())))?;
+    }
+    let options = ServeOptions {
+        clock: match args.clock {
+            super::run::ClockArg::Lockstep => Clock::Lockstep,
+            super::run::ClockArg::Realtime => Clock::Realtime,
+        },
+        robot: args.robot.clone(),
+        report_dir: args.report_dir.clone(),
+        record_dir: args.record_dir.clone(),
+        ..ServeOptions::default()
+    };
+    catch_signals()?;
+    let server = Server::start(manifest, registry, scenario, options).map_err(|e| Failure::new(exit::FAULT, e))?;
+    let _socket = socket::serve(&server, &args.control).map_err(|e| Failure::new(exit::USAGE, e))?;
+    let watcher = server.clone();
+    std::thread::spawn(move || {
+        while !SIGNALLED.load(Ordering::Acquire) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        tracing::info!("signalled: shutting down");
+        watcher.shutdown();
+    });
+    tracing::info!("serving `{}` on {}", server.robot(), args.control.display());
+    eprintln!("eima serve: `{}` ready on {}", server.robot(), args.control.display());
+    match server.run() {
+        ServeEnd::Shutdown => Ok(exit::SUCCESS),
+        ServeEnd::Fault(why) => Err(Failure::new(exit::FAULT, format!("the server stopped: {why}"))),
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SubmitArgs {
+    /// The server's control socket.
+    socket: PathBuf,
+    /// The abstract action (XML): read here, sent as text.
+    action: PathBuf,
+    /// Wait for the action's outcome: print its report, exit as `eima run` would (0, 1, 70).
+    #[arg(long)]
+    wait: bool,
+    /// Give in the report where the tool and each object were as each state was first entered.
+    #[arg(long)]
+    poses: bool,
+    /// Print JSON on stdout (the reply, or with --wait the report).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    /// The server's control socket.
+    socket: PathBuf,
+    /// One action's status and report, by the id `submit` gave.
+    #[arg(long)]
+    id: Option<u64>,
+    /// Print the reply as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A connection to a server's socket.
+struct Client {
+    reader: BufReader<UnixStream>,
+    writer: UnixStream,
+}
+
+impl Client {
+    fn connect(path: &std::path::Path) -> Result<Client, Failure> {
+        let stream = UnixStream::connect(path).map_err(|e| {
+            Failure::new(
+                exit::IO_ERROR,
+                format!(
+                    "{}: cannot connect ({e}): is `eima serve --control {}` running?",
+                    path.display(),
+                    path.display()
+                ),
+            )
+        })?;
+        let writer = stream.try_clone().map_err(|e| Failure::new(exit::IO_ERROR, e))?;
+        Ok(Client { reader: BufReader::new(stream), writer })
+    }
+
+    fn send(&mut self, request: &Value) -> Result<(), Failure> {
+        let mut line = request.to_string();
+        line.push('\n');
+        self.writer.write_all(line.as_bytes()).map_err(|e| Failure::new(exit::IO_ERROR, format!("sending: {e}")))
+    }
+
+    /// The next line that is a reply (events skipped) or, with `events`, any line.
+    fn next(&mut self) -> Result<Value, Failure> {
+        let mut line = String::new();
+        let n = self.reader.read_line(&mut line).map_err(|e| Failure::new(exit::IO_ERROR, format!("reading: {e}")))?;
+        if n == 0 {
+            return Err(Failure::new(exit::IO_ERROR, "the server closed the connection"));
+        }
+        serde_json::from_str(&line).map_err(|e| Failure::new(exit::IO_ERROR, format!("the server sent no JSON: {e}")))
+    }
+
+    fn reply(&mut self) -> Result<Value, Failure> {
+        loop {
+            let v = self.next()?;
+            if v.get("ok").is_some() {
+                return Ok(v);
+            }
+        }
+    }
+}
+
+fn refused(reply: &Value, code: u8) -> Failure {
+    let mut errors = vec![reply["error"].as_str().unwrap_or("refused").to_owned()];
+    if let Some(d) = reply["diagnostics"].as_array() {
+        errors.extend(d.iter().filter_map(|d| d.as_str().map(str::to_owned)));
+    }
+    Failure::many(code, errors)
+}
+
+pub fn submit(args: &SubmitArgs) -> Result<u8, Failure> {
+    let text = std::fs::read_to_string(&args.action).map_err(|e| {
+        Failure::new(exit::DATA_ERROR, format!("{}: cannot read the action: {e}", args.action.display()))
+    })?;
+    let mut client = Client::connect(&args.socket)?;
+    if args.wait {
+        client.send(&json!({"cmd": "subscribe"}))?;
+        client.reply()?;
+    }
+    client.send(&json!({"cmd": "submit", "action": text, "poses": args.poses}))?;
+    let reply = client.reply()?;
+    if reply["ok"] != true {
+        return Err(refused(&reply, exit::DATA_ERROR));
+    }
+    let id = reply["id"].as_u64().unwrap_or_default();
+    if !args.wait {
+        if args.json {
+            print_json(&reply)?;
+        } else {
+            print_text(&format!("{id}\n"))?;
+        }
+        return Ok(exit::SUCCESS);
+    }
+    loop {
+        let v = client.next()?;
+        if v["id"].as_u64() != Some(id) {
+            continue;
+        }
+        match v["event"].as_str() {
+            Some("outcome") => {
+                let report = &v["report"];
+                if args.json {
+                    print_json(report)?;
+                } else {
+                    print_text(&format!(
+                        "action {id}: {} in `{}`\n",
+                        v["result"].as_str().unwrap_or("?"),
+                        v["final_state"].as_str().unwrap_or("?")
+                    ))?;
+                }
+                return Ok(match v["result"].as_str() {
+                    Some("success") => exit::SUCCESS,
+                    Some("failure") => exit::FAILURE,
+                    Some("refused") => exit::CONFIG_ERROR,
+                    _ => exit::FAULT,
+                });
+            }
+            Some("cancelled") => {
+                return Err(Failure::new(exit::FAILURE, format!("action {id} was taken off the queue")));
+            }
+            _ => {}
+        }
+    }
+}
+
+pub fn status(args: &StatusArgs) -> Result<u8, Failure> {
+    let mut client = Client::connect(&args.socket)?;
+    let mut request = json!({"cmd": "status"});
+    if let Some(id) = args.id {
+        request["id"] = json!(id);
+    }
+    client.send(&request)?;
+    let reply = client.reply()?;
+    if reply["ok"] != true {
+        return Err(refused(&reply, exit::USAGE));
+    }
+    if args.json {
+        print_json(&reply)?;
+    } else if args.id.is_some() {
+        print_text(&format!(
+            "{} {}: {}\n",
+            reply["id"],
+            reply["action"].as_str().unwrap_or("?"),
+            reply["result"].as_str().or(reply["status"].as_str()).unwrap_or("?")
+        ))?;
+    } else {
+        let current = reply
+            .get("current")
+            .map(|c| format!(", running {} in `{}`", c["id"], c["state"].as_str().unwrap_or("?")))
+            .unwrap_or_default();
+        print_text(&format!(
+            "{} ({}, {} clock): {}{current}; queue {}\n",
+            reply["robot"].as_str().unwrap_or("?"),
+            reply["platform"].as_str().unwrap_or("?"),
+            reply["clock"].as_str().unwrap_or("?"),
+            reply["phase"].as_str().unwrap_or("?"),
+            reply["queue"]
+        ))?;
+    }
+    Ok(exit::SUCCESS)
+}
