@@ -382,6 +382,18 @@ impl Prepared {
         path: &std::path::Path,
         attachments: Vec<(String, String, Vec<u8>)>,
     ) -> Result<(), String> {
+        self.observe_to(Some(path), attachments, Vec::new())
+    }
+
+    /// Records this run into `path` (if given) and streams the recording's
+    /// messages to the `live` sinks (a live view), from the recorder's
+    /// thread: the tick only copies fixed-size records into its queue.
+    pub fn observe_to(
+        &mut self,
+        path: Option<&std::path::Path>,
+        attachments: Vec<(String, String, Vec<u8>)>,
+        live: Vec<Arc<dyn crate::live::LiveSink>>,
+    ) -> Result<(), String> {
         let names = crate::record::Names {
             states: self.names.states.clone(),
             vias: self.names.vias.clone(),
@@ -396,7 +408,7 @@ impl Prepared {
                 }
             }),
         };
-        let recorder = crate::record::Recorder::start(path, names, attachments)?;
+        let recorder = crate::record::Recorder::start(path, names, attachments, live)?;
         self.recording = Some(observe::Recording::new(recorder, self.channels.len()));
         Ok(())
     }

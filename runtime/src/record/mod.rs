@@ -28,6 +28,8 @@ use std::{
 use crossbeam_queue::ArrayQueue;
 use serde_json::json;
 
+use crate::live::LiveSink;
+
 mod scene;
 pub(crate) use scene::{LINK_POSES, OBJECT_POSES, Scene};
 
@@ -140,21 +142,43 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> Result<(), String> {
 }
 
 impl Recorder {
-    /// Starts recording into `path` (created at the end, whole).
-    pub fn start(path: &Path, names: Names, attachments: Vec<(String, String, Vec<u8>)>) -> Result<Recorder, String> {
-        let part = temp_beside(path);
-        let file = File::create(&part).map_err(|e| format!("{}: cannot write the recording: {e}", path.display()))?;
+    /// Starts recording into `path` (created at the end, whole), and/or
+    /// streaming the same messages to `live` sinks (a live view).
+    pub fn start(
+        path: Option<&Path>,
+        names: Names,
+        attachments: Vec<(String, String, Vec<u8>)>,
+        live: Vec<Arc<dyn LiveSink>>,
+    ) -> Result<Recorder, String> {
+        let file = match path {
+            Some(path) => {
+                let part = temp_beside(path);
+                let file =
+                    File::create(&part).map_err(|e| format!("{}: cannot write the recording: {e}", path.display()))?;
+                Some((file, part, path.to_path_buf()))
+            }
+            None => None,
+        };
         let queue = Arc::new(ArrayQueue::new(4096));
         let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let exited = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (q, d, x, target) = (queue.clone(), done.clone(), exited.clone(), path.to_path_buf());
+        let (q, d, x) = (queue.clone(), done.clone(), exited.clone());
         let thread = std::thread::Builder::new()
             .name("eima-recorder".to_owned())
             .spawn(move || {
-                let result = match write(file, &q, &d, &names, &attachments) {
-                    Ok(()) => std::fs::rename(&part, &target).map_err(|e| format!("{}: {e}", target.display())),
-                    Err(e) => {
-                        let _ = std::fs::remove_file(&part);
+                let (file, part, target) = match file {
+                    Some((f, part, target)) => (Some(f), Some(part), Some(target)),
+                    None => (None, None, None),
+                };
+                let result = match (write(file, &q, &d, &names, &attachments, &live), part, target) {
+                    (Ok(()), Some(part), Some(target)) => {
+                        std::fs::rename(&part, &target).map_err(|e| format!("{}: {e}", target.display()))
+                    }
+                    (Ok(()), _, _) => Ok(()),
+                    (Err(e), part, _) => {
+                        if let Some(part) = part {
+                            let _ = std::fs::remove_file(&part);
+                        }
                         Err(e)
                     }
                 };
@@ -225,79 +249,134 @@ fn command_json(time_s: f64, command: &eima_plugin_api::Command) -> serde_json::
     m
 }
 
+/// Where the recorder's messages go: the MCAP file, if one is written, and
+/// every live sink; each topic's channel in each.
+struct Out<'a> {
+    mcap: Option<mcap::Writer<BufWriter<File>>>,
+    live: &'a [Arc<dyn LiveSink>],
+    /// Per topic: its MCAP channel, and its channel in each live sink.
+    topics: Vec<(u16, Vec<u32>)>,
+    sequence: u32,
+}
+
+fn mcap_error(e: mcap::McapError) -> String {
+    format!("writing the recording: {e}")
+}
+
+impl Out<'_> {
+    /// Adds a schema to the file (its id; 0 without a file).
+    fn schema(&mut self, name: &str, schema: &str) -> Result<u16, String> {
+        match &mut self.mcap {
+            Some(w) => w.add_schema(name, "jsonschema", schema.as_bytes()).map_err(mcap_error),
+            None => Ok(0),
+        }
+    }
+
+    /// Adds topic `topic` of schema `(id, name, text)`: its index.
+    fn topic(
+        &mut self,
+        (id, name, schema): (u16, &str, &str),
+        topic: &str,
+        meta: &BTreeMap<String, String>,
+    ) -> Result<usize, String> {
+        let channel = match &mut self.mcap {
+            Some(w) => w.add_channel(id, topic, "json", meta).map_err(mcap_error)?,
+            None => 0,
+        };
+        let live = self.live.iter().map(|l| l.advertise(topic, name, schema)).collect();
+        self.topics.push((channel, live));
+        Ok(self.topics.len() - 1)
+    }
+
+    /// One message of topic `topic` at `time_s`.
+    fn message(&mut self, topic: usize, time_s: f64, body: &serde_json::Value) -> Result<(), String> {
+        let ns = (time_s * 1e9).round() as u64;
+        let bytes = body.to_string();
+        let (channel, live) = &self.topics[topic];
+        if let Some(w) = &mut self.mcap {
+            self.sequence = self.sequence.wrapping_add(1);
+            let header = mcap::records::MessageHeader {
+                channel_id: *channel,
+                sequence: self.sequence,
+                log_time: ns,
+                publish_time: ns,
+            };
+            w.write_to_known_channel(&header, bytes.as_bytes()).map_err(mcap_error)?;
+        }
+        for (sink, id) in self.live.iter().zip(live) {
+            sink.publish(*id, ns, bytes.as_bytes());
+        }
+        Ok(())
+    }
+}
+
 fn write(
-    file: File,
+    file: Option<File>,
     queue: &ArrayQueue<Record>,
     done: &std::sync::atomic::AtomicBool,
     names: &Names,
     attachments: &[(String, String, Vec<u8>)],
+    live: &[Arc<dyn LiveSink>],
 ) -> Result<(), String> {
-    let err = |e: mcap::McapError| format!("writing the recording: {e}");
     // zstd chunks, compressed on this thread alone: the same bytes every
     // run, whatever the machine's core count.
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .profile("")
-        .create(BufWriter::new(file))
-        .map_err(err)?;
+    let mcap = match file {
+        Some(file) => Some(
+            mcap::WriteOptions::new()
+                .compression(Some(mcap::Compression::Zstd))
+                .compression_threads(0)
+                .profile("")
+                .create(BufWriter::new(file))
+                .map_err(mcap_error)?,
+        ),
+        None => None,
+    };
+    let mut w = Out { mcap, live, topics: Vec::new(), sequence: 0 };
     let none = BTreeMap::new();
-    let state_schema = w.add_schema("eima.StateEntry", "jsonschema", STATE_SCHEMA.as_bytes()).map_err(err)?;
-    let values_schema = w.add_schema("eima.Values", "jsonschema", VALUES_SCHEMA.as_bytes()).map_err(err)?;
-    let state_channel = w.add_channel(state_schema, "/state", "json", &none).map_err(err)?;
+    let state_schema = (w.schema("eima.StateEntry", STATE_SCHEMA)?, "eima.StateEntry", STATE_SCHEMA);
+    let values_schema = (w.schema("eima.Values", VALUES_SCHEMA)?, "eima.Values", VALUES_SCHEMA);
+    let state_channel = w.topic(state_schema, "/state", &none)?;
     let mut sensor_channels = Vec::new();
     for (name, unit) in &names.channels {
         let meta =
             BTreeMap::from([("unit".to_owned(), unit.clone()), ("max_values".to_owned(), MAX_VALUES.to_string())]);
-        sensor_channels.push(w.add_channel(values_schema, &format!("/sensor/{name}"), "json", &meta).map_err(err)?);
+        sensor_channels.push(w.topic(values_schema, &format!("/sensor/{name}"), &meta)?);
     }
-    let command_schema = w.add_schema("eima.Command", "jsonschema", COMMAND_SCHEMA.as_bytes()).map_err(err)?;
+    let command_schema = (w.schema("eima.Command", COMMAND_SCHEMA)?, "eima.Command", COMMAND_SCHEMA);
     let mut command_channels = Vec::new();
     for a in &names.actuators {
-        command_channels.push(w.add_channel(command_schema, &format!("/command/{a}"), "json", &none).map_err(err)?);
+        command_channels.push(w.topic(command_schema, &format!("/command/{a}"), &none)?);
     }
     let scene_channels = match &names.scene {
         Some(scene) => {
-            let tf = w
-                .add_schema("foxglove.FrameTransform", "jsonschema", scene::frame_transform_schema().as_bytes())
-                .map_err(err)?;
-            let update = w
-                .add_schema("foxglove.SceneUpdate", "jsonschema", scene::scene_update_schema().as_bytes())
-                .map_err(err)?;
-            let tf = w.add_channel(tf, "/tf", "json", &none).map_err(err)?;
-            let obstacles = w.add_channel(update, "/scene/obstacles", "json", &none).map_err(err)?;
-            let objects = w.add_channel(update, "/scene/objects", "json", &none).map_err(err)?;
-            let arm = w.add_channel(update, "/scene/arm", "json", &none).map_err(err)?;
+            let (tf_text, update_text) = (scene::frame_transform_schema(), scene::scene_update_schema());
+            let tf = (w.schema("foxglove.FrameTransform", &tf_text)?, "foxglove.FrameTransform", tf_text.as_str());
+            let update =
+                (w.schema("foxglove.SceneUpdate", &update_text)?, "foxglove.SceneUpdate", update_text.as_str());
+            let tf = w.topic(tf, "/tf", &none)?;
+            let obstacles = w.topic(update, "/scene/obstacles", &none)?;
+            let objects = w.topic(update, "/scene/objects", &none)?;
+            let arm = w.topic(update, "/scene/arm", &none)?;
             Some((scene, tf, [obstacles, objects, arm]))
         }
         None => None,
     };
-    for (name, media_type, data) in attachments {
-        w.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: name.clone(),
-            media_type: media_type.clone(),
-            data: data.as_slice().into(),
-        })
-        .map_err(err)?;
+    if let Some(mcap) = &mut w.mcap {
+        for (name, media_type, data) in attachments {
+            mcap.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: name.clone(),
+                media_type: media_type.clone(),
+                data: data.as_slice().into(),
+            })
+            .map_err(mcap_error)?;
+        }
     }
-    let mut sequence = 0u32;
-    let ns = |t: f64| (t * 1e9).round() as u64;
-    let mut message = |w: &mut mcap::Writer<BufWriter<File>>, channel: u16, time_s: f64, body: &serde_json::Value| {
-        sequence = sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence,
-            log_time: ns(time_s),
-            publish_time: ns(time_s),
-        };
-        w.write_to_known_channel(&header, body.to_string().as_bytes()).map_err(err)
-    };
     if let Some((scene, _, [update, ..])) = scene_channels
         && let Some(obstacles) = scene::obstacles(scene)
     {
-        message(&mut w, update, 0.0, &obstacles)?;
+        w.message(update, 0.0, &obstacles)?;
     }
     loop {
         let Some(record) = queue.pop() else {
@@ -314,11 +393,11 @@ fn write(
             if scene.links == Some(*channel as usize) {
                 let (transforms, links) = scene::links(*time_s, values);
                 for t in &transforms {
-                    message(&mut w, tf, *time_s, t)?;
+                    w.message(tf, *time_s, t)?;
                 }
-                message(&mut w, arm, *time_s, &links)?;
+                w.message(arm, *time_s, &links)?;
             } else if scene.objects == Some(*channel as usize) {
-                message(&mut w, objects, *time_s, &scene::objects(scene, *time_s, values))?;
+                w.message(objects, *time_s, &scene::objects(scene, *time_s, values))?;
             }
         }
         let (channel, time_s, body) = match record {
@@ -341,8 +420,10 @@ fn write(
                 (command_channels[actuator as usize], time_s, command_json(time_s, &command))
             }
         };
-        message(&mut w, channel, time_s, &body)?;
+        w.message(channel, time_s, &body)?;
     }
-    w.finish().map_err(err)?;
+    if let Some(mut mcap) = w.mcap {
+        mcap.finish().map_err(mcap_error)?;
+    }
     Ok(())
 }

@@ -47,6 +47,7 @@ use crate::{
     Manifest, Registry,
     action::{ActionOptions, StateType, check_text},
     exec::{Clock, Outcome, Rig, RigError, RunControl, RunOptions, RunReport, prepare_on},
+    live::LiveSink,
     scenario::{Scenario, WorldSpec},
     translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, EmbodiedState, World, translate},
 };
@@ -175,6 +176,8 @@ struct Inner {
     jobs: BTreeMap<u64, JobInfo>,
     /// The session's time at the last action's end, s.
     session_time_s: f64,
+    /// An `abort` of the action taken from the queue, before its run began.
+    abort_requested: Option<u64>,
 }
 
 /// Where events go: every subscriber's queue, and hooks (Zenoh).
@@ -223,6 +226,8 @@ struct Shared {
     driver_starts: AtomicU64,
     /// The drivers between runs (the runner's; here so `status` can tell).
     rig: Mutex<Option<Rig>>,
+    /// Where every run's telemetry also goes (a live view, Zenoh).
+    live: Mutex<Vec<Arc<dyn LiveSink>>>,
 }
 
 /// A running server: cheap to clone, shared by the runner and every
@@ -263,6 +268,7 @@ impl Server {
             running: None,
             jobs: BTreeMap::new(),
             session_time_s: 0.0,
+            abort_requested: None,
         };
         Ok(Server {
             shared: Arc::new(Shared {
@@ -278,6 +284,7 @@ impl Server {
                 stop: AtomicBool::new(false),
                 driver_starts: AtomicU64::new(1),
                 rig: Mutex::new(Some(rig)),
+                live: Mutex::new(Vec::new()),
             }),
         })
     }
@@ -301,6 +308,18 @@ impl Server {
             subs.push(tx);
         }
         rx
+    }
+
+    /// Streams every run's telemetry (the recordings' topics) to `sink`
+    /// too, from the recorder's thread: the held arm between actions as well.
+    pub fn add_live(&self, sink: Arc<dyn LiveSink>) {
+        if let Ok(mut live) = self.shared.live.lock() {
+            live.push(sink);
+        }
+    }
+
+    fn live(&self) -> Vec<Arc<dyn LiveSink>> {
+        self.shared.live.lock().map(|l| l.clone()).unwrap_or_default()
     }
 
     /// Hands every event to `hook` too (a Zenoh publisher).
@@ -491,8 +510,10 @@ impl Server {
             },
         };
         if running == Some(id) {
-            if let Some(r) = &inner.running {
-                r.abort();
+            match &inner.running {
+                Some(r) => r.abort(),
+                // Taken from the queue, its run not begun yet.
+                None => inner.abort_requested = Some(id),
             }
             return json!({"ok": true, "id": id, "aborted": "running"});
         }
@@ -596,7 +617,14 @@ impl Server {
                     inner.queue.pop_front()
                 };
                 match next {
-                    Some(job) => job,
+                    Some(job) => {
+                        if let Job::Action(a) = &job {
+                            // Running from now on, for `abort` and `status`.
+                            inner.phase = Phase::Running(a.id);
+                            inner.running = None;
+                        }
+                        job
+                    }
                     None if shared.options.clock == Clock::Realtime && !faulted => {
                         drop(inner);
                         if let Some(end) = self.hold() {
@@ -673,6 +701,12 @@ impl Server {
                 return Some(ServeEnd::Fault(format!("cannot hold the arm between actions: {}", not.error)));
             }
         };
+        let live = self.live();
+        if !live.is_empty()
+            && let Err(e) = prepared.observe_to(None, Vec::new(), live)
+        {
+            tracing::warn!("the live view misses the hold: {e}");
+        }
         {
             let mut inner = self.inner();
             if !inner.queue.is_empty() || self.shared.stop.load(Ordering::Acquire) {
@@ -746,9 +780,11 @@ impl Server {
         if job.poses {
             prepared.log_poses();
         }
-        if let Some(dir) = &shared.options.record_dir {
+        let live = self.live();
+        let record = shared.options.record_dir.as_ref().map(|dir| dir.join(format!("{id}.mcap")));
+        if record.is_some() || !live.is_empty() {
             let attachments = vec![(format!("{}.xml", job.name), "application/xml".to_owned(), job.text.clone())];
-            if let Err(e) = prepared.record_to(&dir.join(format!("{id}.mcap")), attachments) {
+            if let Err(e) = prepared.observe_to(record.as_deref(), attachments, live) {
                 tracing::warn!("action {id}: not recorded: {e}");
             }
         }
@@ -760,7 +796,8 @@ impl Server {
             if let Some(j) = inner.jobs.get_mut(&id) {
                 j.status = "running";
             }
-            if shared.stop.load(Ordering::Acquire)
+            let asked = inner.abort_requested.take() == Some(id);
+            if (asked || shared.stop.load(Ordering::Acquire))
                 && let Some(c) = &control
             {
                 c.abort();
@@ -792,6 +829,13 @@ impl Server {
                 j.report = Some(value.clone());
             }
         }
+        // The server's state first (faulted, say), then the outcome: a
+        // client that asks for `status` on the outcome sees it.
+        let end = self.after_run(&report, rig, &format!("action {id}"));
+        tracing::info!("action {id} (`{}`): {} in `{}`", job.name, report.result.name(), report.final_state);
+        if report.result == Outcome::Fault && end.is_none() {
+            tracing::warn!("action {id} faulted: the server holds and waits for `reset`");
+        }
         shared.events.publish(&json!({
             "event": "outcome",
             "id": id,
@@ -800,11 +844,6 @@ impl Server {
             "final_state": report.final_state,
             "report": *value,
         }));
-        tracing::info!("action {id} (`{}`): {} in `{}`", job.name, report.result.name(), report.final_state);
-        let end = self.after_run(&report, rig, &format!("action {id}"));
-        if report.result == Outcome::Fault && end.is_none() {
-            tracing::warn!("action {id} faulted: the server holds and waits for `reset`");
-        }
         end
     }
 

@@ -537,8 +537,8 @@ fn an_unexpected_obstacle_in_the_way_is_a_collision() {
     fs::write(
         &s,
         format!(
-            "{bottle}\n[[obstacle]]\nname = \"table\"\nposition = [0.45, 0, -0.01]\nsize = [0.8, 1.2, 0.02]\n\
-             [[obstacle]]\nname = \"shelf\"\nposition = [0.40, 0.0, 0.30]\nsize = [0.04, 0.3, 0.02]\n"
+            // (the seed scenario lists the table)
+            "{bottle}\n[[obstacle]]\nname = \"shelf\"\nposition = [0.40, 0.0, 0.30]\nsize = [0.04, 0.3, 0.02]\n"
         ),
     )
     .unwrap();

@@ -268,33 +268,14 @@ fn malformed_and_oversized_requests_get_errors_while_the_robot_keeps_holding() {
         assert_eq!(r["ok"], false, "{bad}: {r}");
         assert!(r["error"].as_str().unwrap().contains(needle), "{bad}: {r}");
     }
-    // An action padded to 16 MiB with a comment: refused by nothing.
-    let text = std::fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
-    let pad = 16 * 1024 * 1024 - text.len() - 16;
-    let big = text.replacen("<statemachine", &format!("<!--{}-->\n<statemachine", "x".repeat(pad)), 1);
-    assert!(big.len() <= 16 * 1024 * 1024);
-    let r = c.request(json!({"cmd": "submit", "action": big}));
-    assert_eq!(r["ok"], true, "an action at the 16 MiB limit: {}", r["error"]);
-    let id = r["id"].as_u64().unwrap();
-    assert_eq!(c.request(json!({"cmd": "abort", "id": id}))["ok"], true);
-
-    // Over 17 MiB: an error, the connection closed; the server goes on.
-    let mut big = Client::connect(&server.socket);
-    let over = format!("{{\"cmd\": \"submit\", \"action\": \"{}\"}}\n", "x".repeat(17 * 1024 * 1024 + 10));
-    // The server stops reading at the limit: the rest may not be taken.
-    let _ = big.writer.write_all(over.as_bytes());
-    let r = big.reply();
-    assert!(r["error"].as_str().unwrap().contains("longer than 17 MiB"), "{r}");
-
     let status = c.request(json!({"cmd": "status"}));
     assert_eq!(status["phase"], "holding", "{status}");
     assert_eq!(status["clock"], "realtime");
-    // Holding: an action now starts where the arm was left, at home.
+    // Held: an action now starts where the arm was left, at home.
     c.request(json!({"cmd": "subscribe"}));
     let id = c.submit("actions/grasp_lift.xml", json!({"poses": true}));
     let o = c.outcome(id);
     assert_eq!(o["result"], "success", "{o}");
-    // The held tool is within 0.1 mm of where a fresh run's starts (home).
     let fresh: Run = eima()
         .args(["run", "--json", "--poses", "--manifest"])
         .arg(melfa())
@@ -308,6 +289,29 @@ fn malformed_and_oversized_requests_get_errors_while_the_robot_keeps_holding() {
     let (held, home) = (point(&o["report"]["state_poses"][0]["tool"]), point(&fresh["state_poses"][0]["tool"]));
     let moved = held.iter().zip(&home).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
     assert!(moved < 1e-4, "the tool moved {moved} m while the server held: {held:?} vs {home:?}");
+
+    // An action padded to 16 MiB with a comment: accepted (and aborted).
+    let text = std::fs::read_to_string(repo().join("actions/grasp_lift.xml")).unwrap();
+    let pad = 16 * 1024 * 1024 - text.len() - 16;
+    let big = text.replacen("<statemachine", &format!("<!--{}-->\n<statemachine", "x".repeat(pad)), 1);
+    assert!(big.len() <= 16 * 1024 * 1024);
+    let r = c.request(json!({"cmd": "submit", "action": big}));
+    assert_eq!(r["ok"], true, "an action at the 16 MiB limit: {}", r["error"]);
+    let id = r["id"].as_u64().unwrap();
+    let r = c.request(json!({"cmd": "abort", "id": id}));
+    assert_eq!(r["ok"], true, "{r}");
+    c.outcome(id);
+
+    // Over 17 MiB: an error, the connection closed; the server goes on.
+    let mut big = Client::connect(&server.socket);
+    let over = format!("{{\"cmd\": \"submit\", \"action\": \"{}\"}}\n", "x".repeat(17 * 1024 * 1024 + 10));
+    // The server stops reading at the limit: the rest may not be taken.
+    let _ = big.writer.write_all(over.as_bytes());
+    let r = big.reply();
+    assert!(r["error"].as_str().unwrap().contains("longer than 17 MiB"), "{r}");
+    let status = c.request(json!({"cmd": "status"}));
+    assert_eq!(status["ok"], true, "{status}");
+    assert_ne!(status["phase"], "faulted", "{status}");
     let out = server.terminate(Duration::from_secs(10));
     assert_eq!(out.code, 0, "{}", out.stderr);
 }
