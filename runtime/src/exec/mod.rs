@@ -426,6 +426,21 @@ impl Prepared {
         self.log_poses = true;
     }
 
+    /// A run on a session's drivers that will not be run: the drivers back,
+    /// untouched (nothing was started or ticked).
+    pub fn into_rig(mut self) -> Rig {
+        let session = self.session.unwrap_or(Session { time0_s: 0.0, starts: 0 });
+        Rig {
+            drivers: std::mem::take(&mut self.drivers),
+            data: std::mem::take(&mut self.data),
+            stamps: std::mem::take(&mut self.stamps),
+            time_s: session.time0_s,
+            world: self.setup.world.clone(),
+            starts: session.starts,
+            dt: self.dt,
+        }
+    }
+
     /// The session time the run starts at, s (0 but on a session's drivers).
     fn time0(&self) -> f64 {
         self.session.map_or(0.0, |s| s.time0_s)

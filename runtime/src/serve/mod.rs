@@ -178,6 +178,8 @@ struct Inner {
     session_time_s: f64,
     /// An `abort` of the action taken from the queue, before its run began.
     abort_requested: Option<u64>,
+    /// The hold's control, while the arm is held between actions.
+    holding: Option<RunControl>,
 }
 
 /// Where events go: every subscriber's queue, and hooks (Zenoh).
@@ -269,6 +271,7 @@ impl Server {
             jobs: BTreeMap::new(),
             session_time_s: 0.0,
             abort_requested: None,
+            holding: None,
         };
         Ok(Server {
             shared: Arc::new(Shared {
@@ -335,7 +338,7 @@ impl Server {
     pub fn shutdown(&self) {
         self.shared.stop.store(true, Ordering::Release);
         let inner = self.inner();
-        if let Some(r) = &inner.running {
+        for r in inner.running.iter().chain(&inner.holding) {
             r.abort();
         }
         self.shared.wake.notify_all();
@@ -429,9 +432,7 @@ impl Server {
             text: bytes,
         })));
         let position = inner.queue.len() - 1;
-        if inner.phase == Phase::Holding
-            && let Some(hold) = &inner.running
-        {
+        if let Some(hold) = &inner.holding {
             hold.abort();
         }
         forget_old(&mut inner.jobs);
@@ -559,9 +560,7 @@ impl Server {
         inner.next_id += 1;
         inner.jobs.insert(id, JobInfo { action: "reset".into(), status: "queued", result: None, report: None });
         inner.queue.push_back(Job::Reset { id });
-        if inner.phase == Phase::Holding
-            && let Some(hold) = &inner.running
-        {
+        if let Some(hold) = &inner.holding {
             hold.abort();
         }
         self.shared.wake.notify_all();
@@ -625,7 +624,7 @@ impl Server {
                         }
                         job
                     }
-                    None if shared.options.clock == Clock::Realtime && !faulted => {
+                    None if shared.options.clock == Clock::Realtime => {
                         drop(inner);
                         if let Some(end) = self.hold() {
                             return end;
@@ -701,31 +700,27 @@ impl Server {
                 return Some(ServeEnd::Fault(format!("cannot hold the arm between actions: {}", not.error)));
             }
         };
+        {
+            let mut inner = self.inner();
+            if runnable(&inner) || self.shared.stop.load(Ordering::Acquire) {
+                drop(inner);
+                self.put_rig(prepared.into_rig());
+                return None;
+            }
+            inner.holding = prepared.run_control().ok();
+            if !matches!(inner.phase, Phase::Faulted(_)) {
+                inner.phase = Phase::Holding;
+            }
+        }
         let live = self.live();
         if !live.is_empty()
             && let Err(e) = prepared.observe_to(None, Vec::new(), live)
         {
             tracing::warn!("the live view misses the hold: {e}");
         }
-        {
-            let mut inner = self.inner();
-            if !inner.queue.is_empty() || self.shared.stop.load(Ordering::Acquire) {
-                drop(inner);
-                let (_, rig) = prepared.run_on_rig(&RunOptions { max_sim_time_s: 0.0, clock: Clock::Lockstep });
-                return rig.map_or_else(
-                    || Some(ServeEnd::Fault("the drivers were lost".into())),
-                    |r| {
-                        self.put_rig(r);
-                        None
-                    },
-                );
-            }
-            inner.running = prepared.run_control().ok();
-            inner.phase = Phase::Holding;
-        }
         let (report, rig) = prepared.run_on_rig(&RunOptions { max_sim_time_s: f64::INFINITY, clock: Clock::Realtime });
         let mut inner = self.inner();
-        inner.running = None;
+        inner.holding = None;
         if inner.phase == Phase::Holding {
             inner.phase = Phase::Idle;
         }
@@ -870,6 +865,14 @@ impl Server {
             }
         });
         (stop, thread)
+    }
+}
+
+/// Whether the queue holds a job to run now (a faulted server runs only a reset).
+fn runnable(inner: &Inner) -> bool {
+    match inner.phase {
+        Phase::Faulted(_) => inner.queue.iter().any(|j| matches!(j, Job::Reset { .. })),
+        _ => !inner.queue.is_empty(),
     }
 }
 
