@@ -38,6 +38,8 @@ pub mod action;
 pub mod diagnostic;
 pub mod exec;
 pub mod exit;
+/// A run streamed to Foxglove or Lichtblick while it is watched (`eima serve`).
+pub mod live;
 pub mod manifest;
 pub mod plugin;
 pub mod record;
