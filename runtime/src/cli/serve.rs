@@ -6,7 +6,10 @@ use std::{
     io::{BufRead, BufReader, Write},
     os::unix::net::UnixStream,
     path::PathBuf,
-    sync::atomic::{AtomicBool, Ordering},
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
     time::Duration,
 };
 
@@ -14,6 +17,7 @@ use eima_runtime::{
     Manifest, Registry, SearchPath,
     exec::Clock,
     exit,
+    live::foxglove::FoxgloveServer,
     scenario::Scenario,
     serve::{ServeEnd, ServeOptions, Server, socket},
 };
@@ -47,6 +51,10 @@ pub struct ServeArgs {
     /// Record each action here, as `<id>.mcap`.
     #[arg(long, value_name = "DIR")]
     record_dir: Option<PathBuf>,
+    /// Stream the recordings' topics live to Foxglove or Lichtblick: a
+    /// foxglove.websocket.v1 server at this address (e.g. 127.0.0.1:8765).
+    #[arg(long, value_name = "HOST:PORT")]
+    foxglove: Option<String>,
 }
 
 /// Set by SIGINT and SIGTERM.
@@ -97,6 +105,19 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
     catch_signals()?;
     let server = Server::start(manifest, registry, scenario, options).map_err(|e| Failure::new(exit::FAULT, e))?;
     let _socket = socket::serve(&server, &args.control).map_err(|e| Failure::new(exit::USAGE, e))?;
+    if let Some(addr) = &args.foxglove {
+        let fox = FoxgloveServer::start(addr, &format!("eima {}", server.robot()))
+            .map_err(|e| Failure::new(exit::USAGE, e))?;
+        let at = fox.local_addr();
+        eprintln!("eima serve: the live view on ws://{at} (Foxglove: open a connection, Foxglove WebSocket)");
+        server.add_live(Arc::new(fox.clone()));
+        server.add_status(
+            "foxglove",
+            Box::new(
+                move || json!({"address": format!("ws://{at}"), "clients": fox.clients(), "dropped": fox.dropped()}),
+            ),
+        );
+    }
     let watcher = server.clone();
     std::thread::spawn(move || {
         while !SIGNALLED.load(Ordering::Acquire) {

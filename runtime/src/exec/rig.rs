@@ -44,6 +44,13 @@ impl Rig {
     /// Builds the manifest's drivers and starts them in `world` (each
     /// `start` within the watchdog's start deadline, on a thread of its own).
     pub fn start(manifest: &Manifest, registry: &Registry, world: WorldSpec) -> Result<Rig, RigError> {
+        Self::start_at(manifest, registry, world, 0.0)
+    }
+
+    /// [`start`](Self::start), its clock at `time_s`: drivers started again
+    /// (a reset) go on from the session's time, so stamps and log times
+    /// never go back.
+    pub fn start_at(manifest: &Manifest, registry: &Registry, world: WorldSpec, time_s: f64) -> Result<Rig, RigError> {
         let dt = 1.0 / manifest.control_rate_hz;
         let prepared = super::prepare::devices_only(manifest, registry).map_err(RigError::Start)?;
         let setup = super::prepare::setup_of(manifest, dt, world.clone());
@@ -64,7 +71,7 @@ impl Rig {
             drivers,
             data: vec![0.0; prepared.values],
             stamps: vec![f64::NAN; prepared.channels],
-            time_s: 0.0,
+            time_s,
             world,
             starts: 1,
             dt,

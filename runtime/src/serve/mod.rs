@@ -230,7 +230,12 @@ struct Shared {
     rig: Mutex<Option<Rig>>,
     /// Where every run's telemetry also goes (a live view, Zenoh).
     live: Mutex<Vec<Arc<dyn LiveSink>>>,
+    /// More of `status`: each transport's figures, by name.
+    reports: Mutex<Vec<(String, StatusFn)>>,
 }
+
+/// A part of the server's `status` (a transport's clients and drops).
+pub type StatusFn = Box<dyn Fn() -> Value + Send + Sync>;
 
 /// A running server: cheap to clone, shared by the runner and every
 /// connection's thread.
@@ -288,6 +293,7 @@ impl Server {
                 driver_starts: AtomicU64::new(1),
                 rig: Mutex::new(Some(rig)),
                 live: Mutex::new(Vec::new()),
+                reports: Mutex::new(Vec::new()),
             }),
         })
     }
@@ -318,6 +324,13 @@ impl Server {
     pub fn add_live(&self, sink: Arc<dyn LiveSink>) {
         if let Ok(mut live) = self.shared.live.lock() {
             live.push(sink);
+        }
+    }
+
+    /// Adds `name` to the server's `status`, as `part()` gives it then.
+    pub fn add_status(&self, name: &str, part: StatusFn) {
+        if let Ok(mut r) = self.shared.reports.lock() {
+            r.push((name.to_owned(), part));
         }
     }
 
@@ -483,6 +496,11 @@ impl Server {
         });
         if let Phase::Faulted(why) = &inner.phase {
             v["fault"] = json!(why);
+        }
+        if let Ok(parts) = self.shared.reports.lock() {
+            for (name, part) in parts.iter() {
+                v[name.as_str()] = part();
+            }
         }
         if let Phase::Running(id) = inner.phase
             && let Some(run) = &inner.running
@@ -662,12 +680,14 @@ impl Server {
 
     /// Stops the drivers and starts them again in `world`.
     fn restart(&self, world: WorldSpec) -> Result<(), ServeEnd> {
-        if let Some(rig) = self.take_rig()
-            && let Err(e) = rig.stop()
-        {
-            return Err(ServeEnd::Fault(format!("stopping the drivers for a reset: {e}")));
+        let mut time_s = 0.0;
+        if let Some(rig) = self.take_rig() {
+            time_s = rig.time_s();
+            if let Err(e) = rig.stop() {
+                return Err(ServeEnd::Fault(format!("stopping the drivers for a reset: {e}")));
+            }
         }
-        let rig = Rig::start(&self.shared.manifest, &self.shared.registry, world)
+        let rig = Rig::start_at(&self.shared.manifest, &self.shared.registry, world, time_s)
             .map_err(|e| ServeEnd::Fault(format!("starting the drivers again: {e}")))?;
         self.shared.driver_starts.fetch_add(1, Ordering::Relaxed);
         self.put_rig(rig);

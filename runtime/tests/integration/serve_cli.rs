@@ -419,3 +419,67 @@ fn eima_submit_waits_for_the_outcome_and_exits_as_run_would() {
     assert_eq!(r.code, 74, "{}", r.stderr);
     assert!(r.stderr.contains("is `eima serve --control"), "{}", r.stderr);
 }
+
+/// A free TCP port on localhost (bound, read, released).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// The live view, checked by a client of other people's making: a Python
+/// `websockets` client speaking foxglove.websocket.v1
+/// (`runtime/tests/clients/foxglove_subscribe.py`) subscribes to `/state`
+/// and receives each state the action enters, in order, as the report
+/// gives them; the server's status counts the client.
+#[test]
+fn a_foxglove_websocket_client_receives_the_state_changes_live() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario("heavy_bottle.toml");
+    let port = free_port().to_string();
+    let addr = format!("127.0.0.1:{port}");
+    let server = Served::start(dir.path(), &melfa(), &["--scenario", &s, "--clock", "lockstep", "--foxglove", &addr]);
+    let mut c = server.client();
+    c.request(json!({"cmd": "subscribe"}));
+    // A first action advertises the topics.
+    let first = c.submit("actions/grasp_lift.xml", json!({}));
+    let first = c.outcome(first)["report"].clone();
+    let expected: Vec<String> =
+        first["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap().to_owned()).collect();
+    c.request(json!({"cmd": "reset"}));
+    let script = repo().join("runtime/tests/clients/foxglove_subscribe.py");
+    let client = crate::support::python()
+        .arg(&script)
+        .arg(format!("ws://{addr}"))
+        .arg("/state")
+        .arg("60")
+        .arg(expected.len().to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Connected (and, a moment later, subscribed): then the action.
+    let until = Instant::now() + Duration::from_secs(30);
+    while c.request(json!({"cmd": "status"}))["foxglove"]["clients"] != 1 {
+        assert!(Instant::now() < until, "the client did not connect");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let second = c.submit("actions/grasp_lift.xml", json!({}));
+    let report = c.outcome(second)["report"].clone();
+    let out = client.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(got["server"], "eima melfa_rv3sb_pg70");
+    let topics: Vec<&str> = got["topics"].as_array().unwrap().iter().map(|t| t.as_str().unwrap()).collect();
+    for t in ["/state", "/sensor/arm.pose", "/command/arm", "/tf", "/scene/objects"] {
+        assert!(topics.contains(&t), "{t} not advertised: {topics:?}");
+    }
+    let states: Vec<&str> =
+        got["messages"].as_array().unwrap().iter().map(|m| m["payload"]["state"].as_str().unwrap()).collect();
+    let reported: Vec<&str> =
+        report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(states, reported);
+    // Log times are the session's clock, on through the reset: the second
+    // action's come after the first's.
+    let t0 = got["messages"][0]["log_time_ns"].as_u64().unwrap() as f64 / 1e9;
+    assert!(t0 >= first["sim_time_s"].as_f64().unwrap(), "{t0}");
+}
