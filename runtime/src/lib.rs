@@ -38,6 +38,7 @@ pub mod action;
 pub mod diagnostic;
 pub mod exec;
 pub mod exit;
+pub mod live;
 pub mod manifest;
 pub mod plugin;
 pub mod record;
