@@ -7,9 +7,12 @@
 //! [`FoxgloveServer`](crate::live::foxglove::FoxgloveServer) is the sink
 //! `eima serve` uses: a WebSocket server speaking the Foxglove WebSocket
 //! protocol (`foxglove.websocket.v1`), so the Foxglove app or Lichtblick
-//! shows the run as it happens.
+//! shows the run as it happens. `zenoh` (cargo feature `zenoh`) serves
+//! the control protocol, the events and the telemetry over Zenoh.
 
 pub mod foxglove;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 /// Where the recorder's messages also go while a run is watched live. Called from the recorder's thread, never from the control tick: an implementation must never block for long (a slow client's messages are dropped and counted, not waited for).
 pub trait LiveSink: Send + Sync {
