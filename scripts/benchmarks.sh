@@ -8,7 +8,7 @@ out=BENCHMARKS.md
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
-cargo build --release --workspace --quiet
+cargo build --release --workspace --features eima-runtime/zenoh --quiet
 bench() { cargo bench -p eima-runtime --bench "$1" -- "${@:2}" 2>/dev/null | tee "$tmp/$1.txt" >/dev/null; }
 bench plugin_call
 bench action_parse

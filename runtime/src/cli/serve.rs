@@ -35,8 +35,14 @@ pub struct ServeArgs {
     #[arg(long, value_name = "S.toml")]
     scenario: Option<PathBuf>,
     /// Serve the control protocol (JSON lines) on this Unix socket.
-    #[arg(long, value_name = "SOCKET")]
-    control: PathBuf,
+    #[arg(long, value_name = "SOCKET", required_unless_present = "zenoh_config")]
+    control: Option<PathBuf>,
+    /// Serve the control protocol, the events and the telemetry over Zenoh
+    /// too (`eima/<robot>/…`), configured by this file (zenoh's JSON5: mode,
+    /// listen and connect endpoints, scouting). Needs an eima built with the
+    /// `zenoh` feature.
+    #[arg(long, value_name = "F.json5")]
+    zenoh_config: Option<PathBuf>,
     /// `realtime` (default): at the control rate, the arm held still
     /// between actions. `lockstep`: as fast as possible, the simulation
     /// advancing only while an action runs.
@@ -104,7 +110,14 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
     };
     catch_signals()?;
     let server = Server::start(manifest, registry, scenario, options).map_err(|e| Failure::new(exit::FAULT, e))?;
-    let _socket = socket::serve(&server, &args.control).map_err(|e| Failure::new(exit::USAGE, e))?;
+    let _socket = match &args.control {
+        Some(path) => Some(socket::serve(&server, path).map_err(|e| Failure::new(exit::USAGE, e))?),
+        None => None,
+    };
+    let _zenoh = match &args.zenoh_config {
+        Some(config) => Some(zenoh::open(&server, config)?),
+        None => None,
+    };
     if let Some(addr) = &args.foxglove {
         let fox = FoxgloveServer::start(addr, &format!("eima {}", server.robot()))
             .map_err(|e| Failure::new(exit::USAGE, e))?;
@@ -126,8 +139,10 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
         tracing::info!("signalled: shutting down");
         watcher.shutdown();
     });
-    tracing::info!("serving `{}` on {}", server.robot(), args.control.display());
-    eprintln!("eima serve: `{}` ready on {}", server.robot(), args.control.display());
+    let on: Vec<String> = (args.control.iter().map(|p| p.display().to_string()))
+        .chain(args.zenoh_config.iter().map(|_| format!("zenoh eima/{}/…", server.robot())))
+        .collect();
+    eprintln!("eima serve: `{}` ready on {}", server.robot(), on.join(" and "));
     match server.run() {
         ServeEnd::Shutdown => Ok(exit::SUCCESS),
         ServeEnd::Fault(why) => Err(Failure::new(exit::FAULT, format!("the server stopped: {why}"))),
@@ -309,4 +324,74 @@ pub fn status(args: &StatusArgs) -> Result<u8, Failure> {
         ))?;
     }
     Ok(exit::SUCCESS)
+}
+
+/// The Zenoh node of a server: its requests answered by the server, its
+/// events and telemetry published.
+#[cfg(feature = "zenoh")]
+mod zenoh {
+    use std::sync::{Arc, Mutex};
+
+    use eima_runtime::{exit, live::LiveSink, live::zenoh::ZenohNode, serve::Server};
+    use serde_json::json;
+
+    use super::Failure;
+
+    /// The recordings' state, sensor and command topics, to the node's
+    /// decimated telemetry (the 3D scene's are for the live view only).
+    struct Telemetry {
+        node: Arc<ZenohNode>,
+        topics: Mutex<Vec<String>>,
+    }
+
+    impl LiveSink for Telemetry {
+        fn advertise(&self, topic: &str, _: &str, _: &str) -> u32 {
+            let mut topics = self.topics.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let at = topics.iter().position(|t| t == topic).unwrap_or_else(|| {
+                topics.push(topic.to_owned());
+                topics.len() - 1
+            });
+            at as u32
+        }
+
+        fn publish(&self, channel: u32, log_time_ns: u64, payload: &[u8]) {
+            let topics = self.topics.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            if let Some(topic) = topics.get(channel as usize)
+                && (topic == "/state" || topic.starts_with("/sensor/") || topic.starts_with("/command/"))
+            {
+                self.node.publish_telemetry(topic, log_time_ns, payload);
+            }
+        }
+    }
+
+    pub fn open(server: &Server, config: &std::path::Path) -> Result<Arc<ZenohNode>, Failure> {
+        let handler = server.clone();
+        let node = ZenohNode::open(Some(config), server.robot(), Arc::new(move |request| handler.handle(&request)))
+            .map_err(|e| Failure::new(exit::CONFIG_ERROR, e))?;
+        let node = Arc::new(node);
+        let events = node.clone();
+        server.on_event(Box::new(move |e| events.publish_event(e)));
+        server.add_live(Arc::new(Telemetry { node: node.clone(), topics: Mutex::new(Vec::new()) }));
+        let status = node.clone();
+        server.add_status(
+            "zenoh",
+            Box::new(move || json!({"session": status.session().zid().to_string(), "dropped": status.dropped()})),
+        );
+        Ok(node)
+    }
+}
+
+/// Without the `zenoh` feature: a clear refusal.
+#[cfg(not(feature = "zenoh"))]
+mod zenoh {
+    use eima_runtime::{exit, serve::Server};
+
+    use super::Failure;
+
+    pub fn open(_: &Server, _: &std::path::Path) -> Result<(), Failure> {
+        Err(Failure::new(
+            exit::USAGE,
+            "--zenoh-config: this eima was built without Zenoh; build it with `cargo build --release --features eima-runtime/zenoh`",
+        ))
+    }
 }

@@ -94,3 +94,8 @@ mod scene_cli;
 /// until `reset`, events, bad and oversized requests refused while the
 /// robot holds, SIGTERM mid-action, faults, `eima submit`/`eima status`.
 mod serve_cli;
+
+/// `eima serve` over Zenoh, with the official Python binding: two actions
+/// submitted, their events and outcomes received; one client, two servers.
+#[cfg(feature = "zenoh")]
+mod serve_zenoh;
