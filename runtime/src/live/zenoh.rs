@@ -462,6 +462,25 @@ mod tests {
     }
 
     #[test]
+    fn serves_on_a_unix_socket() {
+        let dir = tempfile::tempdir().unwrap();
+        let endpoint = format!("unixsock-stream/{}", dir.path().join("eima.sock").display());
+        let path = dir.path().join("zenoh.json5");
+        let config = format!(
+            r#"{{ mode: "peer", listen: {{ endpoints: ["{endpoint}"] }}, scouting: {{ multicast: {{ enabled: false }} }} }}"#
+        );
+        std::fs::write(&path, config).unwrap();
+        let _node =
+            ZenohNode::open(Some(&path), "test", Arc::new(|request| json!({"ok": true, "echo": request}))).unwrap();
+        let mut client = zenoh::Config::default();
+        client.insert_json5("mode", r#""client""#).unwrap();
+        client.insert_json5("connect/endpoints", &serde_json::to_string(&[&endpoint]).unwrap()).unwrap();
+        client.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        let client = zenoh::open(client).wait().unwrap();
+        assert_eq!(get(&client, "eima/test/reset", b"{}"), json!({"ok": true, "echo": {"cmd": "reset"}}));
+    }
+
+    #[test]
     fn refuses_bad_robot_names_and_configs() {
         let handler: Handler = Arc::new(|request| request);
         for robot in ["", "a/b", "*", "arm$", "a?b", "a#b"] {
