@@ -1,10 +1,10 @@
 //! Live telemetry: the recorder's messages, while a run is watched, also go
-//! to a [`LiveSink`](crate::live::LiveSink) besides the MCAP file — the same
+//! to a [`LiveSink`] besides the MCAP file — the same
 //! topics (`/state`, `/sensor/<channel>`, `/command/<actuator>`, `/tf`,
 //! `/scene/…`), the same JSON messages and JSON Schemas, at the same
 //! (simulated) log times.
 //!
-//! [`FoxgloveServer`](crate::live::foxglove::FoxgloveServer) is the sink
+//! [`FoxgloveServer`](foxglove::FoxgloveServer) is the sink
 //! `eima serve` uses: a WebSocket server speaking the Foxglove WebSocket
 //! protocol (`foxglove.websocket.v1`), so the Foxglove app or Lichtblick
 //! shows the run as it happens. `zenoh` (cargo feature `zenoh`) serves
