@@ -277,22 +277,30 @@ fn serve(stream: UnixStream, served: Arc<Served>) {
     }
 }
 
-/// Opens the control socket at `path` and serves it on background threads.
-pub(super) fn open(path: &Path, control: RunControl) -> Result<ControlSocket, String> {
+/// Binds a Unix socket at `path` for `what` (the control socket, a
+/// server's): a socket nobody serves any more (left by a process that ended
+/// abnormally) is replaced; one served, or a file that is no socket, is refused.
+pub(crate) fn bind_unix(path: &Path, what: &str) -> Result<UnixListener, String> {
     if path.exists() {
         if UnixStream::connect(path).is_ok() {
-            return Err(format!("{}: a control socket is already served there (another run?)", path.display()));
+            return Err(format!(
+                "{}: {what} is already served there (another eima?); choose another path",
+                path.display()
+            ));
         }
         use std::os::unix::fs::FileTypeExt;
         let is_socket = std::fs::symlink_metadata(path).map(|m| m.file_type().is_socket()).unwrap_or(false);
         if !is_socket {
             return Err(format!("{}: exists and is not a socket; choose another path", path.display()));
         }
-        // A socket nobody serves: left by a run that ended abnormally.
         let _ = std::fs::remove_file(path);
     }
-    let listener =
-        UnixListener::bind(path).map_err(|e| format!("{}: cannot open the control socket: {e}", path.display()))?;
+    UnixListener::bind(path).map_err(|e| format!("{}: cannot open {what}: {e}", path.display()))
+}
+
+/// Opens the control socket at `path` and serves it on background threads.
+pub(super) fn open(path: &Path, control: RunControl) -> Result<ControlSocket, String> {
+    let listener = bind_unix(path, "a control socket")?;
     let served = control.0;
     std::thread::Builder::new()
         .name("eima-control".to_owned())

@@ -43,14 +43,13 @@ pub enum RigError {
 impl Rig {
     /// Builds the manifest's drivers and starts them in `world` (each
     /// `start` within the watchdog's start deadline, on a thread of its own).
+    ///
+    /// Its clock starts at 0: a driver keeps time of its own from its
+    /// `start` (the Melfa's sim renders its pads by it), which must agree with
+    /// the times the runtime publishes at. A run on the rig goes on from where
+    /// the last one's drivers stood, so the two stay together.
     pub fn start(manifest: &Manifest, registry: &Registry, world: WorldSpec) -> Result<Rig, RigError> {
-        Self::start_at(manifest, registry, world, 0.0)
-    }
-
-    /// [`start`](Self::start), its clock at `time_s`: drivers started again
-    /// (a reset) go on from the session's time, so stamps and log times
-    /// never go back.
-    pub fn start_at(manifest: &Manifest, registry: &Registry, world: WorldSpec, time_s: f64) -> Result<Rig, RigError> {
+        let time_s = 0.0;
         let dt = 1.0 / manifest.control_rate_hz;
         let prepared = super::prepare::devices_only(manifest, registry).map_err(RigError::Start)?;
         let setup = super::prepare::setup_of(manifest, dt, world.clone());

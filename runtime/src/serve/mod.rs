@@ -679,15 +679,14 @@ impl Server {
     }
 
     /// Stops the drivers and starts them again in `world`.
+    /// The session's clock starts again at 0 with them (see [`Rig::start`]).
     fn restart(&self, world: WorldSpec) -> Result<(), ServeEnd> {
-        let mut time_s = 0.0;
-        if let Some(rig) = self.take_rig() {
-            time_s = rig.time_s();
-            if let Err(e) = rig.stop() {
-                return Err(ServeEnd::Fault(format!("stopping the drivers for a reset: {e}")));
-            }
+        if let Some(rig) = self.take_rig()
+            && let Err(e) = rig.stop()
+        {
+            return Err(ServeEnd::Fault(format!("stopping the drivers for a reset: {e}")));
         }
-        let rig = Rig::start_at(&self.shared.manifest, &self.shared.registry, world, time_s)
+        let rig = Rig::start(&self.shared.manifest, &self.shared.registry, world)
             .map_err(|e| ServeEnd::Fault(format!("starting the drivers again: {e}")))?;
         self.shared.driver_starts.fetch_add(1, Ordering::Relaxed);
         self.put_rig(rig);

@@ -10,7 +10,7 @@
 
 use std::{
     io::{BufRead, BufReader, Read, Write},
-    os::unix::net::{UnixListener, UnixStream},
+    os::unix::net::UnixStream,
     path::{Path, PathBuf},
     sync::{Arc, Mutex},
 };
@@ -32,19 +32,7 @@ impl Drop for SocketGuard {
 
 /// Serves `server` on a Unix socket at `path`, from threads of its own.
 pub fn serve(server: &Server, path: &Path) -> Result<SocketGuard, String> {
-    if path.exists() {
-        if UnixStream::connect(path).is_ok() {
-            return Err(format!("{}: a server already listens there; choose another path", path.display()));
-        }
-        use std::os::unix::fs::FileTypeExt;
-        let is_socket = std::fs::symlink_metadata(path).map(|m| m.file_type().is_socket()).unwrap_or(false);
-        if !is_socket {
-            return Err(format!("{}: exists and is not a socket; choose another path", path.display()));
-        }
-        // A socket nobody serves: left by a server that ended abnormally.
-        let _ = std::fs::remove_file(path);
-    }
-    let listener = UnixListener::bind(path).map_err(|e| format!("{}: cannot open the socket: {e}", path.display()))?;
+    let listener = crate::exec::bind_unix(path, "an eima server's socket")?;
     let server = server.clone();
     std::thread::Builder::new()
         .name("eima-serve-socket".to_owned())

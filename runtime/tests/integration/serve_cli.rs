@@ -50,23 +50,14 @@ impl Served {
     }
 
     /// Sends SIGTERM and waits (at most `limit`) for the exit.
-    pub fn terminate(mut self, limit: Duration) -> Run {
-        let mut child = self.child.take().unwrap();
+    pub fn terminate(self, limit: Duration) -> Run {
+        let pid = self.child.as_ref().unwrap().id();
         // SAFETY: `kill` with a child's pid and a signal number.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        let until = Instant::now() + limit;
-        while child.try_wait().unwrap().is_none() {
-            if Instant::now() > until {
-                let _ = child.kill();
-                let out: Run = child.wait_with_output().unwrap().into();
-                panic!("eima serve did not end within {limit:?} of SIGTERM: {}", out.stderr);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child.wait_with_output().unwrap().into()
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+        self.wait(limit)
     }
 
-    /// Waits (at most `limit`) for the server to end by itself.
+    /// Waits (at most `limit`) for the server to end.
     pub fn wait(mut self, limit: Duration) -> Run {
         let mut child = self.child.take().unwrap();
         let until = Instant::now() + limit;
@@ -74,7 +65,7 @@ impl Served {
             if Instant::now() > until {
                 let _ = child.kill();
                 let out: Run = child.wait_with_output().unwrap().into();
-                panic!("eima serve still ran after {limit:?}: {}", out.stderr);
+                panic!("eima serve still ran {limit:?} after it was due to end: {}", out.stderr);
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -147,8 +138,16 @@ impl Client {
 
     /// Waits for the outcome event of action `id` (the connection subscribed).
     pub fn outcome(&mut self, id: u64) -> Value {
+        let e = self.ended(id);
+        assert_eq!(e["event"], "outcome", "{e}");
+        e
+    }
+
+    /// Waits for the event that ends action `id`: its outcome, or its cancellation.
+    pub fn ended(&mut self, id: u64) -> Value {
         loop {
-            if let Some(k) = self.events.iter().position(|e| e["event"] == "outcome" && e["id"] == id) {
+            let end = |e: &Value| (e["event"] == "outcome" || e["event"] == "cancelled") && e["id"] == id;
+            if let Some(k) = self.events.iter().position(end) {
                 return self.events[k].clone();
             }
             let v = self.line();
@@ -301,7 +300,8 @@ fn malformed_and_oversized_requests_get_errors_while_the_robot_keeps_holding() {
     let id = r["id"].as_u64().unwrap();
     let r = c.request(json!({"cmd": "abort", "id": id}));
     assert_eq!(r["ok"], true, "{r}");
-    c.outcome(id);
+    // Taken off the queue, or stopped if it had begun.
+    c.ended(id);
 
     // Over 17 MiB: an error, the connection closed; the server goes on.
     let mut big = Client::connect(&server.socket);
@@ -318,7 +318,8 @@ fn malformed_and_oversized_requests_get_errors_while_the_robot_keeps_holding() {
 }
 
 /// SIGTERM during an action (realtime): the action is aborted safely, its
-/// report written (a failure: aborted), the drivers stopped, exit 0.
+/// report written (a failure: aborted), the drivers stopped, exit 0. Before
+/// it, `set_attribute` reaches the running action's states.
 #[test]
 fn sigterm_during_an_action_ends_it_safely_with_the_report_written() {
     let dir = tempfile::tempdir().unwrap();
@@ -336,6 +337,15 @@ fn sigterm_during_an_action_ends_it_safely_with_the_report_written() {
         let v = c.line();
         c.events.push(v);
     }
+    // While it runs, the slow interface reaches its states (checked off the control thread).
+    let set = |name: &str| {
+        json!({"cmd": "set_attribute", "state": "lift_and_move", "component": "common.cartesian_move_to_pose",
+               "name": name, "value": 0.05})
+    };
+    let r = c.request(set("max_linear_speed"));
+    assert_eq!(r["ok"], true, "{r}");
+    let r = c.request(set("max_speed"));
+    assert!(r["error"].as_str().unwrap().contains("has no attribute `max_speed`"), "{r}");
     let out = server.terminate(Duration::from_secs(10));
     assert_eq!(out.code, 0, "{}", out.stderr);
     let report: Value =
@@ -478,8 +488,6 @@ fn a_foxglove_websocket_client_receives_the_state_changes_live() {
     let reported: Vec<&str> =
         report["states"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
     assert_eq!(states, reported);
-    // Log times are the session's clock, on through the reset: the second
-    // action's come after the first's.
-    let t0 = got["messages"][0]["log_time_ns"].as_u64().unwrap() as f64 / 1e9;
-    assert!(t0 >= first["sim_time_s"].as_f64().unwrap(), "{t0}");
+    // Log times are the session's clock, which the reset started again.
+    assert_eq!(got["messages"][0]["log_time_ns"], 0, "{got}");
 }
