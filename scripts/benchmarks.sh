@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every benchmark and writes BENCHMARKS.md: each figure, how it was
 # measured, and the target it is judged by. Usage: scripts/benchmarks.sh
-# (about five minutes on a 2-core machine: the realtime lateness runs 60 s).
+# (about seven minutes on a 2-core machine: the realtime lateness runs 60 s,
+# the serve lateness six grasp-and-lifts).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=BENCHMARKS.md
@@ -17,6 +18,11 @@ bench platform_speed
 bench realtime_lateness
 
 eima=./target/release/eima
+# The Python clients of scripts/serve_lateness.py (Foxglove's protocol over
+# websockets, Zenoh's binding): the tests' pinned packages, in target/.
+py=target/bench-python
+python3 -m pip install --quiet --disable-pip-version-check --no-input --no-deps --only-binary :all: \
+    --target "$py" -r runtime/tests/python-requirements.txt
 median() { sort -n | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 load_ms() {
     for _ in 1 2 3 4 5 6 7; do
@@ -95,6 +101,8 @@ peak_kb() {
     echo "## Realtime lateness at 1 kHz over 60 s"
     echo "Pick-and-place looped on the test platform at 1 kHz wall-clock (\`--bench realtime_lateness\`). Target: p99 ≤ 50 µs."
     echo '```'; grep -vE "^\s*$|Running|Finished|Compiling" "$tmp/realtime_lateness.txt" | tail -8 || true; echo '```'
+    echo
+    PYTHONPATH="$py" python3 -s scripts/serve_lateness.py "$eima" 3
     echo
     echo "## Bundle load time"
     echo "\`eima plugins --manifest M\` from exec to exit (process start, manifest, dlopen, probe, layout check, listing), median of 7:"

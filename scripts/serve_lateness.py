@@ -25,6 +25,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 
 import zenoh
 from websockets.sync.client import connect
@@ -106,6 +107,8 @@ class Watchers:
 
 
 def main():
+    # (websockets would rather the connection were a context manager; it lives across calls here)
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
     eima = sys.argv[1]
     rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     robot = "melfa"
@@ -171,8 +174,9 @@ def main():
     verdict = "met" if b99 <= a99 + 50 else "**not met**"
     print(f"B − A at p99: {b99 - a99:+.0f} µs (goal ≤ +50 µs: {verdict}). Messages the watchers read per action "
           f"(median): Foxglove {statistics.median(r['foxglove'] for r in received):.0f}, Zenoh "
-          f"{statistics.median(r['zenoh'] for r in received):.0f}; dropped for slow clients over the whole run: "
-          f"Foxglove {status.get('foxglove', {}).get('dropped')}, Zenoh {status.get('zenoh', {}).get('dropped')}.")
+          f"{statistics.median(r['zenoh'] for r in received):.0f}; over the whole run, Foxglove messages dropped for "
+          f"a slow client: {status.get('foxglove', {}).get('dropped')}; Zenoh telemetry left out by its 50 Hz "
+          f"decimation: {status.get('zenoh', {}).get('dropped')}.")
 
 
 if __name__ == "__main__":
