@@ -182,10 +182,18 @@ struct Inner {
     holding: Option<RunControl>,
 }
 
-/// Where events go: every subscriber's queue, and hooks (Zenoh).
-#[derive(Default)]
+/// Where events go: every subscriber's queue, and hooks (Zenoh), handed on
+/// in the order they were published by a thread of their own, so that
+/// publishing never waits (a hook's network send may), and may happen under
+/// the server's lock, which orders the events as the state changes.
 struct Events {
-    subscribers: Mutex<Vec<SyncSender<Arc<str>>>>,
+    queue: std::sync::mpsc::Sender<Value>,
+    to: Arc<Subscribers>,
+}
+
+#[derive(Default)]
+struct Subscribers {
+    lines: Mutex<Vec<SyncSender<Arc<str>>>>,
     hooks: Mutex<Vec<EventHook>>,
     dropped: AtomicU64,
 }
@@ -194,9 +202,27 @@ struct Events {
 pub type EventHook = Box<dyn Fn(&Value) + Send + Sync>;
 
 impl Events {
+    fn start() -> Events {
+        let (queue, events) = std::sync::mpsc::channel::<Value>();
+        let to = Arc::new(Subscribers::default());
+        let them = to.clone();
+        let _ = std::thread::Builder::new().name("eima-serve-events".to_owned()).spawn(move || {
+            while let Ok(event) = events.recv() {
+                them.hand_on(&event);
+            }
+        });
+        Events { queue, to }
+    }
+
     fn publish(&self, event: &Value) {
+        let _ = self.queue.send(event.clone());
+    }
+}
+
+impl Subscribers {
+    fn hand_on(&self, event: &Value) {
         let line: Arc<str> = Arc::from(event.to_string());
-        if let Ok(mut subs) = self.subscribers.lock() {
+        if let Ok(mut subs) = self.lines.lock() {
             subs.retain(|s| match s.try_send(line.clone()) {
                 Ok(()) => true,
                 Err(TrySendError::Full(_)) => {
@@ -288,7 +314,7 @@ impl Server {
                 robot,
                 inner: Mutex::new(inner),
                 wake: Condvar::new(),
-                events: Events::default(),
+                events: Events::start(),
                 stop: AtomicBool::new(false),
                 driver_starts: AtomicU64::new(1),
                 rig: Mutex::new(Some(rig)),
@@ -313,7 +339,7 @@ impl Server {
     /// subscriber that does not keep up loses events; they are counted).
     pub fn subscribe(&self) -> Receiver<Arc<str>> {
         let (tx, rx) = std::sync::mpsc::sync_channel(1024);
-        if let Ok(mut subs) = self.shared.events.subscribers.lock() {
+        if let Ok(mut subs) = self.shared.events.to.lines.lock() {
             subs.push(tx);
         }
         rx
@@ -340,7 +366,7 @@ impl Server {
 
     /// Hands every event to `hook` too (a Zenoh publisher).
     pub fn on_event(&self, hook: EventHook) {
-        if let Ok(mut hooks) = self.shared.events.hooks.lock() {
+        if let Ok(mut hooks) = self.shared.events.to.hooks.lock() {
             hooks.push(hook);
         }
     }
@@ -436,6 +462,7 @@ impl Server {
         inner.next_id += 1;
         let action = machine.action.clone().unwrap_or_else(|| name.clone());
         inner.jobs.insert(id, JobInfo { action: action.clone(), status: "queued", result: None, report: None });
+        let action_name = action.clone();
         inner.queue.push_back(Job::Action(Box::new(ActionJob {
             id,
             name: action,
@@ -445,15 +472,14 @@ impl Server {
             text: bytes,
         })));
         let position = inner.queue.len() - 1;
+        // Under the lock: before the runner can take it and say `started`.
+        shared.events.publish(&json!({"event": "queued", "id": id, "action": action_name}));
         if let Some(hold) = &inner.holding {
             hold.abort();
         }
         forget_old(&mut inner.jobs);
         drop(inner);
         shared.wake.notify_all();
-        shared.events.publish(
-            &json!({"event": "queued", "id": id, "action": self.inner().jobs.get(&id).map(|j| j.action.clone())}),
-        );
         Ok(json!({"ok": true, "id": id, "position": position}))
     }
 
@@ -492,7 +518,7 @@ impl Server {
             "driver_starts": self.shared.driver_starts.load(Ordering::Relaxed),
             "session_time_s": inner.session_time_s,
             "queue": queued_ids(&inner.queue),
-            "events_dropped": self.shared.events.dropped.load(Ordering::Relaxed),
+            "events_dropped": self.shared.events.to.dropped.load(Ordering::Relaxed),
         });
         if let Phase::Faulted(why) = &inner.phase {
             v["fault"] = json!(why);
