@@ -139,7 +139,9 @@ impl<'a> ChannelWriter<'a> {
 pub struct TickContext {
     /// Tick number since the run started.
     pub tick: u64,
-    /// Time since the run started, s.
+    /// The run's clock, s: 0 at the start of an `eima run`; under `eima serve` the
+    /// session's clock, which goes on across actions (take differences, or
+    /// `state_time_s`).
     pub time_s: f64,
     /// Control period, s.
     pub dt_s: f64,

@@ -110,27 +110,16 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
     };
     catch_signals()?;
     let server = Server::start(manifest, registry, scenario, options).map_err(|e| Failure::new(exit::FAULT, e))?;
-    let _socket = match &args.control {
-        Some(path) => Some(socket::serve(&server, path).map_err(|e| Failure::new(exit::USAGE, e))?),
-        None => None,
+    // The drivers run from here: a transport that cannot open stops them
+    // before the error is given.
+    let (_socket, _zenoh) = match open_transports(&server, args) {
+        Ok(opened) => opened,
+        Err(failure) => {
+            server.shutdown();
+            let _ = server.run();
+            return Err(failure);
+        }
     };
-    let _zenoh = match &args.zenoh_config {
-        Some(config) => Some(zenoh::open(&server, config)?),
-        None => None,
-    };
-    if let Some(addr) = &args.foxglove {
-        let fox = FoxgloveServer::start(addr, &format!("eima {}", server.robot()))
-            .map_err(|e| Failure::new(exit::USAGE, e))?;
-        let at = fox.local_addr();
-        eprintln!("eima serve: the live view on ws://{at} (Foxglove: open a connection, Foxglove WebSocket)");
-        server.add_live(Arc::new(fox.clone()));
-        server.add_status(
-            "foxglove",
-            Box::new(
-                move || json!({"address": format!("ws://{at}"), "clients": fox.clients(), "dropped": fox.dropped()}),
-            ),
-        );
-    }
     let watcher = server.clone();
     std::thread::spawn(move || {
         while !SIGNALLED.load(Ordering::Acquire) {
@@ -147,6 +136,36 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
         ServeEnd::Shutdown => Ok(exit::SUCCESS),
         ServeEnd::Fault(why) => Err(Failure::new(exit::FAULT, format!("the server stopped: {why}"))),
     }
+}
+
+/// The server's socket, its Zenoh node and its live view, as asked.
+#[allow(clippy::type_complexity)]
+fn open_transports(
+    server: &Server,
+    args: &ServeArgs,
+) -> Result<(Option<socket::SocketGuard>, Option<zenoh::Node>), Failure> {
+    let _socket = match &args.control {
+        Some(path) => Some(socket::serve(server, path).map_err(|e| Failure::new(exit::USAGE, e))?),
+        None => None,
+    };
+    let _zenoh = match &args.zenoh_config {
+        Some(config) => Some(zenoh::open(server, config)?),
+        None => None,
+    };
+    if let Some(addr) = &args.foxglove {
+        let fox = FoxgloveServer::start(addr, &format!("eima {}", server.robot()))
+            .map_err(|e| Failure::new(exit::USAGE, e))?;
+        let at = fox.local_addr();
+        eprintln!("eima serve: the live view on ws://{at} (Foxglove: open a connection, Foxglove WebSocket)");
+        server.add_live(Arc::new(fox.clone()));
+        server.add_status(
+            "foxglove",
+            Box::new(
+                move || json!({"address": format!("ws://{at}"), "clients": fox.clients(), "dropped": fox.dropped()}),
+            ),
+        );
+    }
+    Ok((_socket, _zenoh))
 }
 
 #[derive(Debug, clap::Args)]
@@ -364,9 +383,19 @@ mod zenoh {
         }
     }
 
-    pub fn open(server: &Server, config: &std::path::Path) -> Result<Arc<ZenohNode>, Failure> {
+    pub type Node = Arc<ZenohNode>;
+
+    pub fn open(server: &Server, config: &std::path::Path) -> Result<Node, Failure> {
         let handler = server.clone();
-        let node = ZenohNode::open(Some(config), server.robot(), Arc::new(move |request| handler.handle(&request)))
+        // Answered on zenoh's own thread: nothing may wait there (a reset
+        // is queued and its event says when it is done).
+        let answer = move |mut request: serde_json::Value| {
+            if request.get("cmd").and_then(|c| c.as_str()) == Some("reset") {
+                request["wait"] = json!(false);
+            }
+            handler.handle(&request)
+        };
+        let node = ZenohNode::open(Some(config), server.robot(), Arc::new(answer))
             .map_err(|e| Failure::new(exit::CONFIG_ERROR, e))?;
         let node = Arc::new(node);
         let events = node.clone();
@@ -388,7 +417,9 @@ mod zenoh {
 
     use super::Failure;
 
-    pub fn open(_: &Server, _: &std::path::Path) -> Result<(), Failure> {
+    pub type Node = ();
+
+    pub fn open(_: &Server, _: &std::path::Path) -> Result<Node, Failure> {
         Err(Failure::new(
             exit::USAGE,
             "--zenoh-config: this eima was built without Zenoh; build it with `cargo build --release --features eima-runtime/zenoh`",

@@ -204,8 +204,9 @@ impl DriverSet {
     /// The end of a session's run: the arm commanded still (zero twist; the
     /// hand keeps its last command), the drivers back inline, not stopped —
     /// the next run goes on with them. Driver threads get the zero twist
-    /// and three ticks to apply it, then are joined. The drivers, and the
-    /// time of their next tick (`time` inline: the control thread's); or
+    /// and three ticks to apply it, then are joined. The drivers, and each
+    /// one's time at its next tick (`time` inline: the control thread's; a
+    /// thread's own, which lags when the machine skipped its ticks); or
     /// the drivers whose threads did not stop (stuck in a call).
     pub fn park(
         self,
@@ -213,7 +214,7 @@ impl DriverSet {
         actuators: &[Actuator],
         (tick, time, dt): (u64, f64, f64),
         monitor: &Monitor,
-    ) -> Result<(Vec<ExecDriver>, f64), String> {
+    ) -> Result<(Vec<ExecDriver>, Vec<f64>), String> {
         let zero = Command::Twist(Twist::ZERO);
         match self {
             DriverSet::Inline(mut drivers) => {
@@ -223,37 +224,53 @@ impl DriverSet {
                     let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
                 }
                 monitor.idle(0, tick);
-                Ok((drivers, time))
+                let n = drivers.len();
+                Ok((drivers, vec![time; n]))
             }
             DriverSet::Threads(mut threads) => {
                 for t in &mut threads {
                     t.send(|a| (Some(a) == arm).then_some(zero));
                 }
                 std::thread::sleep(Duration::from_secs_f64(3.0 * dt));
-                let (mut back, mut lost, mut next) = (Vec::new(), Vec::new(), time);
+                let (mut back, mut lost, mut next) = (Vec::new(), Vec::new(), Vec::new());
                 for t in threads {
                     let id = t.id.clone();
                     let clock = t.clock();
                     match t.join(JOIN_WAIT) {
                         Some(d) => {
-                            next = next.max(f64::from_bits(clock.load(std::sync::atomic::Ordering::Acquire)));
+                            next.push(f64::from_bits(clock.load(std::sync::atomic::Ordering::Acquire)));
                             back.push(d);
                         }
                         None => lost.push(id),
                     }
                 }
-                if lost.is_empty() { Ok((back, next)) } else { Err(lost.join(", ")) }
+                if !lost.is_empty() {
+                    // The server ends: the drivers that came back are stopped.
+                    for d in &mut back {
+                        let _ = monitor.call(0, u64::MAX, d.calls.stop, || d.driver.stop());
+                    }
+                    return Err(lost.join(", "));
+                }
+                // Again inline, as at a run's end: an arm thread that ended on
+                // a fault never read the zero twist sent to it.
+                if let Some(a) = arm.map(|a| &actuators[a])
+                    && let Some(d) = back.get_mut(a.driver)
+                {
+                    let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
+                }
+                monitor.idle(0, tick);
+                Ok((back, next))
             }
         }
     }
 }
 
-/// Builds the placement of driver thread `i`: its clock starts at `time0`
-/// s, its frame as `frame0` (a session's), or empty.
+/// Builds the placement of driver thread `i`: its clock starts at
+/// `times[i]` s (0 if none), its frame as `frame0` (a session's), or empty.
 pub(super) fn placement<'a>(
     start: std::time::Instant,
     dt: f64,
-    (time0, frame0): (f64, (&'a [f64], &'a [f64])),
+    (times, frame0): (&'a [f64], (&'a [f64], &'a [f64])),
     budget: Budget,
     monitor: &Arc<Monitor>,
 ) -> impl Fn(usize) -> Placement + 'a {
@@ -266,7 +283,7 @@ pub(super) fn placement<'a>(
         budget,
         monitor: monitor.clone(),
         slot: 1 + i,
-        time0,
+        time0: times.get(i).copied().unwrap_or(0.0),
         frame0: (frame0.0.to_vec(), frame0.1.to_vec()),
     }
 }

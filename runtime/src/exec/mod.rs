@@ -324,8 +324,11 @@ pub struct Prepared {
 }
 
 /// A run on a session's drivers.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Session {
+    /// Each driver's time at its first tick of the run, s (a driver thread's
+    /// own clock may lag the control thread's).
+    driver_times: Vec<f64>,
     /// The session's time at the run's first tick, s.
     time0_s: f64,
     /// How often its drivers were started.
@@ -430,12 +433,13 @@ impl Prepared {
     /// A run on a session's drivers that will not be run: the drivers back,
     /// untouched (nothing was started or ticked).
     pub fn into_rig(mut self) -> Rig {
-        let session = self.session.unwrap_or(Session { time0_s: 0.0, starts: 0 });
+        let session = self.session.take().unwrap_or(Session { driver_times: Vec::new(), time0_s: 0.0, starts: 0 });
         Rig {
             drivers: std::mem::take(&mut self.drivers),
             data: std::mem::take(&mut self.data),
             stamps: std::mem::take(&mut self.stamps),
             time_s: session.time0_s,
+            driver_times: session.driver_times,
             world: self.setup.world.clone(),
             starts: session.starts,
             dt: self.dt,
@@ -444,7 +448,7 @@ impl Prepared {
 
     /// The session time the run starts at, s (0 but on a session's drivers).
     fn time0(&self) -> f64 {
-        self.session.map_or(0.0, |s| s.time0_s)
+        self.session.as_ref().map_or(0.0, |s| s.time0_s)
     }
 
     /// The world the drivers will receive (`DriverSetup::world`).

@@ -350,7 +350,7 @@ pub fn prepare_on(
         }
         Err(error) => return Err(Box::new(NotPrepared { error, rig })),
     };
-    let Rig { drivers, data, stamps, time_s, world, starts, dt: rig_dt } = rig;
+    let Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt: rig_dt } = rig;
     let mut kept: Vec<Option<crate::plugin::Driver>> = drivers.into_iter().map(|d| Some(d.driver)).collect();
     let mut calls = CallTable::default();
     let built = devices(manifest, registry, &mut calls, |i, _| {
@@ -367,7 +367,7 @@ pub fn prepare_on(
                 slots: Vec::new(),
                 calls: DriverCalls::default(),
             });
-            let rig = Rig { drivers: drivers.collect(), data, stamps, time_s, world, starts, dt: rig_dt };
+            let rig = Rig { drivers: drivers.collect(), data, stamps, time_s, driver_times, world, starts, dt: rig_dt };
             return Err(Box::new(NotPrepared { error: e, rig }));
         }
     };
@@ -377,14 +377,14 @@ pub fn prepare_on(
             let (error, drivers) = *b;
             return Err(Box::new(NotPrepared {
                 error,
-                rig: Rig { drivers, data, stamps, time_s, world, starts, dt: rig_dt },
+                rig: Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt: rig_dt },
             }));
         }
     };
     prepared.data = data;
     prepared.stamps = stamps;
     prepared.setup.world = world;
-    prepared.session = Some(super::Session { time0_s: time_s, starts });
+    prepared.session = Some(super::Session { driver_times, time0_s: time_s, starts });
     Ok(prepared)
 }
 /// The run of `machine` on `devices`; on an error, the devices' drivers back.

@@ -18,6 +18,10 @@ pub struct Rig {
     pub(super) stamps: Vec<f64>,
     /// Where the next run's clock starts, s of the session's time.
     pub(super) time_s: f64,
+    /// Each driver's time at its next tick, s: its own clock, which is
+    /// where its next run goes on (a driver thread the machine did not
+    /// schedule for a while skipped ticks, and is behind the control's).
+    pub(super) driver_times: Vec<f64>,
     pub(super) world: WorldSpec,
     /// How many times the drivers have been started (one per [`Rig::start`]).
     pub(super) starts: u64,
@@ -57,20 +61,28 @@ impl Rig {
         for d in prepared.drivers {
             let id = d.driver.id().to_owned();
             let setup = setup.clone();
-            let (d, started) = within_deadline(d, "start", move |d| d.driver.start(&setup))
-                .ok_or(RigError::Stuck { driver: id, call: "start" })?;
+            let Some((d, started)) = within_deadline(d, "start", move |d| d.driver.start(&setup)) else {
+                // The ones started already are stopped (the stuck one is left).
+                let (data, stamps, driver_times) = (Vec::new(), Vec::new(), Vec::new());
+                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, starts: 0, dt }.stop();
+                return Err(RigError::Stuck { driver: id, call: "start" });
+            };
             drivers.push(d);
             if let Err(f) = started {
                 // The ones started already are stopped again.
-                let _ = Rig { drivers, data: Vec::new(), stamps: Vec::new(), time_s: 0.0, world, starts: 0, dt }.stop();
+                let driver_times = Vec::new();
+                let (data, stamps, time_s, starts) = (Vec::new(), Vec::new(), 0.0, 0);
+                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt }.stop();
                 return Err(RigError::Start(StartError::DriverStart(f)));
             }
         }
+        let driver_times = vec![time_s; drivers.len()];
         Ok(Rig {
             drivers,
             data: vec![0.0; prepared.values],
             stamps: vec![f64::NAN; prepared.channels],
             time_s,
+            driver_times,
             world,
             starts: 1,
             dt,

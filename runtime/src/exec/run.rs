@@ -433,7 +433,8 @@ impl Prepared {
         let inline = std::mem::take(&mut self.drivers);
         let n = inline.len();
         let mut drivers = if realtime {
-            let frame = (self.time0(), (&self.data[..], &self.stamps[..]));
+            let times = self.session.as_ref().map_or(&[][..], |s| &s.driver_times[..]);
+            let frame = (times, (&self.data[..], &self.stamps[..]));
             let place = drivers::placement(start, self.dt, frame, budgets.driver, &self.monitor);
             match DriverSet::spawn(inline, &self.actuators, self.arm, place) {
                 Ok(d) => d,
@@ -718,17 +719,21 @@ impl Prepared {
         };
         let mut outcome = outcome;
         let time0 = lp.time0;
-        let ended = match self.session {
+        let ended = match &self.session {
             Some(s) => {
+                let starts = s.starts;
                 let clock = (lp.tick, time0 + time, self.dt);
-                lp.drivers.park(self.arm, &self.actuators, clock, &self.monitor).map(|(drivers, next)| {
+                lp.drivers.park(self.arm, &self.actuators, clock, &self.monitor).map(|(drivers, driver_times)| {
+                    // The control's clock goes on from the furthest driver's.
+                    let next = driver_times.iter().copied().fold(time0 + time, f64::max);
                     self.parked = Some(super::Rig {
                         drivers,
                         data: self.data.clone(),
                         stamps: self.stamps.clone(),
                         time_s: next,
+                        driver_times,
                         world: self.setup.world.clone(),
-                        starts: s.starts,
+                        starts,
                         dt: self.dt,
                     });
                 })

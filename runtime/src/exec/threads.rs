@@ -116,7 +116,7 @@ impl DriverLoop {
         frame.resize(self.at.frame_len.0, 0.0);
         stamp.resize(self.at.frame_len.1, f64::NAN);
         let period = Duration::from_secs_f64(self.at.dt);
-        let mut tick: u32 = 0;
+        let mut tick: u64 = 0;
         let mut next = self.at.start;
         while !self.stop.load(Ordering::Acquire) {
             if self.safe.load(Ordering::Acquire) {
@@ -124,7 +124,7 @@ impl DriverLoop {
                 break;
             }
             let result = self.tick(tick, &mut frame, &mut stamp);
-            self.at.monitor.idle(self.at.slot, u64::from(tick));
+            self.at.monitor.idle(self.at.slot, tick);
             if let Err(fault) = result {
                 let _ = self.faults.push(fault);
                 break;
@@ -153,26 +153,26 @@ impl DriverLoop {
 
     /// The driver's time at its tick `tick`, s.
     #[inline]
-    fn time_of(&self, tick: u32) -> f64 {
-        self.at.time0 + f64::from(tick) * self.at.dt
+    fn time_of(&self, tick: u64) -> f64 {
+        self.at.time0 + tick as f64 * self.at.dt
     }
 
     /// The arm commanded a zero twist, the driver stopped.
-    fn stop_safely(&mut self, tick: u32) {
+    fn stop_safely(&mut self, tick: u64) {
         let (monitor, slot, calls, driver) = (&self.at.monitor, self.at.slot, self.driver.calls, &mut self.driver);
         if let Some(a) = self.arm {
             let zero = Command::Twist(Twist::ZERO);
-            let _ = monitor.call(slot, u64::from(tick), calls.command, || driver.driver.command(a as u32, &zero));
+            let _ = monitor.call(slot, tick, calls.command, || driver.driver.command(a as u32, &zero));
         }
-        let _ = monitor.call(slot, u64::from(tick), calls.stop, || driver.driver.stop());
-        monitor.idle(slot, u64::from(tick));
+        let _ = monitor.call(slot, tick, calls.stop, || driver.driver.stop());
+        monitor.idle(slot, tick);
     }
 
     /// One tick of the driver: the latest commands, a publish (handed to
     /// the control thread), an advance; each call measured and watched.
-    fn tick(&mut self, tick: u32, frame: &mut [f64], stamp: &mut [f64]) -> Result<(), ComponentFault> {
+    fn tick(&mut self, tick: u64, frame: &mut [f64], stamp: &mut [f64]) -> Result<(), ComponentFault> {
         let (monitor, slot, budget, calls) = (&self.at.monitor, self.at.slot, self.at.budget, self.driver.calls);
-        let (t, time) = (u64::from(tick), self.time_of(tick));
+        let (t, time) = (tick, self.time_of(tick));
         let driver = &mut self.driver;
         let (block, fresh) = self.command_in.latest();
         if fresh {

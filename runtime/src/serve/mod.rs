@@ -187,8 +187,14 @@ struct Inner {
 /// publishing never waits (a hook's network send may), and may happen under
 /// the server's lock, which orders the events as the state changes.
 struct Events {
-    queue: std::sync::mpsc::Sender<Value>,
+    queue: std::sync::mpsc::Sender<Handed>,
     to: Arc<Subscribers>,
+}
+
+/// What the events' thread is handed: an event, or a mark to report back on.
+enum Handed {
+    Event(Value),
+    Mark(SyncSender<()>),
 }
 
 #[derive(Default)]
@@ -203,19 +209,32 @@ pub type EventHook = Box<dyn Fn(&Value) + Send + Sync>;
 
 impl Events {
     fn start() -> Events {
-        let (queue, events) = std::sync::mpsc::channel::<Value>();
+        let (queue, events) = std::sync::mpsc::channel::<Handed>();
         let to = Arc::new(Subscribers::default());
         let them = to.clone();
         let _ = std::thread::Builder::new().name("eima-serve-events".to_owned()).spawn(move || {
-            while let Ok(event) = events.recv() {
-                them.hand_on(&event);
+            while let Ok(handed) = events.recv() {
+                match handed {
+                    Handed::Event(event) => them.hand_on(&event),
+                    Handed::Mark(done) => {
+                        let _ = done.send(());
+                    }
+                }
             }
         });
         Events { queue, to }
     }
 
     fn publish(&self, event: &Value) {
-        let _ = self.queue.send(event.clone());
+        let _ = self.queue.send(Handed::Event(event.clone()));
+    }
+
+    /// Waits (at most `limit`) until every event published so far is handed on.
+    fn flush(&self, limit: Duration) {
+        let (done, marked) = std::sync::mpsc::sync_channel(1);
+        if self.queue.send(Handed::Mark(done)).is_ok() {
+            let _ = marked.recv_timeout(limit);
+        }
     }
 }
 
@@ -399,7 +418,7 @@ impl Server {
             "abort" => self.abort(request),
             "set_attribute" => self.set_attribute(request),
             "queue" => self.queue(),
-            "reset" => self.reset(),
+            "reset" => self.reset(request.get("wait").and_then(Value::as_bool).unwrap_or(true)),
             "subscribe" => fail(
                 "`subscribe` turns a connection into an event stream: send it on the Unix socket (over Zenoh, subscribe to `eima/<robot>/events`)",
             ),
@@ -597,8 +616,10 @@ impl Server {
         json!({"ok": true, "queue": list})
     }
 
-    /// `reset`: queued; answered once the world is restored.
-    fn reset(&self) -> Value {
+    /// `reset`: queued; answered once the world is restored (within 60 s;
+    /// else, or with `"wait": false`, at once with `"status": "queued"`: the
+    /// `reset` event tells when it is done).
+    fn reset(&self, wait: bool) -> Value {
         let mut inner = self.inner();
         let id = inner.next_id;
         inner.next_id += 1;
@@ -608,6 +629,9 @@ impl Server {
             hold.abort();
         }
         self.shared.wake.notify_all();
+        if !wait {
+            return json!({"ok": true, "id": id, "status": "queued"});
+        }
         let until = std::time::Instant::now() + Duration::from_secs(60);
         loop {
             match inner.jobs.get(&id).map(|j| j.status) {
@@ -633,6 +657,21 @@ impl Server {
     /// dies or a plugin call does not return.
     pub fn run(&self) -> ServeEnd {
         let end = self.run_queue();
+        // The queue is dropped: each job cancelled, and said so.
+        let dropped: Vec<u64> = {
+            let mut inner = self.inner();
+            let ids = queued_ids(&inner.queue);
+            inner.queue.clear();
+            for id in &ids {
+                if let Some(j) = inner.jobs.get_mut(id) {
+                    j.status = "cancelled";
+                }
+            }
+            ids
+        };
+        for id in dropped {
+            self.shared.events.publish(&json!({"event": "cancelled", "id": id}));
+        }
         let rig = self.shared.rig.lock().ok().and_then(|mut r| r.take());
         if let Some(rig) = rig
             && let Err(e) = rig.stop()
@@ -640,6 +679,10 @@ impl Server {
             tracing::error!("stopping the drivers: {e}");
         }
         self.inner().phase = Phase::Stopping;
+        // The last events out before the process ends (and a moment for
+        // the connections' threads to write them).
+        self.shared.events.flush(Duration::from_secs(1));
+        std::thread::sleep(Duration::from_millis(50));
         tracing::info!("the server has stopped");
         end
     }
@@ -786,7 +829,10 @@ impl Server {
             if driver {
                 return Some(ServeEnd::Fault(format!("{what}: a driver died: {}", f.summary())));
             }
-            self.inner().phase = Phase::Faulted(f.summary());
+            let mut inner = self.inner();
+            inner.phase = Phase::Faulted(f.summary());
+            // What was queued behind it waits for the reset, then runs in
+            // the reset world (`abort` with its id takes it off).
             return None;
         }
         self.put_rig(rig);
@@ -808,8 +854,11 @@ impl Server {
                 let e = not.error;
                 self.put_rig(not.rig);
                 let mut inner = self.inner();
+                inner.phase = Phase::Idle;
+                inner.abort_requested = None;
                 if let Some(j) = inner.jobs.get_mut(&id) {
                     j.status = "refused";
+                    j.result = Some("refused");
                     j.report = Some(Arc::new(json!({"error": e.to_string()})));
                 }
                 drop(inner);
@@ -859,6 +908,9 @@ impl Server {
                 tracing::error!("action {id}: the report could not be written: {e}");
             }
         }
+        // The server's state first (faulted, say, in the same step as the
+        // job's result), then the outcome: a client that asks for `status`
+        // on the outcome sees it.
         {
             let mut inner = self.inner();
             inner.running = None;
@@ -869,8 +921,6 @@ impl Server {
                 j.report = Some(value.clone());
             }
         }
-        // The server's state first (faulted, say), then the outcome: a
-        // client that asks for `status` on the outcome sees it.
         let end = self.after_run(&report, rig, &format!("action {id}"));
         tracing::info!("action {id} (`{}`): {} in `{}`", job.name, report.result.name(), report.final_state);
         if report.result == Outcome::Fault && end.is_none() {

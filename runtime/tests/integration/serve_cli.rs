@@ -84,7 +84,7 @@ impl Drop for Served {
 
 /// One connection to a server's socket: JSON lines.
 pub struct Client {
-    reader: BufReader<UnixStream>,
+    pub reader: BufReader<UnixStream>,
     writer: UnixStream,
     /// Events read while waiting for replies.
     pub events: Vec<Value>,
@@ -346,8 +346,17 @@ fn sigterm_during_an_action_ends_it_safely_with_the_report_written() {
     assert_eq!(r["ok"], true, "{r}");
     let r = c.request(set("max_speed"));
     assert!(r["error"].as_str().unwrap().contains("has no attribute `max_speed`"), "{r}");
+    let queued = c.submit("actions/grasp_lift.xml", json!({}));
     let out = server.terminate(Duration::from_secs(10));
     assert_eq!(out.code, 0, "{}", out.stderr);
+    // The queue was dropped, and each job said so before the server ended.
+    let mut rest = String::new();
+    let _ = std::io::Read::read_to_string(&mut c.reader, &mut rest);
+    let cancelled = rest
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .any(|e| e["event"] == "cancelled" && e["id"] == queued);
+    assert!(cancelled || c.events.iter().any(|e| e["event"] == "cancelled" && e["id"] == queued), "{rest}");
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(reports.join(format!("{id}.json"))).unwrap()).unwrap();
     assert_eq!(report["result"], "failure", "{report}");
