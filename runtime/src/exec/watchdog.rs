@@ -33,8 +33,10 @@ pub(crate) const START_DEADLINE: Duration = Duration::from_secs(10);
 pub(crate) const LOCKSTEP_DEADLINE: Duration = Duration::from_secs(1);
 
 /// After an `abort`, how long a call in progress may go on before the run
-/// is ended without it.
-pub(crate) const ABORT_GRACE: Duration = Duration::from_millis(50);
+/// is ended without it. Long enough that a call merely preempted on a busy
+/// machine (an `abort` that SIGTERM sends to `eima serve`, say) is not taken
+/// for stuck.
+pub(crate) const ABORT_GRACE: Duration = Duration::from_millis(250);
 
 /// The deadline of each kind of call.
 #[derive(Debug, Clone, Copy, PartialEq)]
