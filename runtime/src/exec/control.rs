@@ -302,15 +302,26 @@ pub(crate) fn bind_unix(path: &Path, what: &str) -> Result<UnixListener, String>
 pub(super) fn open(path: &Path, control: RunControl) -> Result<ControlSocket, String> {
     let listener = bind_unix(path, "a control socket")?;
     let served = control.0;
+    accept_on(listener, "eima-control", move |stream| serve(stream, served.clone()))?;
+    Ok(ControlSocket { path: path.to_path_buf() })
+}
+
+/// Accepts connections on `listener` from a thread named `name`, each one
+/// handled by `connection` on a thread of its own.
+pub(crate) fn accept_on(
+    listener: UnixListener,
+    name: &str,
+    connection: impl Fn(UnixStream) + Clone + Send + 'static,
+) -> Result<(), String> {
+    let each = format!("{name}-conn");
     std::thread::Builder::new()
-        .name("eima-control".to_owned())
+        .name(name.to_owned())
         .spawn(move || {
             for stream in listener.incoming().flatten() {
-                let s = served.clone();
-                let _ =
-                    std::thread::Builder::new().name("eima-control-conn".to_owned()).spawn(move || serve(stream, s));
+                let handle = connection.clone();
+                let _ = std::thread::Builder::new().name(each.clone()).spawn(move || handle(stream));
             }
         })
-        .map_err(|e| format!("cannot start the control thread: {e}"))?;
-    Ok(ControlSocket { path: path.to_path_buf() })
+        .map(|_| ())
+        .map_err(|e| format!("cannot start the thread of {name}: {e}"))
 }

@@ -34,16 +34,7 @@ impl Drop for SocketGuard {
 pub fn serve(server: &Server, path: &Path) -> Result<SocketGuard, String> {
     let listener = crate::exec::bind_unix(path, "an eima server's socket")?;
     let server = server.clone();
-    std::thread::Builder::new()
-        .name("eima-serve-socket".to_owned())
-        .spawn(move || {
-            for stream in listener.incoming().flatten() {
-                let s = server.clone();
-                let _ =
-                    std::thread::Builder::new().name("eima-serve-conn".to_owned()).spawn(move || connection(stream, s));
-            }
-        })
-        .map_err(|e| format!("cannot start the socket's thread: {e}"))?;
+    crate::exec::accept_on(listener, "eima-serve", move |stream| connection(stream, server.clone()))?;
     Ok(SocketGuard { path: path.to_path_buf() })
 }
 
