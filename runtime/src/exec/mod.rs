@@ -411,6 +411,7 @@ impl Prepared {
                     world: self.setup.world.clone(),
                 }
             }),
+            start_s: self.time0(),
         };
         let recorder = crate::record::Recorder::start(path, names, attachments, live)?;
         self.recording = Some(observe::Recording::new(recorder, self.channels.len()));

@@ -60,6 +60,10 @@ pub(crate) struct Names {
     pub actuators: Vec<String>,
     /// The 3D scene, when the run has a world to show.
     pub scene: Option<Scene>,
+    /// The run's start on its clock, s (0 but under `eima serve`, whose
+    /// clock goes on across actions): the time of the messages written
+    /// before any tick (the obstacles).
+    pub start_s: f64,
 }
 
 /// A recording being written.
@@ -376,7 +380,7 @@ fn write(
     if let Some((scene, _, [update, ..])) = scene_channels
         && let Some(obstacles) = scene::obstacles(scene)
     {
-        w.message(update, 0.0, &obstacles)?;
+        w.message(update, names.start_s, &obstacles)?;
     }
     loop {
         let Some(record) = queue.pop() else {

@@ -179,7 +179,9 @@ fn object_at_start(report: &Value) -> Vec<f64> {
 fn the_drivers_start_once_across_actions_and_the_world_persists_until_reset() {
     let dir = tempfile::tempdir().unwrap();
     let s = scenario("bottle.toml");
-    let server = Served::start(dir.path(), &melfa(), &["--scenario", &s, "--clock", "lockstep"]);
+    let records = dir.path().join("records").display().to_string();
+    let server =
+        Served::start(dir.path(), &melfa(), &["--scenario", &s, "--clock", "lockstep", "--record-dir", &records]);
     let mut c = server.client();
     assert_eq!(c.request(json!({"cmd": "subscribe"}))["ok"], true);
     let first = c.submit("actions/pick_and_place.xml", json!({"poses": true}));
@@ -199,6 +201,16 @@ fn the_drivers_start_once_across_actions_and_the_world_persists_until_reset() {
     assert!(status["session_time_s"].as_f64().unwrap() >= ta + tb, "{status}");
     // Each report reads as `eima run`'s: times from the run's own start.
     assert_eq!(b["report"]["states"][0]["entered_at"], 0.0);
+    // The second action's recording (read by the `mcap` package) lies on the
+    // session's clock from that action's start (its first state), but for the
+    // latest samples it started with, each at the time it was measured.
+    const TIMES: &str = "import json, sys\nfrom mcap.reader import make_reader\n\
+        t = [(c.topic, m.log_time) for _, c, m in make_reader(open(sys.argv[1], 'rb')).iter_messages()]\n\
+        print(json.dumps({'min': min(x for _, x in t), 'state': next(x for k, x in t if k == '/state')}))";
+    let times = crate::support::python_mcap(TIMES, &Path::new(&records).join(format!("{second}.mcap")));
+    let (first, state) = (times["min"].as_f64().unwrap() / 1e9, times["state"].as_f64().unwrap() / 1e9);
+    assert!((state - ta).abs() < 0.01, "{times} vs the first action's {ta} s");
+    assert!(first <= state && first > state - 0.1, "{times}");
 
     assert_eq!(c.request(json!({"cmd": "reset"}))["ok"], true);
     let third = c.submit("actions/pick_and_place.xml", json!({"poses": true}));
