@@ -154,10 +154,9 @@ impl DriverSet {
     }
 
     /// The end of a run: the arm stopped (zero twist; the hand keeps its last
-    /// command), then every driver stopped. Driver threads get the zero
-    /// twist first and three ticks to apply it, then are joined; one that
-    /// does not stop in time (stuck in a call) is left behind and named in
-    /// the error. `arm` is the arm's actuator index.
+    /// command), then every driver stopped: [`park`](Self::park), then `stop`.
+    /// A driver thread that does not stop in time (stuck in a call) is left
+    /// behind and named in the error. `arm` is the arm's actuator index.
     pub fn shut_down(
         self,
         arm: Option<usize>,
@@ -165,42 +164,14 @@ impl DriverSet {
         dt: f64,
         monitor: &Monitor,
     ) -> Result<(), String> {
-        let zero = Command::Twist(Twist::ZERO);
-        let mut lost = Vec::new();
-        let mut drivers = match self {
-            DriverSet::Inline(drivers) => drivers,
-            DriverSet::Threads(mut threads) => {
-                for t in &mut threads {
-                    t.send(|a| (Some(a) == arm).then_some(zero));
-                }
-                std::thread::sleep(Duration::from_secs_f64(3.0 * dt));
-                let mut back = Vec::new();
-                for t in threads {
-                    let id = t.id.clone();
-                    match t.join(JOIN_WAIT) {
-                        Some(d) => back.push(d),
-                        None => lost.push(id),
-                    }
-                }
-                back
-            }
-        };
-        // Driver indices hold only while every driver came back.
-        if lost.is_empty()
-            && let Some(a) = arm.map(|a| &actuators[a])
-            && let Some(d) = drivers.get_mut(a.driver)
-        {
-            let _ = monitor.call(0, u64::MAX, d.calls.command, || d.driver.command(a.index, &zero));
-        }
+        let (mut drivers, _) = self.park(arm, actuators, (u64::MAX, 0.0, dt), monitor)?;
         for d in &mut drivers {
             let _ = monitor.call(0, u64::MAX, d.calls.stop, || d.driver.stop());
         }
         monitor.idle(0, u64::MAX);
-        if lost.is_empty() { Ok(()) } else { Err(lost.join(", ")) }
+        Ok(())
     }
-}
 
-impl DriverSet {
     /// The end of a session's run: the arm commanded still (zero twist; the
     /// hand keeps its last command), the drivers back inline, not stopped —
     /// the next run goes on with them. Driver threads get the zero twist
@@ -216,14 +187,18 @@ impl DriverSet {
         monitor: &Monitor,
     ) -> Result<(Vec<ExecDriver>, Vec<f64>), String> {
         let zero = Command::Twist(Twist::ZERO);
+        // The arm's zero twist from this thread, the drivers inline.
+        let still = |drivers: &mut [ExecDriver]| {
+            if let Some(a) = arm.map(|a| &actuators[a])
+                && let Some(d) = drivers.get_mut(a.driver)
+            {
+                let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
+            }
+            monitor.idle(0, tick);
+        };
         match self {
             DriverSet::Inline(mut drivers) => {
-                if let Some(a) = arm.map(|a| &actuators[a])
-                    && let Some(d) = drivers.get_mut(a.driver)
-                {
-                    let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
-                }
-                monitor.idle(0, tick);
+                still(&mut drivers);
                 let n = drivers.len();
                 Ok((drivers, vec![time; n]))
             }
@@ -245,20 +220,17 @@ impl DriverSet {
                     }
                 }
                 if !lost.is_empty() {
-                    // The server ends: the drivers that came back are stopped.
+                    // The run's or the server's end: the drivers that came back are stopped.
                     for d in &mut back {
                         let _ = monitor.call(0, u64::MAX, d.calls.stop, || d.driver.stop());
                     }
+                    monitor.idle(0, u64::MAX);
                     return Err(lost.join(", "));
                 }
-                // Again inline, as at a run's end: an arm thread that ended on
-                // a fault never read the zero twist sent to it.
-                if let Some(a) = arm.map(|a| &actuators[a])
-                    && let Some(d) = back.get_mut(a.driver)
-                {
-                    let _ = monitor.call(0, tick, d.calls.command, || d.driver.command(a.index, &zero));
-                }
-                monitor.idle(0, tick);
+                // Again inline (driver indices hold, as every driver came
+                // back): an arm thread that ended on a fault never read the
+                // zero twist sent to it.
+                still(&mut back);
                 Ok((back, next))
             }
         }
