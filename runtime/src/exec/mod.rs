@@ -331,8 +331,6 @@ struct Session {
     driver_times: Vec<f64>,
     /// The session's time at the run's first tick, s.
     time0_s: f64,
-    /// How often its drivers were started.
-    starts: u64,
 }
 
 /// Scales a 3-vector down to at most `max` in length.
@@ -434,7 +432,7 @@ impl Prepared {
     /// A run on a session's drivers that will not be run: the drivers back,
     /// untouched (nothing was started or ticked).
     pub fn into_rig(mut self) -> Rig {
-        let session = self.session.take().unwrap_or(Session { driver_times: Vec::new(), time0_s: 0.0, starts: 0 });
+        let session = self.session.take().unwrap_or(Session { driver_times: Vec::new(), time0_s: 0.0 });
         Rig {
             drivers: std::mem::take(&mut self.drivers),
             data: std::mem::take(&mut self.data),
@@ -442,7 +440,6 @@ impl Prepared {
             time_s: session.time0_s,
             driver_times: session.driver_times,
             world: self.setup.world.clone(),
-            starts: session.starts,
             dt: self.dt,
         }
     }

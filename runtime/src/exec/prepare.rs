@@ -29,18 +29,24 @@ struct Devices {
     values: usize,
 }
 
-/// The manifest must have drivers and limits, the machine a rate.
-fn check_runnable(machine: &EmbodiedMachine, manifest: &Manifest) -> Result<f64, StartError> {
-    let rate = machine.control_rate_hz;
-    if !(rate > 0.0 && rate.is_finite()) {
-        return Err(StartError::Inconsistent(format!("control_rate_hz {rate} is not a positive rate")));
-    }
+/// The manifest must name a driver.
+fn has_drivers(manifest: &Manifest) -> Result<(), StartError> {
     if manifest.drivers.is_empty() {
         return Err(StartError::Manifest(format!(
             "{}: the manifest names no [[driver]]: nothing would move",
             manifest.file.display()
         )));
     }
+    Ok(())
+}
+
+/// The manifest must have drivers and limits, the machine a rate.
+fn check_runnable(machine: &EmbodiedMachine, manifest: &Manifest) -> Result<f64, StartError> {
+    let rate = machine.control_rate_hz;
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(StartError::Inconsistent(format!("control_rate_hz {rate} is not a positive rate")));
+    }
+    has_drivers(manifest)?;
     // Translation refuses a manifest without limits; an embodied machine
     // run directly (`--embodied`) has not been through it, and the safety
     // filter must never run without them.
@@ -281,12 +287,7 @@ pub(super) struct BuiltDrivers {
 
 /// Builds the manifest's drivers (for a [`Rig`]).
 pub(super) fn devices_only(manifest: &Manifest, registry: &Registry) -> Result<BuiltDrivers, StartError> {
-    if manifest.drivers.is_empty() {
-        return Err(StartError::Manifest(format!(
-            "{}: the manifest names no [[driver]]: nothing would move",
-            manifest.file.display()
-        )));
-    }
+    has_drivers(manifest)?;
     let d = devices(manifest, registry, &mut CallTable::default(), |i, a| build_driver(manifest, registry, i, a))?;
     Ok(BuiltDrivers { drivers: d.drivers, values: d.values, channels: d.channels.len() })
 }
@@ -350,7 +351,7 @@ pub fn prepare_on(
         }
         Err(error) => return Err(Box::new(NotPrepared { error, rig })),
     };
-    let Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt: rig_dt } = rig;
+    let Rig { drivers, data, stamps, time_s, driver_times, world, dt: rig_dt } = rig;
     let mut kept: Vec<Option<crate::plugin::Driver>> = drivers.into_iter().map(|d| Some(d.driver)).collect();
     let mut calls = CallTable::default();
     let built = devices(manifest, registry, &mut calls, |i, _| {
@@ -367,7 +368,7 @@ pub fn prepare_on(
                 slots: Vec::new(),
                 calls: DriverCalls::default(),
             });
-            let rig = Rig { drivers: drivers.collect(), data, stamps, time_s, driver_times, world, starts, dt: rig_dt };
+            let rig = Rig { drivers: drivers.collect(), data, stamps, time_s, driver_times, world, dt: rig_dt };
             return Err(Box::new(NotPrepared { error: e, rig }));
         }
     };
@@ -377,14 +378,14 @@ pub fn prepare_on(
             let (error, drivers) = *b;
             return Err(Box::new(NotPrepared {
                 error,
-                rig: Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt: rig_dt },
+                rig: Rig { drivers, data, stamps, time_s, driver_times, world, dt: rig_dt },
             }));
         }
     };
     prepared.data = data;
     prepared.stamps = stamps;
     prepared.setup.world = world;
-    prepared.session = Some(super::Session { driver_times, time0_s: time_s, starts });
+    prepared.session = Some(super::Session { driver_times, time0_s: time_s });
     Ok(prepared)
 }
 /// The run of `machine` on `devices`; on an error, the devices' drivers back.

@@ -23,8 +23,6 @@ pub struct Rig {
     /// schedule for a while skipped ticks, and is behind the control's).
     pub(super) driver_times: Vec<f64>,
     pub(super) world: WorldSpec,
-    /// How many times the drivers have been started (one per [`Rig::start`]).
-    pub(super) starts: u64,
     pub(super) dt: f64,
 }
 
@@ -64,15 +62,15 @@ impl Rig {
             let Some((d, started)) = within_deadline(d, "start", move |d| d.driver.start(&setup)) else {
                 // The ones started already are stopped (the stuck one is left).
                 let (data, stamps, driver_times) = (Vec::new(), Vec::new(), Vec::new());
-                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, starts: 0, dt }.stop();
+                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, dt }.stop();
                 return Err(RigError::Stuck { driver: id, call: "start" });
             };
             drivers.push(d);
             if let Err(f) = started {
                 // The ones started already are stopped again.
                 let driver_times = Vec::new();
-                let (data, stamps, time_s, starts) = (Vec::new(), Vec::new(), 0.0, 0);
-                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, starts, dt }.stop();
+                let (data, stamps) = (Vec::new(), Vec::new());
+                let _ = Rig { drivers, data, stamps, time_s, driver_times, world, dt }.stop();
                 return Err(RigError::Start(StartError::DriverStart(f)));
             }
         }
@@ -84,7 +82,6 @@ impl Rig {
             time_s,
             driver_times,
             world,
-            starts: 1,
             dt,
         })
     }
@@ -112,12 +109,6 @@ impl Rig {
     /// The session's time, s: where the next run starts.
     pub fn time_s(&self) -> f64 {
         self.time_s
-    }
-
-    /// How many times drivers were started for this rig (1: once, however
-    /// many runs it served).
-    pub fn starts(&self) -> u64 {
-        self.starts
     }
 }
 

@@ -720,8 +720,7 @@ impl Prepared {
         let mut outcome = outcome;
         let time0 = lp.time0;
         let ended = match &self.session {
-            Some(s) => {
-                let starts = s.starts;
+            Some(_) => {
                 let clock = (lp.tick, time0 + time, self.dt);
                 lp.drivers.park(self.arm, &self.actuators, clock, &self.monitor).map(|(drivers, driver_times)| {
                     // The control's clock goes on from the furthest driver's.
@@ -733,7 +732,6 @@ impl Prepared {
                         time_s: next,
                         driver_times,
                         world: self.setup.world.clone(),
-                        starts,
                         dt: self.dt,
                     });
                 })

@@ -271,7 +271,7 @@ struct Shared {
     stop: AtomicBool,
     /// How many times the drivers were started.
     driver_starts: AtomicU64,
-    /// The drivers between runs (the runner's; here so `status` can tell).
+    /// The drivers between runs (taken by the runner for each run, put back after).
     rig: Mutex<Option<Rig>>,
     /// Where every run's telemetry also goes (a live view, Zenoh).
     live: Mutex<Vec<Arc<dyn LiveSink>>>,
