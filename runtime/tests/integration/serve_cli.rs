@@ -408,8 +408,7 @@ fn after_a_fault_the_server_waits_for_reset() {
 #[test]
 fn a_stuck_call_ends_the_server_with_its_report() {
     let dir = tempfile::tempdir().unwrap();
-    let hang = "id = \"fixture.hang_in_step\"\npriority = 0";
-    let m = with_fixture(dir.path(), "tests/fixtures/manifests/test_platform.toml", "movement = \"guarded\"", hang, "");
+    let m = crate::support::hanging(dir.path(), "");
     let reports = dir.path().join("reports");
     let r = reports.display().to_string();
     let server = Served::start(dir.path(), &m, &["--clock", "lockstep", "--report-dir", &r]);

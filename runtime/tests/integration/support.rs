@@ -211,3 +211,10 @@ pub fn with_fixture(dir: &Path, manifest: &str, rule: &str, controller: &str, bu
     std::fs::write(&p, text).unwrap();
     p
 }
+
+/// The test platform with a controller that never returns from `step` in
+/// its guarded moves (`preshape_hand`, entered by a transition), and `budgets`.
+pub fn hanging(dir: &Path, budgets: &str) -> PathBuf {
+    let hang = "id = \"fixture.hang_in_step\"\npriority = 0";
+    with_fixture(dir, "tests/fixtures/manifests/test_platform.toml", "movement = \"guarded\"", hang, budgets)
+}

@@ -232,8 +232,7 @@ fn a_run_that_faults_is_a_fault_row_and_the_sweep_goes_on() {
 #[test]
 fn a_stuck_run_ends_a_threaded_sweep_with_the_rows_done() {
     let dir = tempfile::tempdir().unwrap();
-    let hang = "id = \"fixture.hang_in_step\"\npriority = 0";
-    let m = with_fixture(dir.path(), "tests/fixtures/manifests/test_platform.toml", "movement = \"guarded\"", hang, "");
+    let m = crate::support::hanging(dir.path(), "");
     let out = dir.path().join("out");
     let r = sweep(&[m.to_str().unwrap()], &["mass=1..3:3"], &out, &["--jobs", "1"]);
     assert_eq!(r.code, 70, "{}\n{}", r.stdout, r.stderr);

@@ -2,7 +2,7 @@ use std::{
     fs,
     io::{BufRead, BufReader, Write},
     os::unix::net::UnixStream,
-    path::{Path, PathBuf},
+    path::Path,
     process::Stdio,
     time::{Duration, Instant},
 };
@@ -159,13 +159,6 @@ impl Background {
             std::thread::sleep(Duration::from_millis(20));
         }
     }
-}
-
-/// The test platform with a controller that never returns from `step` in
-/// its guarded moves (`preshape_hand`, entered by a transition), and `budgets`.
-fn hanging(dir: &Path, budgets: &str) -> PathBuf {
-    let hang = "id = \"fixture.hang_in_step\"\npriority = 0";
-    with_fixture(dir, "tests/fixtures/manifests/test_platform.toml", "movement = \"guarded\"", hang, budgets)
 }
 
 /// Regression: a call that never returned hung `eima run` forever, with no
