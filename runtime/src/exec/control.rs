@@ -158,8 +158,9 @@ fn call_in_progress(monitor: &Monitor, calls: &CallTable) -> Option<Value> {
         .map(|(ms, i)| json!({"component": i.component, "bundle": i.bundle, "call": i.call, "running_ms": ms}))
 }
 
-fn fail(e: String) -> Value {
-    json!({"ok": false, "error": e})
+/// The protocol's error reply: `{"ok": false, "error": …}`.
+pub(crate) fn fail(error: impl std::fmt::Display) -> Value {
+    json!({"ok": false, "error": error.to_string()})
 }
 
 fn answer(served: &Served, line: &str) -> Value {

@@ -74,7 +74,7 @@ use std::{collections::HashMap, sync::Arc};
 use eima_plugin_api::{ChannelSlot, Command, DriverSetup, Pose, SensorFrame, Twist};
 
 pub use control::{ControlSocket, RunControl, VisitInfo};
-pub(crate) use control::{accept_on, bind_unix};
+pub(crate) use control::{accept_on, bind_unix, fail};
 pub use joints::{FLANGE_CHANNEL, JOINTS_CHANNEL};
 pub use prepare::{NotPrepared, prepare, prepare_on};
 pub use report::{

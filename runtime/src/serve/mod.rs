@@ -46,7 +46,7 @@ use serde_json::{Value, json};
 use crate::{
     Manifest, Registry,
     action::{ActionOptions, StateType, check_text},
-    exec::{Clock, Outcome, Rig, RigError, RunControl, RunOptions, RunReport, prepare_on},
+    exec::{Clock, Outcome, Rig, RigError, RunControl, RunOptions, RunReport, fail, prepare_on},
     live::LiveSink,
     scenario::{Scenario, WorldSpec},
     translate::{EMBODIED_FORMAT, EMBODIED_FORMAT_VERSION, EmbodiedMachine, EmbodiedState, World, translate},
@@ -287,10 +287,6 @@ pub type StatusFn = Box<dyn Fn() -> Value + Send + Sync>;
 #[derive(Clone)]
 pub struct Server {
     shared: Arc<Shared>,
-}
-
-fn fail(error: impl std::fmt::Display) -> Value {
-    json!({"ok": false, "error": error.to_string()})
 }
 
 impl Server {
