@@ -239,6 +239,8 @@ impl HardwareDriver for MelfaSim {
         let b = setup.base_pose;
         let (arm, q) = place_arm(rv3sb, "RV-3SB", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
             .map_err(PluginError::new)?;
+        let mut arm = arm;
+        arm.set_servo_cycle(MXT_PERIOD);
         self.q = q;
         let mut world = World::from_spec(&setup.world).map_err(PluginError::new)?;
         let pad = PadGeometry {

@@ -221,6 +221,8 @@ impl HardwareDriver for Pa10Sim {
         let b = setup.base_pose;
         let limits = [self.a.joint_min, self.a.joint_max, self.a.joint_max_speed];
         let (arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &limits, &setup.home_joints)?;
+        let mut arm = arm;
+        arm.set_servo_cycle(SERVO_PERIOD);
         self.q = q;
         let mut world = World::from_spec(&setup.world)?;
         self.running = Some(Running {

@@ -281,6 +281,22 @@ pub struct Arm<const N: usize> {
     base_inverse: Frame,
     /// Each joint's range middle and null-space gain towards it (redundant arms).
     centring: [(f64, f64); N],
+    /// The servo cycle over which the resolved-rate operator is held, s
+    /// (0: resolved every step).
+    servo_cycle: f64,
+    /// The operator of the current servo cycle and the time since it was made.
+    resolved: RefCell<Option<Resolved<N>>>,
+}
+
+/// The damped least squares of one servo cycle: its Jacobian and the
+/// factor of J Jᵀ + λ² I, and what the step reports.
+#[derive(Debug, Clone, Copy)]
+struct Resolved<const N: usize> {
+    jac: SMatrix<f64, 6, N>,
+    chol: Chol6,
+    sigma_min: f64,
+    damping: f64,
+    since: f64,
 }
 
 impl<const N: usize> Arm<N> {
@@ -301,7 +317,17 @@ impl<const N: usize> Arm<N> {
             joint_trig: RefCell::new([SinCos::new(); N]),
             base_inverse: Frame::from_isometry(&base.inverse()),
             centring: joints.map(|j| centring(&j)),
+            servo_cycle: 0.0,
+            resolved: RefCell::new(None),
         }
+    }
+
+    /// Holds the resolved-rate operator (the damped least-squares inverse of
+    /// the Jacobian) over `period` s, the arm controller's servo cycle: each
+    /// step applies its own twist, through the operator of its cycle.
+    pub fn set_servo_cycle(&mut self, period: f64) {
+        self.servo_cycle = period.max(0.0);
+        *self.resolved.get_mut() = None;
     }
 
     /// An arm from a chain of joints (what a URDF gives, [`crate::UrdfChain`]):
@@ -479,6 +505,13 @@ impl<const N: usize> Arm<N> {
     /// joint can still brake before its position limit; `q` never leaves
     /// the limits.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
+        if let Some(res) = self.resolved.borrow_mut().as_mut()
+            && res.since + dt < self.servo_cycle - 0.5 * dt
+        {
+            res.since += dt;
+            let dq = self.resolve(&res.jac, &res.chol, q, twist);
+            return self.limited_step(q, &dq, dt, res.sigma_min, res.damping);
+        }
         let jac = self.jacobian(q);
         let jjt = gram(&jac);
         // (One factor, refactored in place if damped: no copies of it.)
@@ -507,7 +540,17 @@ impl<const N: usize> Arm<N> {
         if damping > 0.0 && !chol.factor(&jjt, damping * damping + 1e-12) {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         }
-        let dq: SVector<f64, N> = if N > 6 {
+        let dq = self.resolve(&jac, &chol, q, twist);
+        if self.servo_cycle > 0.0 {
+            *self.resolved.borrow_mut() = Some(Resolved { jac, chol, sigma_min, damping, since: 0.0 });
+        }
+        self.limited_step(q, &dq, dt, sigma_min, damping)
+    }
+
+    /// The joint velocity that realises `twist` by the damped least squares
+    /// of Jacobian `jac` (`chol` the factor of J Jᵀ + λ² I).
+    fn resolve(&self, jac: &SMatrix<f64, 6, N>, chol: &Chol6, q: &[f64; N], twist: &Vector6<f64>) -> SVector<f64, N> {
+        if N > 6 {
             // Null-space motion towards the middle of each joint's range,
             // projected so it does not disturb the tool: J⁺ v + (I − J⁺J) q̇₀,
             // in one solve as q̇₀ + J⁺ (v − J q̇₀).
@@ -515,7 +558,19 @@ impl<const N: usize> Arm<N> {
             q0 + jac.tr_mul(&chol.solve(&(twist - jac * q0)))
         } else {
             jac.tr_mul(&chol.solve(twist))
-        };
+        }
+    }
+
+    /// Applies joint velocity `dq` over `dt`, scaled as a whole for the
+    /// joints' speed and position limits.
+    fn limited_step(
+        &self,
+        q: &mut [f64; N],
+        dq: &SVector<f64, N>,
+        dt: f64,
+        sigma_min: f64,
+        damping: f64,
+    ) -> VelocityStep {
         if !dq.iter().all(|v| v.is_finite()) || !dt.is_finite() {
             // A non-finite twist (or step) moves nothing.
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
