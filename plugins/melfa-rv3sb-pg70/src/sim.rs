@@ -111,10 +111,9 @@ struct Running {
     grip: ParallelGrip,
     contact: Option<GripContact>,
     held: Option<usize>,
-    /// What the current residual is computed from, as the last step left
-    /// it; computed only when `arm.wrench` is published (every 7.1 ms), not
-    /// every tick (`None`: no step yet, no wrench).
-    wrench: Option<WrenchInputs>,
+    /// The held object's load on the hand and the jaws' opening, as the
+    /// last step left them (`None`: no step yet, no wrench).
+    load: Option<(Vector3<f64>, f64)>,
     tactile: [[f64; WEISS_CELLS]; 2],
     tactile_noise: CellNoise,
     wrench_noise: Rng,
@@ -133,6 +132,32 @@ struct WrenchInputs {
 }
 
 impl WrenchInputs {
+    /// What the current residual sees with the tool at `grasp`, the arm's
+    /// joint origins at `origins` (the last is the flange), the jaws
+    /// `opening` apart and the held object's `load`: contacts of the hand's
+    /// housing and fingers and of the arm's joints with the world, and the load.
+    fn new(grasp: &Isometry3<f64>, origins: &[Point3<f64>; 6], opening: f64, load: Vector3<f64>) -> Self {
+        let finger_z = 0.5 * (FINGER_LENGTH - (0.5 * WEISS_ROWS as f64 * WEISS_PITCH + FINGER_TIP_BELOW_PAD));
+        let finger_half = Vector3::new(
+            0.5 * FINGER_SIZE[1],
+            0.5 * FINGER_SIZE[0],
+            0.5 * (FINGER_LENGTH + 0.5 * WEISS_ROWS as f64 * WEISS_PITCH + FINGER_TIP_BELOW_PAD),
+        );
+        let finger_y = 0.5 * opening + 0.5 * FINGER_SIZE[0];
+        // (Moved by a translation: the boxes turn with the grasp frame, no
+        // product of rotations.)
+        let in_grasp =
+            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Translation3::new(x, y, z), half };
+        let boxes = [
+            in_grasp(0.0, 0.0, FINGER_LENGTH + 0.5 * HOUSING_SIZE[2], Vector3::from(HOUSING_SIZE) * 0.5),
+            in_grasp(0.0, finger_y, finger_z, finger_half),
+            in_grasp(0.0, -finger_y, finger_z, finger_half),
+        ];
+        let flange = Point3::from(origins[5].coords);
+        let origins = [origins[1], origins[2], origins[3], origins[4]];
+        WrenchInputs { boxes, origins, flange, grasp: grasp.translation.vector, load }
+    }
+
     /// The wrench at the flange: the contacts with `world` and the load.
     fn wrench(&self, world: &World, held: Option<usize>) -> [f64; 6] {
         let (mut force, mut torque) =
@@ -254,7 +279,7 @@ impl HardwareDriver for MelfaSim {
             grip: ParallelGrip::new(pad, PG70_MAX_OPENING, PG70_MAX_ACCELERATION),
             contact: None,
             held: None,
-            wrench: None,
+            load: None,
             tactile: [[0.0; WEISS_CELLS]; 2],
             tactile_noise: CellNoise::new(&mut world.noise_source(), WEISS_NOISE_COUNTS, WEISS_MAX_COUNT),
             wrench_noise: world.noise_source(),
@@ -307,36 +332,13 @@ impl HardwareDriver for MelfaSim {
         if self.watchdog.advance(dt, &mut self.twist) != WatchdogState::Stopped {
             r.arm.velocity_step(&mut self.q, &self.twist, dt);
         }
-        let (grasp, origins) = r.arm.tool_and_origins(&self.q);
+        let grasp = r.arm.tool_in_world(&self.q);
         let h = self.hand;
         let (step, held) = r.grip.step(&mut r.world, &grasp, dt, h.width, h.speed, h.force);
         r.world.step_free(dt, held);
         r.contact = step.contact;
         r.held = held;
-
-        // What the current residual sees: contacts of the hand's housing
-        // and fingers and of the arm's joints with the world, and the held
-        // object's load.
-        let opening = step.opening;
-        let finger_z = 0.5 * (FINGER_LENGTH - (0.5 * WEISS_ROWS as f64 * WEISS_PITCH + FINGER_TIP_BELOW_PAD));
-        let finger_half = Vector3::new(
-            0.5 * FINGER_SIZE[1],
-            0.5 * FINGER_SIZE[0],
-            0.5 * (FINGER_LENGTH + 0.5 * WEISS_ROWS as f64 * WEISS_PITCH + FINGER_TIP_BELOW_PAD),
-        );
-        let finger_y = 0.5 * opening + 0.5 * FINGER_SIZE[0];
-        // (Moved by a translation: the boxes turn with the grasp frame, no
-        // product of rotations.)
-        let in_grasp =
-            |x: f64, y: f64, z: f64, half: Vector3<f64>| Obb { pose: grasp * Translation3::new(x, y, z), half };
-        let boxes = [
-            in_grasp(0.0, 0.0, FINGER_LENGTH + 0.5 * HOUSING_SIZE[2], Vector3::from(HOUSING_SIZE) * 0.5),
-            in_grasp(0.0, finger_y, finger_z, finger_half),
-            in_grasp(0.0, -finger_y, finger_z, finger_half),
-        ];
-        let flange = Point3::from(origins[5].coords);
-        let origins = [origins[1], origins[2], origins[3], origins[4]];
-        r.wrench = Some(WrenchInputs { boxes, origins, flange, grasp: grasp.translation.vector, load: step.load });
+        r.load = Some((step.load, step.opening));
 
         // The pads' images, at their frame rate.
         if self.time + 1e-9 >= r.next[2] {
@@ -362,7 +364,10 @@ impl HardwareDriver for MelfaSim {
             out.write(c.pose, pose(&grasp), time_s);
             out.write(c.joints, &self.q, time_s);
             out.write(c.flange, pose(&r.arm.flange_in_base(&self.q)), time_s);
-            let mut w = r.wrench.map_or([0.0; 6], |inputs| inputs.wrench(&r.world, r.held));
+            let mut w = r.load.map_or([0.0; 6], |(load, opening)| {
+                let (grasp, origins) = r.arm.tool_and_origins(&self.q);
+                WrenchInputs::new(&grasp, &origins, opening, load).wrench(&r.world, r.held)
+            });
             for (i, v) in w.iter_mut().enumerate() {
                 let k = usize::from(i >= 3);
                 let noise = if noisy { r.wrench_noise.noise() * WRENCH_NOISE[k] } else { 0.0 };
