@@ -114,6 +114,8 @@ struct Running {
     /// The held object's load on the hand and the jaws' opening, as the
     /// last step left them (`None`: no step yet, no wrench).
     load: Option<(Vector3<f64>, f64)>,
+    /// The time since the gripper and the world were last stepped, s.
+    unstepped: f64,
     tactile: [[f64; WEISS_CELLS]; 2],
     tactile_noise: CellNoise,
     wrench_noise: Rng,
@@ -280,6 +282,7 @@ impl HardwareDriver for MelfaSim {
             contact: None,
             held: None,
             load: None,
+            unstepped: 0.0,
             tactile: [[0.0; WEISS_CELLS]; 2],
             tactile_noise: CellNoise::new(&mut world.noise_source(), WEISS_NOISE_COUNTS, WEISS_MAX_COUNT),
             wrench_noise: world.noise_source(),
@@ -332,13 +335,19 @@ impl HardwareDriver for MelfaSim {
         if self.watchdog.advance(dt, &mut self.twist) != WatchdogState::Stopped {
             r.arm.velocity_step(&mut self.q, &self.twist, dt);
         }
-        let grasp = r.arm.tool_in_world(&self.q);
-        let h = self.hand;
-        let (step, held) = r.grip.step(&mut r.world, &grasp, dt, h.width, h.speed, h.force);
-        r.world.step_free(dt, held);
-        r.contact = step.contact;
-        r.held = held;
-        r.load = Some((step.load, step.opening));
+        // The gripper and the world are stepped every few ticks (see
+        // `contact_step`), over the time since their last step.
+        r.unstepped += dt;
+        if r.unstepped + 0.5 * dt >= contact_step(dt) {
+            let grasp = r.arm.tool_in_world(&self.q);
+            let h = self.hand;
+            let (step, held) = r.grip.step(&mut r.world, &grasp, r.unstepped, h.width, h.speed, h.force);
+            r.world.step_free(r.unstepped, held);
+            r.contact = step.contact;
+            r.held = held;
+            r.load = Some((step.load, step.opening));
+            r.unstepped = 0.0;
+        }
 
         // The pads' images, at their frame rate.
         if self.time + 1e-9 >= r.next[2] {
@@ -403,6 +412,16 @@ impl HardwareDriver for MelfaSim {
         self.twist = Vector6::zeros();
         Ok(())
     }
+}
+
+/// How often the gripper and the world are stepped with ticks of `dt`: as
+/// many whole ticks as fit in one frame of the pads, the fastest sensor that
+/// sees them (230 Hz: every 4 ticks at 1 kHz), so that every frame shows a
+/// contact at most one frame old. Whole ticks: the hand's acceleration,
+/// taken by differences over the steps, needs steps of one length (steps
+/// of 4 and 5 ms alternating made borderline grasps slip).
+fn contact_step(dt: f64) -> f64 {
+    (WEISS_FRAME_PERIOD / dt).floor().max(1.0) * dt
 }
 
 /// Where on the object's surface the right pad's texture starts, relative to
