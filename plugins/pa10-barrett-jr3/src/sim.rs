@@ -134,6 +134,17 @@ struct Running {
     /// The JR3 filter over one tick: the tick length it was computed for,
     /// the fraction of the old output kept and the noise gain.
     jr3_tick: (f64, f64, f64),
+    /// The time since the hand and the world were last stepped, s.
+    unstepped: f64,
+}
+
+/// How often the hand and the world are stepped with ticks of `dt`: as many
+/// whole ticks as fit in one of the hand's own cycles (its positions and
+/// strain gauges are read every 4 ms: every 4 ticks at 1 kHz). Whole ticks:
+/// the hand's acceleration, taken by differences over the steps, needs
+/// steps of one length.
+fn hand_step(dt: f64) -> f64 {
+    (HAND_PERIOD / dt).floor().max(1.0) * dt
 }
 
 /// The tool centre point (between the fingertips) in the flange frame.
@@ -241,6 +252,7 @@ impl HardwareDriver for Pa10Sim {
             strain_noise: world.noise_source(),
             next: [0.0; 4],
             jr3_tick: (f64::NAN, 0.0, 0.0),
+            unstepped: 0.0,
             world,
         });
         Ok(())
@@ -299,8 +311,14 @@ impl HardwareDriver for Pa10Sim {
         }
         let (grasp, origins) = r.arm.tool_and_origins(&self.q);
         r.tool = grasp;
-        r.step = r.hand.step(&mut r.world, &grasp, dt, &self.hand_command);
-        r.world.step_free(dt, r.step.held);
+        // The hand and the world are stepped every few ticks (see
+        // `hand_step`), over the time since their last step.
+        r.unstepped += dt;
+        if r.unstepped + 0.5 * dt >= hand_step(dt) {
+            r.step = r.hand.step(&mut r.world, &grasp, r.unstepped, &self.hand_command);
+            r.world.step_free(r.unstepped, r.step.held);
+            r.unstepped = 0.0;
+        }
 
         // The sensor's acceleration (by differences) and the hand's inertia.
         let p = grasp.translation.vector;
