@@ -26,6 +26,17 @@
 //!   over its area, modulated by the object's surface texture so a sliding
 //!   object moves the pattern (`weiss.left` at +y, `weiss.right` at −y).
 //!
+//! **Rates.** Every tick the arm moves (its twist resolved through the
+//! damped least squares of its 7.1 ms Mxt cycle, `Arm::set_servo_cycle`).
+//! The gripper, what it holds and the free objects are stepped every 4
+//! ticks at 1 kHz (`contact_step`: as many whole ticks as fit in one
+//! frame of the pads, over the time since their last step), so every pad
+//! frame, PG70 state and wrench sees a contact at most one pad frame old;
+//! the arm's channels are its pose at their own time. On the
+//! pick-and-place sweep (576 runs over mass × friction) not one outcome
+//! changed against every tick; a state change moved by at most 71 ms
+//! (the jaws' closing, integrated in 4 ms steps).
+//!
 //! The grasp frame (the tool centre point) is the flange turned half a turn
 //! about x and moved [`TOOL_OFFSET`] along the approach: its identity
 //! orientation is the top-down grasp, fingers closing along the world's y.
@@ -483,6 +494,15 @@ mod tests {
     fn sim() -> MelfaSim {
         MelfaSim::build(MelfaSimAttributes::defaults().unwrap(), &Outputs::new(MelfaSim::ID, MelfaSim::PROVIDES))
             .unwrap()
+    }
+
+    #[test]
+    fn the_contact_is_stepped_in_whole_ticks_within_one_pad_frame() {
+        for (dt, ticks) in [(1e-3, 4.0), (0.5e-3, 8.0), (2e-3, 2.0), (4e-3, 1.0), (10e-3, 1.0)] {
+            let step = contact_step(dt);
+            assert_eq!(step, ticks * dt, "at {dt} s ticks");
+            assert!(step <= WEISS_FRAME_PERIOD || ticks == 1.0);
+        }
     }
 
     #[test]

@@ -36,7 +36,7 @@ use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 use crate::{
     friction::{PointContact, friction_capacity},
     kinematics::SinCos,
-    world::{GRAVITY, Phase, Shape, World},
+    world::{GRAVITY, HandMotion, Phase, Shape, World},
 };
 
 /// The hand's geometry and limits.
@@ -140,8 +140,7 @@ pub struct BarrettHand {
     pub fingers: [Finger; 3],
     /// The spread, rad.
     pub spread: f64,
-    last_position: Option<Vector3<f64>>,
-    last_velocity: Vector3<f64>,
+    motion: HandMotion,
     /// The friction capacities (static, kinetic) for a unit vertical load,
     /// and the contact forces they were solved for.
     capacity: Option<([f64; 3], [f64; 2])>,
@@ -217,8 +216,7 @@ impl BarrettHand {
             geometry,
             fingers: [open; 3],
             spread: 0.0,
-            last_position: None,
-            last_velocity: Vector3::zeros(),
+            motion: HandMotion::default(),
             capacity: None,
             directions: Cell::new((0.0, geometry.directions(0.0))),
             reach: geometry.knuckles.iter().map(|k| k.norm()).fold(0.0, f64::max) + 0.1,
@@ -262,10 +260,7 @@ impl BarrettHand {
     pub fn step(&mut self, world: &mut World, grasp: &Isometry3<f64>, dt: f64, cmd: &HandCommand) -> HandStep {
         let g = self.geometry;
         let position = grasp.translation.vector;
-        let velocity = self.last_position.map_or(Vector3::zeros(), |p| (position - p) / dt);
-        let acceleration = if self.last_position.is_some() { (velocity - self.last_velocity) / dt } else { velocity };
-        self.last_position = Some(position);
-        self.last_velocity = velocity;
+        let (velocity, acceleration) = self.motion.step(position, dt);
 
         // The spread moves at the finger speed (its own motor).
         let spread_target = cmd.spread.clamp(0.0, g.max_spread);

@@ -33,7 +33,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use crate::world::{GRAVITY, Phase, Shape, World};
+use crate::world::{GRAVITY, HandMotion, Phase, Shape, World};
 
 /// The pads' geometry and compliance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,8 +94,7 @@ pub struct ParallelGrip {
     pub max_acceleration: f64,
     opening: f64,
     jaw_velocity: f64,
-    last_position: Option<Vector3<f64>>,
-    last_velocity: Vector3<f64>,
+    motion: HandMotion,
     /// The pads' width and height and their diagonal (the broad phase's
     /// reach), computed once for them, not every step.
     pad_diagonal: (f64, f64, f64),
@@ -141,8 +140,7 @@ impl ParallelGrip {
             max_acceleration,
             opening: max_opening,
             jaw_velocity: 0.0,
-            last_position: None,
-            last_velocity: Vector3::zeros(),
+            motion: HandMotion::default(),
             pad_diagonal: (pad.width, pad.height, pad.width.hypot(pad.height)),
         }
     }
@@ -235,10 +233,7 @@ impl ParallelGrip {
     ) -> (GripStep, Option<usize>) {
         // The hand's velocity and acceleration, by differences.
         let position = grasp.translation.vector;
-        let velocity = self.last_position.map_or(Vector3::zeros(), |p| (position - p) / dt);
-        let acceleration = if self.last_position.is_some() { (velocity - self.last_velocity) / dt } else { velocity };
-        self.last_position = Some(position);
-        self.last_velocity = velocity;
+        let (velocity, acceleration) = self.motion.step(position, dt);
 
         // The jaws accelerate at most `max_acceleration` towards `speed` and
         // brake to stop at the target.

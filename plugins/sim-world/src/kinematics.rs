@@ -281,15 +281,16 @@ pub struct Arm<const N: usize> {
     base_inverse: Frame,
     /// Each joint's range middle and null-space gain towards it (redundant arms).
     centring: [(f64, f64); N],
-    /// The servo cycle over which the resolved-rate operator is held, s
-    /// (0: resolved every step).
+    /// The servo cycle over which a velocity step's damped least squares is
+    /// kept, s (0: made anew every step; see [`Arm::set_servo_cycle`]).
     servo_cycle: f64,
-    /// The operator of the current servo cycle and the time since it was made.
+    /// The damped least squares of the current servo cycle.
     resolved: RefCell<Option<Resolved<N>>>,
 }
 
-/// The damped least squares of one servo cycle: its Jacobian and the
-/// factor of J Jᵀ + λ² I, and what the step reports.
+/// The damped least squares of one servo cycle: the Jacobian at the cycle's
+/// start, the factor of J Jᵀ + λ² I, what the step reports of them, and the
+/// time since they were made, s.
 #[derive(Debug, Clone, Copy)]
 struct Resolved<const N: usize> {
     jac: SMatrix<f64, 6, N>,
@@ -322,9 +323,19 @@ impl<const N: usize> Arm<N> {
         }
     }
 
-    /// Holds the resolved-rate operator (the damped least-squares inverse of
-    /// the Jacobian) over `period` s, the arm controller's servo cycle: each
-    /// step applies its own twist, through the operator of its cycle.
+    /// Makes [`velocity_step`](Self::velocity_step)'s damped least squares
+    /// (the Jacobian, the factor of J Jᵀ + λ² I and the damping) once per
+    /// `period` s, the arm controller's servo cycle, as the controller
+    /// does, instead of every step (0, the default: every step). Every step
+    /// still resolves its own twist, through the least squares of its
+    /// cycle: the joint velocity follows the commanded twist tick by tick,
+    /// off by the Jacobian's change over one cycle (a few millirad of
+    /// motion: a few tenths of a percent of the speed), and the tool's pose
+    /// stays the forward kinematics of the joints, exact. (Holding the
+    /// joint *velocities* over a cycle instead steps the tool's velocity
+    /// once a cycle: the acceleration spikes that makes slipped a PA-10
+    /// grasp of 1.5× the believed mass.) A cycle is a whole number of
+    /// steps: the nearest to `period`, at least one.
     pub fn set_servo_cycle(&mut self, period: f64) {
         self.servo_cycle = period.max(0.0);
         *self.resolved.get_mut() = None;
@@ -503,8 +514,13 @@ impl<const N: usize> Arm<N> {
     /// limits. The joint velocity is then scaled as a whole (the Cartesian
     /// direction is kept) so that no joint exceeds its speed limit and every
     /// joint can still brake before its position limit; `q` never leaves
-    /// the limits.
+    /// the limits. With a [servo cycle](Self::set_servo_cycle), the least
+    /// squares (and the σ_min estimate, ten cycles apart far
+    /// from a singularity) are made at a cycle's first step and used by
+    /// the rest.
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
+        // (Within the cycle while the next step ends less than half a step
+        // past its end: a cycle of 7.1 ms is 7 steps of 1 ms, one of 2 ms is 2.)
         if let Some(res) = self.resolved.borrow_mut().as_mut()
             && res.since + dt < self.servo_cycle - 0.5 * dt
         {
@@ -1126,6 +1142,47 @@ mod tests {
         assert_eq!(step.scale, 1.0);
         assert_eq!(step.damping, 0.0);
         assert!((moved - Vector3::new(0.05, -0.02, 0.03)).norm() < 1e-4, "{moved}");
+    }
+
+    /// A servo cycle keeps the least squares over its steps while each step
+    /// resolves its own twist: along a changing twist the tool's velocity is
+    /// the commanded one to within half a percent (the Jacobian's change over
+    /// a cycle: 1.4e-3 over the Melfa's 7 ms, 2.4e-4 over the PA-10's 2 ms,
+    /// against 1e-4 for an arm resolving every step, the steps' own
+    /// first-order error); after 0.7 s the two arms' tools are 17 and 2 µm
+    /// apart; a cycle shorter than a step is every step, bit for bit.
+    #[test]
+    fn a_servo_cycle_resolves_each_twist_through_its_cycles_least_squares() {
+        fn walk<const N: usize>(arm: &Arm<N>, cycle: f64, q0: [f64; N]) -> ([f64; N], f64) {
+            let mut arm = arm.clone();
+            arm.set_servo_cycle(cycle);
+            let mut q = q0;
+            let mut worst: f64 = 0.0;
+            for k in 0..700 {
+                let t = k as f64 * 1e-3;
+                let v = Vector3::new(0.05 * (3.0 * t).cos(), 0.04 * (2.0 * t).sin(), 0.03);
+                let twist = Vector6::new(v.x, v.y, v.z, 0.1 * t.sin(), 0.0, 0.05);
+                let before = arm.tool_in_world(&q).translation.vector;
+                arm.velocity_step(&mut q, &twist, 1e-3);
+                let moved = (arm.tool_in_world(&q).translation.vector - before) / 1e-3;
+                worst = worst.max((moved - v).norm() / v.norm());
+            }
+            (q, worst)
+        }
+        fn check<const N: usize>(arm: &Arm<N>, cycle: f64, q0: [f64; N]) {
+            let (every, every_error) = walk(arm, 0.0, q0);
+            let (held, held_error) = walk(arm, cycle, q0);
+            let (short, _) = walk(arm, 0.5e-3, q0);
+            assert_eq!(short.map(f64::to_bits), every.map(f64::to_bits), "a cycle shorter than a step");
+            assert!(every_error < 1e-3, "every step: the tool's velocity off by {every_error}");
+            assert!(held_error < every_error + 5e-3, "held over {cycle} s: off by {held_error}");
+            assert_ne!(held, every, "the least squares were made every step");
+            let (a, b) = (arm.tool_in_world(&held), arm.tool_in_world(&every));
+            let apart = (a.translation.vector - b.translation.vector).norm();
+            assert!(apart < 1e-4, "the tools ended {apart} m apart");
+        }
+        check(&rv3sb(Isometry3::identity(), Isometry3::identity()), 0.0071, [0.0, 0.3, 1.2, 0.2, 0.8, 0.1]);
+        check(&pa10(Isometry3::identity(), Isometry3::identity()), 0.002, [0.1, 0.4, 0.0, 1.2, 0.1, 0.8, 0.2]);
     }
 
     #[test]

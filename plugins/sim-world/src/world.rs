@@ -482,6 +482,33 @@ impl World {
     }
 }
 
+/// A hand's velocity and acceleration by differences of its positions over
+/// the steps, for what it holds to follow. Steps may differ in length (a
+/// hand stepped every few ticks, over ticks that a busy machine delayed):
+/// each velocity is the mean over its step, so the acceleration is their
+/// difference over the time between the steps' middles (for steps of one
+/// length, bit for bit the difference over the step).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct HandMotion {
+    last: Option<(Vector3<f64>, Vector3<f64>, f64)>,
+}
+
+impl HandMotion {
+    /// The velocity and acceleration of a step of `dt` that ends at `position`
+    /// (zero at the first step).
+    pub(crate) fn step(&mut self, position: Vector3<f64>, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (velocity, acceleration) = match self.last {
+            None => (Vector3::zeros(), Vector3::zeros()),
+            Some((p, v, last_dt)) => {
+                let velocity = (position - p) / dt;
+                (velocity, (velocity - v) / (0.5 * (dt + last_dt)))
+            }
+        };
+        self.last = Some((position, velocity, dt));
+        (velocity, acceleration)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
