@@ -41,8 +41,14 @@ loop_instructions() {
     tr=$(count "$eima" translate --manifest "$1" actions/pick_and_place.xml)
     sim=$("$eima" run --manifest "$1" actions/pick_and_place.xml --scenario scenarios/bottle.toml --json \
         | python3 -c 'import json, sys; print(json.load(sys.stdin)["sim_time_s"])')
+    awk -v r="$run" -v t="$tr" -v s="$sim" 'BEGIN { printf "%.4f", (r - t) / s / 1e6 }' > "$tmp/ips-$(basename "$1" .toml)"
     awk -v r="$run" -v t="$tr" -v s="$sim" 'BEGIN {
         printf "%.1f M instructions in all; the run loop **%.2f M per simulated second** ((%.1f M − %.1f M of an identical `eima translate`) / %.3f s)", r / 1e6, (r - t) / s / 1e6, r / 1e6, t / 1e6, s }'
+}
+# This run's figure of a platform against round 1's ($2, M per simulated second).
+against_round_1() {
+    [ -f "$tmp/ips-$1" ] || { echo "not measured"; return; }
+    awk -v now="$(cat "$tmp/ips-$1")" -v r1="$2" 'BEGIN { printf "%.2f M against %.2f M: %.2f of round 1 (goal 0.50)", now, r1, now / r1 }'
 }
 # `eima sweep`'s runs per second, over a fixed 3-platform grid (96
 # runs), median of 3 sweeps: $1 jobs, $2 workers.
@@ -88,7 +94,12 @@ peak_kb() {
         echo "- \`$m\`: $(loop_instructions "$m")"
     done
     echo
-    echo "For comparison, round 1 (ed57b17, measured the same way): Melfa 11.57 M, PA-10 14.70 M per simulated second (the Panda did not exist)."
+    echo "Round 1 (ed57b17, measured the same way; the Panda did not exist), and the goal of issue 20, half of it:"
+    echo
+    echo "- Melfa: $(against_round_1 melfa_rv3sb_pg70 11.57)"
+    echo "- PA-10: $(against_round_1 pa10_barrett_jr3 14.70)"
+    echo
+    echo "What runs at which rate (each sim's module docs): the arms every tick, their twists resolved through the damped least squares of their servo cycles (Melfa 7.1 ms, PA-10 2 ms, Panda 1 ms); the Melfa's gripper and world, and the PA-10's hand and world, every 4 ticks; the JR3 and the Panda's external wrench every tick."
     echo
     echo "## \`eima sweep\` on every core"
     echo "A 96-run sweep (three platforms × 8 masses × 4 frictions, pick-and-place), median of 3, all in this run of the script. Goal: at least 90 % parallel efficiency on $(nproc) cores."
