@@ -10,7 +10,9 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 
 cargo build --release --workspace --features eima-runtime/zenoh --quiet
-bench() { cargo bench -p eima-runtime --bench "$1" -- "${@:2}" 2>/dev/null | tee "$tmp/$1.txt" >/dev/null; }
+# (With the feature the release build has, so that the benches do not
+# rebuild `eima` without it: `scripts/serve_lateness.py` needs its Zenoh node.)
+bench() { cargo bench -p eima-runtime --features zenoh --bench "$1" -- "${@:2}" 2>/dev/null | tee "$tmp/$1.txt" >/dev/null; }
 bench plugin_call
 bench action_parse
 bench exec_tick
@@ -21,8 +23,12 @@ eima=./target/release/eima
 # The Python clients of scripts/serve_lateness.py (Foxglove's protocol over
 # websockets, Zenoh's binding): the tests' pinned packages, in target/.
 py=target/bench-python
-python3 -m pip install --quiet --disable-pip-version-check --no-input --no-deps --only-binary :all: \
-    --target "$py" -r runtime/tests/python-requirements.txt
+if ! cmp -s runtime/tests/python-requirements.txt "$py/.requirements"; then
+    rm -rf "$py"
+    python3 -m pip install --quiet --disable-pip-version-check --no-input --no-deps --only-binary :all: \
+        --target "$py" -r runtime/tests/python-requirements.txt
+    cp runtime/tests/python-requirements.txt "$py/.requirements"
+fi
 median() { sort -n | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
 load_ms() {
     for _ in 1 2 3 4 5 6 7; do

@@ -34,8 +34,9 @@
 //! frame, PG70 state and wrench sees a contact at most one pad frame old;
 //! the arm's channels are its pose at their own time. On the
 //! pick-and-place sweep (576 runs over mass × friction) not one outcome
-//! changed against every tick; a state change moved by at most 71 ms
-//! (the jaws' closing, integrated in 4 ms steps).
+//! changed against every tick; the grasp ends up to 46 ms sooner (its
+//! force loop closes on jaws stepped every 4 ms) and the later states keep
+//! that shift (at most 50 ms).
 //!
 //! The grasp frame (the tool centre point) is the flange turned half a turn
 //! about x and moved [`TOOL_OFFSET`] along the approach: its identity
