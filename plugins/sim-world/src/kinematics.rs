@@ -186,7 +186,8 @@ impl SinCos {
 /// inverse is damped (m per rad; about 5 cm of lever).
 const SINGULAR_REGION: f64 = 0.05;
 /// Far from a singularity (σ_min above twice the damped region), the
-/// steps between two estimates of σ_min.
+/// steps between two estimates of σ_min (with a [servo
+/// cycle](Arm::set_servo_cycle), the cycles: the least squares are made once a cycle).
 const SIGMA_REFRESH: u32 = 10;
 /// The damping at a singularity.
 const MAX_DAMPING: f64 = 0.05;
@@ -289,8 +290,9 @@ pub struct Arm<const N: usize> {
 }
 
 /// The damped least squares of one servo cycle: the Jacobian at the cycle's
-/// start, the factor of J Jᵀ + λ² I, what the step reports of them, and the
-/// time since they were made, s.
+/// start, the factor of J Jᵀ + λ² I, what the step reports of them, the
+/// time since they were made, s, and the joints the cycle's last step left
+/// (a step from any others makes them anew).
 #[derive(Debug, Clone, Copy)]
 struct Resolved<const N: usize> {
     jac: SMatrix<f64, 6, N>,
@@ -298,6 +300,7 @@ struct Resolved<const N: usize> {
     sigma_min: f64,
     damping: f64,
     since: f64,
+    q: [f64; N],
 }
 
 impl<const N: usize> Arm<N> {
@@ -521,12 +524,17 @@ impl<const N: usize> Arm<N> {
     pub fn velocity_step(&self, q: &mut [f64; N], twist: &Vector6<f64>, dt: f64) -> VelocityStep {
         // (Within the cycle while the next step ends less than half a step
         // past its end: a cycle of 7.1 ms is 7 steps of 1 ms, one of 2 ms is 2.)
+        // (And from the joints the cycle's last step left: joints set
+        // otherwise, even within the cycle, get least squares of their own.)
         if let Some(res) = self.resolved.borrow_mut().as_mut()
             && res.since + dt < self.servo_cycle - 0.5 * dt
+            && res.q.iter().zip(q.iter()).all(|(a, b)| a.to_bits() == b.to_bits())
         {
             res.since += dt;
             let dq = self.resolve(&res.jac, &res.chol, q, twist);
-            return self.limited_step(q, &dq, dt, res.sigma_min, res.damping);
+            let step = self.limited_step(q, &dq, dt, res.sigma_min, res.damping);
+            res.q = *q;
+            return step;
         }
         let jac = self.jacobian(q);
         let jjt = gram(&jac);
@@ -536,7 +544,8 @@ impl<const N: usize> Arm<N> {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         }
         // Far from a singularity the estimate is refreshed every few steps
-        // only (σ_min changes slowly as the arm moves); near one, every step.
+        // only (σ_min changes slowly as the arm moves); near one, every step
+        // (with a servo cycle: every few cycles, and every cycle).
         let (last_sigma, age) = self.last_sigma.get();
         let sigma_min = if last_sigma > 2.0 * SINGULAR_REGION && age < SIGMA_REFRESH {
             self.last_sigma.set((last_sigma, age + 1));
@@ -557,10 +566,11 @@ impl<const N: usize> Arm<N> {
             return VelocityStep { scale: 0.0, min_singular_value: sigma_min, damping, at_limit: false };
         }
         let dq = self.resolve(&jac, &chol, q, twist);
+        let step = self.limited_step(q, &dq, dt, sigma_min, damping);
         if self.servo_cycle > 0.0 {
-            *self.resolved.borrow_mut() = Some(Resolved { jac, chol, sigma_min, damping, since: 0.0 });
+            *self.resolved.borrow_mut() = Some(Resolved { jac, chol, sigma_min, damping, since: 0.0, q: *q });
         }
-        self.limited_step(q, &dq, dt, sigma_min, damping)
+        step
     }
 
     /// The joint velocity that realises `twist` by the damped least squares
@@ -1145,44 +1155,68 @@ mod tests {
     }
 
     /// A servo cycle keeps the least squares over its steps while each step
-    /// resolves its own twist: along a changing twist the tool's velocity is
-    /// the commanded one to within half a percent (the Jacobian's change over
-    /// a cycle: 1.4e-3 over the Melfa's 7 ms, 2.4e-4 over the PA-10's 2 ms,
-    /// against 1e-4 for an arm resolving every step, the steps' own
-    /// first-order error); after 0.7 s the two arms' tools are 17 and 2 µm
-    /// apart; a cycle shorter than a step is every step, bit for bit.
+    /// resolves its own twist: they are made every 7 steps of 1 ms for the
+    /// Melfa's 7.1 ms, every 2 for the PA-10's 2 ms; along a changing twist
+    /// the tool's velocity is the commanded one to the Jacobian's change over
+    /// a cycle (1.4e-3 of it over 7 ms, 2.4e-4 over 2 ms, against 1e-4 for an
+    /// arm resolving every step, the steps' own first-order error); after
+    /// 0.7 s the two arms' tools are 17 and 2 µm apart; joints set from
+    /// outside within a cycle get least squares of their own; a cycle
+    /// shorter than a step is every step, bit for bit.
     #[test]
     fn a_servo_cycle_resolves_each_twist_through_its_cycles_least_squares() {
-        fn walk<const N: usize>(arm: &Arm<N>, cycle: f64, q0: [f64; N]) -> ([f64; N], f64) {
+        fn twist_at(k: usize) -> (Vector3<f64>, Vector6<f64>) {
+            let t = k as f64 * 1e-3;
+            let v = Vector3::new(0.05 * (3.0 * t).cos(), 0.04 * (2.0 * t).sin(), 0.03);
+            (v, Vector6::new(v.x, v.y, v.z, 0.1 * t.sin(), 0.0, 0.05))
+        }
+        /// The joints after 700 steps, the worst relative error of the
+        /// tool's velocity, and the steps at which the least squares were made.
+        fn walk<const N: usize>(arm: &Arm<N>, cycle: f64, q0: [f64; N]) -> ([f64; N], f64, Vec<usize>) {
             let mut arm = arm.clone();
             arm.set_servo_cycle(cycle);
-            let mut q = q0;
-            let mut worst: f64 = 0.0;
+            let (mut q, mut worst, mut made) = (q0, 0.0_f64, Vec::new());
             for k in 0..700 {
-                let t = k as f64 * 1e-3;
-                let v = Vector3::new(0.05 * (3.0 * t).cos(), 0.04 * (2.0 * t).sin(), 0.03);
-                let twist = Vector6::new(v.x, v.y, v.z, 0.1 * t.sin(), 0.0, 0.05);
+                let (v, twist) = twist_at(k);
                 let before = arm.tool_in_world(&q).translation.vector;
                 arm.velocity_step(&mut q, &twist, 1e-3);
                 let moved = (arm.tool_in_world(&q).translation.vector - before) / 1e-3;
                 worst = worst.max((moved - v).norm() / v.norm());
+                if arm.resolved.borrow().is_some_and(|r| r.since == 0.0) {
+                    made.push(k);
+                }
             }
-            (q, worst)
+            (q, worst, made)
         }
-        fn check<const N: usize>(arm: &Arm<N>, cycle: f64, q0: [f64; N]) {
-            let (every, every_error) = walk(arm, 0.0, q0);
-            let (held, held_error) = walk(arm, cycle, q0);
-            let (short, _) = walk(arm, 0.5e-3, q0);
+        fn check<const N: usize>(arm: &Arm<N>, cycle: f64, steps: usize, bound: f64, q0: [f64; N]) {
+            let (every, every_error, _) = walk(arm, 0.0, q0);
+            let (held, held_error, made) = walk(arm, cycle, q0);
+            let (short, ..) = walk(arm, 0.5e-3, q0);
             assert_eq!(short.map(f64::to_bits), every.map(f64::to_bits), "a cycle shorter than a step");
-            assert!(every_error < 1e-3, "every step: the tool's velocity off by {every_error}");
-            assert!(held_error < every_error + 5e-3, "held over {cycle} s: off by {held_error}");
-            assert_ne!(held, every, "the least squares were made every step");
+            assert!(every_error < 2e-4, "every step: the tool's velocity off by {every_error}");
+            assert!(held_error < bound, "held over {cycle} s: off by {held_error}");
+            assert_eq!(made, (0..700).step_by(steps).collect::<Vec<_>>(), "made every {steps} steps");
             let (a, b) = (arm.tool_in_world(&held), arm.tool_in_world(&every));
             let apart = (a.translation.vector - b.translation.vector).norm();
             assert!(apart < 1e-4, "the tools ended {apart} m apart");
+
+            // Joints set from outside one step into a cycle.
+            let mut arm = arm.clone();
+            arm.set_servo_cycle(cycle);
+            let mut q = q0;
+            arm.velocity_step(&mut q, &twist_at(0).1, 1e-3);
+            let mut q = every;
+            let (v, twist) = twist_at(1);
+            let before = arm.tool_in_world(&q).translation.vector;
+            arm.velocity_step(&mut q, &twist, 1e-3);
+            assert_eq!(arm.resolved.borrow().map(|r| r.since), Some(0.0), "made anew for the new joints");
+            let moved = (arm.tool_in_world(&q).translation.vector - before) / 1e-3;
+            assert!((moved - v).norm() / v.norm() < 2e-4, "the jump's step realises its twist");
         }
-        check(&rv3sb(Isometry3::identity(), Isometry3::identity()), 0.0071, [0.0, 0.3, 1.2, 0.2, 0.8, 0.1]);
-        check(&pa10(Isometry3::identity(), Isometry3::identity()), 0.002, [0.1, 0.4, 0.0, 1.2, 0.1, 0.8, 0.2]);
+        let q_melfa = [0.0, 0.3, 1.2, 0.2, 0.8, 0.1];
+        check(&rv3sb(Isometry3::identity(), Isometry3::identity()), 0.0071, 7, 2e-3, q_melfa);
+        let q_pa10 = [0.1, 0.4, 0.0, 1.2, 0.1, 0.8, 0.2];
+        check(&pa10(Isometry3::identity(), Isometry3::identity()), 0.002, 2, 5e-4, q_pa10);
     }
 
     #[test]
