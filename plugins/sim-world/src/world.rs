@@ -484,10 +484,12 @@ impl World {
 
 /// A hand's velocity and acceleration by differences of its positions over
 /// the steps, for what it holds to follow. Steps may differ in length (a
-/// hand stepped every few ticks, over ticks that a busy machine delayed):
-/// each velocity is the mean over its step, so the acceleration is their
-/// difference over the time between the steps' middles (for steps of one
-/// length, bit for bit the difference over the step).
+/// gripper stepped at its pads' 230 Hz frames takes steps of 4 and 5 ms at
+/// 1 kHz): each velocity is the mean over its step, so the acceleration is
+/// their difference over the time between the steps' middles (for steps of
+/// one length, bit for bit the difference over the step). Taken over the
+/// later step alone, steps of 4 and 5 ms misread an accelerating lift by
+/// up to 12 %, and slipped a borderline grasp.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(crate) struct HandMotion {
     last: Option<(Vector3<f64>, Vector3<f64>, f64)>,
@@ -511,6 +513,32 @@ impl HandMotion {
 
 #[cfg(test)]
 mod tests {
+
+    /// Steps of one length: the plain differences, bit for bit; steps of
+    /// 4 and 5 ms along p = ½ a t²: the acceleration a, to rounding.
+    #[test]
+    fn a_hands_motion_is_differences_over_the_steps_middles() {
+        let mut m = HandMotion::default();
+        let p = |t: f64| Vector3::new(0.5 * 2.0 * t * t, 0.1 * t, 0.0);
+        assert_eq!(m.step(p(0.0), 1e-3), (Vector3::zeros(), Vector3::zeros()), "the first step");
+        let (v1, _) = m.step(p(1e-3), 1e-3);
+        let (v2, a2) = m.step(p(2e-3), 1e-3);
+        assert_eq!(v2, (p(2e-3) - p(1e-3)) / 1e-3);
+        assert_eq!(a2, (v2 - v1) / 1e-3);
+
+        let mut m = HandMotion::default();
+        let mut t = 0.0;
+        m.step(p(t), 4e-3);
+        for k in 0..20 {
+            let dt = if k % 3 == 0 { 5e-3 } else { 4e-3 };
+            t += dt;
+            let (_, a) = m.step(p(t), dt);
+            if k > 0 {
+                assert!((a - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-9, "step {k}: {a}");
+            }
+        }
+    }
+
     use super::*;
 
     fn spec() -> WorldSpec {
