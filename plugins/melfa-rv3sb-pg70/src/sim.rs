@@ -28,15 +28,16 @@
 //!
 //! **Rates.** Every tick the arm moves (its twist resolved through the
 //! damped least squares of its 7.1 ms Mxt cycle, `Arm::set_servo_cycle`).
-//! The gripper, what it holds and the free objects are stepped every 4
-//! ticks at 1 kHz (`contact_step`: as many whole ticks as fit in one
-//! frame of the pads, over the time since their last step), so every pad
-//! frame, PG70 state and wrench sees a contact at most one pad frame old;
-//! the arm's channels are its pose at their own time. On the
-//! pick-and-place sweep (576 runs over mass × friction) not one outcome
-//! changed against every tick; the grasp ends up to 46 ms sooner (its
-//! force loop closes on jaws stepped every 4 ms) and the later states keep
-//! that shift (at most 50 ms).
+//! The gripper, what it holds and the free objects are stepped at the
+//! pads' frames (230 Hz: every 4 or 5 ticks at 1 kHz), over the time since
+//! their last step: each pad image is the contact at its own time; the
+//! PG70's state and the wrench see the contact of the last frame (at most
+//! 4.3 ms old; the wrench's hand boxes are at the tool's pose of its own
+//! time, the jaws as that frame left them). Against stepping every tick,
+//! on the pick-and-place over mass × friction (this platform's 192 runs of
+//! the README's sweep) not one outcome changed; the grasp ends up to 64 ms
+//! sooner (its force loop closes on jaws stepped at the frames) and the
+//! later states keep that shift (at most 71 ms).
 //!
 //! The grasp frame (the tool centre point) is the flange turned half a turn
 //! about x and moved [`TOOL_OFFSET`] along the approach: its identity
@@ -347,10 +348,11 @@ impl HardwareDriver for MelfaSim {
         if self.watchdog.advance(dt, &mut self.twist) != WatchdogState::Stopped {
             r.arm.velocity_step(&mut self.q, &self.twist, dt);
         }
-        // The gripper and the world are stepped every few ticks (see
-        // `contact_step`), over the time since their last step.
+        // The gripper and the world are stepped at the pads' frames, over
+        // the time since their last step (see the module docs).
         r.unstepped += dt;
-        if r.unstepped + 0.5 * dt >= contact_step(dt) {
+        let frame = self.time + 1e-9 >= r.next[2];
+        if frame {
             let grasp = r.arm.tool_in_world(&self.q);
             let h = self.hand;
             let (step, held) = r.grip.step(&mut r.world, &grasp, r.unstepped, h.width, h.speed, h.force);
@@ -362,7 +364,7 @@ impl HardwareDriver for MelfaSim {
         }
 
         // The pads' images, at their frame rate.
-        if self.time + 1e-9 >= r.next[2] {
+        if frame {
             render_pads(&mut r.tactile, r.contact.as_ref(), &r.world, &mut r.tactile_noise, r.world.noise);
         }
         Ok(())
@@ -426,16 +428,6 @@ impl HardwareDriver for MelfaSim {
     }
 }
 
-/// How often the gripper and the world are stepped with ticks of `dt`: as
-/// many whole ticks as fit in one frame of the pads, the fastest sensor that
-/// sees them (230 Hz: every 4 ticks at 1 kHz), so that every frame shows a
-/// contact at most one frame old. Whole ticks: the hand's acceleration,
-/// taken by differences over the steps, needs steps of one length (steps
-/// of 4 and 5 ms alternating made borderline grasps slip).
-fn contact_step(dt: f64) -> f64 {
-    (WEISS_FRAME_PERIOD / dt).floor().max(1.0) * dt
-}
-
 /// Where on the object's surface the right pad's texture starts, relative to
 /// the left's (the two pads touch opposite sides), m.
 const RIGHT_PAD_SURFACE_OFFSET: f64 = 0.031;
@@ -497,13 +489,51 @@ mod tests {
             .unwrap()
     }
 
+    /// The gripper is stepped at the pads' frames and nowhere else: closing,
+    /// its opening changes exactly on the ticks whose publish writes a pad
+    /// frame (every 4 or 5 ticks of 1 ms).
     #[test]
-    fn the_contact_is_stepped_in_whole_ticks_within_one_pad_frame() {
-        for (dt, ticks) in [(1e-3, 4.0), (0.5e-3, 8.0), (2e-3, 2.0), (4e-3, 1.0), (10e-3, 1.0)] {
-            let step = contact_step(dt);
-            assert_eq!(step, ticks * dt, "at {dt} s ticks");
-            assert!(step <= WEISS_FRAME_PERIOD || ticks == 1.0);
+    fn the_gripper_is_stepped_at_the_pads_frames() {
+        use eima_plugin_api::ChannelSlot;
+        use eima_sim_world::WorldSpec;
+        let mut s = sim();
+        s.start(&DriverSetup {
+            control_dt_s: 1e-3,
+            base_pose: Pose::IDENTITY,
+            home_joints: vec![0.0, -0.3665, 0.5760, 0.0, 1.3614, 0.0].into(),
+            world: WorldSpec { seed: 1, noise: false, objects: Vec::new().into(), obstacles: Vec::new().into() },
+        })
+        .unwrap();
+        let mut offset = 0;
+        let slots: Vec<ChannelSlot> = (MelfaSim::PROVIDES.iter().enumerate())
+            .map(|(i, p)| {
+                offset += p.len;
+                ChannelSlot { index: i as u32, offset: offset - p.len, len: p.len }
+            })
+            .collect();
+        let pad = MelfaSim::PROVIDES.iter().position(|p| p.name == WEISS_LEFT.id().name).unwrap();
+        let (mut data, mut stamps) = (vec![0.0; offset as usize], vec![f64::NAN; slots.len()]);
+        s.publish(0.0, &mut ChannelWriter::new(&mut data, &mut stamps, &slots)).unwrap();
+        s.command(1, &GripperCommand { width: 0.0, speed: PG70_MAX_SPEED, force: 50.0 }.into()).unwrap();
+        let (mut frames, mut moves) = (Vec::new(), Vec::new());
+        for k in 1..=200 {
+            let before = s.running.as_ref().unwrap().grip.opening();
+            s.command(0, &Twist::ZERO.into()).unwrap();
+            s.advance(1e-3).unwrap();
+            let time = k as f64 * 1e-3;
+            let stamp = stamps[pad];
+            s.publish(time, &mut ChannelWriter::new(&mut data, &mut stamps, &slots)).unwrap();
+            if stamps[pad] != stamp {
+                frames.push(k);
+            }
+            if s.running.as_ref().unwrap().grip.opening() != before {
+                moves.push(k);
+            }
         }
+        assert_eq!(moves, frames, "the jaws move on the pads' frames only");
+        let gaps: Vec<usize> = frames.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(gaps.iter().all(|g| *g == 4 || *g == 5), "{gaps:?}");
+        assert_eq!(frames.len(), 46, "200 ms of 230 Hz frames");
     }
 
     #[test]

@@ -34,13 +34,16 @@
 //! **Rates.** Every tick the arm moves (its twist resolved through the
 //! damped least squares of its 2 ms servo cycle, `Arm::set_servo_cycle`)
 //! and the JR3 feels the hand (the contacts at the tool's pose of that
-//! tick, the load the hand last carried, its inertia). The hand, what it
-//! holds and the free objects are stepped every 4 ticks at 1 kHz (as many
-//! whole ticks as fit in the hand's own 4 ms cycle, over the time since
-//! their last step): the tactile arrays (230 Hz) and the hand's state
-//! (250 Hz) each see a hand at most one of their frames old. On the
-//! pick-and-place sweep (576 runs over mass × friction) not one outcome
-//! changed against every tick; a state change moved by at most 8 ms.
+//! tick, the load the hand last carried, its inertia: the fingers' boxes
+//! at the tool's pose of that tick, bent as the hand's last step left
+//! them). The hand, what it holds and the free objects are stepped every 4
+//! ticks at 1 kHz (`hand_step`: as many whole ticks as fit in the hand's
+//! own 4 ms cycle, over the time since their last step): the hand's state
+//! (250 Hz) is the hand at its own time, a fingertip frame (230 Hz) the
+//! hand of at most 3 ms before. Against stepping every tick, on the
+//! pick-and-place over mass × friction (this platform's 192 runs of the
+//! README's sweep) not one outcome changed; a state change moved by at
+//! most 8 ms.
 //!
 //! `Command::None` changes nothing (the arm keeps its last twist, the hand
 //! its last command) and does not feed the watchdog: it is no fresh command.
@@ -151,9 +154,8 @@ struct Running {
 
 /// How often the hand and the world are stepped with ticks of `dt`: as many
 /// whole ticks as fit in one of the hand's own cycles (its positions and
-/// strain gauges are read every 4 ms: every 4 ticks at 1 kHz). Whole ticks:
-/// the hand's acceleration, taken by differences over the steps, needs
-/// steps of one length.
+/// strain gauges are read every 4 ms: every 4 ticks at 1 kHz, at the
+/// reads' own times).
 fn hand_step(dt: f64) -> f64 {
     // (A hair over: 4 ms over 1 ms ticks is 4 ticks whatever the rounding.)
     (HAND_PERIOD / dt + 1e-9).floor().max(1.0) * dt
