@@ -277,9 +277,9 @@ impl HardwareDriver for MelfaSim {
 
     fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
         let b = setup.base_pose;
-        let (arm, q) = place_arm(rv3sb, "RV-3SB", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
-            .map_err(PluginError::new)?;
-        let mut arm = arm;
+        let (mut arm, q) =
+            place_arm(rv3sb, "RV-3SB", b.position, b.orientation, tool(), &self.limits, &setup.home_joints)
+                .map_err(PluginError::new)?;
         arm.set_servo_cycle(MXT_PERIOD);
         self.q = q;
         let mut world = World::from_spec(&setup.world).map_err(PluginError::new)?;

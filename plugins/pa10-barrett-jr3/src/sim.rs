@@ -33,10 +33,10 @@
 //!
 //! **Rates.** Every tick the arm moves (its twist resolved through the
 //! damped least squares of its 2 ms servo cycle, `Arm::set_servo_cycle`)
-//! and the JR3 feels the hand (the contacts at the tool's pose of that
-//! tick, the load the hand last carried, its inertia: the fingers' boxes
-//! at the tool's pose of that tick, bent as the hand's last step left
-//! them). The hand, what it holds and the free objects are stepped every 4
+//! and the JR3 feels the hand (the contacts of its palm and fingers,
+//! placed at that tick's tool pose and bent as the hand's last step left
+//! them; the load it last carried; its inertia). The hand, what it holds
+//! and the free objects are stepped every 4
 //! ticks at 1 kHz (`hand_step`: as many whole ticks as fit in the hand's
 //! own 4 ms cycle, over the time since their last step): the hand's state
 //! (250 Hz) is the hand at its own time, a fingertip frame (230 Hz) the
@@ -245,8 +245,7 @@ impl HardwareDriver for Pa10Sim {
     fn start(&mut self, setup: &DriverSetup) -> Result<(), PluginError> {
         let b = setup.base_pose;
         let limits = [self.a.joint_min, self.a.joint_max, self.a.joint_max_speed];
-        let (arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &limits, &setup.home_joints)?;
-        let mut arm = arm;
+        let (mut arm, q) = place_arm(pa10, "PA-10", b.position, b.orientation, tool(), &limits, &setup.home_joints)?;
         arm.set_servo_cycle(SERVO_PERIOD);
         self.q = q;
         let mut world = World::from_spec(&setup.world)?;
@@ -533,5 +532,37 @@ mod tests {
         for (dt, ticks) in [(1e-3, 4.0), (0.5e-3, 8.0), (2e-3, 2.0), (4e-3, 1.0), (10e-3, 1.0)] {
             assert_eq!(hand_step(dt), ticks * dt, "at {dt} s ticks");
         }
+    }
+
+    /// Closing, the fingers move every 4th tick of 1 ms and on no other,
+    /// 4 ms of motion at a time.
+    #[test]
+    fn the_fingers_move_every_fourth_tick() {
+        use eima_plugin_api::{FingersCommand, Twist};
+        use eima_sim_world::WorldSpec;
+        let mut s =
+            Pa10Sim::build(Pa10SimAttributes::defaults().unwrap(), &Outputs::new(Pa10Sim::ID, Pa10Sim::PROVIDES))
+                .unwrap();
+        s.start(&DriverSetup {
+            control_dt_s: 1e-3,
+            base_pose: Pose::IDENTITY,
+            home_joints: vec![0.0, -0.16, 0.0, 1.19, 0.0, -2.6, 0.0].into(),
+            world: WorldSpec { seed: 1, noise: false, objects: Vec::new().into(), obstacles: Vec::new().into() },
+        })
+        .unwrap();
+        let close = FingersCommand { spread: 0.0, angles: [1.0; 3], speed: 1.0, forces: [5.0; 3] };
+        s.command(1, &close.into()).unwrap();
+        let proximal = |s: &Pa10Sim| s.running.as_ref().unwrap().hand.fingers[0].proximal;
+        let mut moves = Vec::new();
+        for k in 1..=40 {
+            let before = proximal(&s);
+            s.command(0, &Twist::ZERO.into()).unwrap();
+            s.advance(1e-3).unwrap();
+            if proximal(&s) != before {
+                moves.push((k, proximal(&s) - before));
+            }
+        }
+        assert_eq!(moves.iter().map(|m| m.0).collect::<Vec<_>>(), (4..=40).step_by(4).collect::<Vec<_>>());
+        assert!(moves.iter().all(|m| (m.1 - 4e-3).abs() < 1e-12), "4 ms at 1 rad/s each: {moves:?}");
     }
 }
