@@ -371,14 +371,21 @@ impl HardwareDriver for MelfaSim {
     }
 
     fn publish(&mut self, time_s: f64, out: &mut ChannelWriter<'_>) -> Result<(), PluginError> {
-        if self.fail_at > 0.0 && time_s >= self.fail_at {
-            return Ok(());
-        }
         let Some(r) = &mut self.running else {
             return Err(PluginError::new("melfa.sim published before it was started"));
         };
-        let c = &self.out;
         let due = |next: &mut f64, period: f64| due(next, period, time_s);
+        if self.fail_at > 0.0 && time_s >= self.fail_at {
+            // A dead link: nothing arrives, while the devices keep their
+            // cycles (and the pads' frames keep pacing the contact's steps).
+            for (next, period) in
+                r.next.iter_mut().zip([MXT_PERIOD, PG70_STATE_PERIOD, WEISS_FRAME_PERIOD, DISPLAY_PERIOD])
+            {
+                due(next, period);
+            }
+            return Ok(());
+        }
+        let c = &self.out;
         let noisy = r.world.noise;
         // Braked and stopped after its commands stopped: the arm is silent.
         let arm = !self.watchdog.silent();
