@@ -544,8 +544,8 @@ impl<const N: usize> Arm<N> {
             return VelocityStep { scale: 0.0, min_singular_value: 0.0, damping: MAX_DAMPING, at_limit: false };
         }
         // Far from a singularity the estimate is refreshed every few steps
-        // only (σ_min changes slowly as the arm moves); near one, every step
-        // (with a servo cycle: every few cycles, and every cycle).
+        // only (σ_min changes slowly as the arm moves); near one, every step.
+        // (With a servo cycle, read "cycle" for "step".)
         let (last_sigma, age) = self.last_sigma.get();
         let sigma_min = if last_sigma > 2.0 * SINGULAR_REGION && age < SIGMA_REFRESH {
             self.last_sigma.set((last_sigma, age + 1));
