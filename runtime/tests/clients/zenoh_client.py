@@ -84,6 +84,16 @@ def is_outcome(event):
     return isinstance(event, dict) and event.get("event") == "outcome"
 
 
+def events_within(events, seconds):
+    """The (robot, event) pairs that arrive in `events` within `seconds`."""
+    deadline = time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            yield events.get(timeout=left)
+        except queue.Empty:
+            return
+
+
 def one_request(endpoint, robot, cmd, payload):
     with open_session(endpoint) as session:
         reply = query(session, robot, cmd, payload)
@@ -103,18 +113,13 @@ def watch_events(endpoint, robot, seconds, until_outcomes):
             print(f"zenoh_client: no reply on eima/{robot}/status from {endpoint}", file=sys.stderr)
             return 1
         print("zenoh_client: subscribed", file=sys.stderr, flush=True)
-        deadline = time.monotonic() + seconds
         outcomes = 0
-        while until_outcomes is None or outcomes < until_outcomes:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            try:
-                _, event = events.get(timeout=left)
-            except queue.Empty:
-                break
-            print_line(event)
-            outcomes += is_outcome(event)
+        if until_outcomes is None or until_outcomes > 0:
+            for _, event in events_within(events, seconds):
+                print_line(event)
+                outcomes += is_outcome(event)
+                if until_outcomes is not None and outcomes >= until_outcomes:
+                    break
         subscriber.undeclare()
     if until_outcomes is not None and outcomes < until_outcomes:
         print(f"zenoh_client: {outcomes} of {until_outcomes} outcomes within {seconds} s", file=sys.stderr)
@@ -144,18 +149,13 @@ def drive_robots(endpoints, robots, cmd, payload, seconds):
                 status = 1
         if seconds is not None:
             waiting = set(robots)
-            deadline = time.monotonic() + seconds
-            while waiting:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                try:
-                    robot, event = events.get(timeout=left)
-                except queue.Empty:
-                    break
-                print_line({"robot": robot, "event": event})
-                if is_outcome(event):
-                    waiting.discard(robot)
+            if waiting:
+                for robot, event in events_within(events, seconds):
+                    print_line({"robot": robot, "event": event})
+                    if is_outcome(event):
+                        waiting.discard(robot)
+                    if not waiting:
+                        break
             if waiting:
                 print(f"zenoh_client: no outcome within {seconds} s from {sorted(waiting)}", file=sys.stderr)
                 status = 1
