@@ -477,6 +477,15 @@ mod tests {
         ws
     }
 
+    /// A client past the greeting of a server with one channel: its
+    /// `serverInfo` and `advertise`.
+    fn greeted(server: &FoxgloveServer) -> WebSocket<TcpStream> {
+        let mut ws = connect(server);
+        read_json(&mut ws);
+        read_json(&mut ws);
+        ws
+    }
+
     fn read_json(ws: &mut WebSocket<TcpStream>) -> serde_json::Value {
         match ws.read().expect("a message") {
             Message::Text(text) => serde_json::from_str(text.as_str()).expect("JSON"),
@@ -572,9 +581,7 @@ mod tests {
     fn a_bad_request_gets_an_error_status_and_the_connection_stays_up() {
         let server = started();
         let state = server.advertise("/state", "eima.StateEntry", "{}");
-        let mut ws = connect(&server);
-        read_json(&mut ws);
-        read_json(&mut ws);
+        let mut ws = greeted(&server);
         let status_after = |ws: &mut WebSocket<TcpStream>, request: Message| {
             ws.send(request).expect("send");
             let status = read_json(ws);
@@ -605,9 +612,7 @@ mod tests {
     fn a_client_that_does_not_read_loses_messages_and_the_publisher_does_not_wait() {
         let server = started();
         let state = server.advertise("/state", "eima.StateEntry", "{}");
-        let mut ws = connect(&server);
-        read_json(&mut ws);
-        read_json(&mut ws);
+        let mut ws = greeted(&server);
         send(&mut ws, json!({"op": "subscribe", "subscriptions": [{"id": 0, "channelId": state}]}));
         wait_until("the subscription is made", || server.subscribers(state) == 1);
         // 4000 × 16 KiB = 64 MiB: far more than the queue (1024 messages)
