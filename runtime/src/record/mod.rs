@@ -170,21 +170,19 @@ impl Recorder {
         let thread = std::thread::Builder::new()
             .name("eima-recorder".to_owned())
             .spawn(move || {
-                let (file, part, target) = match file {
-                    Some((f, part, target)) => (Some(f), Some(part), Some(target)),
-                    None => (None, None, None),
+                let (file, paths) = match file {
+                    Some((f, part, target)) => (Some(f), Some((part, target))),
+                    None => (None, None),
                 };
-                let result = match (write(file, &q, &d, &names, &attachments, &live), part, target) {
-                    (Ok(()), Some(part), Some(target)) => {
+                let result = match (write(file, &q, &d, &names, &attachments, &live), paths) {
+                    (Ok(()), Some((part, target))) => {
                         std::fs::rename(&part, &target).map_err(|e| format!("{}: {e}", target.display()))
                     }
-                    (Ok(()), _, _) => Ok(()),
-                    (Err(e), part, _) => {
-                        if let Some(part) = part {
-                            let _ = std::fs::remove_file(&part);
-                        }
+                    (Err(e), Some((part, _))) => {
+                        let _ = std::fs::remove_file(&part);
                         Err(e)
                     }
+                    (result, None) => result,
                 };
                 x.store(true, std::sync::atomic::Ordering::Release);
                 result
@@ -268,12 +266,14 @@ fn mcap_error(e: mcap::McapError) -> String {
 }
 
 impl Out<'_> {
-    /// Adds a schema to the file (its id; 0 without a file).
-    fn schema(&mut self, name: &str, schema: &str) -> Result<u16, String> {
-        match &mut self.mcap {
-            Some(w) => w.add_schema(name, "jsonschema", schema.as_bytes()).map_err(mcap_error),
-            None => Ok(0),
-        }
+    /// Adds a schema to the file: its id (0 without a file), name and text,
+    /// as [`topic`](Self::topic) takes them.
+    fn schema<'s>(&mut self, name: &'s str, schema: &'s str) -> Result<(u16, &'s str, &'s str), String> {
+        let id = match &mut self.mcap {
+            Some(w) => w.add_schema(name, "jsonschema", schema.as_bytes()).map_err(mcap_error)?,
+            None => 0,
+        };
+        Ok((id, name, schema))
     }
 
     /// Adds topic `topic` of schema `(id, name, text)`: its index.
@@ -337,8 +337,8 @@ fn write(
     };
     let mut w = Out { mcap, live, topics: Vec::new(), sequence: 0 };
     let none = BTreeMap::new();
-    let state_schema = (w.schema("eima.StateEntry", STATE_SCHEMA)?, "eima.StateEntry", STATE_SCHEMA);
-    let values_schema = (w.schema("eima.Values", VALUES_SCHEMA)?, "eima.Values", VALUES_SCHEMA);
+    let state_schema = w.schema("eima.StateEntry", STATE_SCHEMA)?;
+    let values_schema = w.schema("eima.Values", VALUES_SCHEMA)?;
     let state_channel = w.topic(state_schema, "/state", &none)?;
     let mut sensor_channels = Vec::new();
     for (name, unit) in &names.channels {
@@ -346,7 +346,7 @@ fn write(
             BTreeMap::from([("unit".to_owned(), unit.clone()), ("max_values".to_owned(), MAX_VALUES.to_string())]);
         sensor_channels.push(w.topic(values_schema, &format!("/sensor/{name}"), &meta)?);
     }
-    let command_schema = (w.schema("eima.Command", COMMAND_SCHEMA)?, "eima.Command", COMMAND_SCHEMA);
+    let command_schema = w.schema("eima.Command", COMMAND_SCHEMA)?;
     let mut command_channels = Vec::new();
     for a in &names.actuators {
         command_channels.push(w.topic(command_schema, &format!("/command/{a}"), &none)?);
@@ -354,9 +354,8 @@ fn write(
     let scene_channels = match &names.scene {
         Some(scene) => {
             let (tf_text, update_text) = (scene::frame_transform_schema(), scene::scene_update_schema());
-            let tf = (w.schema("foxglove.FrameTransform", &tf_text)?, "foxglove.FrameTransform", tf_text.as_str());
-            let update =
-                (w.schema("foxglove.SceneUpdate", &update_text)?, "foxglove.SceneUpdate", update_text.as_str());
+            let tf = w.schema("foxglove.FrameTransform", &tf_text)?;
+            let update = w.schema("foxglove.SceneUpdate", &update_text)?;
             let tf = w.topic(tf, "/tf", &none)?;
             let obstacles = w.topic(update, "/scene/obstacles", &none)?;
             let objects = w.topic(update, "/scene/objects", &none)?;
