@@ -138,17 +138,16 @@ pub fn serve(args: &ServeArgs) -> Result<u8, Failure> {
     }
 }
 
+/// What serves a server while it runs: its socket and its Zenoh node.
+type Transports = (Option<socket::SocketGuard>, Option<zenoh::Node>);
+
 /// The server's socket, its Zenoh node and its live view, as asked.
-#[allow(clippy::type_complexity)]
-fn open_transports(
-    server: &Server,
-    args: &ServeArgs,
-) -> Result<(Option<socket::SocketGuard>, Option<zenoh::Node>), Failure> {
-    let _socket = match &args.control {
+fn open_transports(server: &Server, args: &ServeArgs) -> Result<Transports, Failure> {
+    let socket = match &args.control {
         Some(path) => Some(socket::serve(server, path).map_err(|e| Failure::new(exit::USAGE, e))?),
         None => None,
     };
-    let _zenoh = match &args.zenoh_config {
+    let node = match &args.zenoh_config {
         Some(config) => Some(zenoh::open(server, config)?),
         None => None,
     };
@@ -165,7 +164,7 @@ fn open_transports(
             ),
         );
     }
-    Ok((_socket, _zenoh))
+    Ok((socket, node))
 }
 
 #[derive(Debug, clap::Args)]
