@@ -359,14 +359,16 @@ mod zenoh {
     /// decimated telemetry (the 3D scene's are for the live view only).
     struct Telemetry {
         node: Arc<ZenohNode>,
-        topics: Mutex<Vec<String>>,
+        /// Each advertised topic, and whether it is telemetry (told once, when advertised).
+        topics: Mutex<Vec<(String, bool)>>,
     }
 
     impl LiveSink for Telemetry {
         fn advertise(&self, topic: &str, _: &str, _: &str) -> u32 {
             let mut topics = self.topics.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-            let at = topics.iter().position(|t| t == topic).unwrap_or_else(|| {
-                topics.push(topic.to_owned());
+            let at = topics.iter().position(|(t, _)| t == topic).unwrap_or_else(|| {
+                let telemetry = topic == "/state" || topic.starts_with("/sensor/") || topic.starts_with("/command/");
+                topics.push((topic.to_owned(), telemetry));
                 topics.len() - 1
             });
             at as u32
@@ -374,9 +376,7 @@ mod zenoh {
 
         fn publish(&self, channel: u32, log_time_ns: u64, payload: &[u8]) {
             let topics = self.topics.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-            if let Some(topic) = topics.get(channel as usize)
-                && (topic == "/state" || topic.starts_with("/sensor/") || topic.starts_with("/command/"))
-            {
+            if let Some((topic, true)) = topics.get(channel as usize) {
                 self.node.publish_telemetry(topic, log_time_ns, payload);
             }
         }
