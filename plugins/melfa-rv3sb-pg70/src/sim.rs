@@ -390,12 +390,11 @@ impl HardwareDriver for MelfaSim {
         // Braked and stopped after its commands stopped: the arm is silent.
         let arm = !self.watchdog.silent();
         if due(&mut r.next[0], MXT_PERIOD) && arm {
-            let grasp = r.arm.tool_in_world(&self.q);
+            let (grasp, origins) = r.arm.tool_and_origins(&self.q);
             out.write(c.pose, pose(&grasp), time_s);
             out.write(c.joints, &self.q, time_s);
             out.write(c.flange, pose(&r.arm.flange_in_base(&self.q)), time_s);
             let mut w = r.load.map_or([0.0; 6], |(load, opening)| {
-                let (grasp, origins) = r.arm.tool_and_origins(&self.q);
                 WrenchInputs::new(&grasp, &origins, opening, load).wrench(&r.world, r.held)
             });
             for (i, v) in w.iter_mut().enumerate() {
