@@ -121,7 +121,7 @@ peak_kb() {
     echo
     PYTHONPATH="$py" python3 -s scripts/serve_lateness.py "$eima" 3
     echo
-    echo "On a 2-core machine the two Python clients, the encoder, Zenoh's threads, the driver thread and the control loop (at normal priority) share the cores, so B's p99 is as much the scheduler's as the server's: B − A measured +15, +121, +74 and +4 µs in four runs on 2026-12-18 (one build), +25 µs on 2026-12-17. Read one run with that spread."
+    echo "On a 2-core machine the two Python clients, the encoder, Zenoh's threads, the driver thread and the control loop (at normal priority) share the cores, so B's p99 is as much the scheduler's as the server's: B − A measured +15, +121, +74, +4 and +169 µs in five runs on 2026-12-18, +25 µs on 2026-12-17. Read one run with that spread."
     echo
     echo "## Bundle load time"
     echo "\`eima plugins --manifest M\` from exec to exit (process start, manifest, dlopen, probe, layout check, listing), median of 7:"
